@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Set up a virtual environment (once) and run one job of the project.
+#   ./dev.sh demo    the embedded graph comparing the controllers: bags, figures, metrics table
+#   ./dev.sh test    the whole test suite (what CI runs)
+#   ./dev.sh bench   the benchmarks in benchmarks/
+#   ./dev.sh shell   a shell with the environment active
+set -euo pipefail
+cd "$(dirname "$0")"
+venv=${HALFCAR_VENV:-.venv}
+python=${PYTHON:-python3}
+
+setup() {
+    "$python" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || {
+        echo "dev.sh: Python 3.11 or newer is needed (found $("$python" --version 2>&1))" >&2
+        exit 1
+    }
+    local stamp="$venv/.halfcar-installed"
+    local want
+    want=$(cat requirements.txt requirements-test.txt src/*/setup.py | cksum)
+    if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+        return
+    fi
+    [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
+    "$venv/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
+    "$venv/bin/python" -m pip install --quiet -r requirements.txt -r requirements-test.txt
+    for pkg in road_profile halfcar_plant halfcar_controller halfcar_bringup; do
+        "$venv/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e "src/$pkg"
+    done
+    echo "$want" > "$stamp"
+}
+
+job=${1:-}
+[ $# -gt 0 ] && shift
+case "$job" in
+    demo)  setup; exec "$venv/bin/halfcar" compare --out bags "$@" ;;
+    test)  setup; exec "$venv/bin/python" -m pytest "$@" ;;
+    bench) setup; for b in benchmarks/bench_*.py; do "$venv/bin/python" "$b" "$@"; done ;;
+    shell) setup; exec bash --rcfile <(echo "source $venv/bin/activate") ;;
+    *) echo "usage: ./dev.sh {demo|test|bench|shell} [args...]" >&2; exit 2 ;;
+esac

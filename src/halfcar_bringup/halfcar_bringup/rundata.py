@@ -1,0 +1,98 @@
+"""Time series of one run, as recorded: the common currency of bags, metrics and figures."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from halfcar_plant.model import Outputs
+
+
+@dataclass
+class RunData:
+    """Signals of one run, sample-major (row = sample, column = corner or coordinate).
+
+    Every pair is ``[front, rear]``; all rows share the stamps `t`.
+    """
+
+    t: np.ndarray
+    """sample times [s], shape (n,)"""
+    road: np.ndarray
+    """road heights z01, z02 [m], (n, 2)"""
+    road_rate: np.ndarray
+    """their rates [m/s], (n, 2)"""
+    heave_acc: np.ndarray
+    """body heave acceleration [m/s^2], (n,)"""
+    pitch_acc: np.ndarray
+    """body pitch acceleration [rad/s^2], (n,)"""
+    corner_pos: np.ndarray
+    """body corner heights [m], (n, 2)"""
+    corner_vel: np.ndarray
+    """body corner velocities [m/s], (n, 2)"""
+    corner_acc: np.ndarray
+    """body corner accelerations [m/s^2], (n, 2)"""
+    deflection: np.ndarray
+    """suspension deflections [m], (n, 2)"""
+    deflection_rate: np.ndarray
+    """[m/s], (n, 2)"""
+    tyre_deflection: np.ndarray
+    """zf - z01, zr - z02 [m], (n, 2)"""
+    tyre_load: np.ndarray
+    """dynamic tyre loads [N], (n, 2)"""
+    position: np.ndarray
+    """zc, theta, zf, zr [m, rad, m, m], (n, 4)"""
+    velocity: np.ndarray
+    """their rates, (n, 4)"""
+    force: np.ndarray
+    """applied actuator forces u1, u2 [N], (n, 2)"""
+
+    @property
+    def pitch_rate(self) -> np.ndarray:
+        """Pitch rate [rad/s], (n,)."""
+        return self.velocity[:, 1]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def slice(self, start: float | None = None, stop: float | None = None) -> 'RunData':
+        """Samples with ``start <= t < stop`` [s]."""
+        mask = np.ones(len(self.t), bool)
+        if start is not None:
+            mask &= self.t >= start - 1e-9
+        if stop is not None:
+            mask &= self.t < stop - 1e-9
+        return RunData(**{f.name: getattr(self, f.name)[mask] for f in fields(self)})
+
+
+class RunBuffer:
+    """Collects steps of the embedded graph in memory into a `RunData`.
+
+    For tests and short analyses; long runs stream to a bag instead.
+    """
+
+    def __init__(self):
+        self._rows = {f.name: [] for f in fields(RunData)}
+
+    def record(self, t: float, road, road_rate, out: Outputs, x, u) -> None:
+        """Append one step (same arguments as a bag recorder)."""
+        r = self._rows
+        r['t'].append(t)
+        r['road'].append(road)
+        r['road_rate'].append(road_rate)
+        r['heave_acc'].append(out.heave_acc)
+        r['pitch_acc'].append(out.pitch_acc)
+        r['corner_pos'].append(out.corner_pos)
+        r['corner_vel'].append(out.corner_vel)
+        r['corner_acc'].append(out.corner_acc)
+        r['deflection'].append(out.deflection)
+        r['deflection_rate'].append(out.deflection_rate)
+        r['tyre_deflection'].append(out.tyre_deflection)
+        r['tyre_load'].append(out.tyre_load)
+        r['position'].append(x[:4])
+        r['velocity'].append(x[4:])
+        r['force'].append(u)
+
+    def data(self) -> RunData:
+        """The collected steps as arrays; batched runs keep their trailing batch axis."""
+        return RunData(**{k: np.array(v, dtype=float) for k, v in self._rows.items()})

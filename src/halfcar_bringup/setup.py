@@ -1,0 +1,31 @@
+import os
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'halfcar_bringup'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
+        (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
+        (os.path.join('share', package_name, 'scripts'), glob('scripts/*.sh')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='halfcar maintainers',
+    maintainer_email='halfcar@example.org',
+    description='Launch, configuration, embedded graph, bag tools, metrics, figures and the halfcar CLI.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'halfcar = halfcar_bringup.cli:main',
+            'halfcar_composed = halfcar_bringup.composed:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Suspension controllers (ROS-free cores) and their ROS 2 nodes."""

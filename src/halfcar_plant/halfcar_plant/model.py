@@ -1,0 +1,229 @@
+"""The nonlinear half-car of the seed paper, equations (1)-(5) and (7)-(10).
+
+State vector ``x`` (generalised coordinates, measured from static equilibrium,
+so gravity does not appear; derivation and sign conventions in docs/model.md):
+
+=====  ==========  ===================================  ========
+index  name        meaning                              unit
+=====  ==========  ===================================  ========
+0      zc          body heave at the centre of mass     m, up
+1      theta       body pitch, front up                 rad
+2      zf          front wheel height                   m, up
+3      zr          rear wheel height                    m, up
+4      zc_dot      heave rate                           m/s
+5      theta_dot   pitch rate                           rad/s
+6      zf_dot      front wheel rate                     m/s
+7      zr_dot      rear wheel rate                      m/s
+=====  ==========  ===================================  ========
+
+Input vector ``w = [u1, u2, z01, z02]``: actuator forces [N] (positive pushes
+the body up and the wheel down) and road heights under the wheels [m].
+
+Every function takes a trailing batch axis: ``x`` of shape (8,) or (8, N),
+``w`` of shape (4,) or (4, N), and a `VehicleParams` whose fields are floats
+or arrays of shape (N,), so one call integrates N vehicles at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any, Mapping, NamedTuple
+
+import numpy as np
+
+from .parameters import PLANT_PARAMETERS, resolve
+
+GRAVITY = 9.8
+"""m/s^2, the value of eq. (9)."""
+
+NSTATES = 8
+STATE_NAMES = ('zc', 'theta', 'zf', 'zr', 'zc_dot', 'theta_dot', 'zf_dot', 'zr_dot')
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Half-car parameters (Table 1 of the paper), SI units.
+
+    Pairs are ``[front, rear]``; any field may instead be an array with a
+    trailing batch axis (shape (N,) for scalars, (2, N) for pairs).
+    """
+
+    M: Any = 500.0
+    """sprung (body) mass [kg]"""
+    J: Any = 910.0
+    """body pitch inertia [kg m^2]"""
+    a: Any = 1.5
+    """centre of mass to front axle [m]"""
+    b: Any = 1.5
+    """centre of mass to rear axle [m]"""
+    k: Any = (1.0e4, 1.0e4)
+    """suspension stiffness k_f1, k_r1 [N/m]"""
+    c: Any = (1000.0, 1000.0)
+    """suspension damping b_f, b_r [N s/m]"""
+    kt: Any = (1.0e5, 1.0e5)
+    """tyre stiffness k_f2, k_r2 [N/m]"""
+    mt: Any = (30.0, 30.0)
+    """unsprung masses m_t1, m_t2 [kg]"""
+    deflection_limit: Any = 0.1
+    """suspension travel limit z_max of eq. (8) [m]"""
+    force_limit: Any = 2500.0
+    """actuator limit u_max of eq. (10) [N]"""
+
+    def __post_init__(self):
+        for f in fields(self):
+            object.__setattr__(self, f.name, np.asarray(getattr(self, f.name), dtype=float))
+
+    @property
+    def wheelbase(self) -> np.ndarray:
+        """a + b [m]."""
+        return self.a + self.b
+
+    @property
+    def static_tyre_load(self) -> np.ndarray:
+        """Static tyre loads of eq. (9) [N], shape (2,) or (2, N)."""
+        L = self.a + self.b
+        return GRAVITY * np.stack([self.b * self.M / L + self.mt[0],
+                                   self.a * self.M / L + self.mt[1]])
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, Any] | None = None) -> 'VehicleParams':
+        """Build from ``plant_node`` parameter values (validated, defaults filled)."""
+        v = resolve(PLANT_PARAMETERS, values, node='plant_node')
+        return cls(M=v['sprung_mass'], J=v['pitch_inertia'], a=v['a'], b=v['b'],
+                   k=v['suspension_stiffness'], c=v['suspension_damping'],
+                   kt=v['tyre_stiffness'], mt=v['unsprung_mass'],
+                   deflection_limit=v['deflection_limit'], force_limit=v['force_limit'])
+
+    @classmethod
+    def stack(cls, vehicles) -> 'VehicleParams':
+        """Batch several vehicles into one with a trailing axis of length N."""
+        return cls(**{f.name: np.stack([getattr(v, f.name) for v in vehicles], axis=-1)
+                      for f in fields(cls)})
+
+
+def suspension_forces(x, p: VehicleParams):
+    """Deflections, their rates and the spring + damper forces, eqs. (2), (3), (5).
+
+    Returns
+    -------
+    defl, defl_rate, force : tuple of (front, rear) pairs
+        Deflection body point - wheel [m] (positive in extension), its rate
+        [m/s], and ``F_s + F_d`` [N] (positive pulls body and wheel together).
+    """
+    zc, th, zf, zr, zcd, thd, zfd, zrd = x
+    s, co = np.sin(th), np.cos(th)
+    d_f = zc + p.a * s - zf
+    d_r = zc - p.b * s - zr
+    dd_f = zcd + p.a * co * thd - zfd
+    dd_r = zcd - p.b * co * thd - zrd
+    F_f = p.k[0] * d_f + p.c[0] * dd_f
+    F_r = p.k[1] * d_r + p.c[1] * dd_r
+    return (d_f, d_r), (dd_f, dd_r), (F_f, F_r)
+
+
+def derivatives(t, x, w, p: VehicleParams) -> np.ndarray:
+    """Right-hand side dx/dt of the half-car, eq. (1) with (2)-(5).
+
+    The pitch moment arms are ``a cos(theta)`` and ``b cos(theta)``: the
+    virtual-work form of eq. (1) for the kinematics of eq. (5), which keeps the
+    undamped car conservative (the paper prints ``a``, equal to first order).
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (unused: the model is time-invariant).
+    x : array, shape (8,) or (8, N)
+        State, see the module docstring.
+    w : array, shape (4,) or (4, N)
+        Inputs ``[u1, u2, z01, z02]`` [N, N, m, m].
+    p : VehicleParams
+
+    Returns
+    -------
+    array, shape of `x`
+    """
+    zc, th, zf, zr, zcd, thd, zfd, zrd = x
+    u1, u2, z01, z02 = w
+    _, _, (F_f, F_r) = suspension_forces(x, p)
+    co = np.cos(th)
+    zc_dd = (u1 + u2 - F_f - F_r) / p.M
+    th_dd = co * (p.a * (u1 - F_f) - p.b * (u2 - F_r)) / p.J
+    zf_dd = (F_f - u1 - p.kt[0] * (zf - z01)) / p.mt[0]
+    zr_dd = (F_r - u2 - p.kt[1] * (zr - z02)) / p.mt[1]
+    return np.array([zcd, thd, zfd, zrd, zc_dd, th_dd, zf_dd, zr_dd])
+
+
+class Outputs(NamedTuple):
+    """What the plant publishes at one instant (SPEC section 2); pairs are [front, rear]."""
+
+    heave_acc: Any
+    """z_c'' [m/s^2]"""
+    pitch_acc: Any
+    """theta'' [rad/s^2]"""
+    corner_pos: np.ndarray
+    """z1 = zc + a sin(theta), z2 = zc - b sin(theta) [m]"""
+    corner_vel: np.ndarray
+    """their rates, the controllers' measured output y [m/s]"""
+    corner_acc: np.ndarray
+    """their accelerations [m/s^2]"""
+    deflection: np.ndarray
+    """z1 - zf, z2 - zr [m], positive in extension"""
+    deflection_rate: np.ndarray
+    """[m/s]"""
+    tyre_deflection: np.ndarray
+    """zf - z01, zr - z02 [m]"""
+    tyre_load: np.ndarray
+    """dynamic tyre load k_t (z0 - z_wheel) [N]: positive adds to the static load"""
+
+
+def outputs(x, w, p: VehicleParams, dx=None) -> Outputs:
+    """Outputs of eq. (7) and the corner signals, at state `x` with inputs `w`.
+
+    `dx` may be passed when ``derivatives(t, x, w, p)`` is already known.
+    """
+    if dx is None:
+        dx = derivatives(0.0, x, w, p)
+    zc, th, zf, zr, zcd, thd = x[:6]
+    zc_dd, th_dd = dx[4], dx[5]
+    s, co = np.sin(th), np.cos(th)
+    (d_f, d_r), (dd_f, dd_r), _ = suspension_forces(x, p)
+    ang_acc = co * th_dd - s * thd * thd
+    tyre_f = zf - w[2]
+    tyre_r = zr - w[3]
+    return Outputs(
+        heave_acc=zc_dd,
+        pitch_acc=th_dd,
+        corner_pos=np.array([zc + p.a * s, zc - p.b * s]),
+        corner_vel=np.array([zcd + p.a * co * thd, zcd - p.b * co * thd]),
+        corner_acc=np.array([zc_dd + p.a * ang_acc, zc_dd - p.b * ang_acc]),
+        deflection=np.array([d_f, d_r]),
+        deflection_rate=np.array([dd_f, dd_r]),
+        tyre_deflection=np.array([tyre_f, tyre_r]),
+        tyre_load=np.array([-p.kt[0] * tyre_f, -p.kt[1] * tyre_r]),
+    )
+
+
+def energy(x, w, p: VehicleParams):
+    """Kinetic + elastic energy [J] relative to static equilibrium on road `w`."""
+    zc, th, zf, zr, zcd, thd, zfd, zrd = x
+    (d_f, d_r), _, _ = suspension_forces(x, p)
+    kinetic = 0.5 * (p.M * zcd**2 + p.J * thd**2 + p.mt[0] * zfd**2 + p.mt[1] * zrd**2)
+    elastic = 0.5 * (p.k[0] * d_f**2 + p.k[1] * d_r**2
+                     + p.kt[0] * (zf - w[2])**2 + p.kt[1] * (zr - w[3])**2)
+    return kinetic + elastic
+
+
+def linearised(p: VehicleParams):
+    """Mass, damping and stiffness matrices of the model linearised at rest.
+
+    Coordinates ``q = [zc, theta, zf, zr]``; ``M q'' + C q' + K q = B u + E z0``.
+    Returns ``(Mm, C, K)`` as (4, 4) arrays for an unbatched `p`.
+    """
+    a, b = float(p.a), float(p.b)
+    # Jacobian of the deflections [d_f, d_r] with respect to q at theta = 0
+    G = np.array([[1.0, a, -1.0, 0.0], [1.0, -b, 0.0, -1.0]])
+    ks, cs = np.diag(p.k), np.diag(p.c)
+    Mm = np.diag([float(p.M), float(p.J), p.mt[0], p.mt[1]])
+    K = G.T @ ks @ G + np.diag([0.0, 0.0, p.kt[0], p.kt[1]])
+    C = G.T @ cs @ G
+    return Mm, C, K

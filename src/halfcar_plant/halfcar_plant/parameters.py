@@ -1,0 +1,169 @@
+"""Parameter tables shared by the ROS nodes and the embedded graph.
+
+One `ParamSpec` per ROS parameter: its default, unit, allowed range and whether
+it may change at run time.  The node layer turns the specs into rclpy
+``ParameterDescriptor`` objects; the embedded graph validates YAML and
+``--set`` overrides against the very same specs, so both refuse the same
+values with the same message.
+
+This module is ROS-free; the road and controller packages import
+`ParamSpec` from here so that there is one definition of "a parameter".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+DOUBLE = 'double'
+DOUBLE_PAIR = 'double_pair'
+INTEGER = 'integer'
+STRING = 'string'
+BOOL = 'bool'
+
+
+class ParameterError(ValueError):
+    """A parameter value outside its allowed range, or an unknown name."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Declaration of one parameter.
+
+    Parameters
+    ----------
+    name : str
+        ROS parameter name (snake_case).
+    default : float, int, str, bool or tuple of two floats
+        Default value; pairs are ``(front, rear)``.
+    description : str
+        What it is, with its SI unit.
+    kind : str
+        One of ``double``, ``double_pair``, ``integer``, ``string``, ``bool``.
+    low, high : float, optional
+        Inclusive numeric bounds (for pairs, of each element).
+    choices : tuple of str, optional
+        Allowed values of a string parameter.
+    read_only : bool
+        True when the value may not change while the node runs.
+    """
+
+    name: str
+    default: Any
+    description: str
+    kind: str = DOUBLE
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = True
+
+    def allowed(self) -> str:
+        """Human-readable allowed range, used in every error message."""
+        if self.kind == STRING:
+            return 'one of ' + ', '.join(self.choices)
+        if self.kind == BOOL:
+            return 'true or false'
+        lo = '-inf' if self.low is None else f'{self.low:g}'
+        hi = 'inf' if self.high is None else f'{self.high:g}'
+        rng = f'[{lo}, {hi}]'
+        if self.kind == DOUBLE_PAIR:
+            return f'two finite numbers [front, rear], each in {rng}'
+        if self.kind == INTEGER:
+            return f'an integer in {rng}'
+        return f'a finite number in {rng}'
+
+    def _fail(self, node: str, value: Any) -> ParameterError:
+        where = f'{node}.{self.name}' if node else self.name
+        return ParameterError(f'{where} = {value!r} is not allowed: expected {self.allowed()}')
+
+    def _check_number(self, node: str, value: Any, shown: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self._fail(node, shown)
+        value = float(value)
+        if not math.isfinite(value):
+            raise self._fail(node, shown)
+        if (self.low is not None and value < self.low) or (
+                self.high is not None and value > self.high):
+            raise self._fail(node, shown)
+        return value
+
+    def validate(self, value: Any, node: str = '') -> Any:
+        """Return `value` normalised to the spec's kind, or raise `ParameterError`."""
+        if self.kind == STRING:
+            if not isinstance(value, str) or value not in self.choices:
+                raise self._fail(node, value)
+            return value
+        if self.kind == BOOL:
+            if not isinstance(value, bool):
+                raise self._fail(node, value)
+            return value
+        if self.kind == INTEGER:
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise self._fail(node, value)
+            self._check_number(node, value, value)
+            return value
+        if self.kind == DOUBLE_PAIR:
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                value = (value, value)
+            if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
+                raise self._fail(node, value)
+            return tuple(self._check_number(node, v, value) for v in value)
+        return self._check_number(node, value, value)
+
+
+def parse_value(text: str) -> Any:
+    """Parse a ``--set`` value the way YAML would (numbers, lists, true/false)."""
+    import yaml  # local: only the CLI path needs it
+
+    return yaml.safe_load(text)
+
+
+def resolve(specs: Iterable[ParamSpec], overrides: Mapping[str, Any] | None = None,
+            node: str = '') -> dict[str, Any]:
+    """Defaults of `specs` with `overrides` applied, every value validated.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name or an out-of-range value; the message names the
+        parameter, the value and the allowed range.
+    """
+    table = {s.name: s for s in specs}
+    values = {name: spec.validate(spec.default, node) for name, spec in table.items()}
+    for name, value in (overrides or {}).items():
+        if name not in table:
+            where = f'{node}.{name}' if node else name
+            raise ParameterError(
+                f'{where} is not a parameter: expected one of {", ".join(sorted(table))}')
+        values[name] = table[name].validate(value, node)
+    return values
+
+
+PLANT_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('sprung_mass', 500.0, 'body mass M [kg]; the paper varies it over 450-550',
+              low=100.0, high=3000.0),
+    ParamSpec('pitch_inertia', 910.0, 'body pitch inertia J [kg m^2]', low=50.0, high=20000.0),
+    ParamSpec('a', 1.5, 'centre of mass to front axle [m]', low=0.2, high=5.0),
+    ParamSpec('b', 1.5, 'centre of mass to rear axle [m]', low=0.2, high=5.0),
+    ParamSpec('suspension_stiffness', (1.0e4, 1.0e4), 'suspension springs k_f1, k_r1 [N/m]',
+              DOUBLE_PAIR, low=1.0e2, high=1.0e7),
+    ParamSpec('suspension_damping', (1000.0, 1000.0), 'suspension dampers b_f, b_r [N s/m]',
+              DOUBLE_PAIR, low=0.0, high=1.0e6),
+    ParamSpec('tyre_stiffness', (1.0e5, 1.0e5), 'tyre springs k_f2, k_r2 [N/m]',
+              DOUBLE_PAIR, low=1.0e3, high=1.0e8),
+    ParamSpec('unsprung_mass', (30.0, 30.0), 'wheel masses m_t1, m_t2 [kg]; paper range 27-33',
+              DOUBLE_PAIR, low=1.0, high=500.0),
+    ParamSpec('deflection_limit', 0.1, 'suspension travel limit z_max of eq. (8) [m]',
+              low=1.0e-3, high=1.0),
+    ParamSpec('force_limit', 2500.0, 'actuator limit u_max of eq. (10) [N]; the plant clamps to it',
+              low=0.0, high=1.0e6),
+    ParamSpec('rate_hz', 1000, 'integration and publishing rate [Hz]; dt = 1/rate_hz',
+              INTEGER, low=100, high=20000),
+    ParamSpec('mode', 'lockstep', 'lockstep: step when the command arrives, publish /clock; '
+              'realtime: wall timer at rate_hz', STRING, choices=('lockstep', 'realtime')),
+    ParamSpec('command_timeout', 0.02, 'a command older than this [s, sim time] is replaced by '
+              'u = 0 (the passive fail-safe)', low=1.0e-3, high=10.0),
+)
