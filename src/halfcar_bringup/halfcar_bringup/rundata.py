@@ -6,6 +6,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from halfcar_controller.base import Measurement
 from halfcar_plant.model import Outputs
 
 
@@ -51,6 +52,11 @@ class RunData:
     def pitch_rate(self) -> np.ndarray:
         """Pitch rate [rad/s], (n,)."""
         return self.velocity[:, 1]
+
+    def measurement(self, i: int) -> Measurement:
+        """Sample `i` as a controller sees it (``body/corners`` and ``suspension/deflection``)."""
+        return Measurement(self.corner_pos[i], self.corner_vel[i], self.corner_acc[i],
+                           self.deflection[i], self.deflection_rate[i])
 
     def __len__(self) -> int:
         return len(self.t)

@@ -26,6 +26,7 @@ or arrays of shape (N,), so one call integrates N vehicles at once.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Any, Mapping, NamedTuple
 
@@ -74,6 +75,21 @@ class VehicleParams:
             object.__setattr__(self, f.name, np.asarray(getattr(self, f.name), dtype=float))
 
     @property
+    def coefficients(self) -> tuple:
+        """``(M, J, a, b, k_f, k_r, c_f, c_r, kt_f, kt_r, m_f, m_r)``: floats for one
+        vehicle, arrays for a batch (the form the equations consume)."""
+        try:
+            return self.__dict__['_coefficients']
+        except KeyError:
+            pass
+        values = (self.M, self.J, self.a, self.b, self.k[0], self.k[1], self.c[0], self.c[1],
+                  self.kt[0], self.kt[1], self.mt[0], self.mt[1])
+        if all(np.ndim(v) == 0 for v in values):
+            values = tuple(float(v) for v in values)
+        self.__dict__['_coefficients'] = values  # frozen fields: the cache cannot go stale
+        return values
+
+    @property
     def wheelbase(self) -> np.ndarray:
         """a + b [m]."""
         return self.a + self.b
@@ -101,6 +117,44 @@ class VehicleParams:
                       for f in fields(cls)})
 
 
+def _kinematics(x, c, sin, cos):
+    """sin, cos of pitch, deflections, their rates and suspension forces (eqs. 2, 3, 5).
+
+    `x` is a sequence of the 8 states (floats, or rows of a batch); `c` the
+    coefficient tuple of `VehicleParams.coefficients`.
+    """
+    zc, th, zf, zr, zcd, thd, zfd, zrd = x
+    M, J, a, b, kf, kr, cf, cr, ktf, ktr, mf, mr = c
+    s, co = sin(th), cos(th)
+    d_f = zc + a * s - zf
+    d_r = zc - b * s - zr
+    dd_f = zcd + a * co * thd - zfd
+    dd_r = zcd - b * co * thd - zrd
+    return s, co, d_f, d_r, dd_f, dd_r, kf * d_f + cf * dd_f, kr * d_r + cr * dd_r
+
+
+def _accelerations(x, w, c, sin, cos):
+    """The equations of motion, eq. (1): returns (kinematics, [zc'', theta'', zf'', zr''])."""
+    u1, u2, z01, z02 = w
+    M, J, a, b, kf, kr, cf, cr, ktf, ktr, mf, mr = c
+    kin = _kinematics(x, c, sin, cos)
+    co, F_f, F_r = kin[1], kin[6], kin[7]
+    return kin, (
+        (u1 + u2 - F_f - F_r) / M,
+        co * (a * (u1 - F_f) - b * (u2 - F_r)) / J,
+        (F_f - u1 - ktf * (x[2] - z01)) / mf,
+        (F_r - u2 - ktr * (x[3] - z02)) / mr,
+    )
+
+
+def _unpack(x, w, p):
+    """Components and math functions: Python floats and `math` for one vehicle (fast), rows and
+    numpy for a batch."""
+    if np.ndim(x) == 1:
+        return x.tolist(), np.asarray(w, dtype=float).tolist(), p.coefficients, math.sin, math.cos
+    return x, w, p.coefficients, np.sin, np.cos
+
+
 def suspension_forces(x, p: VehicleParams):
     """Deflections, their rates and the spring + damper forces, eqs. (2), (3), (5).
 
@@ -110,14 +164,8 @@ def suspension_forces(x, p: VehicleParams):
         Deflection body point - wheel [m] (positive in extension), its rate
         [m/s], and ``F_s + F_d`` [N] (positive pulls body and wheel together).
     """
-    zc, th, zf, zr, zcd, thd, zfd, zrd = x
-    s, co = np.sin(th), np.cos(th)
-    d_f = zc + p.a * s - zf
-    d_r = zc - p.b * s - zr
-    dd_f = zcd + p.a * co * thd - zfd
-    dd_r = zcd - p.b * co * thd - zrd
-    F_f = p.k[0] * d_f + p.c[0] * dd_f
-    F_r = p.k[1] * d_r + p.c[1] * dd_r
+    xs, _, c, sin, cos = _unpack(x, np.zeros(4), p)
+    _, _, d_f, d_r, dd_f, dd_r, F_f, F_r = _kinematics(xs, c, sin, cos)
     return (d_f, d_r), (dd_f, dd_r), (F_f, F_r)
 
 
@@ -142,15 +190,9 @@ def derivatives(t, x, w, p: VehicleParams) -> np.ndarray:
     -------
     array, shape of `x`
     """
-    zc, th, zf, zr, zcd, thd, zfd, zrd = x
-    u1, u2, z01, z02 = w
-    _, _, (F_f, F_r) = suspension_forces(x, p)
-    co = np.cos(th)
-    zc_dd = (u1 + u2 - F_f - F_r) / p.M
-    th_dd = co * (p.a * (u1 - F_f) - p.b * (u2 - F_r)) / p.J
-    zf_dd = (F_f - u1 - p.kt[0] * (zf - z01)) / p.mt[0]
-    zr_dd = (F_r - u2 - p.kt[1] * (zr - z02)) / p.mt[1]
-    return np.array([zcd, thd, zfd, zrd, zc_dd, th_dd, zf_dd, zr_dd])
+    xs, ws, c, sin, cos = _unpack(x, w, p)
+    _, acc = _accelerations(xs, ws, c, sin, cos)
+    return np.array([xs[4], xs[5], xs[6], xs[7], *acc])
 
 
 class Outputs(NamedTuple):
@@ -176,30 +218,25 @@ class Outputs(NamedTuple):
     """dynamic tyre load k_t (z0 - z_wheel) [N]: positive adds to the static load"""
 
 
-def outputs(x, w, p: VehicleParams, dx=None) -> Outputs:
-    """Outputs of eq. (7) and the corner signals, at state `x` with inputs `w`.
-
-    `dx` may be passed when ``derivatives(t, x, w, p)`` is already known.
-    """
-    if dx is None:
-        dx = derivatives(0.0, x, w, p)
-    zc, th, zf, zr, zcd, thd = x[:6]
-    zc_dd, th_dd = dx[4], dx[5]
-    s, co = np.sin(th), np.cos(th)
-    (d_f, d_r), (dd_f, dd_r), _ = suspension_forces(x, p)
+def outputs(x, w, p: VehicleParams) -> Outputs:
+    """Outputs of eq. (7) and the corner signals, at state `x` with inputs `w`."""
+    xs, ws, c, sin, cos = _unpack(x, w, p)
+    (s, co, d_f, d_r, dd_f, dd_r, _, _), (zc_dd, th_dd, _, _) = _accelerations(xs, ws, c, sin, cos)
+    zc, th, zf, zr, zcd, thd = xs[:6]
+    a, b, ktf, ktr = c[2], c[3], c[8], c[9]
     ang_acc = co * th_dd - s * thd * thd
-    tyre_f = zf - w[2]
-    tyre_r = zr - w[3]
+    tyre_f = zf - ws[2]
+    tyre_r = zr - ws[3]
     return Outputs(
         heave_acc=zc_dd,
         pitch_acc=th_dd,
-        corner_pos=np.array([zc + p.a * s, zc - p.b * s]),
-        corner_vel=np.array([zcd + p.a * co * thd, zcd - p.b * co * thd]),
-        corner_acc=np.array([zc_dd + p.a * ang_acc, zc_dd - p.b * ang_acc]),
+        corner_pos=np.array([zc + a * s, zc - b * s]),
+        corner_vel=np.array([zcd + a * co * thd, zcd - b * co * thd]),
+        corner_acc=np.array([zc_dd + a * ang_acc, zc_dd - b * ang_acc]),
         deflection=np.array([d_f, d_r]),
         deflection_rate=np.array([dd_f, dd_r]),
         tyre_deflection=np.array([tyre_f, tyre_r]),
-        tyre_load=np.array([-p.kt[0] * tyre_f, -p.kt[1] * tyre_r]),
+        tyre_load=np.array([-ktf * tyre_f, -ktr * tyre_r]),
     )
 
 

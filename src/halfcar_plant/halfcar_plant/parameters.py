@@ -118,7 +118,13 @@ def parse_value(text: str) -> Any:
     """Parse a ``--set`` value the way YAML would (numbers, lists, true/false)."""
     import yaml  # local: only the CLI path needs it
 
-    return yaml.safe_load(text)
+    value = yaml.safe_load(text)
+    if isinstance(value, str):
+        try:
+            return float(value)  # 'nan', 'inf': numbers to YAML's eye only as '.nan'
+        except ValueError:
+            pass
+    return value
 
 
 def resolve(specs: Iterable[ParamSpec], overrides: Mapping[str, Any] | None = None,

@@ -37,10 +37,12 @@ class CommandGate:
 
     def accept(self, u, stamp: float) -> bool:
         """Take a new command `u` = [u1, u2] [N] stamped `stamp` [s]; False if rejected."""
-        if len(u) != 2 or not all_finite(u):
+        values = np.asarray(u, dtype=float).tolist()
+        if len(values) != 2 or not all_finite(values):
             self.rejected += 1
             return False
-        self.u = np.clip(np.asarray(u, dtype=float), -self.force_limit, self.force_limit)
+        lim = self.force_limit
+        self.u = np.array([min(max(v, -lim), lim) for v in values])
         self.stamp = float(stamp)
         return True
 
@@ -92,7 +94,7 @@ class Plant:
     def step(self, u, road) -> None:
         """Integrate t_k -> t_k+1 with force `u` and road `road` held (ZOH)."""
         lim = self.params.force_limit
-        self.u = np.clip(np.asarray(u, dtype=float), -lim, lim)
+        self.u = np.minimum(np.maximum(u, -lim), lim)
         w = np.concatenate([self.u, np.asarray(road, dtype=float)])
         self.x = rk4_step(derivatives, self.t, self.x, w, self.dt, self.params)
         self.k += 1

@@ -1,0 +1,80 @@
+"""Replaying a recorded bag into the graph (``halfcar replay``).
+
+Closed loop: the bag's ``road/profile`` drives a fresh plant and controller,
+as ``ros2 bag play`` of that topic drives the ROS graph in place of the road
+node.  Open loop: the bag's plant samples are fed to a controller and its
+forces compared with the bag's ``actuator/force``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from halfcar_controller import registry
+from halfcar_plant.model import VehicleParams
+from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
+from halfcar_plant.plant import Plant
+from road_profile.profiles import TabulatedRoad
+
+from . import config
+from .bagio import BagRecorder, read_bag, read_metadata
+from .graph import run_graph
+
+
+def _plant_values(bag: Path, sources) -> dict[str, Any]:
+    meta = read_metadata(bag) or {}
+    recorded = json.loads(meta.get('halfcar.plant_parameters', '{}'))
+    overrides = config.overrides_for('plant_node', *sources,
+                                     accepted=[s.name for s in PLANT_PARAMETERS])
+    return resolve(PLANT_PARAMETERS, {**recorded, **overrides}, node='plant_node')
+
+
+def _controller(name: str, sources, force_limit: float):
+    entry = registry.get(name)
+    overrides = config.overrides_for(entry.node_name, *sources,
+                                     accepted=[s.name for s in entry.parameters])
+    return entry.create({'force_limit': force_limit, **overrides})
+
+
+def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None):
+    """Drive plant + `controller` with the road of `bag`; record to `out`; return metrics."""
+    from .cli import bag_metrics, prepare_bag_dir
+
+    run = read_bag(bag)
+    values = _plant_values(bag, sources)
+    dt = 1.0 / values['rate_hz']
+    road = TabulatedRoad(run.t, run.road, run.road_rate)
+    plant = Plant(VehicleParams.from_parameters(values), dt=dt)
+    ctrl = _controller(controller, sources, values['force_limit'])
+    meta = dict(read_metadata(bag) or {})
+    meta.update({'halfcar.controller': controller, 'halfcar.replayed_from': str(bag),
+                 'halfcar.plant_parameters': json.dumps(values)})
+    prepare_bag_dir(out)
+    duration = run.t[-1] - run.t[0] + dt
+    with BagRecorder(out, custom_data=meta) as recorder:
+        run_graph(road, plant, ctrl, duration, recorder, should_stop,
+                  command_timeout=values['command_timeout'])
+    return bag_metrics(out)
+
+
+def replay_open_loop(bag: Path, controller: str, sources) -> dict[str, Any]:
+    """Forces of `controller` on the bag's samples against the bag's recorded forces."""
+    run = read_bag(bag)
+    values = _plant_values(bag, sources)
+    dt = 1.0 / values['rate_hz']
+    ctrl = _controller(controller, sources, values['force_limit'])
+    u = np.empty_like(run.force)
+    for i in range(len(run)):
+        u[i] = ctrl.update(run.t[i], run.measurement(i), dt)
+    diff = u - run.force
+    return {
+        'samples': len(run),
+        'max_abs_force_difference_front_N': float(np.max(np.abs(diff[:, 0]))),
+        'max_abs_force_difference_rear_N': float(np.max(np.abs(diff[:, 1]))),
+        'rms_force_difference_N': float(np.sqrt(np.mean(diff ** 2))),
+        'identical': bool(np.array_equal(u, run.force)),
+    }

@@ -1,0 +1,137 @@
+"""The paper's three cases as presets, and one call that runs any of them.
+
+``simulate`` is what ``halfcar run``, ``halfcar compare`` and the acceptance
+tests call; ``simulate_batch`` runs several vehicles (and road seeds) in one
+vectorised loop for robustness sweeps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from halfcar_controller import registry
+from halfcar_plant.model import VehicleParams
+from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
+from halfcar_plant.plant import Plant
+from road_profile.profiles import make_road, stack_roads
+
+from .graph import GraphStats, run_graph
+from .rundata import RunBuffer, RunData
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A road case of the paper: road_node overrides, duration and analysis window."""
+
+    road: Mapping[str, Any]
+    duration: float
+    """simulated time [s]"""
+    steady_state_from: float | None = None
+    """start of the steady-state window [s], for periodic roads"""
+
+
+PRESETS: dict[str, Scenario] = {
+    'bump': Scenario({'profile': 'bump', 'speed': 15.0}, 3.0),
+    'sine': Scenario({'profile': 'sine', 'speed': 15.0}, 10.0, steady_state_from=5.0),
+    'random': Scenario({'profile': 'random', 'speed': 5.0, 'iso_class': 'D', 'seed': 1}, 20.0),
+}
+"""SPEC section 4: bump V 15 m/s 3 s; sine 10 s (steady state from 5 s); class D at 5 m/s 20 s."""
+
+VEHICLE_GRID: tuple[dict[str, Any], ...] = tuple(
+    {'sprung_mass': M, 'unsprung_mass': (mt, mt)} for M in (450.0, 500.0, 550.0) for mt in (27.0, 33.0))
+"""The paper's mass ranges, corners of M in [450, 550] kg and m_t in [27, 33] kg, plus M = 500."""
+
+
+@dataclass
+class RunSpec:
+    """Everything that defines one run: names and the per-node parameter overrides."""
+
+    controller: str
+    road: str
+    duration: float | None = None
+    plant: dict[str, Any] = field(default_factory=dict)
+    road_params: dict[str, Any] = field(default_factory=dict)
+    controller_params: dict[str, Any] = field(default_factory=dict)
+
+    def scenario(self) -> Scenario:
+        """The preset named by `road`, or a `ValueError` naming the known ones."""
+        try:
+            return PRESETS[self.road]
+        except KeyError:
+            raise ValueError(f'road {self.road!r} is not known: expected one of '
+                             f'{", ".join(PRESETS)}') from None
+
+    def road_values(self) -> dict[str, Any]:
+        """road_node parameters: the preset's, then the overrides; wheelbase follows a + b."""
+        plant = resolve(PLANT_PARAMETERS, self.plant, node='plant_node')
+        values = {'wheelbase': plant['a'] + plant['b'], **self.scenario().road}
+        values.update(self.road_params)
+        return values
+
+    def resolved_duration(self) -> float:
+        """The run's duration [s]: given, or the preset's."""
+        d = self.scenario().duration if self.duration is None else float(self.duration)
+        if not np.isfinite(d) or d <= 0.0 or d > 3600.0:
+            raise ValueError(f'duration = {self.duration!r} is not allowed: expected a number of '
+                             'seconds in (0, 3600]')
+        return d
+
+
+def build(spec: RunSpec):
+    """Validated (road, plant, controller, duration, plant parameter values) for `spec`."""
+    duration = spec.resolved_duration()
+    plant_values = resolve(PLANT_PARAMETERS, spec.plant, node='plant_node')
+    entry = registry.get(spec.controller)
+    road = make_road(spec.road_values(), dt=1.0 / plant_values['rate_hz'])
+    controller = entry.create({'force_limit': plant_values['force_limit'],
+                               **spec.controller_params})
+    plant = Plant(VehicleParams.from_parameters(plant_values), dt=1.0 / plant_values['rate_hz'])
+    return road, plant, controller, duration, plant_values
+
+
+def simulate(spec: RunSpec, recorder=None, should_stop=None) -> tuple[RunData | None, GraphStats]:
+    """Run `spec` once; returns the in-memory `RunData` when no `recorder` is given."""
+    road, plant, controller, duration, values = build(spec)
+    buffer = RunBuffer() if recorder is None else None
+    stats = run_graph(road, plant, controller, duration, recorder or buffer, should_stop,
+                      command_timeout=values['command_timeout'])
+    return (buffer.data() if buffer is not None else None), stats
+
+
+def simulate_batch(controller: str, road: str, vehicles: Sequence[Mapping[str, Any]],
+                   seeds: Sequence[int] | None = None, duration: float | None = None,
+                   controller_params: Mapping[str, Any] | None = None) -> RunData:
+    """Run N vehicles side by side in one vectorised loop.
+
+    Parameters
+    ----------
+    vehicles : sequence of plant_node overrides, one per vehicle
+    seeds : sequence of int, optional
+        Road seed per vehicle (random road); the preset's seed when omitted.
+
+    Returns
+    -------
+    RunData
+        Arrays with a trailing batch axis of length N, e.g. ``heave_acc`` (n, N).
+    """
+    n = len(vehicles)
+    seeds = [None] * n if seeds is None else list(seeds)
+    if len(seeds) != n:
+        raise ValueError(f'seeds has {len(seeds)} entries: expected one per vehicle ({n})')
+    specs = [RunSpec(controller, road, duration, dict(v),
+                     {} if s is None else {'seed': int(s)}, dict(controller_params or {}))
+             for v, s in zip(vehicles, seeds)]
+    parts = [build(s) for s in specs]
+    roads = stack_roads([p[0] for p in parts])
+    params = VehicleParams.stack([p[1].params for p in parts])
+    dt = parts[0][1].dt
+    plant = Plant(params, dt=dt, x0=np.zeros((8, n)))
+    entry = registry.get(controller)
+    ctrl = entry.create({'force_limit': float(parts[0][4]['force_limit']),
+                         **dict(controller_params or {})})
+    buffer = RunBuffer()
+    run_graph(roads, plant, ctrl, parts[0][3], buffer)
+    return buffer.data()

@@ -1,0 +1,127 @@
+"""The halfcar command line end to end, as a user runs it."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from halfcar_bringup.bagio import read_bag
+
+CLI = [sys.executable, '-m', 'halfcar_bringup.cli']
+
+
+def halfcar(*args, **kw):
+    return subprocess.run(CLI + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=300, **kw)
+
+
+def test_run_then_metrics_gives_the_same_numbers(tmp_path):
+    run = halfcar('run', '--controller', 'passive', '--road', 'sine', '--duration', 1.5,
+                  '--out', tmp_path, '--json', '--quiet')
+    assert run.returncode == 0, run.stderr
+    bag = tmp_path / 'passive_sine'
+    assert (bag / 'metadata.yaml').exists()
+    printed = json.loads(run.stdout.split('\n', 1)[1])
+    again = halfcar('metrics', bag, '--json')
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout) == printed
+    data = read_bag(bag)
+    assert len(data) == 1500
+    assert np.all(np.diff(np.round(data.t * 1e9).astype(np.int64)) == 1_000_000)
+
+
+@pytest.mark.parametrize('args, needle', [
+    (['--road', 'gravel'], "'gravel'"),
+    (['--controller', 'lqr'], "'lqr'"),
+    (['--set', 'plant_node.sprung_mass=-500'], 'plant_node.sprung_mass = -500'),
+    (['--set', 'plant_node.a=nan'], 'plant_node.a = nan'),
+    (['--set', 'road_node.speed=1e9'], 'road_node.speed'),
+    (['--set', 'pid_node.force_limit=inf'], 'force_limit'),
+    (['--set', 'plant_node.unsprung_mass=[30]'], 'plant_node.unsprung_mass'),
+    (['--set', 'road_node.iso_class=Z'], 'road_node.iso_class'),
+    (['--set', 'plant_node.spring=1'], 'plant_node.spring is not a parameter'),
+    (['--set', 'sprung_mass=1'], 'NODE.PARAM=VALUE'),
+    (['--duration', '-1'], 'duration'),
+    (['--duration', 'nan'], 'duration'),
+])
+def test_bad_input_exits_nonzero_with_one_line_and_writes_no_bag(tmp_path, args, needle):
+    base = {'--controller': 'pid', '--road': 'bump'}
+    full = []
+    for k, v in base.items():
+        if k not in args:
+            full += [k, v]
+    proc = halfcar('run', *full, *args, '--out', tmp_path / 'out')
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert needle in lines[0]
+    assert 'Traceback' not in proc.stderr
+    assert not (tmp_path / 'out').exists() or not any((tmp_path / 'out').iterdir())
+
+
+def test_out_of_range_message_names_the_allowed_range(tmp_path):
+    proc = halfcar('run', '--controller', 'passive', '--road', 'sine',
+                   '--set', 'plant_node.sprung_mass=-500', '--out', tmp_path)
+    assert 'expected a finite number in [100, 3000]' in proc.stderr
+
+
+def test_sigint_leaves_a_readable_bag(tmp_path):
+    proc = subprocess.Popen(CLI + ['run', '--controller', 'passive', '--road', 'random',
+                                   '--duration', '600', '--out', str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    bag = tmp_path / 'passive_random'
+    deadline = time.monotonic() + 60
+    while not list(bag.glob('*.mcap')) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert 'interrupted' in err
+    data = read_bag(bag)
+    assert 100 < len(data) < 600_000
+    assert np.all(np.diff(data.t) > 0)
+
+
+def test_replay_open_loop_of_a_recorded_run_is_identical(tmp_path):
+    assert halfcar('run', '--controller', 'pid', '--road', 'bump', '--duration', 0.5,
+                   '--out', tmp_path, '--quiet').returncode == 0
+    proc = halfcar('replay', tmp_path / 'pid_bump', '--controller', 'pid', '--open-loop')
+    assert proc.returncode == 0, proc.stderr
+    assert 'identical  True' in proc.stdout.replace(' True', '  True').replace('   ', '  ')
+
+
+def test_replay_closed_loop_reproduces_the_recorded_run(tmp_path):
+    assert halfcar('run', '--controller', 'pid', '--road', 'bump', '--duration', 0.5,
+                   '--out', tmp_path, '--quiet').returncode == 0
+    proc = halfcar('replay', tmp_path / 'pid_bump', '--controller', 'pid', '--out', tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    a = read_bag(tmp_path / 'pid_bump')
+    b = read_bag(tmp_path / 'pid_bump_replay_pid')
+    assert np.array_equal(a.position, b.position)
+    assert np.array_equal(a.force, b.force)
+
+
+def test_no_traceback_for_a_missing_bag(tmp_path):
+    proc = halfcar('metrics', tmp_path / 'nope')
+    assert proc.returncode == 2 and 'no such bag' in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(os.environ.get('HALFCAR_SKIP_SLOW') == '1', reason='HALFCAR_SKIP_SLOW=1')
+def test_compare_writes_tables_and_figures(tmp_path):
+    proc = halfcar('compare', '--roads', 'bump', '--controllers', 'passive', 'pid',
+                   '--out', tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    md = (tmp_path / 'metrics.md').read_text()
+    assert '## bump road' in md and '| pid |' in md
+    csv = (tmp_path / 'metrics.csv').read_text().splitlines()
+    assert csv[0] == 'road,controller,metric,value' and len(csv) > 10
+    pngs = sorted(p.name for p in (tmp_path / 'figures').glob('*.png'))
+    assert 'bump_heave_acc.png' in pngs and 'bump_force.png' in pngs
+    assert (tmp_path / 'pid_bump' / 'metadata.yaml').exists()
