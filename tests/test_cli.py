@@ -93,7 +93,9 @@ def test_replay_open_loop_of_a_recorded_run_is_identical(tmp_path):
                    '--out', tmp_path, '--quiet').returncode == 0
     proc = halfcar('replay', tmp_path / 'pid_bump', '--controller', 'pid', '--open-loop')
     assert proc.returncode == 0, proc.stderr
-    assert 'identical  True' in proc.stdout.replace(' True', '  True').replace('   ', '  ')
+    report = dict(line.split(None, 1) for line in proc.stdout.splitlines())
+    assert report['identical'] == 'True'
+    assert float(report['max_abs_force_difference_front_N']) == 0.0
 
 
 def test_replay_closed_loop_reproduces_the_recorded_run(tmp_path):

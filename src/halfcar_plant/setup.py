@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
-    description='Nonlinear half-car plant (the seed paper, eqs. 1-10) integrated with RK4 at 1 kHz, and the plant node.',
+    description=(
+        'Nonlinear half-car plant (seed paper eqs. 1-10), RK4 at 1 kHz, and the plant node.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

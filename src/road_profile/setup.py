@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
-    description='Road profiles for the half-car: bump, sinusoid and ISO 8608 random roads, and the road node.',
+    description=(
+        'Road profiles: bump, sinusoid and ISO 8608 random roads, and the road node.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -35,7 +35,7 @@ def node_sources(args) -> list[dict[str, dict[str, Any]]]:
 
 
 def make_spec(controller: str, road: str, duration, sources, seed=None) -> RunSpec:
-    """A validated `RunSpec`: every override checked against its node's table now, before any I/O."""
+    """A `RunSpec` whose every override is checked against its node's table, before any I/O."""
     entry = registry.get(controller)
     if road not in PRESETS:
         raise CliError(f'--road {road!r} is not known: expected one of {", ".join(PRESETS)}')
@@ -173,7 +173,8 @@ def cmd_run(args) -> int:
     with StopFlag() as stop:
         metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop)
     if stats.interrupted:
-        print(f'interrupted after {stats.steps} steps; the bag is closed and readable', file=sys.stderr)
+        print(f'interrupted after {stats.steps} steps; the bag is closed and readable',
+              file=sys.stderr)
     print(f'bag: {bag}')
     print(json.dumps(metrics, indent=2) if args.json else format_metrics(metrics))
     return 130 if stats.interrupted else 0
@@ -279,7 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser('metrics', help='the metrics of any bag with the SPEC topics')
     q.add_argument('bag')
     q.add_argument('--json', action='store_true')
-    q.add_argument('--params', help='parameter file giving the vehicle (for bags from ros2 bag record)')
+    q.add_argument('--params',
+                   help='parameter file giving the vehicle (for bags from ros2 bag record)')
     q.set_defaults(func=cmd_metrics)
     return p
 

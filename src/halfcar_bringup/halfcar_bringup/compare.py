@@ -13,7 +13,7 @@ from halfcar_plant.model import VehicleParams
 from .scenarios import RunSpec
 
 PAPER_SINE_PITCH = {'passive': 1.7193, 'pid': 1.4373, 'ipid': 0.862, 'mfaflc': 0.5478}
-"""Section 4.2: "maximum values of body angular acceleration" — read as peak pitch rate [deg/s] (SPEC 8)."""
+"""Section 4.2, "maximum values of body angular acceleration": peak pitch rate [deg/s] (SPEC 8)."""
 
 PAPER_SINE_HEAVE_REDUCTION = {'passive': 61.1, 'pid': 54.23, 'ipid': 33.15}
 """Section 4.2: MFAFLC's reduction of the peak vertical body acceleration against each [%]."""
@@ -30,7 +30,7 @@ COLUMNS = [
     ('tyre_load_ratio_front', 'Fdyn/Fstat F'),
     ('tyre_load_ratio_rear', 'Fdyn/Fstat R'),
     ('force_ratio', '|u|/umax'),
-    ('saturated_share', 'saturated'),
+    ('force_saturated_share', 'saturated'),
 ]
 
 
@@ -45,7 +45,7 @@ def _one(spec: RunSpec, out: Path):
 
 def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_stop=None,
                    figures: bool = True) -> Path:
-    """Run `specs` (in `jobs` processes), write bags, metrics.md, metrics.csv and figures to `out`."""
+    """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures to `out`."""
     out.mkdir(parents=True, exist_ok=True)
     results: dict[tuple[str, str], tuple[dict[str, Any], Any]] = {}
     if jobs > 1 and len(specs) > 1:
@@ -115,7 +115,8 @@ def markdown(results) -> str:
             for ctrl, m in rows.items():
                 lines.append(f'| {ctrl} | ' + ' | '.join(_fmt(m.get(k)) for k, _ in cols) + ' |')
             lines.append('')
-        extra = [k for k in ('settling_time_s', 'heave_fft_peak_0p5_2hz', 'pitch_fft_peak_0p5_2hz')
+        extra = [k for k in ('settling_time_s', 'heave_acc_fft_peak_mps2',
+                             'pitch_acc_fft_peak_radps2')
                  if any(k in m for m in rows.values())]
         if extra:
             lines += ['| controller | ' + ' | '.join(extra) + ' |', '|---|' + '---|' * len(extra)]

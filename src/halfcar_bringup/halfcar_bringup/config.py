@@ -28,7 +28,8 @@ def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
     except OSError as err:
         raise ParameterError(f'--params {path}: cannot read the file ({err.strerror})') from None
     except yaml.YAMLError as err:
-        raise ParameterError(f'--params {path}: not valid YAML ({err})'.replace('\n', ' ')) from None
+        text = str(err).replace('\n', ' ')
+        raise ParameterError(f'--params {path}: not valid YAML ({text})') from None
     if doc is None:
         return {}
     if not isinstance(doc, dict):

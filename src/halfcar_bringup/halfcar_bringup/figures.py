@@ -40,7 +40,7 @@ def _style(name):
 
 
 def amplitude_spectrum(signal: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Single-sided FFT modulus of `signal` (mean removed), scaled so a sine of amplitude A reads A."""
+    """One-sided FFT modulus of `signal` (mean removed); a sine of amplitude A reads A."""
     x = np.asarray(signal, float) - np.mean(signal)
     spec = np.abs(np.fft.rfft(x)) * 2.0 / len(x)
     return np.fft.rfftfreq(len(x), dt), spec

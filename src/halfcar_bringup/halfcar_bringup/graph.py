@@ -18,7 +18,7 @@ from halfcar_plant.plant import CommandGate, Plant
 
 
 def measurement(out) -> Measurement:
-    """The part of the plant outputs a controller sees (``body/corners``, ``suspension/deflection``)."""
+    """What a controller sees of the outputs (``body/corners``, ``suspension/deflection``)."""
     return Measurement(out.corner_pos, out.corner_vel, out.corner_acc,
                        out.deflection, out.deflection_rate)
 

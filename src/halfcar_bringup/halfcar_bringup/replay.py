@@ -47,7 +47,7 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     run = read_bag(bag)
     values = _plant_values(bag, sources)
     dt = 1.0 / values['rate_hz']
-    road = TabulatedRoad(run.t, run.road, run.road_rate)
+    road = TabulatedRoad(run.t - run.t[0], run.road, run.road_rate)  # a ros2 bag may not start at 0
     plant = Plant(VehicleParams.from_parameters(values), dt=dt)
     ctrl = _controller(controller, sources, values['force_limit'])
     meta = dict(read_metadata(bag) or {})

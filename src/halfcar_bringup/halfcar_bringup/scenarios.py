@@ -41,7 +41,8 @@ PRESETS: dict[str, Scenario] = {
 """SPEC section 4: bump V 15 m/s 3 s; sine 10 s (steady state from 5 s); class D at 5 m/s 20 s."""
 
 VEHICLE_GRID: tuple[dict[str, Any], ...] = tuple(
-    {'sprung_mass': M, 'unsprung_mass': (mt, mt)} for M in (450.0, 500.0, 550.0) for mt in (27.0, 33.0))
+    {'sprung_mass': M, 'unsprung_mass': (mt, mt)}
+    for M in (450.0, 500.0, 550.0) for mt in (27.0, 33.0))
 """The paper's mass ranges, corners of M in [450, 550] kg and m_t in [27, 33] kg, plus M = 500."""
 
 

@@ -1,0 +1,98 @@
+"""Speed and memory of the embedded graph, each as a ratio against a baseline of the same run.
+
+    python benchmarks/bench_graph.py [--seconds S]
+
+- real-time factor: simulated seconds per wall second, per controller, recording to a bag;
+  baseline: the plant alone stepping the same number of steps (what no controller and no
+  recording would cost).
+- recording overhead: the graph with a bag recorder against the same graph with no recorder.
+- memory: peak traced allocation of a recorded run 4x longer against a short one (flat = 1.0).
+- batch: vehicle-steps per second with N vehicles in one vectorised loop against N = 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+from halfcar_bringup.bagio import BagRecorder
+from halfcar_bringup.scenarios import VEHICLE_GRID, RunSpec, build, simulate_batch
+from halfcar_bringup.graph import run_graph
+from halfcar_controller import registry
+
+
+class Null:
+    def record(self, *args):
+        pass
+
+
+def timed_run(controller: str, seconds: float, recorder_factory=None) -> float:
+    road, plant, ctrl, _, values = build(RunSpec(controller, 'sine', seconds))
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = recorder_factory(Path(tmp) / 'bag') if recorder_factory else None
+        t0 = time.perf_counter()
+        if rec is None:
+            run_graph(road, plant, ctrl, seconds, None)
+        else:
+            with rec:
+                run_graph(road, plant, ctrl, seconds, rec)
+        return time.perf_counter() - t0
+
+
+def plant_only(seconds: float) -> float:
+    _, plant, _, _, _ = build(RunSpec('passive', 'sine', seconds))
+    u, z = np.zeros(2), np.zeros(2)
+    t0 = time.perf_counter()
+    for _ in range(int(round(seconds * 1000))):
+        plant.outputs(z)
+        plant.step(u, z)
+    return time.perf_counter() - t0
+
+
+def peak_memory(seconds: float) -> int:
+    with tempfile.TemporaryDirectory() as tmp:
+        road, plant, ctrl, _, _ = build(RunSpec('mfaflc', 'random', seconds))
+        tracemalloc.start()
+        with BagRecorder(Path(tmp) / 'bag') as rec:
+            run_graph(road, plant, ctrl, seconds, rec)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    return peak
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--seconds', type=float, default=5.0, help='simulated seconds per run')
+    args = ap.parse_args()
+    s = args.seconds
+
+    base = plant_only(s)
+    print(f'baseline plant-only loop: {s / base:7.1f} x real time ({base / s * 1e3:.1f} µs/step)')
+    for name in registry.CONTROLLERS:
+        bare = timed_run(name, s)
+        rec = timed_run(name, s, BagRecorder)
+        print(f'{name:8s} recorded: {s / rec:6.1f} x real time ({rec / s * 1e3:6.1f} µs/step); '
+              f'cost vs plant-only {rec / base:4.2f}; recording overhead {rec / bare:4.2f}')
+
+    short, long_ = peak_memory(s), peak_memory(4 * s)
+    print(f'memory: peak {short / 1e6:.2f} MB for {s:g} s, {long_ / 1e6:.2f} MB for {4 * s:g} s; '
+          f'ratio {long_ / short:.2f} (flat = 1.00)')
+
+    for n in (1, len(VEHICLE_GRID) * 50):
+        vehicles = [VEHICLE_GRID[i % len(VEHICLE_GRID)] for i in range(n)]
+        t0 = time.perf_counter()
+        simulate_batch('mfaflc', 'sine', vehicles, duration=min(s, 2.0))
+        wall = time.perf_counter() - t0
+        rate = n * min(s, 2.0) * 1000 / wall
+        if n == 1:
+            single = rate
+        print(f'batch N={n:4d}: {rate:10.0f} vehicle-steps/s; ratio to N=1 {rate / single:6.1f}')
+
+
+if __name__ == '__main__':
+    main()

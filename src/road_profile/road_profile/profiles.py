@@ -1,0 +1,760 @@
+"""Road profiles under the half-car's wheels (ROS-free core).
+
+Every road is a *spatial* profile h(s) [m] driven at a constant speed V
+[m/s]: the front wheel is at s = V t, the rear wheel one wheelbase L behind
+it, at s = V t - L, and h(s) = 0 for s < 0 (the car starts on flat road, so
+the rear wheel meets the profile L/V later; SPEC section 8).  The rate under
+a wheel is dz/dt = V h'(s).
+
+Every road object has ``sample(t) -> (z, z_rate)``: two new float arrays of
+shape (2,), ``[front, rear]`` road height z01, z02 [m] and their rates
+[m/s], at time `t` [s].
+
+===================  =============================================  ===========
+road                 profile h(s)                                    paper
+===================  =============================================  ===========
+`BumpRoad`           (H/2)(1 - cos(2 pi s / l)) for 0 <= s <= l       eq. (34)
+`SineRoad`           A sin(2 pi f s / V) for s >= 0                   eq. (35)
+`RandomRoad`         ISO 8608 class A-H, filtered white noise         eq. (36)
+`TabulatedRoad`      replay of recorded samples (a bag's road/profile)
+===================  =============================================  ===========
+
+`make_road` builds one from ``road_node`` parameter values
+(`ROAD_PARAMETERS`, SPEC section 4); `stack_roads` puts N roads side by
+side for batched simulations.  The mathematics and the choices the paper
+leaves open are in docs/roads.md.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from halfcar_plant.parameters import INTEGER, STRING, ParameterError, ParamSpec, resolve
+
+__all__ = [
+    'ISO_CLASSES', 'N0', 'N00', 'ROAD_PARAMETERS', 'BumpRoad', 'SineRoad', 'RandomRoad',
+    'TabulatedRoad', 'StackedRoad', 'make_road', 'stack_roads', 'sample_series',
+    'iso8608_gd', 'iso8608_band', 'iso8608_psd', 'random_road_variance', 'ParameterError',
+]
+
+ISO_CLASSES: tuple[str, ...] = ('A', 'B', 'C', 'D', 'E', 'F', 'G', 'H')
+"""ISO 8608 road classes, smoothest first."""
+
+N0 = 0.1
+"""ISO 8608 reference spatial frequency n0 [cycle/m]."""
+
+N00 = 0.011
+"""Low-frequency corner n00 of the filtered-white-noise road [cycle/m] (the paper's f0)."""
+
+_GD_A = 16.0e-6
+"""Geometric-mean Gd(n0) of class A [m^3] (n-convention); each class is 4x the previous."""
+
+_SNAP = 1.0e-6
+"""A grid coordinate within this many grid steps of an integer is taken as on-grid."""
+
+ROAD_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('profile', 'sine', 'road profile [no unit]: bump (eq. 34), sine (eq. 35) or '
+              'random (ISO 8608, eq. 36)', STRING, choices=('bump', 'sine', 'random')),
+    ParamSpec('speed', 15.0, 'vehicle speed V [m/s]; the front wheel is at s = V t',
+              low=0.5, high=60.0),
+    ParamSpec('wheelbase', 3.0, 'axle distance a + b [m]; the rear wheel is at s = V t - '
+              'wheelbase', low=0.4, high=10.0),
+    ParamSpec('bump_height', 0.05, 'bump height H of eq. (34) [m]; negative gives a pothole',
+              low=-0.5, high=0.5),
+    ParamSpec('bump_length', 3.0, 'bump length l of eq. (34) along the road [m]',
+              low=0.1, high=100.0),
+    ParamSpec('sine_amplitude', 0.006, 'sine road amplitude A of eq. (35) [m]',
+              low=0.0, high=0.2),
+    ParamSpec('sine_frequency', 1.0, 'sine road frequency f under a wheel [Hz]; spatial '
+              'wavelength V/f [m]', low=0.0, high=100.0),
+    ParamSpec('iso_class', 'D', 'ISO 8608 class of the random road [no unit], A (smoothest) '
+              'to H; Gd(0.1 cycle/m) = 16e-6 * 4^k [m^3] for the k-th class', STRING,
+              choices=ISO_CLASSES),
+    ParamSpec('seed', 1, 'seed of the random road [integer, no unit]; the same seed gives '
+              'the same road', INTEGER, low=0, high=2**31 - 1),
+)
+"""Parameters of ``road_node`` (SPEC section 4); all read-only."""
+
+
+# --------------------------------------------------------------------------- ISO 8608
+
+def _class_index(iso_class: str) -> int:
+    try:
+        return ISO_CLASSES.index(iso_class)
+    except ValueError:
+        raise ValueError(f'iso_class = {iso_class!r}: expected one of '
+                         f'{", ".join(ISO_CLASSES)}') from None
+
+
+def iso8608_gd(iso_class: str) -> float:
+    """Geometric-mean displacement PSD Gd(n0) of an ISO 8608 class.
+
+    Parameters
+    ----------
+    iso_class : str
+        ``'A'`` to ``'H'``.
+
+    Returns
+    -------
+    float
+        Gd(n0) [m^3] at n0 = 0.1 cycle/m, one-sided, n-convention
+        (class D: 1024e-6 m^3, which is 64e-6 m^3 in the Omega-convention).
+    """
+    return _GD_A * 4.0 ** _class_index(iso_class)
+
+
+def iso8608_band(iso_class: str) -> tuple[float, float, float]:
+    """Lower limit, geometric mean and upper limit of Gd(n0) of a class.
+
+    Parameters
+    ----------
+    iso_class : str
+        ``'A'`` to ``'H'``.
+
+    Returns
+    -------
+    tuple of three floats
+        ``(lower, mean, upper)`` Gd(n0) [m^3], n-convention, one-sided;
+        the limits are a factor 2 below and above the mean.
+
+    Notes
+    -----
+    ISO 8608 leaves the lower limit of class A and the upper limit of class H
+    open; the factor-2 values returned for them are the symmetric band used
+    to check that a generated road is of its nominal class.
+    """
+    mean = iso8608_gd(iso_class)
+    return 0.5 * mean, mean, 2.0 * mean
+
+
+def iso8608_psd(n, iso_class: str, n00: float | None = None) -> np.ndarray:
+    """Displacement PSD of a class, Gd(n) = Gd(n0) n0^2 / (n^2 + n00^2).
+
+    Parameters
+    ----------
+    n : float or array_like
+        Spatial frequency [cycle/m], > 0.
+    iso_class : str
+        ``'A'`` to ``'H'``.
+    n00 : float, optional
+        Low-frequency corner [cycle/m].  None (default) or 0 gives the ISO
+        8608 straight line Gd(n0) (n/n0)^-2; `N00` gives the PSD of the
+        filtered-white-noise road `RandomRoad` generates.
+
+    Returns
+    -------
+    ndarray
+        One-sided Gd(n) [m^3], the shape of `n`.
+    """
+    n = np.asarray(n, dtype=float)
+    corner = 0.0 if n00 is None else float(n00)
+    return iso8608_gd(iso_class) * N0 ** 2 / (n ** 2 + corner ** 2)
+
+
+def random_road_variance(iso_class: str, n00: float = N00) -> float:
+    """Stationary variance of the ISO 8608 filtered-white-noise road.
+
+    The integral of `iso8608_psd` with corner `n00` over 0 < n < inf:
+    ``pi n0^2 Gd(n0) / (2 n00)``.
+
+    Parameters
+    ----------
+    iso_class : str
+        ``'A'`` to ``'H'``.
+    n00 : float
+        Low-frequency corner [cycle/m], > 0.
+
+    Returns
+    -------
+    float
+        Variance of h(s) [m^2] (class D: 1.46e-3 m^2, a standard deviation of 38 mm).
+    """
+    return math.pi * N0 ** 2 * iso8608_gd(iso_class) / (2.0 * n00)
+
+
+# --------------------------------------------------------------------------- roads
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f'{name} = {value!r}: expected a finite number > 0')
+    return value
+
+
+def _finite(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f'{name} = {value!r}: expected a finite number')
+    return value
+
+
+@dataclass(frozen=True)
+class BumpRoad:
+    """One cosine bump, eq. (34), as a spatial profile.
+
+    h(s) = (H/2)(1 - cos(2 pi s / l)) for 0 <= s <= l, else 0.  The front
+    wheel is on the bump for 0 <= t <= l/V; the rear wheel L/V later.
+
+    Parameters
+    ----------
+    speed : float
+        Vehicle speed V [m/s], > 0.
+    wheelbase : float
+        Axle distance L = a + b [m], >= 0.
+    height : float
+        Bump height H [m] (negative: a pothole).
+    length : float
+        Bump length l along the road [m], > 0.
+    """
+
+    speed: float = 15.0
+    wheelbase: float = 3.0
+    height: float = 0.05
+    length: float = 3.0
+    profile: str = field(default='bump', init=False)
+    _k: float = field(default=0.0, init=False, repr=False, compare=False)
+    _rate: float = field(default=0.0, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        speed = _positive('speed', self.speed)
+        length = _positive('length', self.length)
+        wheelbase = _finite('wheelbase', self.wheelbase)
+        if wheelbase < 0.0:
+            raise ValueError(f'wheelbase = {wheelbase!r}: expected >= 0')
+        height = _finite('height', self.height)
+        for name, value in (('speed', speed), ('wheelbase', wheelbase), ('height', height),
+                            ('length', length), ('_k', 2.0 * math.pi / length),
+                            ('_rate', speed * 0.5 * height * 2.0 * math.pi / length)):
+            object.__setattr__(self, name, value)
+
+    def height_at(self, s: float) -> tuple[float, float]:
+        """Profile h(s) [m] and slope h'(s) [m/m] at road position `s` [m]."""
+        if s < 0.0 or s > self.length:
+            return 0.0, 0.0
+        ks = self._k * s
+        return 0.5 * self.height * (1.0 - math.cos(ks)), self._rate / self.speed * math.sin(ks)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Road heights and rates under ``[front, rear]`` at time `t`.
+
+        Parameters
+        ----------
+        t : float
+            Time [s]; any value (t < 0 is flat road).
+
+        Returns
+        -------
+        z : ndarray, shape (2,)
+            z01, z02 [m].
+        z_rate : ndarray, shape (2,)
+            dz01/dt, dz02/dt [m/s].
+        """
+        zf, zr, rf, rr = self.values(t)
+        return np.array([zf, zr]), np.array([rf, rr])
+
+    def values(self, t: float) -> tuple[float, float, float, float]:
+        """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
+        sf = self.speed * t
+        sr = sf - self.wheelbase
+        length = self.length
+        if 0.0 <= sf <= length:
+            k = self._k * sf
+            zf = 0.5 * self.height * (1.0 - math.cos(k))
+            rf = self._rate * math.sin(k)
+        else:
+            zf = rf = 0.0
+        if 0.0 <= sr <= length:
+            k = self._k * sr
+            zr = 0.5 * self.height * (1.0 - math.cos(k))
+            rr = self._rate * math.sin(k)
+        else:
+            zr = rr = 0.0
+        return zf, zr, rf, rr
+
+
+@dataclass(frozen=True)
+class SineRoad:
+    """Sinusoidal road, eq. (35), as a spatial profile.
+
+    h(s) = A sin(2 pi f s / V) for s >= 0, else 0, so that
+    z01(t) = A sin(2 pi f t) for t >= 0 and z02(t) = z01(t - L/V).
+
+    Parameters
+    ----------
+    speed : float
+        Vehicle speed V [m/s], > 0.
+    wheelbase : float
+        Axle distance L = a + b [m], >= 0.
+    amplitude : float
+        Amplitude A [m].
+    frequency : float
+        Frequency f under a wheel [Hz], >= 0; the wavelength is V/f [m].
+    """
+
+    speed: float = 15.0
+    wheelbase: float = 3.0
+    amplitude: float = 0.006
+    frequency: float = 1.0
+    profile: str = field(default='sine', init=False)
+    _k: float = field(default=0.0, init=False, repr=False, compare=False)
+    _rate: float = field(default=0.0, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        speed = _positive('speed', self.speed)
+        wheelbase = _finite('wheelbase', self.wheelbase)
+        if wheelbase < 0.0:
+            raise ValueError(f'wheelbase = {wheelbase!r}: expected >= 0')
+        amplitude = _finite('amplitude', self.amplitude)
+        frequency = _finite('frequency', self.frequency)
+        if frequency < 0.0:
+            raise ValueError(f'frequency = {frequency!r}: expected >= 0')
+        for name, value in (('speed', speed), ('wheelbase', wheelbase),
+                            ('amplitude', amplitude), ('frequency', frequency),
+                            ('_k', 2.0 * math.pi * frequency / speed),
+                            ('_rate', 2.0 * math.pi * frequency * amplitude)):
+            object.__setattr__(self, name, value)
+
+    def height_at(self, s: float) -> tuple[float, float]:
+        """Profile h(s) [m] and slope h'(s) [m/m] at road position `s` [m]."""
+        if s < 0.0:
+            return 0.0, 0.0
+        ks = self._k * s
+        return self.amplitude * math.sin(ks), self._rate / self.speed * math.cos(ks)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Road heights and rates under ``[front, rear]`` at time `t`.
+
+        Parameters
+        ----------
+        t : float
+            Time [s]; any value (t < 0 is flat road).
+
+        Returns
+        -------
+        z : ndarray, shape (2,)
+            z01, z02 [m].
+        z_rate : ndarray, shape (2,)
+            dz01/dt, dz02/dt [m/s].
+        """
+        zf, zr, rf, rr = self.values(t)
+        return np.array([zf, zr]), np.array([rf, rr])
+
+    def values(self, t: float) -> tuple[float, float, float, float]:
+        """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
+        sf = self.speed * t
+        sr = sf - self.wheelbase
+        if sf >= 0.0:
+            k = self._k * sf
+            zf = self.amplitude * math.sin(k)
+            rf = self._rate * math.cos(k)
+        else:
+            zf = rf = 0.0
+        if sr >= 0.0:
+            k = self._k * sr
+            zr = self.amplitude * math.sin(k)
+            rr = self._rate * math.cos(k)
+        else:
+            zr = rr = 0.0
+        return zf, zr, rf, rr
+
+
+class RandomRoad:
+    """ISO 8608 random road: an Ornstein-Uhlenbeck process in space.
+
+    dh/ds = -2 pi n00 h + 2 pi n0 sqrt(Gd(n0)) w(s), with w white noise of
+    unit one-sided PSD, h = 0 at s = 0 and flat road before.  Its one-sided
+    PSD is Gd(n0) n0^2 / (n^2 + n00^2) (`iso8608_psd`), the class's
+    geometric mean for n >> n00.  The process is generated with its exact
+    discretisation on the grid s_j = j ds,
+
+        h_{j+1} = phi h_j + sqrt(var (1 - phi^2)) e_j,   phi = exp(-2 pi n00 ds),
+
+    e_j standard normal from ``numpy.random.default_rng(seed)``, var =
+    `random_road_variance`.  Between grid points the profile is linear.
+
+    Parameters
+    ----------
+    speed : float
+        Vehicle speed V [m/s], > 0.
+    wheelbase : float
+        Axle distance L = a + b [m], >= 0.
+    iso_class : str
+        ``'A'`` to ``'H'``.
+    seed : int
+        Seed of the generator, >= 0.
+    dt : float
+        Sample period of the caller [s]; sets the default grid step.
+    ds : float, optional
+        Grid step [m]; default ``speed * dt``, so that the front wheel is on
+        a grid point at every t = k dt (and the rear too when L/ds is an
+        integer) and no interpolation happens there.
+    block : int
+        Grid points generated at a time; the realisation does not depend on it.
+
+    Notes
+    -----
+    The rate is V times the slope of the linear segment the wheel is on:
+    ``V (h_{j+1} - h_j) / ds`` for s_j <= s < s_{j+1} (right-continuous;
+    at a grid point, the slope of the segment ahead, i.e. the mean road
+    rate over the coming step).  dh/ds of an OU process is white noise and
+    has no pointwise value.
+
+    Times must be non-decreasing, except that a call may go back by up to
+    `block` grid steps behind the latest one (``block ds / V`` seconds, 1.024 s
+    with the defaults and ds = V dt).  The grid is generated lazily, block by
+    block, and points further behind the rear wheel are dropped, so memory
+    stays below L/ds + 2 `block` + 3 floats whatever the duration
+    (`buffer_len`).  The values at given times do not depend on the call
+    pattern, nor on `block`.
+    """
+
+    profile = 'random'
+
+    def __init__(self, speed: float = 5.0, wheelbase: float = 3.0, iso_class: str = 'D',
+                 seed: int = 1, dt: float = 1.0e-3, ds: float | None = None,
+                 block: int = 1024):
+        self.speed = _positive('speed', speed)
+        self.wheelbase = _finite('wheelbase', wheelbase)
+        if self.wheelbase < 0.0:
+            raise ValueError(f'wheelbase = {wheelbase!r}: expected >= 0')
+        self.iso_class = str(iso_class)
+        self.gd_n0 = iso8608_gd(self.iso_class)
+        if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+            raise ValueError(f'seed = {seed!r}: expected an integer >= 0')
+        self.seed = int(seed)
+        self.ds = self.speed * _positive('dt', dt) if ds is None else _positive('ds', ds)
+        if isinstance(block, bool) or int(block) != block or block < 1:
+            raise ValueError(f'block = {block!r}: expected an integer >= 1')
+        self.block = int(block)
+        self.variance = random_road_variance(self.iso_class)
+        """stationary variance of h [m^2]"""
+        self.phi = math.exp(-2.0 * math.pi * N00 * self.ds)
+        """one-step autoregression coefficient"""
+        self.innovation_std = math.sqrt(
+            self.variance * -math.expm1(-4.0 * math.pi * N00 * self.ds))
+        """standard deviation of the one-step innovation [m]"""
+        self._gps = self.speed / self.ds      # grid points per second
+        self._lag = self.wheelbase / self.ds  # wheelbase in grid steps
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the road from its seed (the same realisation again)."""
+        self._rng = np.random.default_rng(self.seed)
+        self._buf: list[float] = [0.0]   # h_j for j = _base .. _base + len(_buf) - 1
+        self._base = 0
+        self._end = 1                    # one past the last generated index
+
+    @property
+    def buffer_len(self) -> int:
+        """Number of grid points held in memory (bounded; see class notes)."""
+        return len(self._buf)
+
+    @property
+    def window(self) -> tuple[int, int]:
+        """Grid indices ``(first, one past last)`` held in memory."""
+        return self._base, self._end
+
+    def _generate(self, upto: int, keep_from: int) -> None:
+        """Extend the grid to index `upto`, dropping points below `keep_from`."""
+        phi = self.phi
+        c = self.innovation_std
+        rng = self._rng
+        while self._end <= upto:
+            # keep the last point: the recursion continues from it
+            drop = min(keep_from, self._end - 1) - self._base
+            if drop > 0:
+                del self._buf[:drop]
+                self._base += drop
+            x = self._buf[-1]
+            new = []
+            append = new.append
+            for e in rng.standard_normal(self.block).tolist():
+                x = phi * x + c * e
+                append(x)
+            self._buf.extend(new)
+            self._end += self.block
+
+    def _locate(self, g: float) -> tuple[int, float]:
+        """Grid index j and fraction in [0, 1) of grid coordinate `g`, snapped."""
+        j = math.floor(g)
+        frac = g - j
+        if frac < _SNAP:
+            frac = 0.0
+        elif frac > 1.0 - _SNAP:
+            j += 1
+            frac = 0.0
+        return j, frac
+
+    def heights(self, j0: int, j1: int) -> np.ndarray:
+        """Grid values h_j [m] for j0 <= j < j1 (generating as needed; j < 0 is flat)."""
+        if j1 <= j0:
+            return np.zeros(0)
+        if j1 > self._end:
+            self._generate(j1 - 1, self._base)  # never drops: sample() may still need it
+        lo = max(j0, 0)
+        if lo < self._base:
+            raise ValueError(f'grid index {lo} was dropped (window starts at {self._base}); '
+                             'sample with non-decreasing time or create a new road')
+        out = np.zeros(j1 - j0)
+        if j1 > lo:
+            out[lo - j0:] = self._buf[lo - self._base:j1 - self._base]
+        return out
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Road heights and rates under ``[front, rear]`` at time `t`.
+
+        Parameters
+        ----------
+        t : float
+            Time [s]; non-decreasing from call to call, or at most `block`
+            grid steps (``block ds / V`` seconds) behind the latest call.
+
+        Returns
+        -------
+        z : ndarray, shape (2,)
+            z01, z02 [m].
+        z_rate : ndarray, shape (2,)
+            dz01/dt, dz02/dt [m/s].
+
+        Raises
+        ------
+        ValueError
+            When `t` reaches back behind the retained window.
+        """
+        zf, zr, rf, rr = self.values(t)
+        return np.array([zf, zr]), np.array([rf, rr])
+
+    def values(self, t: float) -> tuple[float, float, float, float]:
+        """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
+        gf = t * self._gps
+        jf, ff = self._locate(gf)
+        jr, fr = self._locate(gf - self._lag)
+        if jf + 1 >= self._end:
+            self._generate(jf + 1, max(jr - self.block, 0))
+        base = self._base
+        buf = self._buf
+        gps = self._gps
+        if jf >= 0:
+            if jf < base:
+                self._dropped(t)
+            h0 = buf[jf - base]
+            dh = buf[jf + 1 - base] - h0
+            zf = h0 + ff * dh
+            rf = gps * dh
+        else:
+            zf = rf = 0.0
+        if jr >= 0:
+            if jr < base:
+                self._dropped(t)
+            h0 = buf[jr - base]
+            dh = buf[jr + 1 - base] - h0
+            zr = h0 + fr * dh
+            rr = gps * dh
+        else:
+            zr = rr = 0.0
+        return zf, zr, rf, rr
+
+    def _dropped(self, t: float):
+        raise ValueError(f'RandomRoad.sample(t={t!r}): this part of the road was dropped '
+                         f'(memory holds s >= {self._base * self.ds:g} m); sample with '
+                         'non-decreasing time or create a new road')
+
+    def __repr__(self) -> str:
+        return (f'RandomRoad(speed={self.speed!r}, wheelbase={self.wheelbase!r}, '
+                f'iso_class={self.iso_class!r}, seed={self.seed!r}, ds={self.ds!r})')
+
+
+class TabulatedRoad:
+    """A road replayed from recorded samples (a bag's ``road/profile``).
+
+    ``sample(t)`` returns the recorded sample whose stamp equals `t` within
+    1e-9 s; between stamps, the previous sample (a zero-order hold); before
+    the first stamp, the first sample; after the last, the last.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Stamps [s], non-decreasing, finite, n >= 1 (for repeated stamps the
+        last sample wins).
+    z : array_like, shape (n, 2)
+        Road heights ``[front, rear]`` [m].
+    z_rate : array_like, shape (n, 2)
+        Their rates [m/s].
+    """
+
+    profile = 'tabulated'
+    tolerance = 1.0e-9
+    """stamps within this many seconds are the same [s]"""
+
+    def __init__(self, t, z, z_rate):
+        t = np.array(t, dtype=float).reshape(-1)
+        z = np.array(z, dtype=float)
+        z_rate = np.array(z_rate, dtype=float)
+        n = t.size
+        if n == 0:
+            raise ValueError('TabulatedRoad needs at least one sample')
+        if z.shape != (n, 2) or z_rate.shape != (n, 2):
+            raise ValueError(f'TabulatedRoad: t has shape ({n},), so z and z_rate must have '
+                             f'shape ({n}, 2); got {z.shape} and {z_rate.shape}')
+        if not (np.isfinite(t).all() and np.isfinite(z).all() and np.isfinite(z_rate).all()):
+            raise ValueError('TabulatedRoad: non-finite value in t, z or z_rate')
+        if n > 1 and np.any(np.diff(t) < 0.0):
+            raise ValueError('TabulatedRoad: stamps t must be non-decreasing')
+        for a in (t, z, z_rate):
+            a.setflags(write=False)
+        self.t, self.z, self.z_rate = t, z, z_rate
+        self._times = t.tolist()
+        self._rows = [tuple(row) for row in np.hstack([z, z_rate]).tolist()]
+        self._i = 0
+
+    def __len__(self) -> int:
+        return len(self._times)
+
+    def index(self, t: float) -> int:
+        """Index of the sample `sample(t)` returns."""
+        times = self._times
+        tt = t + self.tolerance
+        i = self._i
+        # fast path: non-decreasing calls move the cursor by zero or one
+        if times[i] <= tt and (i + 1 == len(times) or times[i + 1] > tt):
+            return i
+        if i + 2 <= len(times) and times[i + 1] <= tt and (
+                i + 2 == len(times) or times[i + 2] > tt):
+            self._i = i + 1
+            return i + 1
+        i = max(bisect_right(times, tt) - 1, 0)
+        self._i = i
+        return i
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Recorded heights [m] and rates [m/s] under ``[front, rear]`` at `t` [s].
+
+        Returns
+        -------
+        z, z_rate : ndarray, shape (2,)
+            New arrays holding the recorded row.
+        """
+        zf, zr, rf, rr = self._rows[self.index(t)]
+        return np.array([zf, zr]), np.array([rf, rr])
+
+    def values(self, t: float) -> tuple[float, float, float, float]:
+        """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
+        return self._rows[self.index(t)]
+
+
+class StackedRoad:
+    """N roads side by side, for batched simulations.
+
+    Parameters
+    ----------
+    roads : sequence of road objects
+        Each with ``sample(t) -> (z, z_rate)`` of shape (2,); roads that
+        also have ``values(t)`` (all of this module's) are sampled without
+        building 2 N small arrays.
+    """
+
+    profile = 'stacked'
+
+    def __init__(self, roads: Sequence[Any]):
+        self.roads = tuple(roads)
+        if not self.roads:
+            raise ValueError('stack_roads needs at least one road')
+        self._values = [getattr(road, 'values', None) for road in self.roads]
+        if any(v is None for v in self._values):
+            self._values = None
+
+    def __len__(self) -> int:
+        return len(self.roads)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Heights and rates of every road at time `t` [s].
+
+        Returns
+        -------
+        z : ndarray, shape (2, N)
+            Row 0 front, row 1 rear road heights [m]; column j is road j.
+        z_rate : ndarray, shape (2, N)
+            Their rates [m/s].
+        """
+        if self._values is not None:
+            out = np.array([values(t) for values in self._values]).T.copy()  # (4, N)
+            return out[:2], out[2:]
+        pairs = [road.sample(t) for road in self.roads]
+        z = np.stack([p[0] for p in pairs], axis=1)
+        r = np.stack([p[1] for p in pairs], axis=1)
+        return z, r
+
+
+def stack_roads(roads: Iterable[Any]) -> StackedRoad:
+    """Stack roads for a batched simulation; ``sample(t)`` gives shape (2, N).
+
+    Parameters
+    ----------
+    roads : iterable of road objects
+        N >= 1 roads, e.g. one `RandomRoad` per seed.
+
+    Returns
+    -------
+    StackedRoad
+    """
+    return StackedRoad(list(roads))
+
+
+def sample_series(road: Any, t) -> tuple[np.ndarray, np.ndarray]:
+    """Sample a road at increasing times `t`, for figures and tests.
+
+    Parameters
+    ----------
+    road : road object
+    t : array_like, shape (n,)
+        Times [s], non-decreasing.
+
+    Returns
+    -------
+    z : ndarray, shape (n, 2)
+        ``[front, rear]`` heights [m], one row per time.
+    z_rate : ndarray, shape (n, 2)
+        Their rates [m/s].
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    z = np.empty((t.size, 2))
+    r = np.empty((t.size, 2))
+    sample = road.sample
+    for i, ti in enumerate(t.tolist()):
+        z[i], r[i] = sample(ti)
+    return z, r
+
+
+def make_road(values: Mapping[str, Any] | None = None, dt: float = 1.0e-3):
+    """Build the road a ``road_node`` with these parameters would publish.
+
+    Parameters
+    ----------
+    values : mapping, optional
+        ``road_node`` parameter overrides (`ROAD_PARAMETERS`); the rest
+        take their defaults.
+    dt : float
+        Sample period [s] of the caller (the plant's dt); the random road's
+        grid step is ``speed * dt``.
+
+    Returns
+    -------
+    BumpRoad, SineRoad or RandomRoad
+
+    Raises
+    ------
+    ParameterError
+        For an unknown parameter or an out-of-range value; the message names
+        the parameter, the value and the allowed range.
+    """
+    p = resolve(ROAD_PARAMETERS, values, node='road_node')
+    if p['profile'] == 'bump':
+        return BumpRoad(p['speed'], p['wheelbase'], p['bump_height'], p['bump_length'])
+    if p['profile'] == 'sine':
+        return SineRoad(p['speed'], p['wheelbase'], p['sine_amplitude'], p['sine_frequency'])
+    return RandomRoad(p['speed'], p['wheelbase'], p['iso_class'], p['seed'], dt=dt)
