@@ -88,7 +88,8 @@ def test_linearised_matrices_match_the_jacobian_and_modal_frequencies():
     for i in range(8):
         dx = np.zeros(8)
         dx[i] = h
-        J[:, i] = (derivatives(0, dx, np.zeros(4), p) - derivatives(0, -dx, np.zeros(4), p)) / (2 * h)
+        w = np.zeros(4)
+        J[:, i] = (derivatives(0, dx, w, p) - derivatives(0, -dx, w, p)) / (2 * h)
     np.testing.assert_allclose(J, A, rtol=1e-6, atol=1e-6)
     lam = np.linalg.eigvals(A)
     freqs = np.sort(np.abs(lam[lam.imag > 0])) / (2 * np.pi)

@@ -21,6 +21,10 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>ros2run</exec_depend>
+  <exec_depend>ros2launch</exec_depend>
+  <!-- pip (no rosdep key; pip install -r requirements.txt): rosbags mcap backports -->
 
   <test_depend>python3-pytest</test_depend>
 

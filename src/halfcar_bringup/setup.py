@@ -14,13 +14,16 @@ setup(
         ('share/' + package_name, ['package.xml']),
         (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
-        (os.path.join('share', package_name, 'scripts'), glob('scripts/*.sh')),
+        # lib/<pkg>: where `ros2 run halfcar_bringup run_graph.sh` finds it (mode kept: executable)
+        (os.path.join('lib', package_name), glob('scripts/*.sh')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
-    description='Launch, configuration, embedded graph, bag tools, metrics, figures and the halfcar CLI.',
+    description=(
+        'Launch, configuration, embedded graph, bag tools, metrics, figures and the halfcar CLI.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,7 +14,9 @@ setup(
     zip_safe=True,
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
-    description='Suspension controllers (passive, PID, iPID, MFAFLC) and their interchangeable nodes.',
+    description=(
+        'Suspension controllers (passive, PID, iPID, MFAFLC) and their interchangeable nodes.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -1,0 +1,108 @@
+# Copyright 2026 halfcar maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Road, plant and one controller, optionally recorded with ros2 bag record -s mcap.
+
+    ros2 launch halfcar_bringup halfcar.launch.py controller:=pid road:=bump
+    ros2 launch halfcar_bringup halfcar.launch.py controller:=mfaflc road:=random \\
+        duration:=5 params_file:=my.yaml record:=true bag:=bags/mfaflc_random
+    ros2 launch halfcar_bringup halfcar.launch.py controller:=pid composed:=true
+
+The nodes' parameters come from one generated file (the road preset, the
+duration, then ``params_file``), written by the same code as run_graph.sh
+uses (`halfcar_bringup.composed.run_parameters`).  The launch ends when the
+plant stops (its duration) or on Ctrl-C.
+"""
+
+import os
+import tempfile
+import time
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, LogInfo, OpaqueFunction
+from launch.actions import Shutdown
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+from halfcar_bringup.composed import RECORDED_TOPICS, run_parameters, write_parameters_file
+
+
+def _truthy(text: str) -> bool:
+    return text.strip().lower() in ('true', '1')   # what IfCondition accepts
+
+
+def _setup(context):
+    controller = LaunchConfiguration('controller').perform(context)
+    road = LaunchConfiguration('road').perform(context)
+    duration = LaunchConfiguration('duration').perform(context).strip()
+    params_file = LaunchConfiguration('params_file').perform(context).strip()
+    record = _truthy(LaunchConfiguration('record').perform(context))
+    composed = _truthy(LaunchConfiguration('composed').perform(context))
+    namespace = LaunchConfiguration('namespace').perform(context)
+    bag = LaunchConfiguration('bag').perform(context).strip()
+
+    params = run_parameters(controller, road, float(duration) if duration else None,
+                            params_file or None, record)
+    fd, path = tempfile.mkstemp(prefix=f'halfcar_{controller}_{road}_', suffix='.params.yaml')
+    os.close(fd)
+    write_parameters_file(path, params, namespace)
+    actions = [LogInfo(msg=f'halfcar: {controller} on the {road} road, parameters in {path}')]
+    if composed:
+        actions.append(Node(
+            package='halfcar_bringup', executable='halfcar_composed', namespace=namespace,
+            arguments=['--controller', controller], parameters=[path], output='screen',
+            on_exit=Shutdown(reason='halfcar_composed stopped')))
+    else:
+        actions += [
+            Node(package='road_profile', executable='road_node', namespace=namespace,
+                 parameters=[path], output='screen'),
+            Node(package='halfcar_controller', executable=f'{controller}_node',
+                 namespace=namespace, parameters=[path], output='screen'),
+            Node(package='halfcar_plant', executable='plant_node', namespace=namespace,
+                 parameters=[path], output='screen',
+                 on_exit=Shutdown(reason='plant_node stopped')),
+        ]
+    if not bag:
+        bag = f'halfcar_{controller}_{road}_{time.strftime("%Y%m%d-%H%M%S")}'
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    actions.append(ExecuteProcess(
+        cmd=['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag, '--topics',
+             *[f'{ns}/{topic}' for topic in RECORDED_TOPICS]],
+        output='screen', condition=IfCondition(LaunchConfiguration('record'))))
+    return actions
+
+
+def generate_launch_description():
+    """Declare the arguments; the nodes are built once they are known."""
+    return LaunchDescription([
+        DeclareLaunchArgument('controller', default_value='pid',
+                              choices=['passive', 'pid', 'ipid', 'mfaflc'],
+                              description='controller node to run'),
+        DeclareLaunchArgument('road', default_value='sine', choices=['bump', 'sine', 'random'],
+                              description='road preset (SPEC section 4)'),
+        DeclareLaunchArgument('duration', default_value='',
+                              description='simulated time [s]; empty: the preset duration'),
+        DeclareLaunchArgument('params_file', default_value='',
+                              description='ROS 2 parameter file with overrides (optional)'),
+        DeclareLaunchArgument('record', default_value='false',
+                              description='record the seven topics with ros2 bag record -s mcap'),
+        DeclareLaunchArgument('bag', default_value='',
+                              description='bag directory (default: halfcar_C_R_TIME)'),
+        DeclareLaunchArgument('composed', default_value='false',
+                              description='run road, plant and controller in one process'),
+        DeclareLaunchArgument('namespace', default_value='/halfcar',
+                              description='namespace of the nodes and topics'),
+        OpaqueFunction(function=_setup),
+    ])

@@ -1,0 +1,159 @@
+#!/usr/bin/env bash
+# Copyright 2026 halfcar maintainers. Licensed under the Apache License, Version 2.0.
+#
+# Run the halfcar graph with ros2 run and record it with ros2 bag record -s mcap (SPEC section 5):
+#
+#   run_graph.sh --controller C --road R [--duration S] [--params YAML] [--out DIR]
+#
+# Starts road_node, the controller node C and plant_node (each with
+# --ros-args -r __ns:=/halfcar --params-file), and ros2 bag record of the seven
+# SPEC topics.  The plant waits until the recorder is subscribed, runs the
+# duration (default: the road preset's) and exits; then the controller and the
+# road are stopped and, last, the recorder, so the bag holds every step.  Ctrl-C
+# stops the plant first, at a step boundary, and then the rest in the same order.
+# Every process gets SIGINT in its own process group (set -m; SPEC section 9).
+# Needs a sourced ROS 2 Jazzy and workspace (source install/setup.bash).
+set -euo pipefail
+set -m
+
+NAMESPACE=/halfcar
+# The seven recorded topics: halfcar_bringup.composed.RECORDED_TOPICS (tests check it).
+TOPICS=(road/profile body/accel body/corners suspension/deflection tyre/load state actuator/force)
+
+usage() {
+    echo "usage: run_graph.sh --controller {passive,pid,ipid,mfaflc} --road {bump,sine,random}" \
+         "[--duration S] [--params YAML] [--out DIR]"
+}
+
+die() {
+    echo "run_graph.sh: $*" >&2
+    exit 2
+}
+
+controller=''
+road=''
+duration=''
+params=''
+out='bags'
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --controller) [ $# -ge 2 ] || die "--controller needs a value"; controller=$2; shift 2 ;;
+        --road) [ $# -ge 2 ] || die "--road needs a value"; road=$2; shift 2 ;;
+        --duration) [ $# -ge 2 ] || die "--duration needs a value"; duration=$2; shift 2 ;;
+        --params) [ $# -ge 2 ] || die "--params needs a value"; params=$2; shift 2 ;;
+        --out) [ $# -ge 2 ] || die "--out needs a value"; out=$2; shift 2 ;;
+        --controller=*) controller=${1#*=}; shift ;;
+        --road=*) road=${1#*=}; shift ;;
+        --duration=*) duration=${1#*=}; shift ;;
+        --params=*) params=${1#*=}; shift ;;
+        --out=*) out=${1#*=}; shift ;;
+        -h|--help) usage; exit 0 ;;
+        *) usage >&2; die "unknown argument: $1" ;;
+    esac
+done
+[ -n "$controller" ] || { usage >&2; die "--controller is required"; }
+[ -n "$road" ] || { usage >&2; die "--road is required"; }
+case "$controller" in passive|pid|ipid|mfaflc) ;; *) die "unknown controller: $controller" ;; esac
+case "$road" in bump|sine|random) ;; *) die "unknown road: $road" ;; esac
+[ -z "$params" ] || [ -r "$params" ] || die "--params $params: cannot read the file"
+command -v ros2 >/dev/null 2>&1 || die "ros2 not found: source /opt/ros/jazzy/setup.bash and install/setup.bash"
+
+mkdir -p "$out"
+name="${controller}_${road}_$(date +%Y%m%d-%H%M%S)"
+bag="$out/$name"
+params_file="$out/$name.params.yaml"
+
+# One parameter file for the three nodes: preset, duration, then --params (validated here).
+gen=(ros2 run halfcar_bringup halfcar_composed --write-params "$params_file"
+     --controller "$controller" --road "$road" --namespace "$NAMESPACE" --record)
+[ -z "$duration" ] || gen+=(--duration "$duration")
+[ -z "$params" ] || gen+=(--params "$params")
+"${gen[@]}" >/dev/null || exit 2
+
+ros_args=(--ros-args -r "__ns:=$NAMESPACE" --params-file "$params_file")
+record_topics=()
+for topic in "${TOPICS[@]}"; do
+    record_topics+=("$NAMESPACE/$topic")
+done
+
+pids=()
+names=()
+start() {  # start NAME COMMAND...: in the background, in its own process group (set -m)
+    local label=$1
+    shift
+    # stdin from /dev/null: a background group touching the terminal would be stopped
+    # (SIGTTIN/SIGTTOU), and ros2 bag record then keeps its keyboard controls off.
+    "$@" </dev/null &
+    pids+=("$!")
+    names+=("$label")
+}
+
+alive() {
+    kill -0 "$1" 2>/dev/null
+}
+
+stop_group() {  # stop_group PID NAME: SIGINT to its process group, then TERM, then KILL
+    local pid=$1 label=$2 i
+    alive "$pid" || return 0
+    kill -INT -- "-$pid" 2>/dev/null || true
+    for i in $(seq 1 100); do
+        alive "$pid" || return 0
+        sleep 0.1
+        [ "$i" -ne 50 ] || { echo "run_graph.sh: $label ignores SIGINT, sending SIGTERM" >&2
+                             kill -TERM -- "-$pid" 2>/dev/null || true; }
+    done
+    echo "run_graph.sh: $label did not stop, killing it" >&2
+    kill -KILL -- "-$pid" 2>/dev/null || true
+}
+
+interrupted=0
+stopped=0
+shutdown_all() {  # plant first (it ends at a step boundary), then controller and road, recorder last
+    local i
+    [ "$stopped" -eq 0 ] || return 0
+    stopped=1
+    for i in 3 2 1 0; do
+        [ "$i" -lt "${#pids[@]}" ] || continue
+        [ "$i" -ne 0 ] || sleep 0.5   # let the recorder take the last messages
+        stop_group "${pids[$i]}" "${names[$i]}"
+    done
+}
+trap 'interrupted=1' INT TERM
+trap 'shutdown_all' EXIT
+
+start 'ros2 bag record' ros2 bag record -s mcap -o "$bag" --topics "${record_topics[@]}"
+start road_node ros2 run road_profile road_node "${ros_args[@]}"
+start "${controller}_node" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
+start plant_node ros2 run halfcar_plant plant_node "${ros_args[@]}"
+
+failed=''
+while [ "$interrupted" -eq 0 ]; do
+    alive "${pids[3]}" || break
+    for i in 0 1 2; do
+        if ! alive "${pids[$i]}"; then
+            failed=${names[$i]}
+            break 2
+        fi
+    done
+    sleep 0.2
+done
+
+plant_rc=0
+if [ "$interrupted" -eq 0 ] && [ -z "$failed" ]; then
+    wait "${pids[3]}" || plant_rc=$?
+fi
+shutdown_all
+trap - EXIT
+
+if [ -n "$failed" ]; then
+    echo "run_graph.sh: $failed exited early; everything stopped" >&2
+    exit 1
+fi
+if [ "$plant_rc" -ne 0 ]; then
+    echo "run_graph.sh: plant_node failed (exit $plant_rc)" >&2
+    exit "$plant_rc"
+fi
+[ "$interrupted" -eq 0 ] || echo "run_graph.sh: interrupted; the bag holds every step up to the stop" >&2
+echo "bag: $bag"
+echo "parameters: $params_file"
+ros2 run halfcar_bringup halfcar metrics "$bag" || echo "run_graph.sh: halfcar metrics failed" >&2

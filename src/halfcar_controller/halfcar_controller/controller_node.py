@@ -1,0 +1,213 @@
+# Copyright 2026 halfcar maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""ControllerNode: one node class that runs any controller of the registry.
+
+``passive_node``, ``pid_node``, ``ipid_node`` and ``mfaflc_node`` are this
+class with another registry name, so they share topics and behaviour and any
+one can replace another while road and plant keep running:
+
+* subscribes ``body/corners`` and ``suspension/deflection``, pairs them by
+  exact header.stamp, builds a `Measurement` ([front, rear] float64 arrays);
+* ``u = core.update(t, meas, sample_time)`` with t on the plant's grid, bit
+  for bit the embedded graph's t;
+* publishes ``actuator/force`` (effort = u, already saturated by the core),
+  header.stamp = the ``body/corners`` stamp it answers; a repeated sample (the
+  plant's discovery retry) is answered with the same message, never by a
+  second update;
+* rejects and counts a non-finite or malformed input, and never publishes a
+  non-finite force (the plant's watchdog covers the gap).
+
+Parameters come from the registry entry's spec table; ``sample_time`` is
+read-only.  ``ros2 param set`` of a gain is validated by its spec and by the
+controller factory, and applied between two samples by building a fresh core:
+the controller's state (integrators, observers, adaptation) starts again
+from zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from halfcar_plant.parameters import ParameterError, ParamSpec
+from halfcar_plant.plant_node import PAIR, TOPIC_QOS, finite_pair, pair_names_ok, stamp_ns
+from halfcar_plant.ros_parameters import SpecParameters
+
+from . import registry
+from .base import Measurement
+
+CONTROLLER_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('sample_time', 1.0e-3, 'controller sample time dt [s] passed to update(); '
+              'must be 1 / plant_node.rate_hz', low=5.0e-5, high=1.0e-2),
+)
+"""Node-only parameters of every controller node."""
+
+_BUFFERED = 64
+"""Unpaired samples kept per input topic."""
+
+
+def runtime_parameters(entry: registry.ControllerEntry) -> tuple[ParamSpec, ...]:
+    """The entry's parameter table, settable at run time (gains change with ros2 param set)."""
+    return tuple(replace(spec, read_only=False) for spec in entry.parameters)
+
+
+class ControllerNode(Node):
+    """Serve the controller `controller` of the registry on the graph's topics.
+
+    Parameters
+    ----------
+    controller : str
+        Registry name: ``passive``, ``pid``, ``ipid`` or ``mfaflc``.
+    """
+
+    def __init__(self, controller: str = 'passive'):
+        self.entry = registry.get(controller)
+        super().__init__(self.entry.node_name)
+        self.core_names = tuple(s.name for s in self.entry.parameters)
+        self.params = SpecParameters(self, runtime_parameters(self.entry),
+                                     CONTROLLER_NODE_PARAMETERS,
+                                     check=self._check, on_change=self._apply)
+        self.dt = float(self.params.values['sample_time'])
+        self.core = self.entry.create(self._core_values(self.params.values))
+        self._pending_core = None
+        self.pub = self.create_publisher(JointState, 'actuator/force', TOPIC_QOS)
+        self.sub_corners = self.create_subscription(
+            JointState, 'body/corners', self.corners_callback, TOPIC_QOS)
+        self.sub_deflection = self.create_subscription(
+            JointState, 'suspension/deflection', self.deflection_callback, TOPIC_QOS)
+        self.corners: dict[int, JointState] = {}
+        self.deflection: dict[int, JointState] = {}
+        self.last_ns = None
+        self.last_msg = None
+        self.rejected = 0
+        self.bad_outputs = 0
+        self.get_logger().info(f'{controller} controller, sample time {self.dt:g} s')
+
+    # -- parameters -----------------------------------------------------------------------
+    def _core_values(self, values: dict) -> dict:
+        return {name: values[name] for name in self.core_names}
+
+    def _check(self, values: dict) -> None:
+        # The factory may refuse a combination the specs allow one by one.
+        self._pending_core = self.entry.create(self._core_values(values))
+
+    def _apply(self, changed: set, values: dict) -> None:
+        # Runs in the executor between two samples: the next update uses the new core.
+        self.core = self._pending_core or self.entry.create(self._core_values(values))
+        self._pending_core = None
+        self.get_logger().info(f'{", ".join(sorted(changed))} changed: controller rebuilt, '
+                               'its state starts from zero')
+
+    # -- inputs ---------------------------------------------------------------------------
+    def corners_callback(self, msg: JointState) -> None:
+        """Buffer a body/corners sample and answer when its deflection sample is there."""
+        if not (finite_pair(msg.position) and finite_pair(msg.velocity)
+                and finite_pair(msg.effort) and pair_names_ok(msg)):
+            self.rejected += 1
+            return
+        ns = stamp_ns(msg.header.stamp)
+        if self._seen(ns):
+            return
+        self.corners[ns] = msg
+        self._answer(ns)
+
+    def deflection_callback(self, msg: JointState) -> None:
+        """Buffer a suspension/deflection sample and answer when its corners sample is there."""
+        if not (finite_pair(msg.position) and finite_pair(msg.velocity) and pair_names_ok(msg)):
+            self.rejected += 1
+            return
+        ns = stamp_ns(msg.header.stamp)
+        if self._seen(ns):
+            return
+        self.deflection[ns] = msg
+        self._answer(ns)
+
+    def _seen(self, ns: int) -> bool:
+        """True for a sample already answered (the answer is sent again)."""
+        if self.last_ns is None or ns > self.last_ns:
+            return False
+        if ns == self.last_ns:
+            self.pub.publish(self.last_msg)
+            return True
+        # Time went backwards: the plant was restarted.  Start from scratch.
+        self.get_logger().warning(f'sample at {ns * 1e-9:.3f} s is older than the last one '
+                                  f'({self.last_ns * 1e-9:.3f} s): plant restarted? '
+                                  'controller reset')
+        self.core.reset()
+        self.corners.clear()
+        self.deflection.clear()
+        self.last_ns = self.last_msg = None
+        return False
+
+    def _answer(self, ns: int) -> None:
+        c = self.corners.get(ns)
+        d = self.deflection.get(ns)
+        if c is None or d is None:
+            for buf in (self.corners, self.deflection):
+                if len(buf) > _BUFFERED:
+                    del buf[min(buf)]
+            return
+        for buf in (self.corners, self.deflection):
+            for old in [k for k in buf if k <= ns]:
+                del buf[old]
+        meas = Measurement(np.array(c.position, dtype=float), np.array(c.velocity, dtype=float),
+                           np.array(c.effort, dtype=float), np.array(d.position, dtype=float),
+                           np.array(d.velocity, dtype=float))
+        k = round(ns * 1e-9 / self.dt)
+        t = k * self.dt if abs(k * self.dt * 1e9 - ns) < 1.0 else ns * 1e-9
+        u = np.asarray(self.core.update(t, meas, self.dt), dtype=float)
+        if u.shape != (2,) or not (math.isfinite(u[0]) and math.isfinite(u[1])):
+            self.bad_outputs += 1
+            if self.bad_outputs == 1:
+                self.get_logger().error(f'controller output {u!r} at t = {t:.6f} s is not two '
+                                        'finite numbers: not published (the plant holds, then '
+                                        'fails safe)')
+            return
+        out = JointState(name=list(PAIR))
+        out.header.stamp = c.header.stamp
+        out.effort = u.tolist()
+        self.pub.publish(out)
+        self.last_ns, self.last_msg = ns, out
+
+
+def main(args=None, controller: str = 'passive'):
+    """Run the controller node `controller` until Ctrl-C; exit 2 on a bad parameter."""
+    rclpy.init(args=args)
+    try:
+        node = ControllerNode(controller)
+    except (ParameterError, ValueError) as exc:
+        get_logger(f'{controller}_node').fatal(str(exc))
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
