@@ -1,16 +1,16 @@
 """The ROS 2 node layer, checked where rclpy is absent (issue 4).
 
 rclpy cannot be installed here, so the node modules are never imported in
-this file: they are parsed (ast) and their parameter tables and the run
-parameter builder are executed from their own source against the real
-ROS-free cores.  What needs a real Jazzy is in test_ros_nodes.py (skipped
+this file: they are parsed (ast) to check what they declare, while their
+parameter tables and the run parameter builder live in the ROS-free cores
+and are imported directly.  What needs a real Jazzy is in test_ros_nodes.py (skipped
 without rclpy).  Covered here:
 
 * importing the cores (every module of the four packages except the node
   modules) does not import rclpy or any ROS message package;
 * the node modules declare their parameters from the spec tables the
   embedded graph uses, and the node-only tables are valid specs;
-* the parameter file written for a run (`composed.run_parameters`) equals
+* the parameter file written for a run (`run_config.run_parameters`) equals
   what `scenarios.build` gives the embedded graph, and reads back through
   `config.load_params_file`;
 * every console_script points at an existing module-level ``main``;
@@ -80,25 +80,6 @@ def core_modules() -> list[str]:
     return out
 
 
-def load_definitions(module: str, names: set[str], env: dict) -> dict:
-    """Execute the top-level assignments/functions `names` of `module`'s source in `env`."""
-    tree = parse(module_file(module))
-    body = []
-    for node in tree.body:
-        if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name in names:
-            body.append(node)
-        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
-            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
-            if any(isinstance(t, ast.Name) and t.id in names for t in targets):
-                body.append(node)
-    found = {n.name if hasattr(n, 'name') else
-             (n.targets[0].id if isinstance(n, ast.Assign) else n.target.id) for n in body}
-    assert found == names, f'{module}: not found {names - found}'
-    code = compile(ast.Module(body=body, type_ignores=[]), str(module_file(module)), 'exec')
-    exec(code, env)  # noqa: S102 - the project's own source
-    return env
-
-
 # ------------------------------------------------------------------------------ cores
 
 def test_cores_do_not_import_rclpy():
@@ -163,6 +144,7 @@ def test_plant_node_declares_the_embedded_graph_table():
     tree = parse(module_file('halfcar_plant.plant_node'))
     imp = _imports(tree)
     assert imp['PLANT_PARAMETERS'] == '.parameters'
+    assert imp['PLANT_NODE_PARAMETERS'] == '.parameters'
     assert imp['SpecParameters'] == '.ros_parameters'
     assert imp['Plant'] == '.plant' and imp['CommandGate'] == '.plant'
     (call,) = _calls(tree, 'SpecParameters')
@@ -174,7 +156,7 @@ def test_road_node_declares_the_embedded_graph_table():
     tree = parse(module_file('road_profile.road_node'))
     imp = _imports(tree)
     assert imp['ROAD_PARAMETERS'] == '.profiles' and imp['make_road'] == '.profiles'
-    assert imp['PLANT_PARAMETERS'] == 'halfcar_plant.parameters'
+    assert imp['ROAD_NODE_PARAMETERS'] == '.profiles'
     (call,) = _calls(tree, 'SpecParameters')
     assert _arg_names(call) == ['self', 'ROAD_PARAMETERS', 'ROAD_NODE_PARAMETERS']
     assert _calls(tree, 'make_road')
@@ -194,18 +176,14 @@ def test_controller_node_declares_the_registry_table():
 
 @pytest.fixture(scope='module')
 def node_tables():
-    """The node-only tables, executed from the node modules' own source."""
-    from halfcar_controller import registry
-    from halfcar_plant.parameters import BOOL, PLANT_PARAMETERS, ParamSpec
-    from road_profile.profiles import ROAD_PARAMETERS
+    """The node-only tables, from the ROS-free cores the node modules import them from."""
+    from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
+    from halfcar_plant.parameters import PLANT_NODE_PARAMETERS
+    from road_profile.profiles import ROAD_NODE_PARAMETERS
 
-    env = {'ParamSpec': ParamSpec, 'BOOL': BOOL, 'PLANT_PARAMETERS': PLANT_PARAMETERS,
-           'ROAD_PARAMETERS': ROAD_PARAMETERS}
-    load_definitions('halfcar_plant.plant_node', {'PLANT_NODE_PARAMETERS'}, env)
-    load_definitions('road_profile.road_node', {'_SHARED', 'ROAD_NODE_PARAMETERS'}, env)
-    load_definitions('halfcar_controller.controller_node', {'CONTROLLER_NODE_PARAMETERS'}, env)
-    env['registry'] = registry
-    return env
+    return {'PLANT_NODE_PARAMETERS': PLANT_NODE_PARAMETERS,
+            'ROAD_NODE_PARAMETERS': ROAD_NODE_PARAMETERS,
+            'CONTROLLER_NODE_PARAMETERS': CONTROLLER_NODE_PARAMETERS}
 
 
 def test_node_only_tables_are_valid_and_disjoint(node_tables):
@@ -230,25 +208,11 @@ def test_node_only_tables_are_valid_and_disjoint(node_tables):
 
 
 @pytest.fixture(scope='module')
-def composed(node_tables):
-    """`run_parameters`, `write_parameters_file`, RECORDED_TOPICS from composed.py's source."""
-    from pathlib import Path as _Path
+def composed():
+    """`run_parameters`, `write_parameters_file`, RECORDED_TOPICS (ROS-free, run_config.py)."""
+    from halfcar_bringup import run_config
 
-    import yaml as _yaml
-
-    from halfcar_bringup import config, scenarios
-    from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve
-    from road_profile.profiles import ROAD_PARAMETERS
-
-    env = dict(node_tables)
-    env.update(PLANT_PARAMETERS=PLANT_PARAMETERS, ROAD_PARAMETERS=ROAD_PARAMETERS,
-               ParameterError=ParameterError, resolve=resolve, Path=_Path, yaml=_yaml,
-               check_nodes=config.check_nodes, load_params_file=config.load_params_file,
-               overrides_for=config.overrides_for, PRESETS=scenarios.PRESETS,
-               RunSpec=scenarios.RunSpec)
-    return load_definitions('halfcar_bringup.composed', {
-        'DEFAULT_NAMESPACE', 'RECORDED_TOPICS', '_split', '_plain', 'run_parameters',
-        'write_parameters_file'}, env)
+    return vars(run_config)
 
 
 @pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc'])
@@ -324,9 +288,15 @@ def test_run_parameters_take_a_params_file(composed, tmp_path):
     with pytest.raises(ParameterError, match='sprung_mas'):
         composed['run_parameters']('pid', 'bump', None, str(unknown))
     other = tmp_path / 'other.yaml'
-    other.write_text('ipid_node:\n  ros__parameters:\n    kp: 1.0\n')
-    with pytest.raises(ParameterError, match='ipid_node is not a node of this graph'):
+    other.write_text('lqr_node:\n  ros__parameters:\n    kp: 1.0\n')
+    with pytest.raises(ParameterError, match='lqr_node is not a node of this graph'):
         composed['run_parameters']('pid', 'bump', None, str(other))
+    shared = tmp_path / 'shared.yaml'  # one file tuning every controller serves any of them
+    shared.write_text('ipid_node:\n  ros__parameters:\n    force_limit: 2000.0\n')
+    assert 'ipid_node' not in composed['run_parameters']('pid', 'bump', None, str(shared))
+    shared.write_text('ipid_node:\n  ros__parameters:\n    force_limit: -1.0\n')
+    with pytest.raises(ParameterError, match=r'ipid_node\.force_limit = -1\.0'):
+        composed['run_parameters']('pid', 'bump', None, str(shared))
 
 
 def test_recorded_topics_are_the_bag_topics(composed):
@@ -555,8 +525,8 @@ def test_numpy_is_the_array_type_of_the_cores():
 
 
 def test_stamp_grid_round_trips():
-    env = load_definitions('halfcar_plant.plant_node', {'NS_PER_S', 'step_ns', 'ns_step'}, {})
-    step_ns, ns_step = env['step_ns'], env['ns_step']
+    from halfcar_plant.plant import ns_step, step_ns
+
     for rate in (100, 1000, 3000, 20000):
         for k in (0, 1, 2, 999, 1000, 123456, 10**7):
             ns = step_ns(k, rate)

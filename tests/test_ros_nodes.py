@@ -37,13 +37,13 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from halfcar_bringup.composed import RECORDED_TOPICS, run_parameters  # noqa: E402
-from halfcar_bringup.composed import write_parameters_file  # noqa: E402
+from halfcar_bringup.run_config import RECORDED_TOPICS, run_parameters  # noqa: E402
+from halfcar_bringup.run_config import write_parameters_file  # noqa: E402
 from halfcar_bringup.scenarios import RunSpec, simulate  # noqa: E402
 from halfcar_controller.controller_node import ControllerNode  # noqa: E402
 from halfcar_plant.parameters import ParameterError  # noqa: E402
 from halfcar_plant.plant_node import PlantNode, TOPIC_QOS, ns_stamp, stamp_ns  # noqa: E402
-from halfcar_plant.plant_node import step_ns  # noqa: E402
+from halfcar_plant.plant import step_ns  # noqa: E402
 from road_profile.road_node import RoadNode  # noqa: E402
 
 pytestmark = pytest.mark.ros

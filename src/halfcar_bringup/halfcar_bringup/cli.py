@@ -16,7 +16,8 @@ from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve
 from road_profile.profiles import ROAD_PARAMETERS
 
 from . import config
-from .scenarios import PRESETS, RunSpec
+from .run_config import embedded_spec, run_parameters
+from .scenarios import PRESETS, RunSpec, build
 
 DEFAULT_OUT = 'bags'
 
@@ -35,23 +36,21 @@ def node_sources(args) -> list[dict[str, dict[str, Any]]]:
 
 
 def make_spec(controller: str, road: str, duration, sources, seed=None) -> RunSpec:
-    """A `RunSpec` whose every override is checked against its node's table, before any I/O."""
-    entry = registry.get(controller)
+    """A `RunSpec` whose every override is checked against its node's table, before any I/O.
+
+    The values come from `run_config.run_parameters`, the builder of the ROS
+    parameter files, so a ROS run and an embedded run of the same inputs agree.
+    """
+    registry.get(controller)
     if road not in PRESETS:
         raise CliError(f'--road {road!r} is not known: expected one of {", ".join(PRESETS)}')
-    nodes = ['plant_node', 'road_node'] + [e.node_name for e in registry.CONTROLLERS.values()]
-    config.check_nodes(nodes, *sources)
-    plant = config.overrides_for('plant_node', *sources,
-                                 accepted=[s.name for s in PLANT_PARAMETERS])
-    road_params = config.overrides_for('road_node', *sources,
-                                       accepted=[s.name for s in ROAD_PARAMETERS])
-    ctrl = config.overrides_for(entry.node_name, *sources,
-                                accepted=[s.name for s in entry.parameters])
     if seed is not None:
-        road_params['seed'] = seed
-    spec = RunSpec(controller, road, duration, plant, road_params, ctrl)
-    from .scenarios import build
-    build(spec)  # validates every value; raises ParameterError / ValueError
+        sources = [*sources, {'road_node': {'seed': seed}}]
+    if duration is not None:
+        RunSpec(controller, road, duration).resolved_duration()  # its own message
+    params = run_parameters(controller, road, duration, sources=sources)
+    spec = embedded_spec(controller, road, params)
+    build(spec)  # combinations only the cores can judge
     return spec
 
 

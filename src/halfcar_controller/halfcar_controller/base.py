@@ -12,6 +12,15 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from halfcar_plant.parameters import ParamSpec
+
+
+CONTROLLER_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('sample_time', 1.0e-3, 'controller sample time dt [s] passed to update(); '
+              'must be 1 / plant_node.rate_hz', low=5.0e-5, high=1.0e-2),
+)
+"""Node-only parameters of every controller node (the embedded graph passes the plant's dt)."""
+
 
 class Measurement(NamedTuple):
     """One sample of the plant as the controller sees it (SPEC section 2).

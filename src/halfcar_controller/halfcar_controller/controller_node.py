@@ -54,13 +54,8 @@ from halfcar_plant.plant_node import PAIR, TOPIC_QOS, finite_pair, pair_names_ok
 from halfcar_plant.ros_parameters import SpecParameters
 
 from . import registry
-from .base import Measurement
+from .base import CONTROLLER_NODE_PARAMETERS, Measurement
 
-CONTROLLER_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec('sample_time', 1.0e-3, 'controller sample time dt [s] passed to update(); '
-              'must be 1 / plant_node.rate_hz', low=5.0e-5, high=1.0e-2),
-)
-"""Node-only parameters of every controller node."""
 
 _BUFFERED = 64
 """Unpaired samples kept per input topic."""

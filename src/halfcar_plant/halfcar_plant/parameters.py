@@ -173,3 +173,21 @@ PLANT_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('command_timeout', 0.02, 'a command older than this [s, sim time] is replaced by '
               'u = 0 (the passive fail-safe)', low=1.0e-3, high=10.0),
 )
+
+PLANT_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('duration', 0.0, 'simulated time to run [s]; the plant stops stepping after '
+              'round(duration * rate_hz) steps and exits; 0 runs until stopped',
+              low=0.0, high=86400.0),
+    ParamSpec('lockstep_wait', 0.05, 'lockstep: wall time [s] to wait for the command '
+              'answering a sample before stepping with the held command (watchdog)',
+              low=1.0e-3, high=10.0),
+    ParamSpec('lockstep_retry', 0.02, 'lockstep: wall time [s] after which an unanswered '
+              '/clock (and the pending controller inputs) are published again',
+              low=1.0e-3, high=1.0),
+    ParamSpec('wait_for_recorder', False, 'before step 0, also wait until a recorder '
+              'subscribes to every recorded topic', BOOL),
+    ParamSpec('report_period', 5.0, 'wall time between progress reports [s]',
+              low=0.5, high=3600.0),
+)
+"""Node-only parameters of plant_node: lockstep and run control, which the embedded graph
+accepts in a parameter file and has no use for."""

@@ -13,6 +13,19 @@ import numpy as np
 from .integrators import rk4_step
 from .model import NSTATES, Outputs, VehicleParams, derivatives, outputs
 
+NS_PER_S = 1_000_000_000
+"""Stamps are integer nanoseconds, as in ``builtin_interfaces/Time`` and MCAP log times."""
+
+
+def step_ns(k: int, rate_hz: int) -> int:
+    """Stamp [ns] of step `k` on the grid t_k = k / rate_hz, rounded to the nanosecond."""
+    return (2 * k * NS_PER_S + rate_hz) // (2 * rate_hz)
+
+
+def ns_step(ns: int, rate_hz: int) -> int:
+    """Step index of stamp `ns` [ns] on the rate_hz grid (nearest)."""
+    return (2 * ns * rate_hz + NS_PER_S) // (2 * NS_PER_S)
+
 
 def all_finite(values) -> bool:
     """True when every element of `values` is a finite number."""

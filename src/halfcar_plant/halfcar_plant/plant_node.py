@@ -38,8 +38,8 @@ are connected (and, with ``wait_for_recorder``, a recorder on every topic).
 Realtime: a steady 1/rate_hz timer applies the latest command and the latest
 road sample; late ticks and stale commands are counted and reported.
 
-This module also defines the stamp grid shared by every node of the graph
-(`step_ns`, `ns_step`, `stamp_ns`) and the topic QoS.
+This module also defines the message stamp conversions and the topic QoS
+shared by every node of the graph (the stamp grid itself is `plant.step_ns`).
 """
 
 from __future__ import annotations
@@ -65,8 +65,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from .model import VehicleParams
-from .parameters import BOOL, PLANT_PARAMETERS, ParameterError, ParamSpec
-from .plant import CommandGate, Plant
+from .parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
+from .plant import NS_PER_S, CommandGate, Plant, ns_step, step_ns
 from .ros_parameters import SpecParameters
 
 TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -86,34 +86,6 @@ endpoint a little before every writer has matched it."""
 
 PAIR = ['front', 'rear']
 STATE_NAMES = ['heave', 'pitch', 'wheel_front', 'wheel_rear']
-NS_PER_S = 1_000_000_000
-
-PLANT_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec('duration', 0.0, 'simulated time to run [s]; the plant stops stepping after '
-              'round(duration * rate_hz) steps and exits; 0 runs until stopped',
-              low=0.0, high=86400.0),
-    ParamSpec('lockstep_wait', 0.05, 'lockstep: wall time [s] to wait for the command '
-              'answering a sample before stepping with the held command (watchdog)',
-              low=1.0e-3, high=10.0),
-    ParamSpec('lockstep_retry', 0.02, 'lockstep: wall time [s] after which an unanswered '
-              '/clock (and the pending controller inputs) are published again',
-              low=1.0e-3, high=1.0),
-    ParamSpec('wait_for_recorder', False, 'before step 0, also wait until a recorder '
-              'subscribes to every recorded topic', BOOL),
-    ParamSpec('report_period', 5.0, 'wall time between progress reports [s]',
-              low=0.5, high=3600.0),
-)
-"""Node-only parameters of plant_node (the embedded graph has no use for them)."""
-
-
-def step_ns(k: int, rate_hz: int) -> int:
-    """Stamp [ns] of step `k` on the grid t_k = k / rate_hz, rounded to the nanosecond."""
-    return (2 * k * NS_PER_S + rate_hz) // (2 * rate_hz)
-
-
-def ns_step(ns: int, rate_hz: int) -> int:
-    """Step index of stamp `ns` [ns] on the rate_hz grid (nearest)."""
-    return (2 * ns * rate_hz + NS_PER_S) // (2 * NS_PER_S)
 
 
 def stamp_ns(stamp) -> int:

@@ -34,7 +34,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from halfcar_plant.parameters import INTEGER, STRING, ParameterError, ParamSpec, resolve
+from halfcar_plant.parameters import (INTEGER, PLANT_PARAMETERS, STRING, ParameterError,
+                                      ParamSpec, resolve)
 
 __all__ = [
     'ISO_CLASSES', 'N0', 'N00', 'ROAD_PARAMETERS', 'BumpRoad', 'SineRoad', 'RandomRoad',
@@ -79,6 +80,11 @@ ROAD_PARAMETERS: tuple[ParamSpec, ...] = (
               'the same road', INTEGER, low=0, high=2**31 - 1),
 )
 """Parameters of ``road_node`` (SPEC section 4); all read-only."""
+
+ROAD_NODE_PARAMETERS: tuple[ParamSpec, ...] = tuple(
+    s for s in PLANT_PARAMETERS if s.name in ('mode', 'rate_hz'))
+"""Node-only parameters of road_node: the plant's own ``mode`` and ``rate_hz`` specs (the
+road follows the plant's clock; the embedded graph takes both from the plant)."""
 
 
 # --------------------------------------------------------------------------- ISO 8608

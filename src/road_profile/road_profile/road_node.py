@@ -39,16 +39,13 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError
-from halfcar_plant.plant_node import PAIR, TOPIC_QOS, ns_stamp, ns_step, stamp_ns, step_ns
+from halfcar_plant.parameters import ParameterError
+from halfcar_plant.plant import ns_step, step_ns
+from halfcar_plant.plant_node import PAIR, TOPIC_QOS, ns_stamp, stamp_ns
 from halfcar_plant.ros_parameters import SpecParameters
 
-from .profiles import ROAD_PARAMETERS, make_road
+from .profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, make_road
 
-_SHARED = ('mode', 'rate_hz')
-ROAD_NODE_PARAMETERS = tuple(s for s in PLANT_PARAMETERS if s.name in _SHARED
-                             and s.name not in {r.name for r in ROAD_PARAMETERS})
-"""Node-only parameters of road_node: the plant's own ``mode`` and ``rate_hz`` specs."""
 
 
 class RoadNode(Node):
