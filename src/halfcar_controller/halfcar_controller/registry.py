@@ -10,14 +10,81 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
-from halfcar_plant.parameters import ParamSpec, resolve
+from halfcar_plant.parameters import BOOL, ParamSpec, resolve
 
 from .base import PassiveController
+from .ipid import IPIDController
+from .mfaflc import MFAFLCController
+from .pid import PIDController, TravelReference
 
-FORCE_LIMIT = ParamSpec('force_limit', 2500.0, 'saturation of the commanded force |u| [N], eq. (10)',
-                        low=0.0, high=1.0e6)
+FORCE_LIMIT = ParamSpec('force_limit', 2500.0,
+                        'saturation of the commanded force |u| [N], eq. (10)', low=0.0, high=1.0e6)
 
 PASSIVE_PARAMETERS: tuple[ParamSpec, ...] = (FORCE_LIMIT,)
+
+# --- shared gains: the paper's one set (section 4), and the ultra-local model's alpha
+_KP = ParamSpec('kp', 18.1409, 'proportional gain kp of the error e = y* - y [1/s] (paper, '
+                'section 4); the force is kp e / alpha', low=0.0, high=1.0e4)
+_KI = ParamSpec('ki', 18.1413, 'integral gain ki of int(e) [1/s^2] (paper, section 4)',
+                low=0.0, high=1.0e5)
+_KD = ParamSpec('kd', 0.0021, 'derivative gain kd of de/dt [no unit] (paper, section 4); '
+                'de/dt from the measured corner acceleration', low=0.0, high=10.0)
+_ALPHA = ParamSpec('alpha', 0.1, 'input gain alpha of the ultra-local model y\' = F + alpha u '
+                   '[m/s^2 per N], eq. (11); also scales the PID gains to a force',
+                   low=1.0e-6, high=100.0)
+_TRAVEL = (
+    ParamSpec('travel_protection', True, 'beyond the paper: near the travel limit, ask the body '
+              'corner to follow its wheel (y* != 0); false = the paper-only controller', BOOL),
+    ParamSpec('travel_start', 0.07, 'deflection |d| [m] beyond which travel protection acts '
+              '(limit 0.1 m)', low=0.0, high=1.0),
+    ParamSpec('travel_rate', 20.0, 'travel protection reference gain [1/s]: y* = -rate '
+              '(d - start sgn d) beyond start', low=0.0, high=1.0e4),
+)
+
+PID_PARAMETERS: tuple[ParamSpec, ...] = (FORCE_LIMIT, _KP, _KI, _KD, _ALPHA) + _TRAVEL
+
+IPID_PARAMETERS: tuple[ParamSpec, ...] = (
+    FORCE_LIMIT, _KP, _KI,
+    ParamSpec('kd', 0.0, 'derivative gain kd [no unit] of the iPID form; 0 = the paper\'s '
+              'iPI of eq. (12)', low=0.0, high=10.0),
+    _ALPHA,
+    ParamSpec('eso_bandwidth', 81.0, 'linear ESO bandwidth w0 [rad/s] (poles at -w0) '
+              'estimating F of y\' = F + alpha u', low=1.0, high=2000.0),
+) + _TRAVEL
+
+MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = (
+    FORCE_LIMIT, _KP, _KI, _ALPHA,
+    ParamSpec('eso_bandwidth', 100.0, 'linear ESO bandwidth w0 [rad/s] of the MFAFLC',
+              low=1.0, high=2000.0),
+    ParamSpec('fo_order', 1.5, 'order lambda of the fractional surface (19), 1 < lambda < 2 '
+              '[no unit]', low=1.001, high=1.999),
+    ParamSpec('fo_gain', 1.0, 'gain k of the surface s = e + k D^(lambda-1) sig(e)^a '
+              '[s^(lambda-1), for a = 1]', low=0.0, high=100.0),
+    ParamSpec('fo_exponent', 1.0, 'exponent a of sig(e)^a = |e|^a sgn(e) [no unit]',
+              low=0.01, high=5.0),
+    ParamSpec('eta1', 3.0, 'linear reaching gain eta1 [1/s] of (29)', low=0.0, high=1.0e4),
+    ParamSpec('eta2', 0.2, 'robust gain eta2 [m/s^2] of (29), > the fuzzy approximation error',
+              low=0.0, high=1.0e3),
+    ParamSpec('boundary_layer', 0.02, 'width phi [m/s] of the boundary layer: sat(s/phi) '
+              'replaces sgn(s)', low=1.0e-9, high=10.0),
+    ParamSpec('gamma', 10.0, 'adaptation gain gamma of theta\' = gamma s xi(x), (31) '
+              '[1/s^2 in SI]', low=0.0, high=1.0e6),
+    ParamSpec('theta_max', 5.0, 'projection bound |theta_l| <= theta_max on each fuzzy '
+              'consequent [m/s^2]', low=0.0, high=1.0e4),
+    ParamSpec('leakage', 1.0, 'sigma-modification leakage of the adaptive law [1/s]',
+              low=0.0, high=1.0e3),
+    ParamSpec('fuzzy_int_range', 0.01, 'outermost membership centre of x1 = int(e) [m]; five '
+              'Gaussians evenly spaced on [-range, range]', low=1.0e-6, high=10.0),
+    ParamSpec('fuzzy_err_range', 0.05, 'outermost membership centre of x2 = e [m/s]',
+              low=1.0e-6, high=100.0),
+    ParamSpec('fuzzy_sigma_ratio', 0.5, 'Gaussian width / centre spacing [no unit]',
+              low=0.05, high=10.0),
+    ParamSpec('fo_filter_hz', 50.0, 'corner frequency [Hz] of a first-order low-pass on sig(e)^a '
+              'before the GL derivatives (band-limited fractional differentiator); 0 = off',
+              low=0.0, high=500.0),
+    ParamSpec('gl_memory', 1.0, 'short-memory window of the Grunwald-Letnikov derivative [s]',
+              low=1.0e-3, high=60.0),
+) + _TRAVEL
 
 
 @dataclass(frozen=True)
@@ -42,8 +109,36 @@ def _passive(values):
     return PassiveController(values['force_limit'])
 
 
+def _travel(values):
+    if not values['travel_protection']:
+        return None
+    return TravelReference(values['travel_start'], values['travel_rate'])
+
+
+def _pid(values):
+    return PIDController(values['kp'], values['ki'], values['kd'], values['alpha'],
+                         values['force_limit'], _travel(values))
+
+
+def _ipid(values):
+    return IPIDController(values['kp'], values['ki'], values['kd'], values['alpha'],
+                          values['eso_bandwidth'], values['force_limit'], _travel(values))
+
+
+def _mfaflc(values):
+    v = values
+    return MFAFLCController(
+        v['kp'], v['ki'], v['alpha'], v['eso_bandwidth'], v['fo_order'], v['fo_gain'],
+        v['fo_exponent'], v['eta1'], v['eta2'], v['boundary_layer'], v['gamma'], v['theta_max'],
+        v['leakage'], v['fuzzy_int_range'], v['fuzzy_err_range'], v['fuzzy_sigma_ratio'],
+        v['gl_memory'], v['force_limit'], _travel(v), v['fo_filter_hz'])
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     'passive': ControllerEntry('passive', PASSIVE_PARAMETERS, _passive),
+    'pid': ControllerEntry('pid', PID_PARAMETERS, _pid),
+    'ipid': ControllerEntry('ipid', IPID_PARAMETERS, _ipid),
+    'mfaflc': ControllerEntry('mfaflc', MFAFLC_PARAMETERS, _mfaflc),
 }
 
 

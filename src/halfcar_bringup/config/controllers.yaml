@@ -1,0 +1,95 @@
+# Controller gains and options, one ROS node each (SPEC sections 4 and 8).
+# The ParamSpec defaults in halfcar_controller/registry.py equal these values
+# (tests/test_controllers.py checks it). Derivations: docs/controllers.md.
+
+passive_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+
+pid_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # the paper's kp (section 4) [1/s]; one set of gains for PID, iPID and MFAFLC
+    kp: 18.1409
+    # the paper's ki (section 4) [1/s^2]
+    ki: 18.1413
+    # the paper's kd (section 4) [-]; de/dt is the measured corner acceleration
+    kd: 0.0021
+    # ultra-local input gain alpha [m/s^2 per N]; 0.1 reproduces the paper's PID and iPID results (SPEC 8)
+    alpha: 0.1
+    # beyond the paper: follow the wheel near the travel limit; false = the paper-only law
+    travel_protection: true
+    # deflection [m] where travel protection starts: 70 % of the 0.1 m limit
+    travel_start: 0.07
+    # travel protection gain [1/s]: the excess deflection is taken back in about 1/rate = 50 ms
+    travel_rate: 20.0
+
+ipid_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # the paper's kp (section 4) [1/s]; one set of gains for PID, iPID and MFAFLC
+    kp: 18.1409
+    # the paper's ki (section 4) [1/s^2]
+    ki: 18.1413
+    # 0: the paper's iPI of eq. (12); a nonzero value gives the iPID form
+    kd: 0.0
+    # ultra-local input gain alpha [m/s^2 per N]; 0.1 reproduces the paper's PID and iPID results (SPEC 8)
+    alpha: 0.1
+    # ESO bandwidth w0 [rad/s]: 81 reproduces the paper's iPID number, 0.862 deg/s (SPEC 8 found ~80)
+    eso_bandwidth: 81.0
+    # beyond the paper: follow the wheel near the travel limit; false = the paper-only law
+    travel_protection: true
+    # deflection [m] where travel protection starts: 70 % of the 0.1 m limit
+    travel_start: 0.07
+    # travel protection gain [1/s]: the excess deflection is taken back in about 1/rate = 50 ms
+    travel_rate: 20.0
+
+mfaflc_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # the paper's kp [1/s]; in (12) + (29) kp e cancels, kept for the iPI part and the docs
+    kp: 18.1409
+    # the paper's ki [1/s^2]; cancels like kp (docs/controllers.md)
+    ki: 18.1413
+    # ultra-local input gain alpha [m/s^2 per N]; 0.1 reproduces the paper's PID and iPID results (SPEC 8)
+    alpha: 0.1
+    # ESO bandwidth [rad/s]: 100; higher isolates the body more but excites wheel hop (tyre load binds)
+    eso_bandwidth: 100.0
+    # lambda of (19), 1 < lambda < 2: 1.5, a 45 deg phase lead of s at every frequency (1.4 was worse)
+    fo_order: 1.5
+    # k of (19) [s^0.5]: comfort grows with k and so does the tyre load (worst 0.955 of static at 1.0)
+    fo_gain: 1.0
+    # a of sig(e)^a: 1; a < 1 has an infinite gain at e = 0 and chatters at 1 kHz
+    fo_exponent: 1.0
+    # linear reaching gain eta1 [1/s] of (29): 3; 6 helps the sine road and costs bump pitch
+    eta1: 3.0
+    # robust gain eta2 [m/s^2] of (29): above the fuzzy approximation error, small enough not to chatter
+    eta2: 0.2
+    # phi [m/s]: sat(s/phi) replaces sgn(s) in (29); inside, eta2/phi adds a linear gain
+    boundary_layer: 0.02
+    # adaptation gain of (31): the paper's 5000 rings at sqrt(gamma) = 70 rad/s (bump never settles); 10 is damped
+    gamma: 10.0
+    # projection bound on each consequent [m/s^2]: |f_hat| <= theta_max since xi sums to one
+    theta_max: 5.0
+    # sigma-modification [1/s]: forgets slowly, so the adaptation cannot hold the body still (travel)
+    leakage: 1.0
+    # outermost centre of x1 = int(e) [m]: the corner displacements of the paper's roads
+    fuzzy_int_range: 0.01
+    # outermost centre of x2 = e [m/s]: the corner velocities of the paper's roads
+    fuzzy_err_range: 0.05
+    # Gaussian width / centre spacing: 0.5, neighbours cross at exp(-1/2) = 0.61
+    fuzzy_sigma_ratio: 0.5
+    # band limit [Hz] of the fractional differentiator; without it k > 0.5 chatters at 1 kHz
+    fo_filter_hz: 50.0
+    # short-memory window of the GL derivative [s]: 1 s = 1000 samples; error bound in docs
+    gl_memory: 1.0
+    # beyond the paper: follow the wheel near the travel limit; false = the paper-only law
+    travel_protection: true
+    # deflection [m] where travel protection starts: 70 % of the 0.1 m limit
+    travel_start: 0.07
+    # travel protection gain [1/s]: the excess deflection is taken back in about 1/rate = 50 ms
+    travel_rate: 20.0

@@ -1,0 +1,114 @@
+"""Linear extended state observer (ESO) of the ultra-local model y' = F + alpha u.
+
+The ultra-local model of model-free control (eq. 11 with nu = 1) treats the
+unknown dynamics ``F`` as an extra state with zero derivative.  The observer
+
+    y_hat' = F_hat + alpha u + beta1 (y - y_hat)
+    F_hat' =                   beta2 (y - y_hat),     beta1 = 2 w0, beta2 = w0^2
+
+places both observer poles at ``-w0`` (bandwidth parametrisation, Gao 2003):
+the estimate follows the true ``F`` through ``F_hat / F = w0^2 / (s + w0)^2``.
+
+It is discretised exactly for a zero-order hold on ``u`` (the plant holds
+the force over a step) and a first-order hold on ``y`` (linear between
+samples), by one matrix exponential computed once: exact at any ``w0 dt`` for
+a measurement that ramps over the step (a held ``y_k`` would leave a bias
+of ``y' (w0 dt)^2 / 12`` even with the mean of the step).
+At step k the observer is advanced from t_{k-1} to t_k with the force
+actually applied over that step (the saturated ``u_{k-1}``) and the samples
+``y_{k-1}``, ``y_k``, then read: ``F_hat_k`` already uses ``y_k`` (a current
+estimator), one sample less delay in the loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def expm_small(a: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small square matrix (scaling and squaring, Taylor 20)."""
+    a = np.asarray(a, dtype=float)
+    norm = np.abs(a).sum(axis=1).max()
+    k = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
+    b = a / 2.0 ** k
+    term = np.eye(len(a))
+    out = term.copy()
+    for n in range(1, 21):
+        term = term @ b / n
+        out = out + term
+    for _ in range(k):
+        out = out @ out
+    return out
+
+
+class LinearESO:
+    """Second-order linear ESO for ``y' = F + alpha u``, one per loop, batched.
+
+    Parameters
+    ----------
+    alpha : float
+        Assumed input gain of the ultra-local model [m/s^2 per N].
+    bandwidth : float
+        Observer bandwidth w0 [rad/s] (both poles at -w0).
+    dt : float
+        Sample time [s].
+
+    Attributes
+    ----------
+    y_hat, F_hat : arrays of the measurement's shape, after the first update
+        Estimates of y [m/s] and F [m/s^2].
+    """
+
+    def __init__(self, alpha: float, bandwidth: float, dt: float):
+        self.alpha = float(alpha)
+        self.bandwidth = float(bandwidth)
+        self.dt = float(dt)
+        b1, b2 = 2.0 * self.bandwidth, self.bandwidth ** 2
+        # z' = A z + Bu u + By y, z = [y_hat, F_hat]; u held (ZOH), y linear between
+        # samples (first-order hold): augmented state [z, u, y, y'] with u' = 0,
+        # (y)' = y', (y')' = 0, one matrix exponential, computed once.
+        aug = np.zeros((5, 5))
+        aug[:2, :2] = [[-b1, 1.0], [-b2, 0.0]]
+        aug[:2, 2] = [self.alpha, 0.0]
+        aug[:2, 3] = [b1, b2]
+        aug[3, 4] = 1.0
+        e = expm_small(aug * self.dt)
+        self.ad = e[:2, :2]
+        eu, ey, es = e[:2, 2], e[:2, 3], e[:2, 4] / self.dt
+        # z_k = ad z_{k-1} + eu u_{k-1} + (ey - es) y_{k-1} + es y_k
+        self.bd = np.stack([eu, ey - es, es], axis=1)
+        self._c = np.concatenate([self.ad, self.bd], axis=1)   # (2, 5) on [z, u, y_{k-1}, y_k]
+        self.y_hat = None
+        self.F_hat = None
+        self._z = None
+
+    def reset(self) -> None:
+        """Forget the estimates; the next update starts from y_hat = y, F_hat = 0."""
+        self.y_hat = None
+        self.F_hat = None
+        self._z = None
+
+    def update(self, y, u_applied):
+        """Advance one step with the applied force `u_applied` and measurement `y`; return F_hat.
+
+        On the first call (after construction or `reset`) the observer is
+        initialised to ``y_hat = y``, ``F_hat = 0`` and not advanced.
+        """
+        z = self._z
+        if z is None:
+            y = np.asarray(y, dtype=float)
+            # rows: y_hat, F_hat, u_{k-1}, y_{k-1}, y_k; one (2, 5) product per step
+            z = self._z = np.zeros((5,) + y.shape)
+            z[0] = y
+            z[4] = y
+            self._flat = z.reshape(5, -1)
+            self._out = np.empty((2, self._flat.shape[1]))
+        else:
+            z[3] = z[4]
+            z[4] = y
+            z[2] = u_applied
+            np.matmul(self._c, self._flat, out=self._out)
+            self._flat[:2] = self._out
+        self.y_hat = z[0]
+        self.F_hat = z[1]
+        return z[1]

@@ -1,0 +1,193 @@
+"""The paper's comparison (issue 3): one set of gains, every road, the vehicle grid.
+
+Every simulation runs once per module (a lazy cache behind a module-scoped
+fixture), vehicles and seeds side by side in one `simulate_batch` call.
+Thresholds are the paper's section 4 numbers (SPEC section 8 for reading the
+"angular acceleration" as the pitch rate in deg/s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from halfcar_bringup.metrics import compute_metrics
+from halfcar_bringup.rundata import RunData
+from halfcar_bringup.scenarios import PRESETS, VEHICLE_GRID, simulate_batch
+from halfcar_plant.model import VehicleParams
+
+pytestmark = pytest.mark.acceptance
+
+CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+ACTIVE = CONTROLLERS[1:]
+SEEDS = (1, 2, 3, 4, 5)
+NOMINAL = {}
+VEHICLES = (NOMINAL,) + tuple(dict(v) for v in VEHICLE_GRID)
+"""Column 0 is the nominal car (M 500 kg, m_t 30 kg), then the six grid corners."""
+VARIANTS = ('protected', 'paper_only')
+"""Default configuration (travel protection on) and the paper-only law (off)."""
+
+
+def _column(run: RunData, j: int) -> RunData:
+    return RunData(**{f.name: getattr(run, f.name) if f.name == 't'
+                      else getattr(run, f.name)[..., j] for f in fields(RunData)})
+
+
+class Runs:
+    """Metrics per (road, controller, variant): one list entry per batch column."""
+
+    def __init__(self):
+        self._cache = {}
+
+    def columns(self, road):
+        """(vehicle, seed) of every column of `road`'s batch."""
+        if road == 'random':
+            return [(v, s) for v in VEHICLES for s in SEEDS]
+        return [(v, None) for v in VEHICLES]
+
+    def get(self, road, controller, variant='protected'):
+        key = (road, controller, 'protected' if controller == 'passive' else variant)
+        if key not in self._cache:
+            cols = self.columns(road)
+            params = {'travel_protection': False} if key[2] == 'paper_only' else {}
+            run = simulate_batch(controller, road, [v for v, _ in cols],
+                                 seeds=None if road != 'random' else [s for _, s in cols],
+                                 controller_params=params)
+            self._cache[key] = [
+                compute_metrics(_column(run, j), VehicleParams.from_parameters(v),
+                                steady_state_from=PRESETS[road].steady_state_from,
+                                bump=(road == 'bump'))
+                for j, (v, _) in enumerate(cols)]
+        return self._cache[key]
+
+
+@pytest.fixture(scope='module')
+def runs():
+    return Runs()
+
+
+def _nominal(ms):
+    return ms[0]
+
+
+def _values(ms, key):
+    return np.array([m[key] for m in ms])
+
+
+# ------------------------------------------------------------------ sine road, steady state
+
+PAPER_SINE = {'passive': 1.7193, 'pid': 1.4373, 'ipid': 0.862, 'mfaflc': 0.5478}
+SINE_LIMIT = {'pid': 1.44, 'ipid': 0.87, 'mfaflc': 0.55}
+HEAVE_REDUCTION = {'passive': 0.611, 'pid': 0.542, 'ipid': 0.332}
+
+
+@pytest.mark.parametrize('variant', VARIANTS)
+def test_sine_peak_pitch_rate_nominal(runs, variant):
+    got = {c: _nominal(runs.get('sine', c, variant))['ss_pitch_rate_peak_degps']
+           for c in CONTROLLERS}
+    assert got['passive'] == pytest.approx(1.72, abs=0.01)
+    for c, limit in SINE_LIMIT.items():
+        assert got[c] <= limit, f'{c}: {got[c]:.4f} deg/s, paper {PAPER_SINE[c]}'
+
+
+@pytest.mark.parametrize('variant', VARIANTS)
+def test_sine_mfaflc_heave_reduction_every_vehicle(runs, variant):
+    mf = _values(runs.get('sine', 'mfaflc', variant), 'ss_heave_acc_peak_mps2')
+    for other, share in HEAVE_REDUCTION.items():
+        ref = _values(runs.get('sine', other, variant), 'ss_heave_acc_peak_mps2')
+        reduction = 1.0 - mf / ref
+        assert np.all(reduction >= share), f'vs {other}: {np.round(reduction, 3)} < {share}'
+
+
+@pytest.mark.parametrize('variant', VARIANTS)
+def test_sine_pitch_rate_ordering_every_vehicle(runs, variant):
+    pr = {c: _values(runs.get('sine', c, variant), 'ss_pitch_rate_peak_degps') for c in CONTROLLERS}
+    assert np.all(pr['mfaflc'] < pr['ipid']) and np.all(pr['ipid'] < pr['pid'])
+    assert np.all(pr['pid'] < pr['passive'])
+    assert np.all(pr['mfaflc'] <= SINE_LIMIT['mfaflc'])
+
+
+# ------------------------------------------------------------------ whole run, every road
+
+@pytest.mark.parametrize('variant', VARIANTS)
+@pytest.mark.parametrize('road', ['sine', 'bump', 'random'])
+def test_mfaflc_never_above_passive_peaks(runs, road, variant):
+    mf, pas = runs.get(road, 'mfaflc', variant), runs.get(road, 'passive')
+    for key in ('heave_acc_peak_mps2', 'pitch_acc_peak_radps2'):
+        assert np.all(_values(mf, key) <= _values(pas, key)), key
+
+
+# ------------------------------------------------------------------ bump
+
+@pytest.mark.parametrize('variant', VARIANTS)
+def test_bump_mfaflc_lowest_peaks_and_fastest_settling(runs, variant):
+    ms = {c: runs.get('bump', c, variant) for c in CONTROLLERS}
+    for key in ('heave_acc_peak_mps2', 'pitch_acc_peak_radps2', 'settling_time_s'):
+        mf = _values(ms['mfaflc'], key)
+        assert np.all(np.isfinite(mf)), key
+        for c in CONTROLLERS[:-1]:
+            assert np.all(mf < _values(ms[c], key)), f'{key}: mfaflc {mf} vs {c}'
+
+
+# ------------------------------------------------------------------ random road
+
+RANDOM_KEYS = ('heave_acc_rms_mps2', 'pitch_acc_rms_radps2', 'heave_acc_wk_rms_mps2',
+               'heave_acc_fft_peak_mps2', 'pitch_acc_fft_peak_radps2')
+
+
+@pytest.mark.parametrize('variant', VARIANTS)
+@pytest.mark.parametrize('key', RANDOM_KEYS)
+def test_random_mfaflc_lowest_every_seed_and_vehicle(runs, key, variant):
+    mf = _values(runs.get('random', 'mfaflc', variant), key)
+    for c in CONTROLLERS[:-1]:
+        other = _values(runs.get('random', c, variant), key)
+        assert np.all(mf < other), \
+            f'{key}: mfaflc not below {c} in columns {np.flatnonzero(mf >= other)}'
+
+
+# ------------------------------------------------------------------ limits, every case
+
+@pytest.mark.parametrize('variant', VARIANTS)
+@pytest.mark.parametrize('controller', CONTROLLERS)
+@pytest.mark.parametrize('road', ['sine', 'bump', 'random'])
+def test_limits_hold(runs, road, controller, variant):
+    if controller == 'passive' and variant == 'paper_only':
+        pytest.skip('the passive car has no variant')
+    ms = runs.get(road, controller, variant)
+    for m in ms:
+        assert max(m['deflection_ratio_front'], m['deflection_ratio_rear']) < 1.0   # < 0.1 m
+        assert max(m['tyre_load_ratio_front'], m['tyre_load_ratio_rear']) < 1.0     # < static
+        assert m['force_ratio'] <= 1.0                                              # <= 2500 N
+
+
+def test_travel_protection_acts_only_near_the_limit(runs):
+    """Where the paper-only law keeps |d| below travel_start the two variants are identical;
+    where it goes beyond, the protected one deflects less."""
+    from halfcar_controller import registry
+    for c in ACTIVE:
+        start = next(p.default for p in registry.get(c).parameters if p.name == 'travel_start')
+        for road in ('sine', 'bump', 'random'):
+            a, b = runs.get(road, c, 'protected'), runs.get(road, c, 'paper_only')
+            for ma, mb in zip(a, b):
+                d_paper = max(mb['deflection_peak_m_front'], mb['deflection_peak_m_rear'])
+                d_prot = max(ma['deflection_peak_m_front'], ma['deflection_peak_m_rear'])
+                if d_paper < start:
+                    assert ma['heave_acc_rms_mps2'] == mb['heave_acc_rms_mps2'], (c, road)
+                else:
+                    assert d_prot < d_paper, (c, road)
+
+
+def test_travel_protection_keeps_the_limit_when_adaptation_holds_the_body():
+    """SPEC 8 trap: a strong adaptation (gamma 200, no leakage) holds the body still and the
+    suspension absorbs the whole random road; the protected controller keeps |d| < 0.1 m."""
+    cols = [NOMINAL] * len(SEEDS)
+    peak = {}
+    for tp in (False, True):
+        run = simulate_batch('mfaflc', 'random', cols, seeds=list(SEEDS),
+                             controller_params={'gamma': 200.0, 'leakage': 0.0,
+                                                'travel_protection': tp})
+        peak[tp] = np.abs(run.deflection).max(axis=(0, 1))
+    assert peak[False].max() > 0.1          # paper-only: past the limit
+    assert peak[True].max() < 0.1           # protected: inside
