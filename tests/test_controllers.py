@@ -359,3 +359,11 @@ def test_yaml_has_a_comment_line_for_every_parameter():
         if ':' in text and not text.startswith('#') and text.split(':')[0] not in (
                 'ros__parameters',) and not text.endswith(':'):
             assert lines[i - 1].strip().startswith('#'), f'no comment above: {text}'
+
+
+def test_gains_are_runtime_settable_and_the_force_limit_is_not():
+    from halfcar_controller import registry
+
+    for entry in registry.CONTROLLERS.values():
+        for spec in entry.parameters:
+            assert spec.read_only == (spec.name == 'force_limit'), (entry.name, spec.name)

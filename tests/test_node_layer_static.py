@@ -165,7 +165,8 @@ def test_road_node_declares_the_embedded_graph_table():
 def test_controller_node_declares_the_registry_table():
     tree = parse(module_file('halfcar_controller.controller_node'))
     (call,) = _calls(tree, 'SpecParameters')
-    assert _arg_names(call) == ['self', 'runtime_parameters()', 'CONTROLLER_NODE_PARAMETERS']
+    assert call.args[1].attr == 'parameters'  # self.entry.parameters: the registry table
+    assert _arg_names(call) == ['self', 'CONTROLLER_NODE_PARAMETERS']
     assert _calls(tree, 'get') and _calls(tree, 'create'), 'registry.get(name).create(values)'
     for name in ('passive', 'pid', 'ipid', 'mfaflc'):
         mod = parse(module_file(f'halfcar_controller.{name}_node'))

@@ -29,7 +29,7 @@ COLUMNS = [
     ('deflection_ratio_rear', 'defl/limit R'),
     ('tyre_load_ratio_front', 'Fdyn/Fstat F'),
     ('tyre_load_ratio_rear', 'Fdyn/Fstat R'),
-    ('force_ratio', '|u|/umax'),
+    ('force_ratio', 'peak u/umax'),
     ('force_saturated_share', 'saturated'),
 ]
 
@@ -130,6 +130,10 @@ def markdown(results) -> str:
         for ctrl, paper in PAPER_SINE_PITCH.items():
             ours = sine.get(ctrl, {}).get('ss_pitch_rate_peak_degps')
             lines.append(f'| peak pitch rate, {ctrl} [deg/s] | {paper} | {_fmt(ours)} |')
+        for ctrl in PAPER_SINE_PITCH:
+            ours = sine.get(ctrl, {}).get('ss_pitch_acc_peak_radps2')
+            lines.append(f'| peak pitch acceleration, {ctrl} [rad/s²] | – (the paper\'s '
+                         f'"angular acceleration" reads as pitch rate, SPEC §8) | {_fmt(ours)} |')
         mf = sine.get('mfaflc', {}).get('ss_heave_acc_peak_mps2')
         for ctrl, paper in PAPER_SINE_HEAVE_REDUCTION.items():
             other = sine.get(ctrl, {}).get('ss_heave_acc_peak_mps2')

@@ -38,7 +38,6 @@ from zero.
 
 from __future__ import annotations
 
-from dataclasses import replace
 import math
 import sys
 
@@ -49,7 +48,7 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from halfcar_plant.parameters import ParameterError, ParamSpec
+from halfcar_plant.parameters import ParameterError
 from halfcar_plant.plant_node import PAIR, TOPIC_QOS, finite_pair, pair_names_ok, stamp_ns
 from halfcar_plant.ros_parameters import SpecParameters
 
@@ -59,11 +58,6 @@ from .base import CONTROLLER_NODE_PARAMETERS, Measurement
 
 _BUFFERED = 64
 """Unpaired samples kept per input topic."""
-
-
-def runtime_parameters(entry: registry.ControllerEntry) -> tuple[ParamSpec, ...]:
-    """The entry's parameter table, settable at run time (gains change with ros2 param set)."""
-    return tuple(replace(spec, read_only=False) for spec in entry.parameters)
 
 
 class ControllerNode(Node):
@@ -79,7 +73,7 @@ class ControllerNode(Node):
         self.entry = registry.get(controller)
         super().__init__(self.entry.node_name)
         self.core_names = tuple(s.name for s in self.entry.parameters)
-        self.params = SpecParameters(self, runtime_parameters(self.entry),
+        self.params = SpecParameters(self, self.entry.parameters,
                                      CONTROLLER_NODE_PARAMETERS,
                                      check=self._check, on_change=self._apply)
         self.dt = float(self.params.values['sample_time'])

@@ -7,7 +7,7 @@ one place is available everywhere.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Mapping
 
 from halfcar_plant.parameters import BOOL, ParamSpec, resolve
@@ -21,6 +21,12 @@ FORCE_LIMIT = ParamSpec('force_limit', 2500.0,
                         'saturation of the commanded force |u| [N], eq. (10)', low=0.0, high=1.0e6)
 
 PASSIVE_PARAMETERS: tuple[ParamSpec, ...] = (FORCE_LIMIT,)
+
+
+def _tunable(*specs: ParamSpec) -> tuple[ParamSpec, ...]:
+    """`specs` as run-time settable (``ros2 param set``); the force limit stays fixed."""
+    return tuple(s if s is FORCE_LIMIT else replace(s, read_only=False) for s in specs)
+
 
 # --- shared gains: the paper's one set (section 4), and the ultra-local model's alpha
 _KP = ParamSpec('kp', 18.1409, 'proportional gain kp of the error e = y* - y [1/s] (paper, '
@@ -41,18 +47,19 @@ _TRAVEL = (
               '(d - start sgn d) beyond start', low=0.0, high=1.0e4),
 )
 
-PID_PARAMETERS: tuple[ParamSpec, ...] = (FORCE_LIMIT, _KP, _KI, _KD, _ALPHA) + _TRAVEL
+PID_PARAMETERS: tuple[ParamSpec, ...] = _tunable(FORCE_LIMIT, _KP, _KI, _KD, _ALPHA, *_TRAVEL)
 
-IPID_PARAMETERS: tuple[ParamSpec, ...] = (
+IPID_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
     FORCE_LIMIT, _KP, _KI,
     ParamSpec('kd', 0.0, 'derivative gain kd [no unit] of the iPID form; 0 = the paper\'s '
               'iPI of eq. (12)', low=0.0, high=10.0),
     _ALPHA,
     ParamSpec('eso_bandwidth', 81.0, 'linear ESO bandwidth w0 [rad/s] (poles at -w0) '
               'estimating F of y\' = F + alpha u', low=1.0, high=2000.0),
-) + _TRAVEL
+    *_TRAVEL,
+)
 
-MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = (
+MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
     FORCE_LIMIT, _KP, _KI, _ALPHA,
     ParamSpec('eso_bandwidth', 100.0, 'linear ESO bandwidth w0 [rad/s] of the MFAFLC',
               low=1.0, high=2000.0),
@@ -84,7 +91,8 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = (
               low=0.0, high=500.0),
     ParamSpec('gl_memory', 1.0, 'short-memory window of the Grunwald-Letnikov derivative [s]',
               low=1.0e-3, high=60.0),
-) + _TRAVEL
+    *_TRAVEL,
+)
 
 
 @dataclass(frozen=True)
