@@ -149,12 +149,11 @@ def test_random_mfaflc_lowest_every_seed_and_vehicle(runs, key, variant):
 
 # ------------------------------------------------------------------ limits, every case
 
-@pytest.mark.parametrize('variant', VARIANTS)
-@pytest.mark.parametrize('controller', CONTROLLERS)
+@pytest.mark.parametrize('controller, variant',
+                         [(c, v) for c in CONTROLLERS for v in VARIANTS
+                          if not (c == 'passive' and v == 'paper_only')])  # passive: one variant
 @pytest.mark.parametrize('road', ['sine', 'bump', 'random'])
 def test_limits_hold(runs, road, controller, variant):
-    if controller == 'passive' and variant == 'paper_only':
-        pytest.skip('the passive car has no variant')
     ms = runs.get(road, controller, variant)
     for m in ms:
         assert max(m['deflection_ratio_front'], m['deflection_ratio_rear']) < 1.0   # < 0.1 m

@@ -199,8 +199,36 @@ def _finite(name: str, value: float) -> float:
     return value
 
 
+class _Road:
+    """What every road offers: `sample` builds the arrays from the subclass's `values`."""
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Road heights and rates under ``[front, rear]`` at time `t` [s].
+
+        Returns
+        -------
+        z : ndarray, shape (2,)
+            z01, z02 [m].
+        z_rate : ndarray, shape (2,)
+            dz01/dt, dz02/dt [m/s].
+        """
+        zf, zr, rf, rr = self.values(t)
+        return np.array([zf, zr]), np.array([rf, rr])
+
+
+class _SpatialRoad(_Road):
+    """A closed-form profile h(s) under both wheels: the front at s = V t, the rear L behind."""
+
+    def values(self, t: float) -> tuple[float, float, float, float]:
+        """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s] (any t)."""
+        sf = self.speed * t
+        zf, slope_f = self.height_at(sf)
+        zr, slope_r = self.height_at(sf - self.wheelbase)
+        return zf, zr, self.speed * slope_f, self.speed * slope_r
+
+
 @dataclass(frozen=True)
-class BumpRoad:
+class BumpRoad(_SpatialRoad):
     """One cosine bump, eq. (34), as a spatial profile.
 
     h(s) = (H/2)(1 - cos(2 pi s / l)) for 0 <= s <= l, else 0.  The front
@@ -245,46 +273,9 @@ class BumpRoad:
         ks = self._k * s
         return 0.5 * self.height * (1.0 - math.cos(ks)), self._rate / self.speed * math.sin(ks)
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Road heights and rates under ``[front, rear]`` at time `t`.
-
-        Parameters
-        ----------
-        t : float
-            Time [s]; any value (t < 0 is flat road).
-
-        Returns
-        -------
-        z : ndarray, shape (2,)
-            z01, z02 [m].
-        z_rate : ndarray, shape (2,)
-            dz01/dt, dz02/dt [m/s].
-        """
-        zf, zr, rf, rr = self.values(t)
-        return np.array([zf, zr]), np.array([rf, rr])
-
-    def values(self, t: float) -> tuple[float, float, float, float]:
-        """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
-        sf = self.speed * t
-        sr = sf - self.wheelbase
-        length = self.length
-        if 0.0 <= sf <= length:
-            k = self._k * sf
-            zf = 0.5 * self.height * (1.0 - math.cos(k))
-            rf = self._rate * math.sin(k)
-        else:
-            zf = rf = 0.0
-        if 0.0 <= sr <= length:
-            k = self._k * sr
-            zr = 0.5 * self.height * (1.0 - math.cos(k))
-            rr = self._rate * math.sin(k)
-        else:
-            zr = rr = 0.0
-        return zf, zr, rf, rr
-
 
 @dataclass(frozen=True)
-class SineRoad:
+class SineRoad(_SpatialRoad):
     """Sinusoidal road, eq. (35), as a spatial profile.
 
     h(s) = A sin(2 pi f s / V) for s >= 0, else 0, so that
@@ -332,44 +323,8 @@ class SineRoad:
         ks = self._k * s
         return self.amplitude * math.sin(ks), self._rate / self.speed * math.cos(ks)
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Road heights and rates under ``[front, rear]`` at time `t`.
 
-        Parameters
-        ----------
-        t : float
-            Time [s]; any value (t < 0 is flat road).
-
-        Returns
-        -------
-        z : ndarray, shape (2,)
-            z01, z02 [m].
-        z_rate : ndarray, shape (2,)
-            dz01/dt, dz02/dt [m/s].
-        """
-        zf, zr, rf, rr = self.values(t)
-        return np.array([zf, zr]), np.array([rf, rr])
-
-    def values(self, t: float) -> tuple[float, float, float, float]:
-        """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
-        sf = self.speed * t
-        sr = sf - self.wheelbase
-        if sf >= 0.0:
-            k = self._k * sf
-            zf = self.amplitude * math.sin(k)
-            rf = self._rate * math.cos(k)
-        else:
-            zf = rf = 0.0
-        if sr >= 0.0:
-            k = self._k * sr
-            zr = self.amplitude * math.sin(k)
-            rr = self._rate * math.cos(k)
-        else:
-            zr = rr = 0.0
-        return zf, zr, rf, rr
-
-
-class RandomRoad:
+class RandomRoad(_Road):
     """ISO 8608 random road: an Ornstein-Uhlenbeck process in space.
 
     dh/ds = -2 pi n00 h + 2 pi n0 sqrt(Gd(n0)) w(s), with w white noise of
@@ -511,30 +466,6 @@ class RandomRoad:
             out[lo - j0:] = self._buf[lo - self._base:j1 - self._base]
         return out
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Road heights and rates under ``[front, rear]`` at time `t`.
-
-        Parameters
-        ----------
-        t : float
-            Time [s]; non-decreasing from call to call, or at most `block`
-            grid steps (``block ds / V`` seconds) behind the latest call.
-
-        Returns
-        -------
-        z : ndarray, shape (2,)
-            z01, z02 [m].
-        z_rate : ndarray, shape (2,)
-            dz01/dt, dz02/dt [m/s].
-
-        Raises
-        ------
-        ValueError
-            When `t` reaches back behind the retained window.
-        """
-        zf, zr, rf, rr = self.values(t)
-        return np.array([zf, zr]), np.array([rf, rr])
-
     def values(self, t: float) -> tuple[float, float, float, float]:
         """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
         gf = t * self._gps
@@ -575,7 +506,7 @@ class RandomRoad:
                 f'iso_class={self.iso_class!r}, seed={self.seed!r}, ds={self.ds!r})')
 
 
-class TabulatedRoad:
+class TabulatedRoad(_Road):
     """A road replayed from recorded samples (a bag's ``road/profile``).
 
     ``sample(t)`` returns the recorded sample whose stamp equals `t` within
@@ -636,17 +567,6 @@ class TabulatedRoad:
         i = max(bisect_right(times, tt) - 1, 0)
         self._i = i
         return i
-
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Recorded heights [m] and rates [m/s] under ``[front, rear]`` at `t` [s].
-
-        Returns
-        -------
-        z, z_rate : ndarray, shape (2,)
-            New arrays holding the recorded row.
-        """
-        zf, zr, rf, rr = self._rows[self.index(t)]
-        return np.array([zf, zr]), np.array([rf, rr])
 
     def values(self, t: float) -> tuple[float, float, float, float]:
         """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
