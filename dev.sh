@@ -4,6 +4,8 @@
 #   ./dev.sh test    the whole test suite (what CI runs)
 #   ./dev.sh bench   the benchmarks in benchmarks/
 #   ./dev.sh shell   a shell with the environment active
+# HALFCAR_VENV (default .venv), PYTHON (default python3) and HALFCAR_CONSTRAINTS (a pip constraints
+# file, e.g. .ci/numpy-1.26.txt) choose the environment; CI uses them for its second leg.
 set -euo pipefail
 cd "$(dirname "$0")"
 venv=${HALFCAR_VENV:-.venv}
@@ -16,13 +18,16 @@ setup() {
     }
     local stamp="$venv/.halfcar-installed"
     local want
-    want=$(cat requirements.txt requirements-test.txt src/*/setup.py | cksum)
+    local constraints=()
+    [ -z "${HALFCAR_CONSTRAINTS:-}" ] || constraints=(-c "$HALFCAR_CONSTRAINTS")
+    want=$(cat requirements.txt requirements-test.txt src/*/setup.py ${HALFCAR_CONSTRAINTS:+"$HALFCAR_CONSTRAINTS"} | cksum)
     if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
         return
     fi
     [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
     "$venv/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
-    "$venv/bin/python" -m pip install --quiet -r requirements.txt -r requirements-test.txt
+    "$venv/bin/python" -m pip install --quiet -r requirements.txt -r requirements-test.txt \
+        "${constraints[@]}"
     for pkg in road_profile halfcar_plant halfcar_controller halfcar_bringup; do
         "$venv/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e "src/$pkg"
     done
