@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 from halfcar_bringup.bagio import read_bag
 
@@ -33,6 +35,14 @@ def test_run_then_metrics_gives_the_same_numbers(tmp_path):
     data = read_bag(bag)
     assert len(data) == 1500
     assert np.all(np.diff(np.round(data.t * 1e9).astype(np.int64)) == 1_000_000)
+    # The second, independent reader: mcap's own with the ROS 2 decoder.
+    with (bag / 'passive_sine_0.mcap').open('rb') as f:
+        decoded = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    heave = [m.accel.linear.z for _, ch, _, m in decoded if ch.topic == '/halfcar/body/accel']
+    state = [list(m.position) for _, ch, _, m in decoded if ch.topic == '/halfcar/state']
+    assert len(decoded) == 7 * 1500
+    np.testing.assert_array_equal(heave, data.heave_acc)
+    np.testing.assert_array_equal(state, data.position)
 
 
 @pytest.mark.parametrize('args, needle', [
