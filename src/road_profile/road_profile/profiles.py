@@ -252,7 +252,6 @@ class BumpRoad(_SpatialRoad):
     length: float = 3.0
     profile: str = field(default='bump', init=False)
     _k: float = field(default=0.0, init=False, repr=False, compare=False)
-    _rate: float = field(default=0.0, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         speed = _positive('speed', self.speed)
@@ -262,8 +261,7 @@ class BumpRoad(_SpatialRoad):
             raise ValueError(f'wheelbase = {wheelbase!r}: expected >= 0')
         height = _finite('height', self.height)
         for name, value in (('speed', speed), ('wheelbase', wheelbase), ('height', height),
-                            ('length', length), ('_k', 2.0 * math.pi / length),
-                            ('_rate', speed * 0.5 * height * 2.0 * math.pi / length)):
+                            ('length', length), ('_k', 2.0 * math.pi / length)):
             object.__setattr__(self, name, value)
 
     def height_at(self, s: float) -> tuple[float, float]:
@@ -271,7 +269,8 @@ class BumpRoad(_SpatialRoad):
         if s < 0.0 or s > self.length:
             return 0.0, 0.0
         ks = self._k * s
-        return 0.5 * self.height * (1.0 - math.cos(ks)), self._rate / self.speed * math.sin(ks)
+        half = 0.5 * self.height
+        return half * (1.0 - math.cos(ks)), half * self._k * math.sin(ks)
 
 
 @dataclass(frozen=True)
@@ -299,7 +298,6 @@ class SineRoad(_SpatialRoad):
     frequency: float = 1.0
     profile: str = field(default='sine', init=False)
     _k: float = field(default=0.0, init=False, repr=False, compare=False)
-    _rate: float = field(default=0.0, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         speed = _positive('speed', self.speed)
@@ -312,8 +310,7 @@ class SineRoad(_SpatialRoad):
             raise ValueError(f'frequency = {frequency!r}: expected >= 0')
         for name, value in (('speed', speed), ('wheelbase', wheelbase),
                             ('amplitude', amplitude), ('frequency', frequency),
-                            ('_k', 2.0 * math.pi * frequency / speed),
-                            ('_rate', 2.0 * math.pi * frequency * amplitude)):
+                            ('_k', 2.0 * math.pi * frequency / speed)):
             object.__setattr__(self, name, value)
 
     def height_at(self, s: float) -> tuple[float, float]:
@@ -321,7 +318,7 @@ class SineRoad(_SpatialRoad):
         if s < 0.0:
             return 0.0, 0.0
         ks = self._k * s
-        return self.amplitude * math.sin(ks), self._rate / self.speed * math.cos(ks)
+        return self.amplitude * math.sin(ks), self.amplitude * self._k * math.cos(ks)
 
 
 class RandomRoad(_Road):
