@@ -82,6 +82,16 @@ def core_modules() -> list[str]:
 
 # ------------------------------------------------------------------------------ cores
 
+def test_run_parameter_builder_needs_no_bag_library():
+    """The launch file and --write-params import run_config: no rosbags or mcap behind it."""
+    code = ('import sys, halfcar_bringup.run_config; '
+            'print(sorted(m for m in sys.modules if m.split(".")[0] in ("rosbags", "mcap", '
+            '"mcap_ros2", "matplotlib")))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, check=True)
+    assert out.stdout.strip() == '[]'
+
+
 def test_cores_do_not_import_rclpy():
     mods = core_modules()
     assert 'halfcar_plant.parameters' in mods and 'halfcar_bringup.graph' in mods

@@ -32,7 +32,6 @@ import json
 import operator
 import struct
 import sys
-import types
 import warnings
 import zlib
 from collections.abc import Iterator, Mapping
@@ -55,6 +54,7 @@ from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StorageP
 from rosbags.typesys import Stores, get_typestore
 
 from .rundata import RunData
+from .topics import JOINT_NAMES, STATE_NAMES, TOPICS
 
 if sys.version_info >= (3, 14):  # the zstd module rosbags itself uses
     from compression import zstd
@@ -67,19 +67,6 @@ __all__ = [
     'bag_file_name', 'typestore',
 ]
 
-TOPICS: Mapping[str, str] = types.MappingProxyType({
-    'road/profile': 'sensor_msgs/msg/JointState',
-    'body/accel': 'geometry_msgs/msg/AccelStamped',
-    'body/corners': 'sensor_msgs/msg/JointState',
-    'suspension/deflection': 'sensor_msgs/msg/JointState',
-    'tyre/load': 'sensor_msgs/msg/JointState',
-    'state': 'sensor_msgs/msg/JointState',
-    'actuator/force': 'sensor_msgs/msg/JointState',
-})
-"""The recorded topics (SPEC section 2), relative name -> ROS type, in recording order."""
-
-JOINT_NAMES = ('front', 'rear')
-STATE_NAMES = ('heave', 'pitch', 'wheel_front', 'wheel_rear')
 ACCEL_FRAME_ID = 'body'
 JOINT_FRAME_ID = ''
 

@@ -18,9 +18,9 @@ from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, P
                                       resolve)
 from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
-from .bagio import TOPICS
 from .config import check_nodes, load_params_file, overrides_for
 from .scenarios import RunSpec
+from .topics import TOPICS
 
 DEFAULT_NAMESPACE = '/halfcar'
 
