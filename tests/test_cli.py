@@ -119,6 +119,27 @@ def test_replay_closed_loop_reproduces_the_recorded_run(tmp_path):
     assert np.array_equal(a.force, b.force)
 
 
+def test_replay_rejects_and_counts_a_non_finite_road_sample(tmp_path):
+    from halfcar_bringup.bagio import BagRecorder
+    from halfcar_plant.model import VehicleParams
+    from halfcar_plant.plant import Plant
+
+    plant = Plant(VehicleParams())
+    bag = tmp_path / 'holed'
+    with BagRecorder(bag) as rec:
+        for k in range(400):
+            z = np.array([0.01, 0.0]) if k >= 100 else np.zeros(2)
+            if k == 200:
+                z = np.array([np.nan, 0.0])
+            rec.record(k * 1e-3, z, np.zeros(2), plant.outputs(np.zeros(2)), plant.x, np.zeros(2))
+    proc = halfcar('replay', bag, '--controller', 'passive', '--out', tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert 'rejected 1 non-finite road/profile samples' in proc.stderr
+    out = read_bag(tmp_path / 'holed_replay_passive')
+    assert len(out) == 400 and np.isfinite(out.position).all()
+    assert out.road[200, 0] == 0.01  # the previous sample, held
+
+
 def test_no_traceback_for_a_missing_bag(tmp_path):
     proc = halfcar('metrics', tmp_path / 'nope')
     assert proc.returncode == 2 and 'no such bag' in proc.stderr

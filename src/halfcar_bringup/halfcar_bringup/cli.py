@@ -219,7 +219,11 @@ def cmd_replay(args) -> int:
         return 0
     out = Path(args.out) / f'{bag.name}_replay_{args.controller}'
     with StopFlag() as stop:
-        metrics = replay_closed_loop(bag, args.controller, sources, out, should_stop=stop)
+        metrics, rejected = replay_closed_loop(bag, args.controller, sources, out,
+                                               should_stop=stop)
+    if rejected:
+        print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
+              'one)', file=sys.stderr)
     print(f'bag: {out}')
     print(format_metrics(metrics))
     return 0

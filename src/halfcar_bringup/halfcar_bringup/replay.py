@@ -41,13 +41,28 @@ def _controller(name: str, sources, force_limit: float):
 
 
 def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None):
-    """Drive plant + `controller` with the road of `bag`; record to `out`; return metrics."""
+    """Drive plant + `controller` with the road of `bag`; record to `out`.
+
+    A road sample with a non-finite value is rejected and counted, and the
+    previous sample is held in its place (as plant_node does with a lost one).
+
+    Returns
+    -------
+    metrics : dict
+        The metrics of the new bag.
+    rejected : int
+        Road samples rejected as non-finite.
+    """
     from .cli import bag_metrics, prepare_bag_dir
 
     run = read_bag(bag)
     values = _plant_values(bag, sources)
     dt = 1.0 / values['rate_hz']
-    road = TabulatedRoad(run.t - run.t[0], run.road, run.road_rate)  # a ros2 bag may not start at 0
+    finite = np.isfinite(run.road).all(axis=1) & np.isfinite(run.road_rate).all(axis=1)
+    if not finite[0]:
+        raise ValueError(f'{bag}: the first road/profile sample is not finite: nothing to hold')
+    t = run.t - run.t[0]  # a ros2 bag may not start at 0
+    road = TabulatedRoad(t[finite], run.road[finite], run.road_rate[finite])
     plant = Plant(VehicleParams.from_parameters(values), dt=dt)
     ctrl = _controller(controller, sources, values['force_limit'])
     meta = dict(read_metadata(bag) or {})
@@ -58,7 +73,7 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     with BagRecorder(out, custom_data=meta) as recorder:
         run_graph(road, plant, ctrl, duration, recorder, should_stop,
                   command_timeout=values['command_timeout'])
-    return bag_metrics(out)
+    return bag_metrics(out), int(np.count_nonzero(~finite))
 
 
 def replay_open_loop(bag: Path, controller: str, sources) -> dict[str, Any]:
