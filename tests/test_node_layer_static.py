@@ -411,7 +411,11 @@ def test_launch_files_and_composed_compile():
     declared = {c.args[0].value for c in _calls(tree, 'DeclareLaunchArgument')}
     assert declared == {'controller', 'road', 'duration', 'params_file', 'record', 'bag',
                         'composed', 'namespace'}
-    assert _calls(tree, 'IfCondition') and _calls(tree, 'ExecuteProcess')
+    assert _calls(tree, 'ExecuteProcess')
+    choices = {c.args[0].value: c for c in _calls(tree, 'DeclareLaunchArgument')}
+    for flag in ('record', 'composed'):  # _setup reads them as exactly 'true' / 'false'
+        kw = {k.arg: k.value for k in choices[flag].keywords}
+        assert [e.value for e in kw['choices'].elts] == ['true', 'false']
     composed_launch = parse(LAUNCH / 'halfcar_composed.launch.py')
     assert _calls(composed_launch, 'FindPackageShare')
     assert _calls(composed_launch, 'PathJoinSubstitution')
@@ -511,6 +515,58 @@ def test_run_graph_script_ctrl_c_stops_plant_first(tmp_path):
     assert rc == 0, err
     assert _stops(events) == ORDER, events
     assert 'interrupted' in err
+
+
+def _run_script_on_a_terminal(tmp_path, ctrl_c_at):
+    """Run the script with a pseudo-terminal and type Ctrl-C at the given times [s]."""
+    import pty
+
+    bindir = tmp_path / 'bin'
+    bindir.mkdir(exist_ok=True)
+    stub = bindir / 'ros2'
+    stub.write_text(STAND_IN)
+    stub.chmod(0o755)
+    log = tmp_path / 'log'
+    log.write_text('')
+    env = dict(os.environ, PATH=f'{bindir}:{os.environ["PATH"]}', STUB_LOG=str(log),
+               STUB_END='plant_node', STUB_SECONDS='30', STUB_RC='0')
+    argv = [str(SCRIPT), '--controller', 'pid', '--road', 'bump', '--out', str(tmp_path / 'out')]
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: the script, with the pty as its controlling terminal
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        os.execve(argv[0], argv, env)
+    start = time.monotonic()
+    for at in ctrl_c_at:
+        time.sleep(max(0.0, start + at - time.monotonic()))
+        os.write(fd, b'\x03')  # the terminal driver sends SIGINT to its foreground group
+    output = b''
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        output += chunk
+    _, status = os.waitpid(pid, 0)
+    os.close(fd)
+    events = [e for e in log.read_text().split('\n') if e]
+    return os.waitstatus_to_exitcode(status), output.decode(errors='replace'), events
+
+
+@pytest.mark.skipif(sys.platform != 'linux', reason='process groups and ptys as on Linux')
+def test_run_graph_script_ctrl_c_on_a_terminal_stops_in_order(tmp_path):
+    rc, output, events = _run_script_on_a_terminal(tmp_path, [1.5])
+    assert _stops(events) == ORDER, events
+    assert 'interrupted' in output and 'bag: ' in output
+    assert rc == 0, output
+
+
+@pytest.mark.skipif(sys.platform != 'linux', reason='process groups and ptys as on Linux')
+def test_run_graph_script_second_ctrl_c_still_stops_everything(tmp_path):
+    rc, output, events = _run_script_on_a_terminal(tmp_path, [1.5, 1.65, 1.8])
+    assert _stops(events) == ORDER, events  # the recorder too: the bag gets closed
 
 
 @pytest.mark.skipif(sys.platform != 'linux', reason='process groups as on Linux')

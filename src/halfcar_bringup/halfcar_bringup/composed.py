@@ -123,7 +123,7 @@ def main(args=None):
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if plant.failed else 0
 
 
 if __name__ == '__main__':

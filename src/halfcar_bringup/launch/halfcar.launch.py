@@ -32,7 +32,6 @@ import time
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, ExecuteProcess, LogInfo, OpaqueFunction
 from launch.actions import Shutdown
-from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -40,7 +39,7 @@ from halfcar_bringup.run_config import RECORDED_TOPICS, run_parameters, write_pa
 
 
 def _truthy(text: str) -> bool:
-    return text.strip().lower() in ('true', '1')   # what IfCondition accepts
+    return text.strip().lower() == 'true'   # the arguments' choices are 'true' and 'false'
 
 
 def _setup(context):
@@ -77,10 +76,11 @@ def _setup(context):
     if not bag:
         bag = f'halfcar_{controller}_{road}_{time.strftime("%Y%m%d-%H%M%S")}'
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
-    actions.append(ExecuteProcess(
-        cmd=['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag, '--topics',
-             *[f'{ns}/{topic}' for topic in RECORDED_TOPICS]],
-        output='screen', condition=IfCondition(LaunchConfiguration('record'))))
+    if record:
+        actions.append(ExecuteProcess(
+            cmd=['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag, '--topics',
+                 *[f'{ns}/{topic}' for topic in RECORDED_TOPICS]],
+            output='screen'))
     return actions
 
 
@@ -96,11 +96,11 @@ def generate_launch_description():
                               description='simulated time [s]; empty: the preset duration'),
         DeclareLaunchArgument('params_file', default_value='',
                               description='ROS 2 parameter file with overrides (optional)'),
-        DeclareLaunchArgument('record', default_value='false',
+        DeclareLaunchArgument('record', default_value='false', choices=['true', 'false'],
                               description='record the seven topics with ros2 bag record -s mcap'),
         DeclareLaunchArgument('bag', default_value='',
                               description='bag directory (default: halfcar_C_R_TIME)'),
-        DeclareLaunchArgument('composed', default_value='false',
+        DeclareLaunchArgument('composed', default_value='false', choices=['true', 'false'],
                               description='run road, plant and controller in one process'),
         DeclareLaunchArgument('namespace', default_value='/halfcar',
                               description='namespace of the nodes and topics'),

@@ -98,7 +98,7 @@ stop_group() {  # stop_group PID NAME: SIGINT to its process group, then TERM, t
     kill -INT -- "-$pid" 2>/dev/null || true
     for i in $(seq 1 100); do
         alive "$pid" || return 0
-        sleep 0.1
+        sleep 0.1 || true
         [ "$i" -ne 50 ] || { echo "run_graph.sh: $label ignores SIGINT, sending SIGTERM" >&2
                              kill -TERM -- "-$pid" 2>/dev/null || true; }
     done
@@ -112,6 +112,9 @@ shutdown_all() {  # plant first (it ends at a step boundary), then controller an
     local i
     [ "$stopped" -eq 0 ] || return 0
     stopped=1
+    # A second Ctrl-C must not cut the ordered stop short (the recorder last closes the bag).
+    trap '' INT
+    set +e
     for i in 3 2 1 0; do
         [ "$i" -lt "${#pids[@]}" ] || continue
         [ "$i" -ne 0 ] || sleep 0.5   # let the recorder take the last messages
@@ -135,7 +138,11 @@ while [ "$interrupted" -eq 0 ]; do
             break 2
         fi
     done
-    sleep 0.2
+    # Sleep in the background and wait for it: a trapped SIGINT or SIGTERM interrupts the wait
+    # builtin at once (a foreground command would first have to finish, or could take the
+    # terminal's Ctrl-C itself under set -m).
+    sleep 0.2 &
+    wait "$!" || true
 done
 
 plant_rc=0

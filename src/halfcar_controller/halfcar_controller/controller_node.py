@@ -115,7 +115,7 @@ class ControllerNode(Node):
             self.rejected += 1
             return
         ns = stamp_ns(msg.header.stamp)
-        if self._seen(ns):
+        if self._seen(ns, answer_again=True):
             return
         self.corners[ns] = msg
         self._answer(ns)
@@ -126,17 +126,22 @@ class ControllerNode(Node):
             self.rejected += 1
             return
         ns = stamp_ns(msg.header.stamp)
-        if self._seen(ns):
+        if self._seen(ns, answer_again=False):
             return
         self.deflection[ns] = msg
         self._answer(ns)
 
-    def _seen(self, ns: int) -> bool:
-        """True for a sample already answered (the answer is sent again)."""
+    def _seen(self, ns: int, answer_again: bool) -> bool:
+        """True for a sample already answered.
+
+        The plant's retry sends both inputs again; only the ``body/corners``
+        copy re-sends the answer, so one retry draws one answer.
+        """
         if self.last_ns is None or ns > self.last_ns:
             return False
         if ns == self.last_ns:
-            self.pub.publish(self.last_msg)
+            if answer_again:
+                self.pub.publish(self.last_msg)
             return True
         # Time went backwards: the plant was restarted.  Start from scratch.
         self.get_logger().warning(f'sample at {ns * 1e-9:.3f} s is older than the last one '

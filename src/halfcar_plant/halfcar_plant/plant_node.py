@@ -127,6 +127,8 @@ class PlantNode(Node):
         self.wait = float(v['lockstep_wait'])
         self.retry = float(v['lockstep_retry'])
         self.wait_for_recorder = bool(v['wait_for_recorder'])
+        self.failed = False
+        """True when the run ended in error (a non-finite state): the process exits 1."""
         self.finished = Future()
         """Done (with the reason) when the plant has stopped stepping for good."""
 
@@ -356,6 +358,7 @@ class PlantNode(Node):
         self.last_z = self.z
         if not np.all(np.isfinite(self.plant.x)):
             self.get_logger().error(f'the plant state is not finite after t = {self.t:.6f} s')
+            self.failed = True
             self.stop('plant state not finite')
         elif self.n_steps and self.plant.k >= self.n_steps:
             self.stop(f'duration reached: {self.plant.k} steps, t = {self.plant.t:g} s')
@@ -508,7 +511,7 @@ def main(args=None):
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 1 if node.failed else 0
 
 
 if __name__ == '__main__':
