@@ -468,7 +468,8 @@ while :; do sleep 0.05; done
 '''
 
 
-def _run_script(tmp_path, end='plant_node', seconds='0.5', rc='0', interrupt_after=None):
+def _stand_in(tmp_path, end, seconds, rc):
+    """The stand-in ``ros2`` on PATH: (argv of the script, its environment, the event log)."""
     bindir = tmp_path / 'bin'
     bindir.mkdir(exist_ok=True)
     stub = bindir / 'ros2'
@@ -478,9 +479,15 @@ def _run_script(tmp_path, end='plant_node', seconds='0.5', rc='0', interrupt_aft
     log.write_text('')
     env = dict(os.environ, PATH=f'{bindir}:{os.environ["PATH"]}', STUB_LOG=str(log),
                STUB_END=end, STUB_SECONDS=seconds, STUB_RC=rc)
-    # A terminal's Ctrl-C goes to the foreground process group: the script's own.
-    proc = subprocess.Popen([str(SCRIPT), '--controller', 'pid', '--road', 'bump',
-                             '--out', str(tmp_path / 'out')], env=env, start_new_session=True,
+    argv = [str(SCRIPT), '--controller', 'pid', '--road', 'bump', '--out', str(tmp_path / 'out')]
+    return argv, env, log
+
+
+def _run_script(tmp_path, end='plant_node', seconds='0.5', rc='0', interrupt_after=None):
+    argv, env, log = _stand_in(tmp_path, end, seconds, rc)
+    # SIGINT to the script's own process group (kill -INT from another shell; a terminal's
+    # Ctrl-C is the pty test below).
+    proc = subprocess.Popen(argv, env=env, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     if interrupt_after is not None:
@@ -521,16 +528,7 @@ def _run_script_on_a_terminal(tmp_path, ctrl_c_at):
     """Run the script with a pseudo-terminal and type Ctrl-C at the given times [s]."""
     import pty
 
-    bindir = tmp_path / 'bin'
-    bindir.mkdir(exist_ok=True)
-    stub = bindir / 'ros2'
-    stub.write_text(STAND_IN)
-    stub.chmod(0o755)
-    log = tmp_path / 'log'
-    log.write_text('')
-    env = dict(os.environ, PATH=f'{bindir}:{os.environ["PATH"]}', STUB_LOG=str(log),
-               STUB_END='plant_node', STUB_SECONDS='30', STUB_RC='0')
-    argv = [str(SCRIPT), '--controller', 'pid', '--road', 'bump', '--out', str(tmp_path / 'out')]
+    argv, env, log = _stand_in(tmp_path, 'plant_node', '30', '0')
     pid, fd = pty.fork()
     if pid == 0:  # the child: the script, with the pty as its controlling terminal
         signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -199,6 +199,13 @@ def _finite(name: str, value: float) -> float:
     return value
 
 
+def _non_negative(name: str, value: float) -> float:
+    value = _finite(name, value)
+    if value < 0.0:
+        raise ValueError(f'{name} = {value!r}: expected >= 0')
+    return value
+
+
 class _Road:
     """What every road offers: `sample` builds the arrays from the subclass's `values`."""
 
@@ -256,9 +263,7 @@ class BumpRoad(_SpatialRoad):
     def __post_init__(self):
         speed = _positive('speed', self.speed)
         length = _positive('length', self.length)
-        wheelbase = _finite('wheelbase', self.wheelbase)
-        if wheelbase < 0.0:
-            raise ValueError(f'wheelbase = {wheelbase!r}: expected >= 0')
+        wheelbase = _non_negative('wheelbase', self.wheelbase)
         height = _finite('height', self.height)
         for name, value in (('speed', speed), ('wheelbase', wheelbase), ('height', height),
                             ('length', length), ('_k', 2.0 * math.pi / length)):
@@ -301,13 +306,9 @@ class SineRoad(_SpatialRoad):
 
     def __post_init__(self):
         speed = _positive('speed', self.speed)
-        wheelbase = _finite('wheelbase', self.wheelbase)
-        if wheelbase < 0.0:
-            raise ValueError(f'wheelbase = {wheelbase!r}: expected >= 0')
+        wheelbase = _non_negative('wheelbase', self.wheelbase)
         amplitude = _finite('amplitude', self.amplitude)
-        frequency = _finite('frequency', self.frequency)
-        if frequency < 0.0:
-            raise ValueError(f'frequency = {frequency!r}: expected >= 0')
+        frequency = _non_negative('frequency', self.frequency)
         for name, value in (('speed', speed), ('wheelbase', wheelbase),
                             ('amplitude', amplitude), ('frequency', frequency),
                             ('_k', 2.0 * math.pi * frequency / speed)):
@@ -377,9 +378,7 @@ class RandomRoad(_Road):
                  seed: int = 1, dt: float = 1.0e-3, ds: float | None = None,
                  block: int = 1024):
         self.speed = _positive('speed', speed)
-        self.wheelbase = _finite('wheelbase', wheelbase)
-        if self.wheelbase < 0.0:
-            raise ValueError(f'wheelbase = {wheelbase!r}: expected >= 0')
+        self.wheelbase = _non_negative('wheelbase', wheelbase)
         self.iso_class = str(iso_class)
         self.gd_n0 = iso8608_gd(self.iso_class)
         if isinstance(seed, bool) or int(seed) != seed or seed < 0:
