@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from .jit import kernel
+from .model import derivatives_into
+
 
 def rk4_step(f, t, x, u, dt, params):
     """One classical fourth-order Runge-Kutta step of ``dx/dt = f(t, x, u, params)``.
@@ -15,3 +20,31 @@ def rk4_step(f, t, x, u, dt, params):
     k3 = f(t + h2, x + h2 * k2, u, params)
     k4 = f(t + dt, x + dt * k3, u, params)
     return x + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+
+
+@kernel
+def rk4_halfcar(x, w, c, dt, out):
+    """`rk4_step` of the half-car (`model.derivatives_into`) for one vehicle, into `out` (8,).
+
+    The same arithmetic as `rk4_step`, element by element, with no allocation
+    but four stage buffers; `out` may not be `x`.
+    """
+    n = x.shape[0]
+    h2 = 0.5 * dt
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    derivatives_into(x, w, c, k1)
+    for i in range(n):
+        out[i] = x[i] + h2 * k1[i]
+    derivatives_into(out, w, c, k2)
+    for i in range(n):
+        out[i] = x[i] + h2 * k2[i]
+    derivatives_into(out, w, c, k3)
+    for i in range(n):
+        out[i] = x[i] + dt * k3[i]
+    derivatives_into(out, w, c, k4)
+    h6 = dt / 6.0
+    for i in range(n):
+        out[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])

@@ -19,9 +19,11 @@ index  name        meaning                              unit
 Input vector ``w = [u1, u2, z01, z02]``: actuator forces [N] (positive pushes
 the body up and the wheel down) and road heights under the wheels [m].
 
-Every function takes a trailing batch axis: ``x`` of shape (8,) or (8, N),
-``w`` of shape (4,) or (4, N), and a `VehicleParams` whose fields are floats
-or arrays of shape (N,), so one call integrates N vehicles at once.
+The equations are written once, as kernels on one vehicle (floats and
+float64 arrays, compiled by numba when available: `halfcar_plant.jit`).  The
+array functions `derivatives` and `outputs` also take a trailing batch axis:
+``x`` of shape (8,) or (8, N), ``w`` (4,) or (4, N), and a `VehicleParams`
+whose fields are floats or arrays of shape (N,), applying the kernel per vehicle.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
+from .jit import kernel
 from .parameters import PLANT_PARAMETERS, resolve
 
 GRAVITY = 9.8
@@ -90,6 +93,18 @@ class VehicleParams:
         return values
 
     @property
+    def vector(self) -> np.ndarray:
+        """The coefficients as one float64 array (12,) or (12, N): the kernels' argument."""
+        try:
+            return self.__dict__['_vector']
+        except KeyError:
+            pass
+        v = np.ascontiguousarray(np.array(np.broadcast_arrays(*self.coefficients), dtype=float))
+        v.setflags(write=False)
+        self.__dict__['_vector'] = v
+        return v
+
+    @property
     def wheelbase(self) -> np.ndarray:
         """a + b [m]."""
         return self.a + self.b
@@ -117,42 +132,99 @@ class VehicleParams:
                       for f in fields(cls)})
 
 
-def _kinematics(x, c, sin, cos):
-    """sin, cos of pitch, deflections, their rates and suspension forces (eqs. 2, 3, 5).
+OUTPUT_NAMES = ('heave_acc', 'pitch_acc', 'corner_pos', 'corner_vel', 'corner_acc', 'deflection',
+                'deflection_rate', 'tyre_deflection', 'tyre_load')
+NOUTPUTS = 16
+"""Length of the flat output vector of `outputs_into`: two scalars, then seven pairs."""
 
-    `x` is a sequence of the 8 states (floats, or rows of a batch); `c` the
-    coefficient tuple of `VehicleParams.coefficients`.
+
+@kernel
+def accelerations(x, u1, u2, z01, z02, c):
+    """The equations of motion, eq. (1) with (2), (3) and (5), for one vehicle.
+
+    `x` is the state (8,), `c` the coefficient vector (12,) of
+    `VehicleParams.vector`.  Returns the floats ``(sin theta, cos theta, d_f,
+    d_r, d_f', d_r', zc'', theta'', zf'', zr'')``: deflections body point -
+    wheel [m] (positive in extension), their rates [m/s], the accelerations.
     """
-    zc, th, zf, zr, zcd, thd, zfd, zrd = x
-    M, J, a, b, kf, kr, cf, cr, ktf, ktr, mf, mr = c
-    s, co = sin(th), cos(th)
+    zc, th, zf, zr, zcd, thd, zfd, zrd = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
+    M, J, a, b, kf, kr, cf, cr = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    ktf, ktr, mf, mr = c[8], c[9], c[10], c[11]
+    s = math.sin(th)
+    co = math.cos(th)
     d_f = zc + a * s - zf
     d_r = zc - b * s - zr
     dd_f = zcd + a * co * thd - zfd
     dd_r = zcd - b * co * thd - zrd
-    return s, co, d_f, d_r, dd_f, dd_r, kf * d_f + cf * dd_f, kr * d_r + cr * dd_r
+    F_f = kf * d_f + cf * dd_f
+    F_r = kr * d_r + cr * dd_r
+    return (s, co, d_f, d_r, dd_f, dd_r,
+            (u1 + u2 - F_f - F_r) / M,
+            co * (a * (u1 - F_f) - b * (u2 - F_r)) / J,
+            (F_f - u1 - ktf * (zf - z01)) / mf,
+            (F_r - u2 - ktr * (zr - z02)) / mr)
 
 
-def _accelerations(x, w, c, sin, cos):
-    """The equations of motion, eq. (1): returns (kinematics, [zc'', theta'', zf'', zr''])."""
-    u1, u2, z01, z02 = w
-    M, J, a, b, kf, kr, cf, cr, ktf, ktr, mf, mr = c
-    kin = _kinematics(x, c, sin, cos)
-    co, F_f, F_r = kin[1], kin[6], kin[7]
-    return kin, (
-        (u1 + u2 - F_f - F_r) / M,
-        co * (a * (u1 - F_f) - b * (u2 - F_r)) / J,
-        (F_f - u1 - ktf * (x[2] - z01)) / mf,
-        (F_r - u2 - ktr * (x[3] - z02)) / mr,
-    )
+@kernel
+def derivatives_into(x, w, c, out):
+    """dx/dt of one vehicle into `out` (8,); `w` = [u1, u2, z01, z02] (4,)."""
+    acc = accelerations(x, w[0], w[1], w[2], w[3], c)
+    out[0] = x[4]
+    out[1] = x[5]
+    out[2] = x[6]
+    out[3] = x[7]
+    out[4] = acc[6]
+    out[5] = acc[7]
+    out[6] = acc[8]
+    out[7] = acc[9]
 
 
-def _unpack(x, w, p):
-    """Components and math functions: Python floats and `math` for one vehicle (fast), rows and
-    numpy for a batch."""
-    if np.ndim(x) == 1:
-        return x.tolist(), np.asarray(w, dtype=float).tolist(), p.coefficients, math.sin, math.cos
-    return x, w, p.coefficients, np.sin, np.cos
+@kernel
+def outputs_into(x, w, c, out):
+    """The outputs of one vehicle into `out` (`NOUTPUTS`,), laid out as `OUTPUT_NAMES`."""
+    s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd, _, _ = accelerations(x, w[0], w[1], w[2], w[3], c)
+    zc, thd, zcd = x[0], x[5], x[4]
+    a, b, ktf, ktr = c[2], c[3], c[8], c[9]
+    ang_acc = co * th_dd - s * thd * thd
+    tyre_f = x[2] - w[2]
+    tyre_r = x[3] - w[3]
+    out[0] = zc_dd
+    out[1] = th_dd
+    out[2] = zc + a * s
+    out[3] = zc - b * s
+    out[4] = zcd + a * co * thd
+    out[5] = zcd - b * co * thd
+    out[6] = zc_dd + a * ang_acc
+    out[7] = zc_dd - b * ang_acc
+    out[8] = d_f
+    out[9] = d_r
+    out[10] = dd_f
+    out[11] = dd_r
+    out[12] = tyre_f
+    out[13] = tyre_r
+    out[14] = -ktf * tyre_f
+    out[15] = -ktr * tyre_r
+
+
+def _columns(fn, x, w, p, rows: int) -> np.ndarray:
+    """Apply the one-vehicle kernel `fn` to `x` (8,) or each column of (8, N)."""
+    x = np.asarray(x, dtype=float)
+    w = np.asarray(w, dtype=float)
+    c = p.vector
+    if x.ndim == 1:
+        out = np.empty(rows)
+        fn(x, w, c, out)
+        return out
+    n = x.shape[1]
+    out = np.empty((rows, n))
+    w = np.broadcast_to(w.reshape(4, -1), (4, n))
+    c = np.broadcast_to(c.reshape(12, -1), (12, n))
+    col = np.empty(rows)
+    for j in range(n):
+        fn(np.ascontiguousarray(x[:, j]), np.ascontiguousarray(w[:, j]),
+           np.ascontiguousarray(c[:, j]), col)
+        out[:, j] = col
+    return out
 
 
 def suspension_forces(x, p: VehicleParams):
@@ -164,9 +236,10 @@ def suspension_forces(x, p: VehicleParams):
         Deflection body point - wheel [m] (positive in extension), its rate
         [m/s], and ``F_s + F_d`` [N] (positive pulls body and wheel together).
     """
-    xs, _, c, sin, cos = _unpack(x, np.zeros(4), p)
-    _, _, d_f, d_r, dd_f, dd_r, F_f, F_r = _kinematics(xs, c, sin, cos)
-    return (d_f, d_r), (dd_f, dd_r), (F_f, F_r)
+    o = _columns(outputs_into, x, np.zeros(4), p, NOUTPUTS)
+    d, dd = (o[8], o[9]), (o[10], o[11])
+    k, c = p.k, p.c
+    return d, dd, (k[0] * d[0] + c[0] * dd[0], k[1] * d[1] + c[1] * dd[1])
 
 
 def derivatives(t, x, w, p: VehicleParams) -> np.ndarray:
@@ -190,9 +263,7 @@ def derivatives(t, x, w, p: VehicleParams) -> np.ndarray:
     -------
     array, shape of `x`
     """
-    xs, ws, c, sin, cos = _unpack(x, w, p)
-    _, acc = _accelerations(xs, ws, c, sin, cos)
-    return np.array([xs[4], xs[5], xs[6], xs[7], *acc])
+    return _columns(derivatives_into, x, w, p, NSTATES)
 
 
 class Outputs(NamedTuple):
@@ -220,24 +291,12 @@ class Outputs(NamedTuple):
 
 def outputs(x, w, p: VehicleParams) -> Outputs:
     """Outputs of eq. (7) and the corner signals, at state `x` with inputs `w`."""
-    xs, ws, c, sin, cos = _unpack(x, w, p)
-    (s, co, d_f, d_r, dd_f, dd_r, _, _), (zc_dd, th_dd, _, _) = _accelerations(xs, ws, c, sin, cos)
-    zc, th, zf, zr, zcd, thd = xs[:6]
-    a, b, ktf, ktr = c[2], c[3], c[8], c[9]
-    ang_acc = co * th_dd - s * thd * thd
-    tyre_f = zf - ws[2]
-    tyre_r = zr - ws[3]
-    return Outputs(
-        heave_acc=zc_dd,
-        pitch_acc=th_dd,
-        corner_pos=np.array([zc + a * s, zc - b * s]),
-        corner_vel=np.array([zcd + a * co * thd, zcd - b * co * thd]),
-        corner_acc=np.array([zc_dd + a * ang_acc, zc_dd - b * ang_acc]),
-        deflection=np.array([d_f, d_r]),
-        deflection_rate=np.array([dd_f, dd_r]),
-        tyre_deflection=np.array([tyre_f, tyre_r]),
-        tyre_load=np.array([-ktf * tyre_f, -ktr * tyre_r]),
-    )
+    return unpack_outputs(_columns(outputs_into, x, w, p, NOUTPUTS))
+
+
+def unpack_outputs(o) -> Outputs:
+    """`Outputs` from a flat vector (`NOUTPUTS`,) or (`NOUTPUTS`, N) of `outputs_into`."""
+    return Outputs(o[0], o[1], o[2:4], o[4:6], o[6:8], o[8:10], o[10:12], o[12:14], o[14:16])
 
 
 def energy(x, w, p: VehicleParams):

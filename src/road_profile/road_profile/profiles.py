@@ -34,6 +34,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from halfcar_plant.jit import kernel
 from halfcar_plant.parameters import (INTEGER, PLANT_PARAMETERS, STRING, ParameterError,
                                       ParamSpec, resolve)
 
@@ -222,16 +223,77 @@ class _Road:
         zf, zr, rf, rr = self.values(t)
         return np.array([zf, zr]), np.array([rf, rr])
 
+    def block(self, k0: int, n: int, dt: float) -> np.ndarray:
+        """Samples at t = k dt for k0 <= k < k0 + n, as rows ``(z01, z02, dz01/dt, dz02/dt)``.
+
+        Returns an array (n, 4); the values are those of `values` at each t.
+        """
+        out = np.empty((n, 4))
+        for i in range(n):
+            out[i] = self.values((k0 + i) * dt)
+        return out
+
+
+@kernel
+def bump_height(s, height, length, k):
+    """Bump profile h(s) [m] and slope h'(s) of eq. (34); `k` = 2 pi / length [1/m]."""
+    if s < 0.0 or s > length:
+        return 0.0, 0.0
+    ks = k * s
+    half = 0.5 * height
+    return half * (1.0 - math.cos(ks)), half * k * math.sin(ks)
+
+
+@kernel
+def sine_height(s, amplitude, k):
+    """Sine profile h(s) [m] and slope h'(s) of eq. (35); `k` = 2 pi f / V [1/m]."""
+    if s < 0.0:
+        return 0.0, 0.0
+    ks = k * s
+    return amplitude * math.sin(ks), amplitude * k * math.cos(ks)
+
+
+@kernel
+def spatial_values(t, speed, wheelbase, kind, p0, p1, p2):
+    """``(z01, z02, dz01/dt, dz02/dt)`` of a closed-form road at `t` [s].
+
+    `kind` 0: bump (p0 height, p1 length, p2 2 pi/length); 1: sine (p0
+    amplitude, p2 its wavenumber; p1 unused).
+    """
+    sf = speed * t
+    sr = sf - wheelbase
+    if kind == 0:
+        zf, slope_f = bump_height(sf, p0, p1, p2)
+        zr, slope_r = bump_height(sr, p0, p1, p2)
+    else:
+        zf, slope_f = sine_height(sf, p0, p2)
+        zr, slope_r = sine_height(sr, p0, p2)
+    return zf, zr, speed * slope_f, speed * slope_r
+
+
+@kernel
+def spatial_block(k0, dt, speed, wheelbase, kind, p0, p1, p2, out):
+    """`spatial_values` at t = (k0 + i) dt into the rows of `out` (n, 4)."""
+    for i in range(out.shape[0]):
+        zf, zr, rf, rr = spatial_values((k0 + i) * dt, speed, wheelbase, kind, p0, p1, p2)
+        out[i, 0] = zf
+        out[i, 1] = zr
+        out[i, 2] = rf
+        out[i, 3] = rr
+
 
 class _SpatialRoad(_Road):
     """A closed-form profile h(s) under both wheels: the front at s = V t, the rear L behind."""
 
     def values(self, t: float) -> tuple[float, float, float, float]:
         """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s] (any t)."""
-        sf = self.speed * t
-        zf, slope_f = self.height_at(sf)
-        zr, slope_r = self.height_at(sf - self.wheelbase)
-        return zf, zr, self.speed * slope_f, self.speed * slope_r
+        return spatial_values(float(t), self.speed, self.wheelbase, *self._kernel_args())
+
+    def block(self, k0: int, n: int, dt: float) -> np.ndarray:
+        """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``."""
+        out = np.empty((n, 4))
+        spatial_block(int(k0), float(dt), self.speed, self.wheelbase, *self._kernel_args(), out)
+        return out
 
 
 @dataclass(frozen=True)
@@ -271,11 +333,10 @@ class BumpRoad(_SpatialRoad):
 
     def height_at(self, s: float) -> tuple[float, float]:
         """Profile h(s) [m] and slope h'(s) [m/m] at road position `s` [m]."""
-        if s < 0.0 or s > self.length:
-            return 0.0, 0.0
-        ks = self._k * s
-        half = 0.5 * self.height
-        return half * (1.0 - math.cos(ks)), half * self._k * math.sin(ks)
+        return bump_height(float(s), self.height, self.length, self._k)
+
+    def _kernel_args(self):
+        return 0, self.height, self.length, self._k
 
 
 @dataclass(frozen=True)
@@ -316,10 +377,67 @@ class SineRoad(_SpatialRoad):
 
     def height_at(self, s: float) -> tuple[float, float]:
         """Profile h(s) [m] and slope h'(s) [m/m] at road position `s` [m]."""
-        if s < 0.0:
-            return 0.0, 0.0
-        ks = self._k * s
-        return self.amplitude * math.sin(ks), self.amplitude * self._k * math.cos(ks)
+        return sine_height(float(s), self.amplitude, self._k)
+
+    def _kernel_args(self):
+        return 1, self.amplitude, 0.0, self._k
+
+
+@kernel
+def ou_extend(buf, n, phi, c, e):
+    """Continue the recursion h_{j+1} = phi h_j + c e_j from ``buf[n - 1]`` into buf[n:]."""
+    x = buf[n - 1]
+    for i in range(e.shape[0]):
+        x = phi * x + c * e[i]
+        buf[n + i] = x
+
+
+@kernel
+def grid_locate(g):
+    """Grid index j and fraction in [0, 1) of grid coordinate `g`, snapped to the grid."""
+    j = math.floor(g)
+    frac = g - j
+    if frac < _SNAP:
+        frac = 0.0
+    elif frac > 1.0 - _SNAP:
+        j += 1
+        frac = 0.0
+    return j, frac
+
+
+@kernel
+def grid_values(t, gps, lag, base, buf):
+    """``(z01, z02, dz01/dt, dz02/dt)`` at `t` [s] of the linear interpolant of grid `buf`.
+
+    `gps` grid points per second, `lag` the wheelbase in grid steps, `base`
+    the grid index of ``buf[0]``; negative indices are flat road.
+    """
+    gf = t * gps
+    jf, ff = grid_locate(gf)
+    jr, fr = grid_locate(gf - lag)
+    zf = rf = zr = rr = 0.0
+    if jf >= 0:
+        h0 = buf[jf - base]
+        dh = buf[jf + 1 - base] - h0
+        zf = h0 + ff * dh
+        rf = gps * dh
+    if jr >= 0:
+        h0 = buf[jr - base]
+        dh = buf[jr + 1 - base] - h0
+        zr = h0 + fr * dh
+        rr = gps * dh
+    return zf, zr, rf, rr
+
+
+@kernel
+def grid_block(k0, dt, gps, lag, base, buf, out):
+    """`grid_values` at t = (k0 + i) dt into the rows of `out` (n, 4)."""
+    for i in range(out.shape[0]):
+        zf, zr, rf, rr = grid_values((k0 + i) * dt, gps, lag, base, buf)
+        out[i, 0] = zf
+        out[i, 1] = zr
+        out[i, 2] = rf
+        out[i, 3] = rr
 
 
 class RandomRoad(_Road):
@@ -402,14 +520,15 @@ class RandomRoad(_Road):
     def reset(self) -> None:
         """Restart the road from its seed (the same realisation again)."""
         self._rng = np.random.default_rng(self.seed)
-        self._buf: list[float] = [0.0]   # h_j for j = _base .. _base + len(_buf) - 1
+        self._buf = np.zeros(max(2 * self.block + 2, 64))
+        self._n = 1                      # h_j for j = _base .. _base + _n - 1 in _buf[:_n]
         self._base = 0
         self._end = 1                    # one past the last generated index
 
     @property
     def buffer_len(self) -> int:
         """Number of grid points held in memory (bounded; see class notes)."""
-        return len(self._buf)
+        return self._n
 
     @property
     def window(self) -> tuple[int, int]:
@@ -418,34 +537,22 @@ class RandomRoad(_Road):
 
     def _generate(self, upto: int, keep_from: int) -> None:
         """Extend the grid to index `upto`, dropping points below `keep_from`."""
-        phi = self.phi
-        c = self.innovation_std
-        rng = self._rng
         while self._end <= upto:
             # keep the last point: the recursion continues from it
             drop = min(keep_from, self._end - 1) - self._base
+            n = self._n
             if drop > 0:
-                del self._buf[:drop]
+                self._buf[:n - drop] = self._buf[drop:n]
+                n -= drop
                 self._base += drop
-            x = self._buf[-1]
-            new = []
-            append = new.append
-            for e in rng.standard_normal(self.block).tolist():
-                x = phi * x + c * e
-                append(x)
-            self._buf.extend(new)
+            if n + self.block > self._buf.size:
+                grown = np.zeros(max(2 * self._buf.size, n + self.block))
+                grown[:n] = self._buf[:n]
+                self._buf = grown
+            e = self._rng.standard_normal(self.block)
+            ou_extend(self._buf, n, self.phi, self.innovation_std, e)
+            self._n = n + self.block
             self._end += self.block
-
-    def _locate(self, g: float) -> tuple[int, float]:
-        """Grid index j and fraction in [0, 1) of grid coordinate `g`, snapped."""
-        j = math.floor(g)
-        frac = g - j
-        if frac < _SNAP:
-            frac = 0.0
-        elif frac > 1.0 - _SNAP:
-            j += 1
-            frac = 0.0
-        return j, frac
 
     def heights(self, j0: int, j1: int) -> np.ndarray:
         """Grid values h_j [m] for j0 <= j < j1 (generating as needed; j < 0 is flat)."""
@@ -465,32 +572,32 @@ class RandomRoad(_Road):
     def values(self, t: float) -> tuple[float, float, float, float]:
         """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s], as `sample`."""
         gf = t * self._gps
-        jf, ff = self._locate(gf)
-        jr, fr = self._locate(gf - self._lag)
+        jf, _ = grid_locate(gf)
+        jr, _ = grid_locate(gf - self._lag)
         if jf + 1 >= self._end:
             self._generate(jf + 1, max(jr - self.block, 0))
-        base = self._base
-        buf = self._buf
-        gps = self._gps
-        if jf >= 0:
-            if jf < base:
-                self._dropped(t)
-            h0 = buf[jf - base]
-            dh = buf[jf + 1 - base] - h0
-            zf = h0 + ff * dh
-            rf = gps * dh
-        else:
-            zf = rf = 0.0
-        if jr >= 0:
-            if jr < base:
-                self._dropped(t)
-            h0 = buf[jr - base]
-            dh = buf[jr + 1 - base] - h0
-            zr = h0 + fr * dh
-            rr = gps * dh
-        else:
-            zr = rr = 0.0
-        return zf, zr, rf, rr
+        if 0 <= jr < self._base or 0 <= jf < self._base:
+            self._dropped(t)
+        return grid_values(float(t), self._gps, self._lag, self._base, self._buf)
+
+    def block(self, k0: int, n: int, dt: float) -> np.ndarray:
+        """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``.
+
+        The same values as `values` at each t (one kernel call for the block).
+        """
+        out = np.empty((n, 4))
+        if n == 0:
+            return out
+        t0, t1 = k0 * dt, (k0 + n - 1) * dt
+        jf1, _ = grid_locate(t1 * self._gps)
+        jr0, _ = grid_locate(t0 * self._gps - self._lag)
+        jf0, _ = grid_locate(t0 * self._gps)
+        if jf1 + 1 >= self._end:
+            self._generate(jf1 + 1, max(jr0 - self.block, 0))
+        if 0 <= jr0 < self._base or 0 <= jf0 < self._base:
+            self._dropped(t0)
+        grid_block(int(k0), float(dt), self._gps, self._lag, self._base, self._buf, out)
+        return out
 
     def _dropped(self, t: float):
         raise ValueError(f'RandomRoad.sample(t={t!r}): this part of the road was dropped '

@@ -1,0 +1,63 @@
+"""The one decorator of the compiled kernels: numba's ``njit`` with an on-disk cache.
+
+Every kernel of the core is a plain Python function on floats and float64
+arrays, decorated with `kernel`.  With numba importable it is compiled on its
+first call (and the machine code cached next to the source, or under
+``NUMBA_CACHE_DIR``); with ``NUMBA_DISABLE_JIT=1`` numba hands back the Python
+function itself, and without numba the decorator does the same: one source of
+the equations, compiled or not (docs/kernels.md).
+
+Degradation is loud once and never fatal: no numba, or no writable cache
+location, each gives one `RuntimeWarning` and the code runs (uncompiled, or
+compiled without the disk cache).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - exercised by a subprocess test
+    numba = None
+
+__all__ = ['kernel', 'COMPILED', 'status']
+
+_warned: set = set()
+
+COMPILED = numba is not None and os.environ.get('NUMBA_DISABLE_JIT', '0') in ('', '0')
+"""True when kernels are compiled (numba importable and not disabled)."""
+
+
+def _warn_once(key: str, message: str) -> None:
+    if key not in _warned:
+        _warned.add(key)
+        warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+
+def kernel(func):
+    """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
+
+    No numba: `func` itself (pure Python, one warning for the process).  No
+    writable cache location: compiled without the disk cache (one warning).
+    """
+    if numba is None:
+        _warn_once('numba', 'halfcar: numba is not importable; the kernels run as plain '
+                            'Python (correct, but about 100x slower)')
+        return func
+    try:
+        return numba.njit(cache=True)(func)
+    except RuntimeError as err:   # numba: "cannot cache function ...: no locator available"
+        _warn_once('cache', f'halfcar: the compiled kernels cannot be cached on disk ({err}); '
+                            'they are compiled again in every process')
+        return numba.njit(cache=False)(func)
+
+
+def status() -> str:
+    """One line: compiled or not, and why (for benchmarks and reports)."""
+    if numba is None:
+        return 'pure Python (numba not importable)'
+    if not COMPILED:
+        return f'pure Python (NUMBA_DISABLE_JIT, numba {numba.__version__})'
+    return f'compiled (numba {numba.__version__})'
