@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from halfcar_plant.jit import kernel
+
 
 def expm_small(a: np.ndarray) -> np.ndarray:
     """Matrix exponential of a small square matrix (scaling and squaring, Taylor 20)."""
@@ -92,23 +94,47 @@ class LinearESO:
         """Advance one step with the applied force `u_applied` and measurement `y`; return F_hat.
 
         On the first call (after construction or `reset`) the observer is
-        initialised to ``y_hat = y``, ``F_hat = 0`` and not advanced.
+        initialised to ``y_hat = y``, ``F_hat = 0`` and not advanced.  `y` is
+        (2,) or (2, N); each vehicle is advanced by the kernel `eso_step`.
         """
+        y = np.asarray(y, dtype=float)
+        cols = y.reshape(2, -1)
+        u = np.broadcast_to(np.asarray(u_applied, dtype=float).reshape(2, -1), cols.shape)
+        first = self._z is None
+        if first:
+            self._z = np.zeros((cols.shape[1], 10))
+            self._cflat = np.ascontiguousarray(self._c.reshape(-1))
         z = self._z
-        if z is None:
-            y = np.asarray(y, dtype=float)
-            # rows: y_hat, F_hat, u_{k-1}, y_{k-1}, y_k; one (2, 5) product per step
-            z = self._z = np.zeros((5,) + y.shape)
-            z[0] = y
-            z[4] = y
-            self._flat = z.reshape(5, -1)
-            self._out = np.empty((2, self._flat.shape[1]))
-        else:
-            z[3] = z[4]
-            z[4] = y
-            z[2] = u_applied
-            np.matmul(self._c, self._flat, out=self._out)
-            self._flat[:2] = self._out
-        self.y_hat = z[0]
-        self.F_hat = z[1]
-        return z[1]
+        for j in range(cols.shape[1]):
+            eso_step(self._cflat, z[j], cols[0, j], cols[1, j], u[0, j], u[1, j], first)
+        self.y_hat = z[:, 0:2].T.reshape(y.shape)
+        self.F_hat = z[:, 2:4].T.reshape(y.shape)
+        return self.F_hat
+
+
+@kernel
+def eso_step(c, z, y0, y1, u0, u1, first):
+    """`LinearESO.update` of both loops for one vehicle, on the flat state `z` (10,).
+
+    `z` holds the rows y_hat, F_hat, u_{k-1}, y_{k-1}, y_k, each a pair
+    ``z[2 r], z[2 r + 1]``; `c` is the (2, 5) matrix `LinearESO._c` flattened.
+    `first`: initialise to y_hat = y, F_hat = 0 without advancing.
+    """
+    if first:
+        for r in range(5):
+            z[2 * r] = 0.0
+            z[2 * r + 1] = 0.0
+        z[0], z[1] = y0, y1
+        z[8], z[9] = y0, y1
+        return
+    z[6], z[7] = z[8], z[9]
+    z[8], z[9] = y0, y1
+    z[4], z[5] = u0, u1
+    for i in range(2):
+        a = 0.0
+        b = 0.0
+        for r in range(5):
+            a += c[r] * z[2 * r + i]
+            b += c[5 + r] * z[2 * r + i]
+        z[i] = a
+        z[2 + i] = b

@@ -26,6 +26,8 @@ from math import gamma
 
 import numpy as np
 
+from halfcar_plant.jit import kernel
+
 
 def gl_weights(order: float, n: int) -> np.ndarray:
     """First `n` Grunwald-Letnikov weights ``(-1)^j binom(order, j)``, recursively.
@@ -44,6 +46,26 @@ def short_memory_bound(order: float, bound: float, memory: float) -> float:
     For ``|f| <= bound`` and ``0 < order < 1``: ``bound * memory^-order / |Gamma(1 - order)|``.
     """
     return bound * memory ** (-order) / abs(gamma(1.0 - order))
+
+
+@kernel
+def gl_push(wrev, buf, pos, f, out):
+    """Write sample `f` (C,) into the doubled ring `buf` (2L, C) at `pos`; derivatives into `out`.
+
+    `wrev` (m, L) holds the scaled weights oldest first; ``out[o, c]`` is
+    order o of column c.  Returns the next write position.
+    """
+    L = wrev.shape[1]
+    for c in range(f.shape[0]):
+        buf[pos, c] = f[c]
+        buf[pos + L, c] = f[c]
+    for o in range(wrev.shape[0]):
+        for c in range(f.shape[0]):
+            acc = 0.0
+            for j in range(L):
+                acc += wrev[o, j] * buf[pos + 1 + j, c]
+            out[o, c] = acc
+    return pos + 1 if pos + 1 < L else 0
 
 
 class ShortMemoryGL:
@@ -108,10 +130,7 @@ class ShortMemoryGL:
                 self._buf[:] = f
             self._flat = self._buf.reshape(2 * L, -1)
             self._shape = (len(self.orders),) + f.shape
-        p = self._pos
-        buf = self._buf
-        buf[p] = f
-        buf[p + L] = f
-        self._pos = p + 1 if p + 1 < L else 0
-        flat = self._flat
-        return (self._wrev @ flat[p + 1:p + L + 1]).reshape(self._shape)
+        out = np.empty((len(self.orders), self._flat.shape[1]))
+        self._pos = gl_push(self._wrev, self._flat, self._pos,
+                            np.ascontiguousarray(f.reshape(-1)), out)
+        return out.reshape(self._shape)

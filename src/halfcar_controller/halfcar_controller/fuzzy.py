@@ -21,9 +21,34 @@ shape, so each loop (and each vehicle of a batch) has its own 25 consequents.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from halfcar_plant.jit import kernel
+
 N_SETS = 5
+
+CLAMP = 20.0
+"""Inputs are clamped to 20 scaled units beyond the outer centres (see `FuzzyBasis.basis`)."""
+
+
+@kernel
+def normalized_grades(x, g, cg, lo, hi, out):
+    """mu^l(x) / sum_l mu^l(x) of one input into `out` (5,).
+
+    `g` = 1 / (sqrt2 sigma), `cg` the centres times g (5,), ``[lo, hi]`` the
+    clamp of the scaled input ``x g``.
+    """
+    xs = min(max(x * g, lo), hi)
+    total = 0.0
+    for l in range(5):
+        d = xs - cg[l]
+        m = math.exp(-(d * d))
+        out[l] = m
+        total += m
+    for l in range(5):
+        out[l] /= total
 
 
 def gaussian_sets(half_range: float, sigma_ratio: float = 0.5):
@@ -70,39 +95,30 @@ class FuzzyBasis:
                 np.exp(-np.square(x2 * self._g2 - self._cg2[ex])))
 
     def basis(self, x1, x2) -> np.ndarray:
-        """xi(x) of eq. (22), shape (5, 5) + input shape; it sums to one over the first two axes."""
-        x1 = np.asarray(x1, dtype=float)
-        g, cg, lo, hi = self._views(x1.ndim)
-        x = np.empty((2,) + x1.shape)
-        np.multiply(x1, self._g1, out=x[0])
-        np.multiply(x2, self._g2, out=x[1])
-        # In scaled units ((x - c) / (sqrt2 sigma)) an input further than 20 from the
-        # outer centres is moved to 20: its outer grade exp(-400) stays far above
-        # underflow and already outweighs its neighbour's by exp(-40) or less,
-        # so xi is unchanged to double precision and always sums to one.
-        np.maximum(x, lo, out=x)
-        np.minimum(x, hi, out=x)
-        d = x[:, None] - cg
-        d *= d
-        np.negative(d, out=d)
-        m = np.exp(d, out=d)
-        m /= m.sum(axis=1, keepdims=True)
-        return m[0][:, None] * m[1][None, :]
+        """xi(x) of eq. (22), shape (5, 5) + input shape; it sums to one over the first two axes.
 
-    def _views(self, ndim: int):
-        """Scaled centres (2, 5) + (1,) * ndim and the clamp bounds, cached per input rank."""
-        try:
-            return self._cache[ndim]
-        except (AttributeError, KeyError):
-            if not hasattr(self, '_cache'):
-                self._cache = {}
-            cgs = np.stack([self._cg1, self._cg2])
-            ex = (slice(None), slice(None)) + (None,) * ndim
-            bounds = (slice(None),) + (None,) * ndim
-            lo = (cgs.min(axis=1) - 20.0)[bounds]
-            hi = (cgs.max(axis=1) + 20.0)[bounds]
-            self._cache[ndim] = (None, cgs[ex], lo, hi)
-            return self._cache[ndim]
+        In scaled units ((x - c) / (sqrt2 sigma)) an input further than 20 from
+        the outer centres is moved to 20: its outer grade exp(-400) stays far
+        above underflow and already outweighs its neighbour's by exp(-40) or
+        less, so xi is unchanged to double precision and always sums to one.
+        Each element goes through the kernel `normalized_grades`.
+        """
+        x1 = np.asarray(x1, dtype=float)
+        x2 = np.broadcast_to(np.asarray(x2, dtype=float), x1.shape)
+        a1, a2 = np.empty(N_SETS), np.empty(N_SETS)
+        out = np.empty((N_SETS, N_SETS) + x1.shape)
+        lo1, hi1, lo2, hi2 = self.bounds
+        for idx in np.ndindex(x1.shape):
+            normalized_grades(float(x1[idx]), self._g1, self._cg1, lo1, hi1, a1)
+            normalized_grades(float(x2[idx]), self._g2, self._cg2, lo2, hi2, a2)
+            out[(slice(None), slice(None)) + idx] = a1[:, None] * a2[None, :]
+        return out
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """Clamp bounds of the scaled inputs ``(lo1, hi1, lo2, hi2)``."""
+        return (float(self._cg1.min() - CLAMP), float(self._cg1.max() + CLAMP),
+                float(self._cg2.min() - CLAMP), float(self._cg2.max() + CLAMP))
 
 
 def fuzzy_output(theta, xi):

@@ -19,11 +19,51 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Measurement
-from .eso import LinearESO
+from halfcar_plant.jit import kernel
+
+from .base import KernelController
+from .eso import LinearESO, eso_step
+from .pid import travel_params, travel_reference
 
 
-class IPIDController:
+@kernel
+def ipid_step(p, s, m, dt, u):
+    """One iPI(D) update (module docstring) for one vehicle.
+
+    p = [kp, ki, kd, 1/alpha, force_limit, travel on, start, rate, ESO matrix (10)];
+    s = [initialised, u1, u2, integral1, integral2, ESO state (10)].
+    """
+    kp, ki, kd, inv_a, lim = p[0], p[1], p[2], p[3], p[4]
+    first = s[0] == 0.0
+    if first:
+        s[0] = 1.0
+        for i in range(1, 5):
+            s[i] = 0.0
+    z = s[5:15]
+    eso_step(p[8:18], z, m[2], m[3], s[1], s[2], first)
+    ref = np.zeros(4)
+    moved = travel_reference(p[5], p[6], p[7], m, ref)
+    for i in range(2):
+        e = -m[2 + i]
+        v = -z[2 + i]
+        if kd != 0.0:
+            v -= kd * m[4 + i]
+        if moved:
+            e = e + ref[i]
+            v += (1.0 + kd) * ref[2 + i]
+        integral = s[3 + i] + e * dt
+        w = (kp * e + ki * integral + v) * inv_a
+        if abs(w) > lim:
+            if e * w > 0.0:   # conditional integration: hold the integral
+                integral = s[3 + i]
+                w = (kp * e + ki * integral + v) * inv_a
+            w = min(max(w, -lim), lim)
+        s[3 + i] = integral
+        s[1 + i] = w
+        u[i] = w
+
+
+class IPIDController(KernelController):
     """Model-free iPI(D) with a linear ESO; see the module docstring.
 
     Parameters
@@ -39,6 +79,9 @@ class IPIDController:
     travel_protection : pid.TravelReference or None
     """
 
+    KIND = 2
+    step = staticmethod(ipid_step)
+
     def __init__(self, kp, ki, kd, alpha, eso_bandwidth, force_limit=2500.0,
                  travel_protection=None):
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
@@ -47,44 +90,28 @@ class IPIDController:
         self.force_limit = float(force_limit)
         self.travel = travel_protection
         self.eso = None
+        self._S = None
         self.reset()
+
+    def params(self, dt: float) -> np.ndarray:
+        """The kernel's parameter vector (see `ipid_step`); the ESO discretised for `dt`."""
+        self.eso = LinearESO(self.alpha, self.eso_bandwidth, dt)
+        return np.concatenate([[self.kp, self.ki, self.kd, 1.0 / self.alpha, self.force_limit],
+                               travel_params(self.travel), self.eso._c.reshape(-1)])
+
+    def state_size(self, dt: float) -> int:
+        """Length of the state vector (see `ipid_step`)."""
+        return 15
+
+    def _views(self) -> None:
+        self.u = self._pair(1)
+        self.integral = self._pair(3)
+        self.eso.y_hat = self._pair(5)
+        self.eso.F_hat = self._pair(7)
 
     def reset(self) -> None:
         """Zero the integral, the ESO and the last command."""
-        if self.eso is not None:
-            self.eso.reset()
-        self.integral = None
-        self.u = None
-
-    def update(self, t, meas: Measurement, dt) -> np.ndarray:
-        """Saturated force [N], shape of ``meas.corner_vel``."""
-        y = np.asarray(meas.corner_vel, dtype=float)
-        if self.eso is None or self.eso.dt != dt:  # discretise for the caller's step
-            self.eso = LinearESO(self.alpha, self.eso_bandwidth, dt)
+        super().reset()
+        if self._S is None:
+            self.integral = None
             self.u = None
-        if self.u is None:
-            self.u = np.zeros_like(y)
-            self.integral = np.zeros_like(y)
-        F_hat = self.eso.update(y, self.u)
-        e = -y
-        v = -F_hat
-        if self.kd != 0.0:
-            v -= self.kd * np.asarray(meas.corner_acc, dtype=float)
-        if self.travel is not None:
-            ref = self.travel(meas)
-            if ref is not None:
-                e = e + ref[0]
-                v += (1.0 + self.kd) * ref[1]   # y*' of (12), and kd y*' of kd e'
-        lim = self.force_limit
-        inv_a = 1.0 / self.alpha
-        integral = self.integral + e * dt
-        u = (self.kp * e + self.ki * integral + v) * inv_a
-        if max(u.max(), -u.min()) > lim:
-            winding = (np.abs(u) > lim) & (e * u > 0.0)
-            if winding.any():
-                integral = np.where(winding, self.integral, integral)
-                u = (self.kp * e + self.ki * integral + v) * inv_a
-            u = np.minimum(np.maximum(u, -lim), lim)
-        self.integral = integral
-        self.u = u
-        return u

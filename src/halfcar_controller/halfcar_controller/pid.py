@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Measurement
+from halfcar_plant.jit import kernel
+
+from .base import KernelController, Measurement, pack_measurement
 
 
 def clamp_integrate(integral, e, dt, u_raw, limit):
@@ -31,6 +33,27 @@ def clamp_integrate(integral, e, dt, u_raw, limit):
     """
     winding = (np.abs(u_raw) > limit) & (e * u_raw > 0.0)
     return np.where(winding, integral, integral + e * dt)
+
+
+@kernel
+def travel_reference(on, start, rate, m, ref):
+    """Travel-protection reference into `ref` = (y1*, y2*, y1*', y2*'); False when inactive.
+
+    `on` 0 disables it; `m` is the flat measurement (deflections m[6:8],
+    their rates m[8:10]).  See `TravelReference`.
+    """
+    if on == 0.0:
+        return False
+    d0, d1 = m[6], m[7]
+    if max(d0, d1) <= start and min(d0, d1) >= -start:   # inside the free travel
+        return False
+    for i in range(2):
+        d = m[6 + i]
+        excess = max(d - start, 0.0) + min(d + start, 0.0)
+        r = m[8 + i] if excess != 0.0 else 0.0
+        ref[i] = -rate * excess
+        ref[2 + i] = -rate * r
+    return True
 
 
 class TravelReference:
@@ -44,7 +67,7 @@ class TravelReference:
     where ``d`` is the suspension deflection [m] (positive in extension) and
     ``rate`` [1/s] sets how fast the excess is taken back.  This changes only
     the reference of the model-free loop, so the ESO-based controllers do not
-    see it as a disturbance to cancel.
+    see it as a disturbance to cancel.  The law is the kernel `travel_reference`.
     """
 
     def __init__(self, start: float, rate: float):
@@ -53,16 +76,55 @@ class TravelReference:
 
     def __call__(self, meas: Measurement):
         """``(y*, y*')`` [m/s, m/s^2] for the sample `meas`, or None when both are zero."""
-        d = np.asarray(meas.deflection, dtype=float)
-        lim = self.start
-        if d.max() <= lim and d.min() >= -lim:   # the usual case: inside the free travel
+        ref = np.zeros(4)
+        if not travel_reference(1.0, self.start, self.rate, pack_measurement(meas), ref):
             return None
-        excess = np.maximum(d - lim, 0.0) + np.minimum(d + lim, 0.0)
-        rate = np.where(excess != 0.0, np.asarray(meas.deflection_rate, dtype=float), 0.0)
-        return -self.rate * excess, -self.rate * rate
+        return ref[:2], ref[2:]
 
 
-class PIDController:
+def travel_params(travel) -> list:
+    """``[on, start, rate]`` of a `TravelReference` or None, for a kernel parameter vector."""
+    return [0.0, 0.0, 0.0] if travel is None else [1.0, travel.start, travel.rate]
+
+
+@kernel
+def pid_step(p, s, m, dt, u):
+    """One PID update (module docstring) for one vehicle.
+
+    p = [kp/alpha, ki/alpha, kd/alpha, force_limit, travel on, start, rate];
+    s = [initialised, u1, u2, integral1, integral2].
+    """
+    cp, ci, cd, lim = p[0], p[1], p[2], p[3]
+    if s[0] == 0.0:
+        s[0] = 1.0
+        s[3] = 0.0
+        s[4] = 0.0
+    ref = np.zeros(4)
+    moved = travel_reference(p[4], p[5], p[6], m, ref)
+    e = np.empty(2)
+    de = np.empty(2)
+    raw = np.empty(2)
+    for i in range(2):
+        e[i] = -m[2 + i]
+        de[i] = -m[4 + i]
+        if moved:
+            e[i] = e[i] + ref[i]
+            de[i] = de[i] + ref[2 + i]
+        raw[i] = cp * e[i] + ci * (s[3 + i] + e[i] * dt) + cd * de[i]
+    for i in range(2):
+        integral = s[3 + i] + e[i] * dt
+        v = raw[i]
+        if abs(v) > lim:
+            if e[i] * v > 0.0:   # conditional integration: hold the integral
+                integral = s[3 + i]
+                v = cp * e[i] + ci * integral + cd * de[i]
+            v = min(max(v, -lim), lim)
+        s[3 + i] = integral
+        s[1 + i] = v
+        u[i] = v
+
+
+class PIDController(KernelController):
     """PID of the corner velocities; see the module docstring for the law.
 
     Parameters
@@ -78,6 +140,10 @@ class PIDController:
         Beyond-the-paper travel protection (None: the paper's y* = 0).
     """
 
+    KIND = 1
+    step = staticmethod(pid_step)
+    reset_on_new_dt = False
+
     def __init__(self, kp, ki, kd, alpha, force_limit=2500.0, travel_protection=None):
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
         self.alpha = float(alpha)
@@ -85,33 +151,25 @@ class PIDController:
         self.travel = travel_protection
         a = self.alpha
         self._cp, self._ci, self._cd = self.kp / a, self.ki / a, self.kd / a
+        self._S = None
         self.reset()
+
+    def params(self, dt: float) -> np.ndarray:
+        """The kernel's parameter vector (see `pid_step`)."""
+        return np.array([self._cp, self._ci, self._cd, self.force_limit,
+                         *travel_params(self.travel)])
+
+    def state_size(self, dt: float) -> int:
+        """Length of the state vector (see `pid_step`)."""
+        return 5
+
+    def _views(self) -> None:
+        self.u = self._pair(1)
+        self.integral = self._pair(3)
 
     def reset(self) -> None:
         """Zero the integral and the last command."""
-        self.integral = None
-        self.u = None
-
-    def update(self, t, meas: Measurement, dt) -> np.ndarray:
-        """Saturated force [N], shape of ``meas.corner_vel``."""
-        e = -np.asarray(meas.corner_vel, dtype=float)
-        de = -np.asarray(meas.corner_acc, dtype=float)
-        if self.travel is not None:
-            ref = self.travel(meas)
-            if ref is not None:
-                e = e + ref[0]
-                de = de + ref[1]
-        if self.integral is None:
-            self.integral = np.zeros_like(e)
-        lim = self.force_limit
-        integral = self.integral + e * dt
-        u = self._cp * e + self._ci * integral + self._cd * de
-        if max(u.max(), -u.min()) > lim:
-            winding = (np.abs(u) > lim) & (e * u > 0.0)
-            if winding.any():
-                integral = np.where(winding, self.integral, integral)
-                u = self._cp * e + self._ci * integral + self._cd * de
-            u = np.minimum(np.maximum(u, -lim), lim)
-        self.integral = integral
-        self.u = u
-        return u
+        super().reset()
+        if self._S is None:
+            self.integral = None
+            self.u = None
