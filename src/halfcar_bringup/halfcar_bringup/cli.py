@@ -4,19 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import signal
 import sys
-import time
 from pathlib import Path
 from typing import Any, Sequence
 
 from halfcar_controller import registry
-from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve
-from road_profile.profiles import ROAD_PARAMETERS
+from halfcar_plant.parameters import ParameterError
 
 from . import config
 from .run_config import embedded_spec, run_parameters
+from .runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401
 from .scenarios import PRESETS, RunSpec, build
 
 DEFAULT_OUT = 'bags'
@@ -54,31 +52,6 @@ def make_spec(controller: str, road: str, duration, sources, seed=None) -> RunSp
     return spec
 
 
-def run_metadata(spec: RunSpec) -> dict[str, str]:
-    """What a bag must carry so that ``halfcar metrics`` can judge it alone."""
-    plant = resolve(PLANT_PARAMETERS, spec.plant, node='plant_node')
-    scenario = spec.scenario()
-    return {
-        'halfcar.controller': spec.controller,
-        'halfcar.road': spec.road,
-        'halfcar.duration': repr(spec.resolved_duration()),
-        'halfcar.plant_parameters': json.dumps(plant),
-        'halfcar.road_parameters': json.dumps(resolve(ROAD_PARAMETERS, spec.road_values(),
-                                                      node='road_node')),
-        'halfcar.controller_parameters': json.dumps(spec.controller_params),
-        'halfcar.steady_state_from': json.dumps(scenario.steady_state_from),
-    }
-
-
-def prepare_bag_dir(path: Path) -> None:
-    """Make room for a new bag at `path`, replacing an earlier bag of the same name only."""
-    if path.exists():
-        if not (path / 'metadata.yaml').exists() and not any(path.glob('*.mcap')):
-            raise CliError(f'{path} exists and is not a bag: refusing to overwrite it')
-        shutil.rmtree(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-
 class StopFlag:
     """Turns SIGINT/SIGTERM into a clean end of the run (the bag is closed properly)."""
 
@@ -103,57 +76,6 @@ class StopFlag:
         return False
 
 
-class Progress:
-    """Wraps a recorder, printing the share done on stderr for runs longer than a few seconds."""
-
-    def __init__(self, recorder, duration: float, label: str, stream=sys.stderr):
-        self.recorder = recorder
-        self.duration = duration
-        self.label = label
-        self.stream = stream
-        self.next_report = time.monotonic() + 2.0
-
-    def record(self, t, *rest):
-        self.recorder.record(t, *rest)
-        now = time.monotonic()
-        if now >= self.next_report:
-            self.next_report = now + 2.0
-            print(f'{self.label}: {100.0 * t / self.duration:3.0f} %', file=self.stream, flush=True)
-
-
-def record_run(spec: RunSpec, bag: Path, quiet: bool = False, should_stop=None):
-    """Run `spec`, record it to `bag`; returns (metrics, stats)."""
-    from .bagio import BagRecorder
-    from .scenarios import simulate
-
-    prepare_bag_dir(bag)
-    with BagRecorder(bag, custom_data=run_metadata(spec)) as recorder:
-        target = recorder if quiet else Progress(recorder, spec.resolved_duration(), bag.name)
-        _, stats = simulate(spec, recorder=target, should_stop=should_stop)
-    return bag_metrics(bag), stats
-
-
-def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
-    """Metrics of a bag, judged with the vehicle and window stored in it (or the defaults)."""
-    from halfcar_plant.model import VehicleParams
-
-    from .bagio import read_bag, read_metadata
-    from .metrics import compute_metrics
-
-    meta = read_metadata(bag) or {}
-    plant = json.loads(meta.get('halfcar.plant_parameters', '{}'))
-    if params_file:
-        plant.update(config.overrides_for('plant_node', config.load_params_file(params_file),
-                                          accepted=[s.name for s in PLANT_PARAMETERS]))
-    steady = json.loads(meta.get('halfcar.steady_state_from', 'null'))
-    road = meta.get('halfcar.road')
-    run = read_bag(bag)
-    if len(run) == 0:
-        raise CliError(f'{bag}: no complete samples of the SPEC topics')
-    return compute_metrics(run, VehicleParams.from_parameters(plant),
-                           steady_state_from=steady, bump=(road == 'bump'))
-
-
 def format_metrics(metrics: dict[str, Any]) -> str:
     """One ``name  value`` line per metric."""
     width = max(len(k) for k in metrics)
@@ -168,13 +90,15 @@ def format_metrics(metrics: dict[str, Any]) -> str:
 
 def cmd_run(args) -> int:
     spec = make_spec(args.controller, args.road, args.duration, node_sources(args), args.seed)
-    bag = Path(args.out) / f'{args.controller}_{args.road}'
+    bag = None if args.no_bag else Path(args.out) / f'{args.controller}_{args.road}'
     with StopFlag() as stop:
         metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop)
     if stats.interrupted:
         print(f'interrupted after {stats.steps} steps; the bag is closed and readable',
               file=sys.stderr)
-    print(f'bag: {bag}')
+    if stats.nonfinite:
+        print(f'halfcar: {stats.nonfinite}', file=sys.stderr)
+    print(f'bag: {bag}' if bag is not None else 'bag: none (--no-bag)')
     print(json.dumps(metrics, indent=2) if args.json else format_metrics(metrics))
     return 130 if stats.interrupted else 0
 
@@ -259,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--out', default=DEFAULT_OUT, help='directory for the bag (default: bags)')
     q.add_argument('--json', action='store_true', help='print the metrics as JSON')
     q.add_argument('--quiet', action='store_true', help='no progress lines')
+    q.add_argument('--no-bag', action='store_true', help='no recording: metrics only (studies)')
     add_params(q)
     q.set_defaults(func=cmd_run)
 

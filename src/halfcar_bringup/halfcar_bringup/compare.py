@@ -36,7 +36,7 @@ COLUMNS = [
 
 def _one(spec: RunSpec, out: Path):
     from .bagio import read_bag
-    from .cli import record_run
+    from .runner import record_run
 
     bag = out / f'{spec.controller}_{spec.road}'
     metrics, stats = record_run(spec, bag, quiet=True)

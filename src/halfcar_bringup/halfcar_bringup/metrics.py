@@ -14,7 +14,8 @@ import numpy as np
 
 from .rundata import RunData
 
-__all__ = ['compute_metrics', 'improvement', 'fft_peak', 'wk_response', 'wk_weighted',
+__all__ = ['compute_metrics', 'MetricsAccumulator', 'improvement', 'fft_peak', 'wk_response',
+           'wk_weighted',
            'settling_time', 'rms', 'peak', 'WK_PARAMS', 'SETTLING_BAND', 'FFT_BAND']
 
 WK_PARAMS = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35,
@@ -259,3 +260,151 @@ def improvement(metrics: dict, passive_metrics: dict) -> dict:
             continue
         out[f'{k}_improvement_pct'] = 100.0 * (p - v) / p
     return out
+
+
+class _Growing:
+    """A float64 array grown by doubling: the accumulator's compact copy of one signal."""
+
+    def __init__(self, capacity: int = 4096):
+        self.data = np.empty(capacity)
+        self.n = 0
+
+    def extend(self, values) -> None:
+        values = np.asarray(values, dtype=float)
+        need = self.n + values.size
+        if need > self.data.size:
+            grown = np.empty(max(2 * self.data.size, need))
+            grown[:self.n] = self.data[:self.n]
+            self.data = grown
+        self.data[self.n:need] = values
+        self.n = need
+
+    def view(self) -> np.ndarray:
+        return self.data[:self.n]
+
+
+class _Window:
+    """Streaming peaks and counts of one window (the run, or its steady state)."""
+
+    def __init__(self, flim: float):
+        self.flim = flim
+        self.n = 0
+        self.pitch_rate = 0.0
+        self.defl = np.zeros(2)
+        self.tyre = np.zeros(2)
+        self.force = np.zeros(2)
+        self.sat = np.zeros(2, dtype=np.int64)
+        self.sat_any = 0
+        self.heave = _Growing()
+        self.pitch = _Growing()
+
+    def add(self, b: RunData) -> None:
+        if len(b) == 0:
+            return
+        self.n += len(b)
+        self.pitch_rate = max(self.pitch_rate, float(np.max(np.abs(b.velocity[:, 1]))))
+        self.defl = np.maximum(self.defl, np.abs(b.deflection).max(axis=0))
+        self.tyre = np.maximum(self.tyre, np.abs(b.tyre_load).max(axis=0))
+        u = np.abs(b.force)
+        self.force = np.maximum(self.force, u.max(axis=0))
+        hit = u >= self.flim - SATURATION_TOL
+        self.sat += hit.sum(axis=0)
+        self.sat_any += int(np.count_nonzero(hit.any(axis=1)))
+        self.heave.extend(b.heave_acc)
+        self.pitch.extend(b.pitch_acc)
+
+    def metrics(self, vehicle, dt: float, fft_band) -> dict:
+        nan = math.nan
+        heave, pitch = self.heave.view(), self.pitch.view()
+        m: dict = {'samples': self.n, 'duration_s': float(self.n * dt),
+                   'heave_acc_peak_mps2': peak(heave), 'heave_acc_rms_mps2': rms(heave),
+                   'heave_acc_wk_rms_mps2': rms(wk_weighted(heave, dt)),
+                   'pitch_acc_peak_radps2': peak(pitch), 'pitch_acc_rms_radps2': rms(pitch),
+                   'pitch_rate_peak_degps': math.degrees(self.pitch_rate) if self.n else nan}
+        static = np.asarray(vehicle.static_tyre_load, dtype=float)
+        limit = float(vehicle.deflection_limit)
+        for i, c in enumerate(_CORNERS):
+            d = float(self.defl[i]) if self.n else nan
+            m[f'deflection_peak_m_{c}'] = d
+            m[f'deflection_ratio_{c}'] = d / limit
+            m[f'tyre_load_ratio_{c}'] = (float(self.tyre[i]) if self.n else nan) / float(static[i])
+            m[f'force_ratio_{c}'] = (float(self.force[i]) if self.n else nan) / self.flim
+            m[f'force_saturated_share_{c}'] = float(self.sat[i]) / self.n if self.n else nan
+        m['force_ratio'] = max(m['force_ratio_front'], m['force_ratio_rear'])
+        m['force_saturated_share'] = self.sat_any / self.n if self.n else nan
+        for name, sig, unit in (('heave_acc', heave, 'mps2'), ('pitch_acc', pitch, 'radps2')):
+            f, a = fft_peak(sig, dt, *fft_band)
+            m[f'{name}_fft_peak_hz'] = f
+            m[f'{name}_fft_peak_{unit}'] = a
+        return m
+
+
+class MetricsAccumulator:
+    """`compute_metrics` from the run itself, block by block (a sink of the embedded graph).
+
+    Peaks, ratios and saturation counts stream.  The Wk weighting, the
+    0.5-2 Hz FFT peak and the settling times need the whole body
+    accelerations, so a compact float64 copy of heave and pitch acceleration
+    is kept (16 bytes per step, 9.6 MB for 600 s, against ~2 kB per step for a
+    bag read back); the results equal `compute_metrics` on the whole arrays to
+    rounding (docs/metrics.md).
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    dt : float
+        Sample time [s].
+    steady_state_from : float, optional
+        As in `compute_metrics`.
+    bump : bool
+        As in `compute_metrics` (settling times).
+    """
+
+    def __init__(self, vehicle, dt: float, steady_state_from: float | None = None,
+                 bump: bool = False, fft_band: tuple[float, float] = FFT_BAND):
+        self.vehicle = vehicle
+        self.dt = float(dt)
+        self.steady_state_from = steady_state_from
+        self.bump = bool(bump)
+        self.fft_band = fft_band
+        flim = float(vehicle.force_limit)
+        self._all = _Window(flim)
+        self._ss = None if steady_state_from is None else _Window(flim)
+        self._t0 = None       # first time the road leaves zero (bump)
+        self._first_t = None
+        self._settle_t = _Growing() if self.bump else None
+
+    def write_block(self, block: RunData) -> None:
+        """Take the next consecutive block of the run."""
+        if len(block) == 0:
+            return
+        if self._first_t is None:
+            self._first_t = float(block.t[0])
+        self._all.add(block)
+        if self._ss is not None:
+            self._ss.add(block.slice(start=self.steady_state_from))
+        if self.bump:
+            if self._t0 is None:
+                moved = np.flatnonzero(np.any(np.abs(block.road) > 1e-12, axis=1))
+                if moved.size:
+                    self._t0 = float(block.t[moved[0]])
+            self._settle_t.extend(block.t)
+
+    def result(self) -> dict:
+        """The metrics of everything written so far; keys and values of `compute_metrics`."""
+        m = self._all.metrics(self.vehicle, self.dt, self.fft_band)
+        if self.bump:
+            t = self._settle_t.view()
+            t0 = self._t0 if self._t0 is not None else (self._first_t or 0.0)
+            keep = t >= t0 - 1e-9
+            ts_h = settling_time(t[keep], self._all.heave.view()[keep], t0=t0)
+            ts_p = settling_time(t[keep], self._all.pitch.view()[keep], t0=t0)
+            m['heave_settling_time_s'] = ts_h
+            m['pitch_settling_time_s'] = ts_p
+            m['settling_time_s'] = (math.nan if math.isnan(ts_h) or math.isnan(ts_p)
+                                    else max(ts_h, ts_p))
+        if self._ss is not None:
+            ss = self._ss.metrics(self.vehicle, self.dt, self.fft_band)
+            m['steady_state_from_s'] = float(self.steady_state_from)
+            m.update({f'ss_{k}': v for k, v in ss.items()})
+        return m

@@ -23,6 +23,7 @@ from road_profile.profiles import TabulatedRoad
 from . import config
 from .bagio import BagRecorder, read_bag, read_metadata
 from .graph import run_graph
+from .scenarios import RunSpec
 
 
 def _plant_values(bag: Path, sources) -> dict[str, Any]:
@@ -53,7 +54,7 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     rejected : int
         Road samples rejected as non-finite.
     """
-    from .cli import bag_metrics, prepare_bag_dir
+    from .runner import metrics_sink, prepare_bag_dir
 
     run = read_bag(bag)
     values = _plant_values(bag, sources)
@@ -70,10 +71,11 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
                  'halfcar.plant_parameters': json.dumps(values)})
     prepare_bag_dir(out)
     duration = run.t[-1] - run.t[0] + dt
+    acc = metrics_sink(RunSpec(controller, meta.get('halfcar.road', 'random')), plant.params, dt)
     with BagRecorder(out, custom_data=meta) as recorder:
-        run_graph(road, plant, ctrl, duration, recorder, should_stop,
+        run_graph(road, plant, ctrl, duration, [recorder, acc], should_stop,
                   command_timeout=values['command_timeout'])
-    return bag_metrics(out), int(np.count_nonzero(~finite))
+    return acc.result(), int(np.count_nonzero(~finite))
 
 
 def replay_open_loop(bag: Path, controller: str, sources) -> dict[str, Any]:

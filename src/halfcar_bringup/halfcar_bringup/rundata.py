@@ -71,6 +71,33 @@ class RunData:
         return RunData(**{f.name: getattr(self, f.name)[mask] for f in fields(self)})
 
 
+RECORD_WIDTH = 31
+"""Columns of the compiled loop's record rows: t, road (2), road_rate (2), the 16 outputs in
+`halfcar_plant.model.OUTPUT_NAMES` order, position (4), velocity (4), force (2)."""
+
+_RECORD_COLUMNS = (('t', 0, None), ('road', 1, 3), ('road_rate', 3, 5), ('heave_acc', 5, None),
+                   ('pitch_acc', 6, None), ('corner_pos', 7, 9), ('corner_vel', 9, 11),
+                   ('corner_acc', 11, 13), ('deflection', 13, 15), ('deflection_rate', 15, 17),
+                   ('tyre_deflection', 17, 19), ('tyre_load', 19, 21), ('position', 21, 25),
+                   ('velocity', 25, 29), ('force', 29, 31))
+
+
+def _from_record(rec: np.ndarray) -> RunData:
+    """A `RunData` (compact copies) from record rows (B, RECORD_WIDTH)."""
+    return RunData(**{name: np.ascontiguousarray(rec[:, i] if j is None else rec[:, i:j])
+                      for name, i, j in _RECORD_COLUMNS})
+
+
+RunData.from_record = staticmethod(_from_record)
+
+
+def concatenate(blocks) -> RunData:
+    """Consecutive blocks as one `RunData`."""
+    blocks = list(blocks)
+    return RunData(**{f.name: np.concatenate([getattr(b, f.name) for b in blocks])
+                      for f in fields(RunData)})
+
+
 class RunBuffer:
     """Collects steps of the embedded graph in memory into a `RunData`.
 
@@ -79,6 +106,7 @@ class RunBuffer:
 
     def __init__(self):
         self._rows = {f.name: [] for f in fields(RunData)}
+        self._blocks: list[RunData] = []
 
     def record(self, t: float, road, road_rate, out: Outputs, x, u) -> None:
         """Append one step (same arguments as a bag recorder)."""
@@ -99,6 +127,13 @@ class RunBuffer:
         r['velocity'].append(x[4:])
         r['force'].append(u)
 
+    def write_block(self, block: RunData) -> None:
+        """Append a block of steps (the embedded graph's sink interface)."""
+        self._blocks.append(block)
+
     def data(self) -> RunData:
         """The collected steps as arrays; batched runs keep their trailing batch axis."""
-        return RunData(**{k: np.array(v, dtype=float) for k, v in self._rows.items()})
+        rows = RunData(**{k: np.array(v, dtype=float) for k, v in self._rows.items()})
+        if not self._blocks:
+            return rows
+        return concatenate(self._blocks + ([rows] if len(rows) else []))

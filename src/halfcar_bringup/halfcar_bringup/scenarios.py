@@ -7,7 +7,7 @@ vectorised loop for robustness sweeps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -16,7 +16,7 @@ from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 from halfcar_plant.plant import Plant
-from road_profile.profiles import make_road, stack_roads
+from road_profile.profiles import make_road
 
 from .graph import GraphStats, run_graph
 from .rundata import RunBuffer, RunData
@@ -102,10 +102,24 @@ def simulate(spec: RunSpec, recorder=None, should_stop=None) -> tuple[RunData | 
     return (buffer.data() if buffer is not None else None), stats
 
 
+def _batch_specs(controller, road, vehicles, seeds, duration, controller_params):
+    n = len(vehicles)
+    seeds = [None] * n if seeds is None else list(seeds)
+    if len(seeds) != n:
+        raise ValueError(f'seeds has {len(seeds)} entries: expected one per vehicle ({n})')
+    return [RunSpec(controller, road, duration, dict(v),
+                    {} if s is None else {'seed': int(s)}, dict(controller_params or {}))
+            for v, s in zip(vehicles, seeds)]
+
+
 def simulate_batch(controller: str, road: str, vehicles: Sequence[Mapping[str, Any]],
                    seeds: Sequence[int] | None = None, duration: float | None = None,
                    controller_params: Mapping[str, Any] | None = None) -> RunData:
-    """Run N vehicles side by side in one vectorised loop.
+    """Run N vehicles side by side and return their signals with a trailing batch axis.
+
+    Each vehicle runs through the compiled graph loop in turn (the same
+    numbers as `simulate` of its own spec); for metrics only, `simulate_metrics`
+    keeps no per-step arrays.
 
     Parameters
     ----------
@@ -118,21 +132,35 @@ def simulate_batch(controller: str, road: str, vehicles: Sequence[Mapping[str, A
     RunData
         Arrays with a trailing batch axis of length N, e.g. ``heave_acc`` (n, N).
     """
-    n = len(vehicles)
-    seeds = [None] * n if seeds is None else list(seeds)
-    if len(seeds) != n:
-        raise ValueError(f'seeds has {len(seeds)} entries: expected one per vehicle ({n})')
-    specs = [RunSpec(controller, road, duration, dict(v),
-                     {} if s is None else {'seed': int(s)}, dict(controller_params or {}))
-             for v, s in zip(vehicles, seeds)]
-    parts = [build(s) for s in specs]
-    roads = stack_roads([p[0] for p in parts])
-    params = VehicleParams.stack([p[1].params for p in parts])
-    dt = parts[0][1].dt
-    plant = Plant(params, dt=dt, x0=np.zeros((8, n)))
-    entry = registry.get(controller)
-    ctrl = entry.create({'force_limit': float(parts[0][4]['force_limit']),
-                         **dict(controller_params or {})})
-    buffer = RunBuffer()
-    run_graph(roads, plant, ctrl, parts[0][3], buffer)
-    return buffer.data()
+    runs = [simulate(spec)[0] for spec in _batch_specs(controller, road, vehicles, seeds,
+                                                         duration, controller_params)]
+    return RunData(**{f.name: runs[0].t if f.name == 't' else
+                      np.stack([getattr(r, f.name) for r in runs], axis=-1)
+                      for f in fields(RunData)})
+
+
+def simulate_metrics(controller: str, road: str, vehicles: Sequence[Mapping[str, Any]],
+                     seeds: Sequence[int] | None = None, duration: float | None = None,
+                     controller_params: Mapping[str, Any] | None = None) -> list[dict]:
+    """Run N vehicles (each its own plant overrides and road seed); one metrics dict each.
+
+    The sweep's workhorse: every vehicle runs through the compiled graph loop
+    into a `MetricsAccumulator` (the SPEC section 7 metrics of its preset:
+    steady state for the sine road, settling for the bump), so memory does not
+    grow with N and no per-step arrays of the batch are kept.  Each dict also
+    carries ``steps`` and ``nonfinite`` (None or where the run stopped).
+    """
+    from .metrics import MetricsAccumulator
+
+    out = []
+    for spec in _batch_specs(controller, road, vehicles, seeds, duration, controller_params):
+        r, plant, ctrl, dur, values = build(spec)
+        scenario = spec.scenario()
+        acc = MetricsAccumulator(plant.params, plant.dt, scenario.steady_state_from,
+                                 bump=(scenario.road.get('profile') == 'bump'))
+        stats = run_graph(r, plant, ctrl, dur, acc, command_timeout=values['command_timeout'])
+        m = acc.result()
+        m['steps'] = stats.steps
+        m['nonfinite'] = stats.nonfinite
+        out.append(m)
+    return out

@@ -42,13 +42,13 @@ def normalized_grades(x, g, cg, lo, hi, out):
     """
     xs = min(max(x * g, lo), hi)
     total = 0.0
-    for l in range(5):
-        d = xs - cg[l]
+    for q in range(5):
+        d = xs - cg[q]
         m = math.exp(-(d * d))
-        out[l] = m
+        out[q] = m
         total += m
-    for l in range(5):
-        out[l] /= total
+    for q in range(5):
+        out[q] /= total
 
 
 def gaussian_sets(half_range: float, sigma_ratio: float = 0.5):

@@ -59,12 +59,12 @@ def adaptive_law(theta, xi, gain, leak, theta_max):
     0 while adaptation is frozen (force saturated in the direction s asks
     for); `leak` = 1 - sigma dt; projection onto ``|theta_l| <= theta_max``.
     """
-    for l in range(theta.shape[0]):
-        th = theta[l]
+    for q in range(theta.shape[0]):
+        th = theta[q]
         if leak != 1.0:
             th *= leak
-        th += gain * xi[l]
-        theta[l] = max(min(th, theta_max), -theta_max)
+        th += gain * xi[q]
+        theta[q] = max(min(th, theta_max), -theta_max)
 
 
 @kernel

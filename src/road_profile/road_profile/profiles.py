@@ -223,7 +223,7 @@ class _Road:
         zf, zr, rf, rr = self.values(t)
         return np.array([zf, zr]), np.array([rf, rr])
 
-    def block(self, k0: int, n: int, dt: float) -> np.ndarray:
+    def sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
         """Samples at t = k dt for k0 <= k < k0 + n, as rows ``(z01, z02, dz01/dt, dz02/dt)``.
 
         Returns an array (n, 4); the values are those of `values` at each t.
@@ -289,7 +289,7 @@ class _SpatialRoad(_Road):
         """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s] (any t)."""
         return spatial_values(float(t), self.speed, self.wheelbase, *self._kernel_args())
 
-    def block(self, k0: int, n: int, dt: float) -> np.ndarray:
+    def sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
         """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``."""
         out = np.empty((n, 4))
         spatial_block(int(k0), float(dt), self.speed, self.wheelbase, *self._kernel_args(), out)
@@ -580,7 +580,7 @@ class RandomRoad(_Road):
             self._dropped(t)
         return grid_values(float(t), self._gps, self._lag, self._base, self._buf)
 
-    def block(self, k0: int, n: int, dt: float) -> np.ndarray:
+    def sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
         """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``.
 
         The same values as `values` at each t (one kernel call for the block).

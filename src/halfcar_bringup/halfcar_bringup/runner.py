@@ -1,0 +1,142 @@
+"""Run helpers shared by ``halfcar run``, ``compare`` and ``replay`` (none imports the CLI).
+
+`record_run` runs a spec through the embedded graph into its sinks (the bag
+writer, a `MetricsAccumulator`, a progress line) and returns the metrics
+computed from the run itself: nothing reads back a bag it has just written.
+`bag_metrics` measures any bag, block by block.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from halfcar_plant.model import VehicleParams
+from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
+from road_profile.profiles import ROAD_PARAMETERS
+
+from . import config
+from .graph import run_graph
+from .metrics import MetricsAccumulator
+from .scenarios import RunSpec, build
+
+
+def run_metadata(spec: RunSpec) -> dict[str, str]:
+    """What a bag must carry so that ``halfcar metrics`` can judge it alone."""
+    plant = resolve(PLANT_PARAMETERS, spec.plant, node='plant_node')
+    scenario = spec.scenario()
+    return {
+        'halfcar.controller': spec.controller,
+        'halfcar.road': spec.road,
+        'halfcar.duration': repr(spec.resolved_duration()),
+        'halfcar.plant_parameters': json.dumps(plant),
+        'halfcar.road_parameters': json.dumps(resolve(ROAD_PARAMETERS, spec.road_values(),
+                                                      node='road_node')),
+        'halfcar.controller_parameters': json.dumps(spec.controller_params),
+        'halfcar.steady_state_from': json.dumps(scenario.steady_state_from),
+    }
+
+
+def prepare_bag_dir(path: Path) -> None:
+    """Make room for a new bag at `path`, replacing an earlier bag of the same name only."""
+    if path.exists():
+        if not (path / 'metadata.yaml').exists() and not any(path.glob('*.mcap')):
+            raise ValueError(f'{path} exists and is not a bag: refusing to overwrite it')
+        shutil.rmtree(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+
+class Progress:
+    """A sink printing the share done on stderr every two seconds of wall time."""
+
+    def __init__(self, duration: float, label: str, stream=sys.stderr):
+        self.duration = duration
+        self.label = label
+        self.stream = stream
+        self.next_report = time.monotonic() + 2.0
+
+    def write_block(self, block) -> None:
+        now = time.monotonic()
+        if now >= self.next_report and len(block):
+            self.next_report = now + 2.0
+            print(f'{self.label}: {100.0 * float(block.t[-1]) / self.duration:3.0f} %',
+                  file=self.stream, flush=True)
+
+
+def _bag_recorder():
+    try:
+        from .bag_writer import BagRecorder
+    except ImportError:   # before the bag modules are split
+        from .bagio import BagRecorder
+    return BagRecorder
+
+
+def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float) -> MetricsAccumulator:
+    """The accumulator of `spec`'s preset: steady state for the sine road, settling for the bump."""
+    return MetricsAccumulator(vehicle, dt, spec.scenario().steady_state_from,
+                              bump=(spec.road == 'bump'))
+
+
+def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop=None):
+    """Run `spec`, recording to `bag` (None: no bag); returns (metrics, stats).
+
+    The metrics come from a `MetricsAccumulator` fed by the run itself.
+    """
+    road, plant, controller, duration, values = build(spec)
+    acc = metrics_sink(spec, plant.params, plant.dt)
+    sinks: list = [acc]
+    if not quiet:
+        sinks.append(Progress(duration, bag.name if bag is not None else spec.controller))
+
+    def run(extra):
+        return run_graph(road, plant, controller, duration, [*extra, *sinks], should_stop,
+                         command_timeout=values['command_timeout'])
+
+    if bag is None:
+        stats = run([])
+    else:
+        prepare_bag_dir(bag)
+        with _bag_recorder()(bag, custom_data=run_metadata(spec)) as recorder:
+            stats = run([recorder])
+    if stats.steps == 0:
+        raise ValueError('the run recorded no samples')
+    return acc.result(), stats
+
+
+def _bag_blocks(bag: Path):
+    try:
+        from .bag_reader import iter_blocks
+    except ImportError:   # before the bag modules are split
+        from .bagio import read_bag
+        return [read_bag(bag)]
+    return iter_blocks(bag)
+
+
+def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
+    """Metrics of a bag, judged with the vehicle and window stored in it (or the defaults)."""
+    try:
+        from .bag_reader import read_metadata
+    except ImportError:
+        from .bagio import read_metadata
+
+    meta = read_metadata(bag) or {}
+    plant = json.loads(meta.get('halfcar.plant_parameters', '{}'))
+    if params_file:
+        plant.update(config.overrides_for('plant_node', config.load_params_file(params_file),
+                                          accepted=[s.name for s in PLANT_PARAMETERS]))
+    steady = json.loads(meta.get('halfcar.steady_state_from', 'null'))
+    road = meta.get('halfcar.road')
+    values = resolve(PLANT_PARAMETERS, plant, node='plant_node')
+    acc = MetricsAccumulator(VehicleParams.from_parameters(values), 1.0 / values['rate_hz'],
+                             steady_state_from=steady, bump=(road == 'bump'))
+    samples = 0
+    for block in _bag_blocks(bag):
+        samples += len(block)
+        acc.write_block(block)
+    if samples == 0:
+        raise ValueError(f'{bag}: no complete samples of the SPEC topics')
+    return acc.result()
