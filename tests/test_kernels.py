@@ -1,0 +1,182 @@
+"""The compiled kernels against their own uncompiled source, and how they degrade."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from halfcar_bringup.graph import run_graph
+from halfcar_bringup.metrics import MetricsAccumulator, compute_metrics
+from halfcar_bringup.rundata import RunBuffer
+from halfcar_bringup.scenarios import PRESETS, RunSpec, build, simulate, simulate_metrics
+from halfcar_plant import jit
+
+ROADS = ('bump', 'sine', 'random')
+CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+
+_DUMP = textwrap.dedent('''
+    import json, sys
+    import numpy as np
+    from halfcar_bringup.scenarios import RunSpec, simulate
+    from halfcar_plant import jit
+    out = {'status': jit.status()}
+    for c in %r:
+        for r in %r:
+            run, _ = simulate(RunSpec(c, r, 0.3))
+            out[c + '_' + r] = np.column_stack(
+                [run.position, run.velocity, run.force, run.heave_acc, run.corner_acc]).tolist()
+    print(json.dumps(out))
+''')
+
+
+def _dump(env_extra):
+    env = dict(os.environ, **env_extra)
+    code = _DUMP % (CONTROLLERS, ROADS)
+    res = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                         text=True, timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads(res.stdout), res.stderr
+
+
+@pytest.mark.skipif(not jit.COMPILED, reason='numba not importable or disabled here')
+def test_compiled_equals_uncompiled_on_every_road_and_controller():
+    """NUMBA_DISABLE_JIT=1 runs the same Python source; both agree to 1e-12 relative."""
+    ref, _ = _dump({'NUMBA_DISABLE_JIT': '1'})
+    assert ref.pop('status').startswith('pure Python')
+    got = {}
+    for c in CONTROLLERS:
+        for r in ROADS:
+            run, _ = simulate(RunSpec(c, r, 0.3))
+            got[f'{c}_{r}'] = np.column_stack(
+                [run.position, run.velocity, run.force, run.heave_acc, run.corner_acc])
+    for key, value in ref.items():
+        a = np.asarray(value)
+        scale = np.maximum(np.abs(a).max(axis=0), 1e-300)
+        err = (np.abs(got[key] - a) / scale).max()
+        assert err <= 1e-12, (key, err)
+
+
+def test_unusable_cache_warns_once_and_still_runs(tmp_path):
+    """No cache locator (NUMBA_CACHE_DIR below a regular file, no fallback locators)."""
+    blocker = tmp_path / 'file'
+    blocker.write_text('not a directory')
+    code = textwrap.dedent('''
+        import warnings
+        warnings.simplefilter('always')
+        from halfcar_bringup.scenarios import RunSpec, simulate
+        run, stats = simulate(RunSpec('mfaflc', 'sine', 0.05))
+        print(stats.steps)
+    ''')
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(blocker / 'cache'),
+               NUMBA_CACHE_LOCATOR_CLASSES='UserProvidedCacheLocator')
+    env.pop('NUMBA_DISABLE_JIT', None)
+    res = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split() == ['50']
+    if jit.numba is not None:
+        assert res.stderr.count('cannot be cached on disk') == 1, res.stderr[-2000:]
+
+
+def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):
+    (tmp_path / 'numba.py').write_text('raise ImportError("numba hidden for this test")\n')
+    code = textwrap.dedent('''
+        import warnings
+        warnings.simplefilter('always')
+        from halfcar_plant import jit
+        from halfcar_bringup.scenarios import RunSpec, simulate
+        run, stats = simulate(RunSpec('pid', 'bump', 0.02))
+        print(jit.status(), stats.steps)
+    ''')
+    env = dict(os.environ, PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get('PYTHONPATH', ''))
+    res = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert 'numba not importable' in res.stdout and res.stdout.split()[-1] == '20'
+    assert res.stderr.count('numba is not importable') == 1
+
+
+@pytest.mark.parametrize('road', ROADS)
+@pytest.mark.parametrize('controller', ['passive', 'mfaflc'])
+def test_accumulator_equals_compute_metrics(controller, road):
+    spec = RunSpec(controller, road, None if road != 'random' else 6.0)
+    r, plant, ctrl, duration, _ = build(spec)
+    sc = PRESETS[road]
+    acc = MetricsAccumulator(plant.params, plant.dt, sc.steady_state_from, bump=(road == 'bump'))
+    buf = RunBuffer()
+    run_graph(r, plant, ctrl, duration, [buf, acc], block_steps=777)
+    ref = compute_metrics(buf.data(), plant.params, sc.steady_state_from, bump=(road == 'bump'))
+    got = acc.result()
+    assert list(got) == list(ref)
+    for k, v in ref.items():
+        if isinstance(v, float) and math.isnan(v):
+            assert math.isnan(got[k]), k
+        else:
+            assert got[k] == pytest.approx(v, rel=1e-9, abs=1e-300), k
+
+
+def test_block_size_does_not_change_the_run():
+    def run(block):
+        r, plant, ctrl, duration, _ = build(RunSpec('mfaflc', 'random', 2.5))
+        buf = RunBuffer()
+        run_graph(r, plant, ctrl, duration, buf, block_steps=block)
+        return buf.data()
+    a, b = run(1000), run(333)
+    np.testing.assert_array_equal(a.position, b.position)
+    np.testing.assert_array_equal(a.force, b.force)
+
+
+def test_graph_stops_at_the_first_nonfinite_state():
+    r, plant, ctrl, _, _ = build(RunSpec('passive', 'sine', 1.0))
+    buf = RunBuffer()
+
+    class Blow:
+        """Wraps the road: a NaN road height at step 123 makes the state non-finite."""
+
+        def sample_block(self, k0, n, dt):
+            out = r.sample_block(k0, n, dt)
+            hit = 123 - k0
+            if 0 <= hit < n:
+                out[hit, 0] = math.nan
+            return out
+
+    stats = run_graph(Blow(), plant, ctrl, 1.0, buf, block_steps=100)
+    assert stats.nonfinite is not None and 't = 0.123000 s' in stats.nonfinite
+    assert 'tyre_deflection[front]' in stats.nonfinite
+    assert stats.steps == 123 and len(buf.data()) == 123
+    assert np.isfinite(buf.data().position).all()
+
+
+def test_simulate_metrics_gives_one_dict_per_vehicle():
+    vehicles = [{'sprung_mass': 450.0}, {'sprung_mass': 550.0}]
+    ms = simulate_metrics('mfaflc', 'bump', vehicles, duration=1.0)
+    assert len(ms) == 2 and all(m['steps'] == 1000 and m['nonfinite'] is None for m in ms)
+    run, _ = simulate(RunSpec('mfaflc', 'bump', 1.0, plant={'sprung_mass': 550.0}))
+    ref = compute_metrics(run, build(RunSpec('mfaflc', 'bump', 1.0,
+                                             plant={'sprung_mass': 550.0}))[1].params, bump=True)
+    assert ms[1]['heave_acc_peak_mps2'] == pytest.approx(ref['heave_acc_peak_mps2'], rel=1e-12)
+    assert ms[0]['heave_acc_peak_mps2'] != ms[1]['heave_acc_peak_mps2']
+
+
+def test_per_step_api_matches_the_compiled_loop():
+    """The nodes' path (Plant.step/outputs, CommandGate, update, road.sample) equals the loop."""
+    from halfcar_bringup.graph import _python_block
+
+    spec = RunSpec('mfaflc', 'random', 0.5)
+    r1, p1, c1, d, _ = build(spec)
+    buf = RunBuffer()
+    run_graph(r1, p1, c1, d, buf)
+    r2, p2, c2, _, _ = build(spec)
+    from halfcar_plant.plant import CommandGate
+    from halfcar_bringup.graph import GraphStats
+    block, steps, code = _python_block(r2, p2, c2, CommandGate(2500.0, 0.02), 500, GraphStats())
+    assert steps == 500 and code == -1
+    np.testing.assert_array_equal(block.position, buf.data().position)
+    np.testing.assert_array_equal(block.force, buf.data().force)
