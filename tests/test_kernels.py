@@ -104,12 +104,17 @@ def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):
 
 
 @pytest.mark.parametrize('road', ROADS)
-@pytest.mark.parametrize('controller', ['passive', 'mfaflc'])
-def test_accumulator_equals_compute_metrics(controller, road):
+@pytest.mark.parametrize('controller', ['passive', 'ipid', 'mfaflc'])
+@pytest.mark.parametrize('known_length', [True, False])
+def test_accumulator_equals_compute_metrics(controller, road, known_length):
+    """Every key to 1e-9 relative, except the Wk RMS (causal IIR against the periodic
+    spectrum weighting of compute_metrics): within 1 % (docs/metrics.md)."""
     spec = RunSpec(controller, road, None if road != 'random' else 6.0)
     r, plant, ctrl, duration, _ = build(spec)
     sc = PRESETS[road]
-    acc = MetricsAccumulator(plant.params, plant.dt, sc.steady_state_from, bump=(road == 'bump'))
+    n = int(round(duration / plant.dt))
+    acc = MetricsAccumulator(plant.params, plant.dt, sc.steady_state_from, bump=(road == 'bump'),
+                             samples=n if known_length else None)
     buf = RunBuffer()
     run_graph(r, plant, ctrl, duration, [buf, acc], block_steps=777)
     ref = compute_metrics(buf.data(), plant.params, sc.steady_state_from, bump=(road == 'bump'))
@@ -118,6 +123,9 @@ def test_accumulator_equals_compute_metrics(controller, road):
     for k, v in ref.items():
         if isinstance(v, float) and math.isnan(v):
             assert math.isnan(got[k]), k
+        elif '_wk_rms_' in k:
+            assert got[k] == pytest.approx(v, rel=1e-2), k
+            assert got[k] != v
         else:
             assert got[k] == pytest.approx(v, rel=1e-9, abs=1e-300), k
 

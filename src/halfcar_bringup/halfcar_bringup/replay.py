@@ -71,7 +71,8 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
                  'halfcar.plant_parameters': json.dumps(values)})
     prepare_bag_dir(out)
     duration = run.t[-1] - run.t[0] + dt
-    acc = metrics_sink(RunSpec(controller, meta.get('halfcar.road', 'random')), plant.params, dt)
+    acc = metrics_sink(RunSpec(controller, meta.get('halfcar.road', 'random')), plant.params, dt,
+                       int(round(duration / dt)))
     with BagRecorder(out, custom_data=meta) as recorder:
         run_graph(road, plant, ctrl, duration, [recorder, acc], should_stop,
                   command_timeout=values['command_timeout'])

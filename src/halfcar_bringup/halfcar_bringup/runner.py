@@ -75,10 +75,14 @@ def _bag_recorder():
     return BagRecorder
 
 
-def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float) -> MetricsAccumulator:
-    """The accumulator of `spec`'s preset: steady state for the sine road, settling for the bump."""
+def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float,
+                 samples: int | None = None) -> MetricsAccumulator:
+    """The accumulator of `spec`'s preset: steady state for the sine road, settling for the bump.
+
+    `samples`: the run's length in steps, when known (memory then stays flat).
+    """
     return MetricsAccumulator(vehicle, dt, spec.scenario().steady_state_from,
-                              bump=(spec.road == 'bump'))
+                              bump=(spec.road == 'bump'), samples=samples)
 
 
 def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop=None):
@@ -87,7 +91,7 @@ def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop
     The metrics come from a `MetricsAccumulator` fed by the run itself.
     """
     road, plant, controller, duration, values = build(spec)
-    acc = metrics_sink(spec, plant.params, plant.dt)
+    acc = metrics_sink(spec, plant.params, plant.dt, int(round(duration / plant.dt)))
     sinks: list = [acc]
     if not quiet:
         sinks.append(Progress(duration, bag.name if bag is not None else spec.controller))

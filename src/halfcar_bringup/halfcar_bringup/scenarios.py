@@ -157,7 +157,8 @@ def simulate_metrics(controller: str, road: str, vehicles: Sequence[Mapping[str,
         r, plant, ctrl, dur, values = build(spec)
         scenario = spec.scenario()
         acc = MetricsAccumulator(plant.params, plant.dt, scenario.steady_state_from,
-                                 bump=(scenario.road.get('profile') == 'bump'))
+                                 bump=(scenario.road.get('profile') == 'bump'),
+                                 samples=int(round(dur / plant.dt)))
         stats = run_graph(r, plant, ctrl, dur, acc, command_timeout=values['command_timeout'])
         m = acc.result()
         m['steps'] = stats.steps

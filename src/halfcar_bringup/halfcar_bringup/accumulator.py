@@ -1,0 +1,225 @@
+"""`MetricsAccumulator`: the metrics of SPEC section 7 from the run itself, block by block.
+
+A sink of the embedded graph (``write_block``) with the keys of
+`metrics.compute_metrics`; the streaming pieces are in `metrics_stream`, the
+choices in docs/metrics.md ("Metrics from the run").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .metrics import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND, WK_PARAMS, fft_peak)
+from .metrics_stream import BandDFT, SettlingTracker, WkFilter
+from .rundata import RunData
+
+
+class _Growing:
+    """A float64 array grown by doubling: the fallback copy of a signal for its FFT peak."""
+
+    def __init__(self, capacity: int = 4096):
+        self.data = np.empty(capacity)
+        self.n = 0
+
+    def extend(self, values) -> None:
+        values = np.asarray(values, dtype=float)
+        need = self.n + values.size
+        if need > self.data.size:
+            grown = np.empty(max(2 * self.data.size, need))
+            grown[:self.n] = self.data[:self.n]
+            self.data = grown
+        self.data[self.n:need] = values
+        self.n = need
+
+    def view(self) -> np.ndarray:
+        return self.data[:self.n]
+
+
+class _Spectrum:
+    """The FFT peak of one signal: a band DFT when the record length is known, else a copy."""
+
+    def __init__(self, samples: int | None, dt: float, band):
+        self.dt, self.band = dt, band
+        self.dft = BandDFT(samples, dt, band) if samples is not None else None
+        self.copy = _Growing() if samples is None else None
+
+    def add(self, x) -> None:
+        if self.dft is not None:
+            self.dft.add(x)
+        else:
+            self.copy.extend(x)
+
+    def peak(self) -> tuple[float, float]:
+        if self.dft is not None:
+            return self.dft.peak()
+        return fft_peak(self.copy.view(), self.dt, *self.band)
+
+
+class _Window:
+    """Streaming metrics of one window (the run, or its steady state)."""
+
+    def __init__(self, vehicle, dt: float, fft_band, samples: int | None):
+        self.flim = float(vehicle.force_limit)
+        self.dt = dt
+        self.n = 0
+        self.sumsq = np.zeros(2)
+        self.peaks = np.zeros(3)    # heave acc, pitch acc, pitch rate
+        self.defl = np.zeros(2)
+        self.tyre = np.zeros(2)
+        self.force = np.zeros(2)
+        self.sat = np.zeros(2, dtype=np.int64)
+        self.sat_any = 0
+        self.wk_sumsq = 0.0
+        self.spectra = (_Spectrum(samples, dt, fft_band), _Spectrum(samples, dt, fft_band))
+
+    def add(self, b: RunData, wk) -> None:
+        """Take block `b` and the Wk-weighted heave acceleration `wk` of its rows."""
+        if len(b) == 0:
+            return
+        self.n += len(b)
+        self.wk_sumsq += float(np.dot(wk, wk))
+        heave, pitch = b.heave_acc, b.pitch_acc
+        self.sumsq += (float(np.dot(heave, heave)), float(np.dot(pitch, pitch)))
+        self.peaks = np.maximum(self.peaks, [np.max(np.abs(heave)), np.max(np.abs(pitch)),
+                                             np.max(np.abs(b.velocity[:, 1]))])
+        self.defl = np.maximum(self.defl, np.abs(b.deflection).max(axis=0))
+        self.tyre = np.maximum(self.tyre, np.abs(b.tyre_load).max(axis=0))
+        u = np.abs(b.force)
+        self.force = np.maximum(self.force, u.max(axis=0))
+        hit = u >= self.flim - SATURATION_TOL
+        self.sat += hit.sum(axis=0)
+        self.sat_any += int(np.count_nonzero(hit.any(axis=1)))
+        self.spectra[0].add(heave)
+        self.spectra[1].add(pitch)
+
+    def metrics(self, vehicle) -> dict:
+        n, nan = self.n, math.nan
+        pk = [float(v) if n else nan for v in self.peaks]
+        m: dict = {'samples': n, 'duration_s': float(n * self.dt),
+                   'heave_acc_peak_mps2': pk[0],
+                   'heave_acc_rms_mps2': math.sqrt(self.sumsq[0] / n) if n else nan,
+                   'heave_acc_wk_rms_mps2': math.sqrt(self.wk_sumsq / n) if n else nan,
+                   'pitch_acc_peak_radps2': pk[1],
+                   'pitch_acc_rms_radps2': math.sqrt(self.sumsq[1] / n) if n else nan,
+                   'pitch_rate_peak_degps': math.degrees(pk[2])}
+        static = np.asarray(vehicle.static_tyre_load, dtype=float)
+        limit = float(vehicle.deflection_limit)
+        for i, c in enumerate(_CORNERS):
+            d = float(self.defl[i]) if n else nan
+            m[f'deflection_peak_m_{c}'] = d
+            m[f'deflection_ratio_{c}'] = d / limit
+            m[f'tyre_load_ratio_{c}'] = (float(self.tyre[i]) if n else nan) / float(static[i])
+            m[f'force_ratio_{c}'] = (float(self.force[i]) if n else nan) / self.flim
+            m[f'force_saturated_share_{c}'] = float(self.sat[i]) / n if n else nan
+        m['force_ratio'] = max(m['force_ratio_front'], m['force_ratio_rear'])
+        m['force_saturated_share'] = self.sat_any / n if n else nan
+        for (name, unit), spectrum in zip((('heave_acc', 'mps2'), ('pitch_acc', 'radps2')),
+                                          self.spectra):
+            f, a = spectrum.peak()
+            m[f'{name}_fft_peak_hz'] = f
+            m[f'{name}_fft_peak_{unit}'] = a
+        return m
+
+
+class MetricsAccumulator:
+    """The SPEC section 7 metrics from the run itself, block by block (a graph sink).
+
+    Memory does not grow with the run when its length is known (`samples`):
+    peaks, RMS and saturation counts stream; the Wk weighting is a causal IIR
+    filter (`metrics_stream.WkFilter`); the 0.5-2 Hz FFT peak is the Hann
+    DFT of the whole record at the band's bins only, accumulated with a chirp-z
+    transform (`metrics_stream.BandDFT`); settling times keep the suffix maxima
+    above the band (`metrics_stream.SettlingTracker`).  Without `samples`
+    (a bag of unknown length) the two body accelerations are kept for the FFT
+    peak (16 bytes per step).  Keys are those of `compute_metrics`; every value
+    equals it to rounding except ``*_wk_rms_mps2``, the causal filter's RMS
+    where `compute_metrics` weights the periodic record's spectrum (the
+    difference, a start transient and the filter's shape above 30 Hz, is
+    stated and tested in docs/metrics.md and tests/test_metrics_stream.py).  A run that
+    stops before `samples` reports nan FFT peaks.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    dt : float
+        Sample time [s].
+    steady_state_from : float, optional
+        As in `compute_metrics`.
+    bump : bool
+        As in `compute_metrics` (settling times).
+    samples : int, optional
+        Number of samples the run will have.
+    """
+
+    def __init__(self, vehicle, dt: float, steady_state_from: float | None = None,
+                 bump: bool = False, fft_band: tuple[float, float] = FFT_BAND,
+                 samples: int | None = None):
+        self.vehicle = vehicle
+        self.dt = float(dt)
+        self.steady_state_from = steady_state_from
+        self.bump = bool(bump)
+        self.fft_band = fft_band
+        self.samples = None if samples is None else int(samples)
+        self._all = _Window(vehicle, self.dt, fft_band, self.samples)
+        self._wk = WkFilter(self.dt, WK_PARAMS)
+        self._ss = None
+        self._before_ss = 0
+        self._t0 = None       # first time the road leaves zero (bump)
+        self._first_t = None
+        if self.bump:
+            self._settle_all = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
+            self._settle_moved = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
+
+    def write_block(self, block: RunData) -> None:
+        """Take the next consecutive block of the run."""
+        if len(block) == 0:
+            return
+        if self._first_t is None:
+            self._first_t = float(block.t[0])
+        wk = self._wk.filter(block.heave_acc)
+        self._all.add(block, wk)
+        if self.steady_state_from is not None:
+            keep = block.t >= self.steady_state_from - 1e-9   # as RunData.slice
+            ss = block.slice(start=self.steady_state_from)
+            if self._ss is None:
+                self._before_ss += len(block) - len(ss)
+                if len(ss):
+                    left = None if self.samples is None else self.samples - self._before_ss
+                    self._ss = _Window(self.vehicle, self.dt, self.fft_band, left)
+            if self._ss is not None:
+                self._ss.add(ss, wk[keep])
+        if self.bump:
+            self._settle(block)
+
+    def _settle(self, block: RunData) -> None:
+        for tracker, x in zip(self._settle_all, (block.heave_acc, block.pitch_acc)):
+            tracker.add(block.t, x)
+        if self._t0 is None:
+            moved = np.flatnonzero(np.any(np.abs(block.road) > 1e-12, axis=1))
+            if not moved.size:
+                return
+            self._t0 = float(block.t[moved[0]])
+        after = block.slice(start=self._t0)
+        for tracker, x in zip(self._settle_moved, (after.heave_acc, after.pitch_acc)):
+            tracker.add(after.t, x)
+
+    def result(self) -> dict:
+        """The metrics of everything written so far (keys of `compute_metrics`)."""
+        m = self._all.metrics(self.vehicle)
+        if self.bump:
+            if self._t0 is not None:
+                t0, trackers = self._t0, self._settle_moved
+            else:
+                t0, trackers = (self._first_t or 0.0), self._settle_all
+            ts_h, ts_p = (tr.result(t0) for tr in trackers)
+            m['heave_settling_time_s'] = ts_h
+            m['pitch_settling_time_s'] = ts_p
+            m['settling_time_s'] = (math.nan if math.isnan(ts_h) or math.isnan(ts_p)
+                                    else max(ts_h, ts_p))
+        if self.steady_state_from is not None:
+            ss = (self._ss or _Window(self.vehicle, self.dt, self.fft_band, None))
+            m['steady_state_from_s'] = float(self.steady_state_from)
+            m.update({f'ss_{k}': v for k, v in ss.metrics(self.vehicle).items()})
+        return m

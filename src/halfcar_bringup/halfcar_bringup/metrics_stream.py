@@ -1,0 +1,277 @@
+"""Streaming pieces of the metrics: bounded state, fed one block of samples at a time.
+
+* `wk_sos` / `WkFilter`: the ISO 2631-1 Wk weighting as a causal IIR filter
+  (four biquads, bilinear transform prewarped at each section's corner),
+  whose state is eight numbers.
+* `BandDFT`: the Hann-windowed DFT of a record of known length n, only at
+  the bins of a band, accumulated block by block with a chirp-z (Bluestein)
+  transform: O(K) memory for K bins, whatever n.
+* `SettlingTracker`: the last sample outside ``band * max|x|``, exactly,
+  from a stack of the strict suffix maxima above the band.
+
+The derivations are in docs/metrics.md ("Metrics from the run").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from halfcar_plant.jit import kernel
+
+
+# --------------------------------------------------------------------------- Wk as an IIR
+
+
+def _bilinear(b, a, fw: float, dt: float):
+    """Digital biquad of the analog ``(b2 s^2 + b1 s + b0) / (a2 s^2 + a1 s + a0)``.
+
+    Bilinear transform prewarped at `fw` [Hz]; returns (b0, b1, b2, 1, a1, a2).
+    """
+    w = 2.0 * math.pi * fw
+    c = w / math.tan(w * dt / 2.0)
+    b2, b1, b0 = b
+    a2, a1, a0 = a
+    nb = (b2 * c * c + b1 * c + b0, 2.0 * (b0 - b2 * c * c), b2 * c * c - b1 * c + b0)
+    na = (a2 * c * c + a1 * c + a0, 2.0 * (a0 - a2 * c * c), a2 * c * c - a1 * c + a0)
+    return [nb[0] / na[0], nb[1] / na[0], nb[2] / na[0], 1.0, na[1] / na[0], na[2] / na[0]]
+
+
+def wk_sos(dt: float, params: dict) -> np.ndarray:
+    """Second-order sections (4, 6) of the Wk weighting at sample time `dt` [s].
+
+    The factors of `metrics.wk_response` (``Hh``, ``Hl``, ``Ht``, ``Hs``),
+    each transformed alone; `params` as `metrics.WK_PARAMS`.
+    """
+    w = {k: 2.0 * math.pi * params[k] for k in ('f1', 'f2', 'f3', 'f4', 'f5', 'f6')}
+    s2 = math.sqrt(2.0)
+    sections = [
+        # Hh = s^2 / (s^2 + sqrt2 w1 s + w1^2)
+        ((1.0, 0.0, 0.0), (1.0, s2 * w['f1'], w['f1'] ** 2), params['f1']),
+        # Hl = w2^2 / (s^2 + sqrt2 w2 s + w2^2)
+        ((0.0, 0.0, w['f2'] ** 2), (1.0, s2 * w['f2'], w['f2'] ** 2), params['f2']),
+        # Ht = (1 + s/w3) / (1 + s/(Q4 w4) + (s/w4)^2)
+        ((0.0, 1.0 / w['f3'], 1.0), (1.0 / w['f4'] ** 2, 1.0 / (params['q4'] * w['f4']), 1.0),
+         params['f4']),
+        # Hs = (w5/w6)^2 (1 + s/(Q5 w5) + (s/w5)^2) / (1 + s/(Q6 w6) + (s/w6)^2)
+        (tuple((w['f5'] / w['f6']) ** 2 * v for v in
+               (1.0 / w['f5'] ** 2, 1.0 / (params['q5'] * w['f5']), 1.0)),
+         (1.0 / w['f6'] ** 2, 1.0 / (params['q6'] * w['f6']), 1.0), params['f6']),
+    ]
+    sos = np.array([_bilinear(b, a, fw, dt) for b, a, fw in sections])
+    sos[0, :3] *= params['k']
+    return sos
+
+
+@kernel
+def sos_filter_into(sos, zi, x, out):
+    """Filter `x` through `sos` (direct form II transposed) into `out`; state `zi` (S, 2)
+    is advanced in place, so consecutive blocks make one record."""
+    for i in range(x.shape[0]):
+        v = x[i]
+        for s in range(sos.shape[0]):
+            y = sos[s, 0] * v + zi[s, 0]
+            zi[s, 0] = sos[s, 1] * v - sos[s, 4] * y + zi[s, 1]
+            zi[s, 1] = sos[s, 2] * v - sos[s, 5] * y
+            v = y
+        out[i] = v
+
+
+class WkFilter:
+    """The Wk filter run over consecutive blocks of one signal (zero initial state)."""
+
+    def __init__(self, dt: float, params: dict):
+        self.sos = wk_sos(dt, params)
+        self.zi = np.zeros((len(self.sos), 2))
+
+    def filter(self, x) -> np.ndarray:
+        """The weighted samples of the next block `x`."""
+        x = np.ascontiguousarray(x, dtype=float)
+        y = np.empty_like(x)
+        sos_filter_into(self.sos, self.zi, x, y)
+        return y
+
+
+def wk_filtered(x, dt: float, params: dict) -> np.ndarray:
+    """`x` through the Wk IIR filter from rest: the time signal whose RMS is the metric."""
+    x = np.ascontiguousarray(x, dtype=float)
+    sos = wk_sos(dt, params)
+    out = np.empty_like(x)
+    sos_filter_into(sos, np.zeros((len(sos), 2)), x, out)
+    return out
+
+
+# --------------------------------------------------------------------------- band DFT
+
+
+def hann(j, n: int) -> np.ndarray:
+    """Samples `j` of ``numpy.hanning(n)``, by its own formula (bit for bit)."""
+    if n == 1:
+        return np.ones(np.shape(j))
+    k = 1 - n + 2 * np.asarray(j)
+    return 0.5 + 0.5 * np.cos(np.pi * k / (n - 1))
+
+
+def band_bins(n: int, dt: float, f_lo: float, f_hi: float) -> np.ndarray:
+    """Indices of the rfft bins of an n-sample record inside ``[f_lo, f_hi]`` (as `fft_peak`).
+
+    The bin frequencies are ``k * (1 / (n dt))``, numpy's `rfftfreq` formula,
+    evaluated on a small range of k only.
+    """
+    val = 1.0 / (n * dt)
+    top = n // 2
+    lo = min(max(int(math.floor(f_lo / val)) - 1, 0), top + 1)
+    hi = min(max(int(math.ceil(f_hi / val)) + 1, 0), top)
+    k = np.arange(lo, hi + 1)
+    f = k * val
+    return k[(f >= f_lo) & (f <= f_hi)]
+
+
+def _phase(num, n: int) -> np.ndarray:
+    """exp(-2 pi i num / n) for integer `num`, reduced modulo n first (exact phase)."""
+    return np.exp(-2j * np.pi * (np.asarray(num, dtype=np.int64) % n) / n)
+
+
+class BandDFT:
+    """Sum over j of ``x_j w_j exp(-2 pi i k j / n)`` for the band's bins k, block by block.
+
+    `w` is ``numpy.hanning(n)``; the sum of w and of x are kept too, so that
+    the mean-removed spectrum of `fft_peak` follows at the end:
+    ``X_k - mean(x) W_k`` with W the window's own band DFT.
+    """
+
+    def __init__(self, n: int, dt: float, band):
+        self.n = int(n)
+        self.dt = float(dt)
+        self.bins = band_bins(self.n, self.dt, *band) if self.n >= 2 else np.zeros(0, int)
+        self.k0 = int(self.bins[0]) if self.bins.size else 0
+        self.K = int(self.bins.size)
+        self.X = np.zeros(self.K, complex)
+        self.W = np.zeros(self.K, complex)
+        self.wsum = 0.0
+        self.xsum = 0.0
+        self.j = 0
+        self._plans: dict = {}
+
+    def _plan(self, B: int):
+        try:
+            return self._plans[B]
+        except KeyError:
+            pass
+        K, n = self.K, self.n
+        L = 1 << int(math.ceil(math.log2(B + K - 1)))
+        m = np.arange(B, dtype=np.int64)
+        q = np.arange(K, dtype=np.int64)
+        r = np.arange(-(B - 1), K, dtype=np.int64)
+        # c_r = exp(-pi i r^2 / n) = exp(-2 pi i (r^2 / 2) / n); r^2 mod 2n keeps it exact
+        chirp = lambda v: np.exp(-1j * np.pi * ((v * v) % (2 * n)) / n)  # noqa: E731
+        kern = np.zeros(L, complex)
+        kern[:r.size] = np.conj(chirp(r))
+        plan = (L, chirp(m), chirp(q), np.fft.fft(kern), B - 1)
+        if len(self._plans) < 4:
+            self._plans[B] = plan
+        return plan
+
+    def _zoom(self, y, j0: int) -> np.ndarray:
+        """Sum over m of y_m exp(-2 pi i k (j0 + m) / n) for the K band bins."""
+        B = y.size
+        L, cm, cq, fk, off = self._plan(B)
+        m = np.arange(B, dtype=np.int64)
+        a = y * _phase(self.k0 * (j0 + m), self.n) * cm
+        conv = np.fft.ifft(np.fft.fft(a, L) * fk)[off:off + self.K]
+        return _phase(np.arange(self.K, dtype=np.int64) * j0, self.n) * cq * conv
+
+    def add(self, x) -> None:
+        x = np.asarray(x, dtype=float)
+        if x.size == 0:
+            return
+        j = np.arange(self.j, self.j + x.size)
+        w = hann(j, self.n)
+        self.wsum += float(w.sum())
+        self.xsum += float(x.sum())
+        if self.K:
+            self.X += self._zoom(x * w, self.j)
+            self.W += self._zoom(w, self.j)
+        self.j += x.size
+
+    def peak(self) -> tuple[float, float]:
+        """(frequency [Hz], amplitude) of the largest line, as `metrics.fft_peak`."""
+        if self.n < 2 or self.K == 0 or self.j != self.n:
+            return math.nan, math.nan
+        amp = 2 * np.abs(self.X - (self.xsum / self.n) * self.W) / self.wsum
+        i = int(np.argmax(amp))
+        return float(self.bins[i] * (1.0 / (self.n * self.dt))), float(amp[i])
+
+
+# --------------------------------------------------------------------------- settling
+
+
+@kernel
+def settle_push(sv, st, sn, size, x, t, floor):
+    """Push |x_i| onto the stack of strict suffix maxima (values sv, times st, next times sn).
+
+    Values not above `floor` (band times the running peak, never lower than
+    the final threshold's share) are not kept.  Returns the new size, or -1
+    when the stack is full (the caller grows it and repeats the block).
+    """
+    for i in range(x.shape[0]):
+        v = abs(x[i])
+        if size > 0 and math.isnan(sn[size - 1]):
+            sn[size - 1] = t[i]
+        while size > 0 and sv[size - 1] <= v:
+            size -= 1
+        if v > floor:
+            if size == sv.shape[0]:
+                return -1
+            sv[size] = v
+            st[size] = t[i]
+            sn[size] = math.nan
+            size += 1
+    while size > 0 and sv[size - 1] <= floor:
+        size -= 1
+    return size
+
+
+class SettlingTracker:
+    """`metrics.settling_time` of a signal fed block by block (bounded by its transient)."""
+
+    def __init__(self, band: float):
+        self.band = band
+        self.peak = 0.0
+        self.n = 0
+        self.size = 0
+        self.sv = np.zeros(256)
+        self.st = np.zeros(256)
+        self.sn = np.zeros(256)
+
+    def add(self, t, x) -> None:
+        x = np.ascontiguousarray(x, dtype=float)
+        t = np.ascontiguousarray(t, dtype=float)
+        if x.size == 0:
+            return
+        self.peak = max(self.peak, float(np.max(np.abs(x))))
+        self.n += x.size
+        saved = (self.size, self.sv.copy(), self.st.copy(), self.sn.copy())
+        while True:
+            size = settle_push(self.sv, self.st, self.sn, self.size, x, t, self.band * self.peak)
+            if size >= 0:
+                self.size = size
+                return
+            self.size, sv, st, sn = saved
+            grow = 2 * self.sv.size
+            self.sv, self.st, self.sn = (np.resize(a, grow) for a in (sv, st, sn))
+            saved = (self.size, self.sv.copy(), self.st.copy(), self.sn.copy())
+
+    def result(self, t0: float) -> float:
+        """Settling time after `t0` [s]: nan if not settled at the end, 0 if never out."""
+        if self.n == 0:
+            return math.nan
+        thr = self.band * self.peak
+        size = self.size
+        while size > 0 and self.sv[size - 1] <= thr:
+            size -= 1
+        if size == 0:
+            return 0.0
+        nxt = self.sn[size - 1]
+        return math.nan if math.isnan(nxt) else float(nxt - t0)

@@ -1,0 +1,111 @@
+"""The streaming pieces of the metrics (metrics_stream) against the whole-array reference."""
+
+from __future__ import annotations
+
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from halfcar_bringup import metrics as mx
+from halfcar_bringup.metrics_stream import BandDFT, SettlingTracker, wk_filtered, wk_sos
+from halfcar_bringup.rundata import RunData
+from halfcar_plant.model import VehicleParams
+
+DT = 1e-3
+
+
+def _blocks(n, rng, top=1500):
+    i = 0
+    while i < n:
+        b = int(rng.integers(1, top))
+        yield i, min(n, i + b)
+        i += b
+
+
+@pytest.mark.parametrize('n', [1000, 1999, 3000, 20_000, 60_001])
+def test_band_dft_equals_fft_peak(n):
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * DT
+    x = rng.normal(size=n) + 3.0 * np.sin(2 * np.pi * 1.1 * t) + 0.2
+    ref = mx.fft_peak(x, DT, *mx.FFT_BAND)
+    dft = BandDFT(n, DT, mx.FFT_BAND)
+    for a, b in _blocks(n, rng):
+        dft.add(x[a:b])
+    got = dft.peak()
+    if math.isnan(ref[0]):
+        assert all(math.isnan(v) for v in got)
+    else:
+        assert got[0] == ref[0] and got[1] == pytest.approx(ref[1], rel=1e-11)
+
+
+def test_band_dft_of_a_short_record_is_nan():
+    dft = BandDFT(1000, DT, mx.FFT_BAND)
+    dft.add(np.ones(999))
+    assert all(math.isnan(v) for v in dft.peak())
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_settling_tracker_equals_settling_time(seed):
+    rng = np.random.default_rng(seed)
+    n = 3000
+    t = np.arange(n) * DT + 0.25
+    x = np.exp(-t / 0.3) * np.sin(2 * np.pi * 2 * t) * (1 + 0.3 * rng.normal(size=n))
+    if seed == 3:
+        x[-1] = 10.0   # still outside at the end: nan
+    tr = SettlingTracker(mx.SETTLING_BAND)
+    for a, b in _blocks(n, rng, 700):
+        tr.add(t[a:b], x[a:b])
+    ref, got = mx.settling_time(t, x, t0=0.25), tr.result(0.25)
+    assert (math.isnan(ref) and math.isnan(got)) or got == ref
+    assert tr.size < 200     # the stack holds the transient's suffix maxima only
+
+
+@pytest.mark.parametrize('f', [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 31.5, 80.0])
+def test_wk_filter_steady_state_gain_matches_the_weighting(f):
+    """The IIR's steady-state gain against |Wk(f)|: 5e-5 up to 8 Hz, 3e-4 at 16 Hz, 0.3 % at
+    31.5 Hz, 1.5 % at 80 Hz (the bilinear transform's shape near the 100 Hz band limit)."""
+    t = np.arange(20_000) * DT
+    y = wk_filtered(np.sin(2 * np.pi * f * t), DT, mx.WK_PARAMS)
+    gain = mx.rms(y[10_000:]) * math.sqrt(2)
+    tol = 5e-5 if f <= 8 else 3e-4 if f <= 16 else 3e-3 if f <= 40 else 1.5e-2
+    assert gain == pytest.approx(abs(mx.wk_response(f)), rel=tol)
+
+
+def test_wk_sections_are_stable():
+    for dt in (1e-3, 1e-4, 5e-3):
+        sos = wk_sos(dt, mx.WK_PARAMS)
+        for b0, b1, b2, a0, a1, a2 in sos:
+            assert np.all(np.abs(np.roots([1.0, a1, a2])) < 1.0)
+
+
+def _block(k0, n, rng):
+    t = (k0 + np.arange(n)) * DT
+    z = rng.normal(size=(n, 2))
+    return RunData(t=t, road=z, road_rate=z, heave_acc=rng.normal(size=n),
+                   pitch_acc=rng.normal(size=n), corner_pos=z, corner_vel=z, corner_acc=z,
+                   deflection=z, deflection_rate=z, tyre_deflection=z, tyre_load=z,
+                   position=rng.normal(size=(n, 4)), velocity=rng.normal(size=(n, 4)), force=z)
+
+
+def _peak_traced(seconds):
+    rng = np.random.default_rng(0)
+    n = int(seconds / DT)
+    acc = mx.MetricsAccumulator(VehicleParams(), DT, steady_state_from=seconds / 2, bump=True,
+                                samples=n)
+    blocks = [_block(0, 1000, rng)]
+    tracemalloc.start()
+    for k0 in range(0, n, 1000):
+        b = blocks[0]
+        acc.write_block(RunData(**{**b.__dict__, 't': b.t + k0 * DT}))
+    acc.result()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak
+
+
+def test_accumulator_memory_does_not_grow_with_the_run():
+    short, long = _peak_traced(20.0), _peak_traced(600.0)
+    assert long < 1.5 * short + 200_000, (short, long)
+    assert long < 4_000_000   # the 600 s signals alone would be 9.6 MB
