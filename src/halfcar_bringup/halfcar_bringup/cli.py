@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shlex
 import shutil
 import signal
 import sys
@@ -229,6 +231,41 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from . import sweep
+    from .sweep_report import read_results, summary_markdown, write_figures
+
+    cpus = os.cpu_count() or 1
+    if args.workers is not None and not 1 <= args.workers <= cpus:
+        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
+                       '(the cores of this machine; use --scheduler for more)')
+    study = sweep.Study(tuple(args.controllers), args.road, sweep.parse_grid(args.grid or []),
+                        sweep.parse_seeds(args.seeds), args.duration, tuple(node_sources(args)))
+    study.validate()
+    out = Path(args.out)
+    command = 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
+    start = time.monotonic()
+    try:
+        results = sweep.run_study(study, out, workers=args.workers or cpus,
+                                  scheduler=args.scheduler, resume=args.resume, bags=args.bags,
+                                  progress=None if args.quiet else sweep.ProgressLine())
+    except KeyboardInterrupt:
+        print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
+              'run the same command with --resume to complete the study', file=sys.stderr)
+        return 130
+    wall = time.monotonic() - start
+    rows = read_results(results.path)
+    (out / 'summary.md').write_text(summary_markdown(
+        rows, f'Sweep: {", ".join(study.controllers)} on the {study.road} road', command))
+    if not args.no_figures:
+        write_figures(rows, out / 'figures')
+    steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
+    print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '
+          f'{results.path}, {out / "summary.md"}' + ('' if args.no_figures
+                                                     else f', {out / "figures"}/'))
+    return 0
+
+
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (exit status 2)."""
 
@@ -280,6 +317,27 @@ def build_parser() -> argparse.ArgumentParser:
     add_params(q)
     q.set_defaults(func=cmd_replay)
 
+    q = sub.add_parser('sweep', help='a robustness study over a parameter grid, on Dask')
+    q.add_argument('--controllers', nargs='+', required=True, metavar='CONTROLLER',
+                   choices=controllers)
+    q.add_argument('--road', required=True, choices=roads)
+    q.add_argument('--grid', action='append', metavar='NODE.PARAM=V1,V2,...',
+                   help='values of one parameter (a scalar sets both wheels of a pair); '
+                        'repeatable: the runs are the Cartesian product')
+    q.add_argument('--seeds', default='1', metavar='A:B',
+                   help='road seeds A to B, both included (default 1)')
+    q.add_argument('--duration', type=float, help='simulated seconds per run (default: preset)')
+    q.add_argument('--out', required=True, help='directory for results.csv, summary.md, figures')
+    q.add_argument('--workers', type=int, help='local worker processes (default: the cores)')
+    q.add_argument('--scheduler', metavar='ADDRESS',
+                   help='an existing Dask scheduler, e.g. tcp://10.0.0.5:8786')
+    q.add_argument('--resume', action='store_true', help='complete an interrupted study in --out')
+    q.add_argument('--bags', action='store_true', help='also record a bag per run (slow)')
+    q.add_argument('--no-figures', action='store_true')
+    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_params(q)
+    q.set_defaults(func=cmd_sweep)
+
     q = sub.add_parser('metrics', help='the metrics of any bag with the SPEC topics')
     q.add_argument('bag')
     q.add_argument('--json', action='store_true')
@@ -294,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (CliError, ParameterError, ValueError) as err:
+    except (CliError, ParameterError, ValueError) as err:   # SweepError is a ValueError
         print(f'halfcar: error: {err}', file=sys.stderr)
         return 2
     except BrokenPipeError:

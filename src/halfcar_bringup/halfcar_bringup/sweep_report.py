@@ -1,0 +1,152 @@
+"""What a study shows: ``summary.md`` and ``figures/`` from its ``results.csv``."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+COMFORT = ('heave_acc_rms_mps2', 'heave_acc_peak_mps2', 'heave_acc_wk_rms_mps2',
+           'pitch_acc_rms_radps2', 'pitch_acc_peak_radps2', 'pitch_rate_peak_degps')
+"""Ride comfort metrics: lower is better."""
+
+SAFETY = ('deflection_ratio_front', 'deflection_ratio_rear', 'tyre_load_ratio_front',
+          'tyre_load_ratio_rear', 'force_ratio', 'force_saturated_share')
+"""Limit margins (1 = at the limit): lower is better."""
+
+
+def read_results(path: Path) -> list[dict[str, str]]:
+    """The rows of a results.csv."""
+    with path.open(newline='') as f:
+        return list(csv.DictReader(f))
+
+
+def _values(rows: Sequence[Mapping[str, str]], key: str) -> np.ndarray:
+    out = []
+    for r in rows:
+        try:
+            out.append(float(r.get(key, '')))
+        except ValueError:
+            continue
+    v = np.asarray(out, dtype=float)
+    return v[np.isfinite(v)]
+
+
+def summarise(rows: Sequence[Mapping[str, str]]) -> dict[str, dict]:
+    """Per controller: runs, status counts and median / p95 / worst of each metric."""
+    out: dict[str, dict] = {}
+    for ctrl in dict.fromkeys(r['controller'] for r in rows):
+        mine = [r for r in rows if r['controller'] == ctrl]
+        ok = [r for r in mine if not r['status'].startswith(('failed', 'nonfinite'))]
+        stats = {}
+        for key in COMFORT + SAFETY:
+            v = _values(ok, key)
+            stats[key] = ((float(np.median(v)), float(np.percentile(v, 95)), float(v.max()))
+                          if v.size else (math.nan,) * 3)
+        out[ctrl] = {
+            'runs': len(mine),
+            'limit': sum(r['status'].startswith('limit') for r in mine),
+            'nonfinite': sum(r['status'].startswith('nonfinite') for r in mine),
+            'failed': sum(r['status'].startswith('failed') for r in mine),
+            'stats': stats,
+        }
+    return out
+
+
+def _fmt(v: float) -> str:
+    return '–' if not math.isfinite(v) else f'{v:.4g}'
+
+
+def summary_markdown(rows: Sequence[Mapping[str, str]], title: str, command: str = '') -> str:
+    """summary.md: one table of comfort and one of safety, per controller."""
+    s = summarise(rows)
+    lines = [f'# {title}', '']
+    if command:
+        lines += ['```', command, '```', '']
+    lines += ['| controller | runs | breaking a limit | non-finite | failed |',
+              '|---|---|---|---|---|']
+    for c, d in s.items():
+        lines.append(f'| {c} | {d["runs"]} | {d["limit"]} | {d["nonfinite"]} | {d["failed"]} |')
+    lines.append('')
+    for caption, keys in (('Comfort', COMFORT), ('Safety (1 = at the limit)', SAFETY)):
+        lines += [f'## {caption}: median / p95 / worst over the runs', '',
+                  '| metric | ' + ' | '.join(s) + ' |', '|---|' + '---|' * len(s)]
+        for k in keys:
+            cells = [' / '.join(_fmt(x) for x in d['stats'][k]) for d in s.values()]
+            lines.append(f'| {k} | ' + ' | '.join(cells) + ' |')
+        lines.append('')
+    lines.append('"breaking a limit": suspension travel beyond its limit or a tyre lifting off '
+                 '(dynamic load above the static one) somewhere in the run.')
+    return '\n'.join(lines) + '\n'
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_figures(rows: Sequence[Mapping[str, str]], out: Path) -> list[Path]:
+    """One distribution figure per metric (a box per controller); the worst tyre load over
+    M x m_t per controller when both masses are gridded."""
+    plt = _pyplot()
+    out.mkdir(parents=True, exist_ok=True)
+    ctrls = list(dict.fromkeys(r['controller'] for r in rows))
+    written = []
+    for key in COMFORT + SAFETY:
+        data = [_values([r for r in rows if r['controller'] == c], key) for c in ctrls]
+        if not any(d.size for d in data):
+            continue
+        fig, ax = plt.subplots(figsize=(6, 3.6))
+        ax.boxplot([d if d.size else [math.nan] for d in data], showfliers=True)
+        ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
+        ax.set_title(key)
+        ax.grid(True, alpha=0.3)
+        fig.tight_layout()
+        path = out / f'dist_{key}.png'
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    m_col, mt_col = 'plant_node.sprung_mass', 'plant_node.unsprung_mass'
+    if rows and m_col in rows[0] and mt_col in rows[0]:
+        written.append(_tyre_map(rows, ctrls, m_col, mt_col, out, plt))
+    return written
+
+
+def _tyre_map(rows, ctrls, m_col, mt_col, out: Path, plt) -> Path:
+    ms = sorted({float(r[m_col]) for r in rows})
+    mts = sorted({r[mt_col] for r in rows}, key=lambda v: float(v.strip('[]').split(',')[0]))
+    fig, axes = plt.subplots(1, len(ctrls), figsize=(3.2 * len(ctrls) + 1, 3.2), squeeze=False)
+    for ax, c in zip(axes[0], ctrls):
+        grid = np.full((len(mts), len(ms)), np.nan)
+        for r in rows:
+            if r['controller'] != c:
+                continue
+            try:
+                v = max(float(r['tyre_load_ratio_front']), float(r['tyre_load_ratio_rear']))
+            except (KeyError, ValueError):
+                continue
+            i, j = mts.index(r[mt_col]), ms.index(float(r[m_col]))
+            grid[i, j] = v if np.isnan(grid[i, j]) else max(grid[i, j], v)
+        vmax = max(1.0, float(np.nanmax(grid))) if np.isfinite(grid).any() else 1.0
+        im = ax.imshow(grid, origin='lower', aspect='auto', vmin=0.0, vmax=vmax, cmap='viridis')
+        ax.set_xticks(range(len(ms)), [f'{m:g}' for m in ms])
+        ax.set_yticks(range(len(mts)), mts)
+        ax.set_xlabel('M [kg]')
+        ax.set_ylabel('m_t [kg]')
+        ax.set_title(f'{c}: worst Fdyn/Fstat')
+        for (i, j), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                ax.text(j, i, f'{v:.2f}', ha='center', va='center', color='w', fontsize=8)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.tight_layout()
+    path = out / 'worst_tyre_load_mass_grid.png'
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
