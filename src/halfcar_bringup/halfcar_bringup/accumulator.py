@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .metrics import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND, WK_PARAMS, fft_peak)
-from .metrics_stream import BandDFT, SettlingTracker, WkFilter
+from .metrics_stream import BandDFT, SettlingTracker, WkFilter, add_squares
 from .rundata import RunData
 
 
@@ -79,9 +79,10 @@ class _Window:
         if len(b) == 0:
             return
         self.n += len(b)
-        self.wk_sumsq += float(np.dot(wk, wk))
+        self.wk_sumsq = add_squares(self.wk_sumsq, np.ascontiguousarray(wk))
         heave, pitch = b.heave_acc, b.pitch_acc
-        self.sumsq += (float(np.dot(heave, heave)), float(np.dot(pitch, pitch)))
+        self.sumsq[0] = add_squares(self.sumsq[0], np.ascontiguousarray(heave))
+        self.sumsq[1] = add_squares(self.sumsq[1], np.ascontiguousarray(pitch))
         self.peaks = np.maximum(self.peaks, [np.max(np.abs(heave)), np.max(np.abs(pitch)),
                                              np.max(np.abs(b.velocity[:, 1]))])
         self.defl = np.maximum(self.defl, np.abs(b.deflection).max(axis=0))
@@ -204,6 +205,11 @@ class MetricsAccumulator:
         after = block.slice(start=self._t0)
         for tracker, x in zip(self._settle_moved, (after.heave_acc, after.pitch_acc)):
             tracker.add(after.t, x)
+
+    @property
+    def complete(self) -> bool:
+        """False when `samples` was given and a different number of samples came."""
+        return self.samples is None or self._all.n == self.samples
 
     def result(self) -> dict:
         """The metrics of everything written so far (keys of `compute_metrics`)."""

@@ -78,6 +78,14 @@ def sos_filter_into(sos, zi, x, out):
         out[i] = v
 
 
+@kernel
+def add_squares(acc, x):
+    """acc + sum of x_i^2 in index order: the same bits however the record is cut in blocks."""
+    for i in range(x.shape[0]):
+        acc += x[i] * x[i]
+    return acc
+
+
 class WkFilter:
     """The Wk filter run over consecutive blocks of one signal (zero initial state)."""
 
@@ -182,18 +190,32 @@ class BandDFT:
         conv = np.fft.ifft(np.fft.fft(a, L) * fk)[off:off + self.K]
         return _phase(np.arange(self.K, dtype=np.int64) * j0, self.n) * cq * conv
 
+    CHUNK = 1024
+    """Samples are transformed in chunks aligned to multiples of CHUNK of the record, so
+    the result does not depend on how the caller cuts the record into blocks."""
+
     def add(self, x) -> None:
         x = np.asarray(x, dtype=float)
-        if x.size == 0:
-            return
-        j = np.arange(self.j, self.j + x.size)
-        w = hann(j, self.n)
+        pending = getattr(self, '_pending', None)
+        if pending is not None and pending.size:
+            x = np.concatenate([pending, x])
+        start = self.j - (0 if pending is None else pending.size)
+        cut = start + x.size
+        if cut < self.n:
+            cut -= cut % self.CHUNK
+        take = max(cut - start, 0)
+        for a in range(0, take, self.CHUNK):
+            self._transform(x[a:min(a + self.CHUNK, take)], start + a)
+        self._pending = x[take:].copy()
+        self.j = start + x.size
+
+    def _transform(self, x, j0: int) -> None:
+        w = hann(np.arange(j0, j0 + x.size), self.n)
         self.wsum += float(w.sum())
         self.xsum += float(x.sum())
         if self.K:
-            self.X += self._zoom(x * w, self.j)
-            self.W += self._zoom(w, self.j)
-        self.j += x.size
+            self.X += self._zoom(x * w, j0)
+            self.W += self._zoom(w, j0)
 
     def peak(self) -> tuple[float, float]:
         """(frequency [Hz], amplitude) of the largest line, as `metrics.fft_peak`."""

@@ -135,12 +135,17 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     steady = json.loads(meta.get('halfcar.steady_state_from', 'null'))
     road = meta.get('halfcar.road')
     values = resolve(PLANT_PARAMETERS, plant, node='plant_node')
-    acc = MetricsAccumulator(VehicleParams.from_parameters(values), 1.0 / values['rate_hz'],
-                             steady_state_from=steady, bump=(road == 'bump'))
-    samples = 0
-    for block in _bag_blocks(bag):
-        samples += len(block)
-        acc.write_block(block)
-    if samples == 0:
+    dt = 1.0 / values['rate_hz']
+    duration = meta.get('halfcar.duration')
+    expected = int(round(float(duration) / dt)) if duration else None
+    for samples in ([expected, None] if expected else [None]):
+        acc = MetricsAccumulator(VehicleParams.from_parameters(values), dt,
+                                 steady_state_from=steady, bump=(road == 'bump'),
+                                 samples=samples)
+        for block in _bag_blocks(bag):
+            acc.write_block(block)
+        if acc.complete:   # else a cut-off bag: read it again without the length
+            break
+    if acc.result()['samples'] == 0:
         raise ValueError(f'{bag}: no complete samples of the SPEC topics')
     return acc.result()
