@@ -14,8 +14,7 @@ import numpy as np
 
 from .rundata import RunData
 
-__all__ = ['compute_metrics', 'MetricsAccumulator', 'improvement', 'fft_peak', 'wk_response',
-           'wk_weighted',
+__all__ = ['compute_metrics', 'improvement', 'fft_peak', 'wk_response', 'wk_weighted',
            'settling_time', 'rms', 'peak', 'WK_PARAMS', 'SETTLING_BAND', 'FFT_BAND']
 
 WK_PARAMS = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35,
@@ -262,4 +261,9 @@ def improvement(metrics: dict, passive_metrics: dict) -> dict:
     return out
 
 
-from .accumulator import MetricsAccumulator  # noqa: E402  (it builds on this module)
+def __getattr__(name: str):
+    """`MetricsAccumulator` lives in `accumulator` (it builds on this module)."""
+    if name == 'MetricsAccumulator':
+        from .accumulator import MetricsAccumulator
+        return MetricsAccumulator
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
