@@ -37,24 +37,26 @@ class _Growing:
         return self.data[:self.n]
 
 
-class _Spectrum:
-    """The FFT peak of one signal: a band DFT when the record length is known, else a copy."""
+class _Spectra:
+    """FFT peaks of heave and pitch acceleration: a band DFT when the record length is
+    known, else copies of both signals."""
 
     def __init__(self, samples: int | None, dt: float, band):
         self.dt, self.band = dt, band
-        self.dft = BandDFT(samples, dt, band) if samples is not None else None
-        self.copy = _Growing() if samples is None else None
+        self.dft = BandDFT(samples, dt, band, count=2) if samples is not None else None
+        self.copies = None if samples is not None else (_Growing(), _Growing())
 
-    def add(self, x) -> None:
+    def add(self, heave, pitch) -> None:
         if self.dft is not None:
-            self.dft.add(x)
+            self.dft.add(heave, pitch)
         else:
-            self.copy.extend(x)
+            self.copies[0].extend(heave)
+            self.copies[1].extend(pitch)
 
-    def peak(self) -> tuple[float, float]:
+    def peak(self, i: int) -> tuple[float, float]:
         if self.dft is not None:
-            return self.dft.peak()
-        return fft_peak(self.copy.view(), self.dt, *self.band)
+            return self.dft.peak(i)
+        return fft_peak(self.copies[i].view(), self.dt, *self.band)
 
 
 class _Window:
@@ -72,7 +74,7 @@ class _Window:
         self.sat = np.zeros(2, dtype=np.int64)
         self.sat_any = 0
         self.wk_sumsq = 0.0
-        self.spectra = (_Spectrum(samples, dt, fft_band), _Spectrum(samples, dt, fft_band))
+        self.spectra = _Spectra(samples, dt, fft_band)
 
     def add(self, b: RunData, wk) -> None:
         """Take block `b` and the Wk-weighted heave acceleration `wk` of its rows."""
@@ -92,8 +94,7 @@ class _Window:
         hit = u >= self.flim - SATURATION_TOL
         self.sat += hit.sum(axis=0)
         self.sat_any += int(np.count_nonzero(hit.any(axis=1)))
-        self.spectra[0].add(heave)
-        self.spectra[1].add(pitch)
+        self.spectra.add(heave, pitch)
 
     def metrics(self, vehicle) -> dict:
         n, nan = self.n, math.nan
@@ -116,9 +117,8 @@ class _Window:
             m[f'force_saturated_share_{c}'] = float(self.sat[i]) / n if n else nan
         m['force_ratio'] = max(m['force_ratio_front'], m['force_ratio_rear'])
         m['force_saturated_share'] = self.sat_any / n if n else nan
-        for (name, unit), spectrum in zip((('heave_acc', 'mps2'), ('pitch_acc', 'radps2')),
-                                          self.spectra):
-            f, a = spectrum.peak()
+        for i, (name, unit) in enumerate((('heave_acc', 'mps2'), ('pitch_acc', 'radps2'))):
+            f, a = self.spectra.peak(i)
             m[f'{name}_fft_peak_hz'] = f
             m[f'{name}_fft_peak_{unit}'] = a
         return m

@@ -144,22 +144,28 @@ def _phase(num, n: int) -> np.ndarray:
 class BandDFT:
     """Sum over j of ``x_j w_j exp(-2 pi i k j / n)`` for the band's bins k, block by block.
 
-    `w` is ``numpy.hanning(n)``; the sum of w and of x are kept too, so that
-    the mean-removed spectrum of `fft_peak` follows at the end:
-    ``X_k - mean(x) W_k`` with W the window's own band DFT.
+    `w` is ``numpy.hanning(n)``; the window's own band DFT W and the sums of
+    w and of x are kept too, so that the mean-removed spectrum of `fft_peak`
+    follows at the end: ``X_k - mean(x) W_k``.  `count` signals of the same
+    record share the window and the transforms.
     """
 
-    def __init__(self, n: int, dt: float, band):
+    CHUNK = 1024
+    """Samples are transformed in chunks aligned to multiples of CHUNK of the record, so
+    the result does not depend on how the caller cuts the record into blocks."""
+
+    def __init__(self, n: int, dt: float, band, count: int = 1):
         self.n = int(n)
         self.dt = float(dt)
+        self.count = int(count)
         self.bins = band_bins(self.n, self.dt, *band) if self.n >= 2 else np.zeros(0, int)
         self.k0 = int(self.bins[0]) if self.bins.size else 0
         self.K = int(self.bins.size)
-        self.X = np.zeros(self.K, complex)
-        self.W = np.zeros(self.K, complex)
+        self.S = np.zeros((self.count + 1, self.K), complex)   # X of each signal, then W
         self.wsum = 0.0
-        self.xsum = 0.0
+        self.xsum = np.zeros(self.count)
         self.j = 0
+        self._pending = np.zeros((self.count, 0))
         self._plans: dict = {}
 
     def _plan(self, B: int):
@@ -169,61 +175,54 @@ class BandDFT:
             pass
         K, n = self.K, self.n
         L = 1 << int(math.ceil(math.log2(B + K - 1)))
-        m = np.arange(B, dtype=np.int64)
-        q = np.arange(K, dtype=np.int64)
         r = np.arange(-(B - 1), K, dtype=np.int64)
-        # c_r = exp(-pi i r^2 / n) = exp(-2 pi i (r^2 / 2) / n); r^2 mod 2n keeps it exact
+        # c_r = exp(-pi i r^2 / n); r^2 mod 2n keeps the phase exact
         chirp = lambda v: np.exp(-1j * np.pi * ((v * v) % (2 * n)) / n)  # noqa: E731
         kern = np.zeros(L, complex)
         kern[:r.size] = np.conj(chirp(r))
-        plan = (L, chirp(m), chirp(q), np.fft.fft(kern), B - 1)
+        m = np.arange(B, dtype=np.int64)
+        plan = (L, chirp(m), chirp(np.arange(K, dtype=np.int64)), np.fft.fft(kern), B - 1)
         if len(self._plans) < 4:
             self._plans[B] = plan
         return plan
 
     def _zoom(self, y, j0: int) -> np.ndarray:
-        """Sum over m of y_m exp(-2 pi i k (j0 + m) / n) for the K band bins."""
-        B = y.size
+        """Sum over m of y_m exp(-2 pi i k (j0 + m) / n) for the K band bins, per row of y."""
+        B = y.shape[1]
         L, cm, cq, fk, off = self._plan(B)
         m = np.arange(B, dtype=np.int64)
-        a = y * _phase(self.k0 * (j0 + m), self.n) * cm
-        conv = np.fft.ifft(np.fft.fft(a, L) * fk)[off:off + self.K]
-        return _phase(np.arange(self.K, dtype=np.int64) * j0, self.n) * cq * conv
+        a = y * (_phase(self.k0 * (j0 + m), self.n) * cm)
+        conv = np.fft.ifft(np.fft.fft(a, L, axis=1) * fk, axis=1)[:, off:off + self.K]
+        return (_phase(np.arange(self.K, dtype=np.int64) * j0, self.n) * cq) * conv
 
-    CHUNK = 1024
-    """Samples are transformed in chunks aligned to multiples of CHUNK of the record, so
-    the result does not depend on how the caller cuts the record into blocks."""
-
-    def add(self, x) -> None:
-        x = np.asarray(x, dtype=float)
-        pending = getattr(self, '_pending', None)
-        if pending is not None and pending.size:
-            x = np.concatenate([pending, x])
-        start = self.j - (0 if pending is None else pending.size)
-        cut = start + x.size
+    def add(self, *xs) -> None:
+        """The next samples of each of the `count` signals (equal lengths)."""
+        x = np.concatenate([self._pending, np.asarray(xs, dtype=float).reshape(self.count, -1)],
+                           axis=1)
+        start = self.j - self._pending.shape[1]
+        cut = start + x.shape[1]
         if cut < self.n:
             cut -= cut % self.CHUNK
         take = max(cut - start, 0)
         for a in range(0, take, self.CHUNK):
-            self._transform(x[a:min(a + self.CHUNK, take)], start + a)
-        self._pending = x[take:].copy()
-        self.j = start + x.size
+            self._transform(x[:, a:min(a + self.CHUNK, take)], start + a)
+        self._pending = x[:, take:].copy()
+        self.j = start + x.shape[1]
 
     def _transform(self, x, j0: int) -> None:
-        w = hann(np.arange(j0, j0 + x.size), self.n)
+        w = hann(np.arange(j0, j0 + x.shape[1]), self.n)
         self.wsum += float(w.sum())
-        self.xsum += float(x.sum())
+        self.xsum += x.sum(axis=1)
         if self.K:
-            self.X += self._zoom(x * w, j0)
-            self.W += self._zoom(w, j0)
+            self.S += self._zoom(np.vstack([x * w, w]), j0)
 
-    def peak(self) -> tuple[float, float]:
-        """(frequency [Hz], amplitude) of the largest line, as `metrics.fft_peak`."""
+    def peak(self, i: int = 0) -> tuple[float, float]:
+        """(frequency [Hz], amplitude) of signal `i`'s largest line, as `metrics.fft_peak`."""
         if self.n < 2 or self.K == 0 or self.j != self.n:
             return math.nan, math.nan
-        amp = 2 * np.abs(self.X - (self.xsum / self.n) * self.W) / self.wsum
-        i = int(np.argmax(amp))
-        return float(self.bins[i] * (1.0 / (self.n * self.dt))), float(amp[i])
+        amp = 2 * np.abs(self.S[i] - (self.xsum[i] / self.n) * self.S[-1]) / self.wsum
+        q = int(np.argmax(amp))
+        return float(self.bins[q] * (1.0 / (self.n * self.dt))), float(amp[q])
 
 
 # --------------------------------------------------------------------------- settling

@@ -53,18 +53,37 @@ def gl_push(wrev, buf, pos, f, out):
     """Write sample `f` (C,) into the doubled ring `buf` (2L, C) at `pos`; derivatives into `out`.
 
     `wrev` (m, L) holds the scaled weights oldest first; ``out[o, c]`` is
-    order o of column c.  Returns the next write position.
+    order o of column c.  Returns the next write position.  The sums run over
+    the window in index order; for the MFAFLC surface (two orders, two
+    columns) the four are interleaved (independent additions, not one chain).
     """
     L = wrev.shape[1]
-    for c in range(f.shape[0]):
+    C = f.shape[0]
+    for c in range(C):
         buf[pos, c] = f[c]
         buf[pos + L, c] = f[c]
-    for o in range(wrev.shape[0]):
-        for c in range(f.shape[0]):
-            acc = 0.0
-            for j in range(L):
-                acc += wrev[o, j] * buf[pos + 1 + j, c]
-            out[o, c] = acc
+    if wrev.shape[0] == 2 and C == 2:
+        a00 = a01 = a10 = a11 = 0.0
+        for j in range(L):
+            b0 = buf[pos + 1 + j, 0]
+            b1 = buf[pos + 1 + j, 1]
+            w0 = wrev[0, j]
+            w1 = wrev[1, j]
+            a00 += w0 * b0
+            a01 += w0 * b1
+            a10 += w1 * b0
+            a11 += w1 * b1
+        out[0, 0] = a00
+        out[0, 1] = a01
+        out[1, 0] = a10
+        out[1, 1] = a11
+    else:
+        for o in range(wrev.shape[0]):
+            for c in range(C):
+                acc = 0.0
+                for j in range(L):
+                    acc += wrev[o, j] * buf[pos + 1 + j, c]
+                out[o, c] = acc
     return pos + 1 if pos + 1 < L else 0
 
 
