@@ -99,20 +99,28 @@ def per_step_us(repeat: int) -> dict:
     return res
 
 
-def cli_run(duration: float, bag: bool) -> tuple[float, float]:
-    """Wall time [s] and peak RSS [MB] of one ``halfcar run`` process."""
+def _measured(cmd) -> tuple[float, float]:
+    """Wall time [s] and peak RSS [MB] of one process running `cmd`."""
+    code = ('import resource, subprocess, sys, time; t = time.perf_counter(); '
+            f'subprocess.run({cmd!r}, check=True, stdout=subprocess.DEVNULL); '
+            'print(time.perf_counter() - t, '
+            'resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)')
+    res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True)
+    wall, rss = res.stdout.split()
+    return float(wall), float(rss)
+
+
+def cli_run(duration: float, bag: bool, metrics: bool = False):
+    """``halfcar run`` (and, with a bag and `metrics`, ``halfcar metrics`` of it): (wall, RSS)."""
     exe = os.path.join(os.path.dirname(sys.executable), 'halfcar')
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [exe, 'run', '--controller', 'mfaflc', '--road', 'random', '--duration',
                str(duration), '--out', tmp, '--quiet'] + ([] if bag else ['--no-bag'])
-        code = ('import resource, subprocess, sys, time; t = time.perf_counter(); '
-                f'subprocess.run({cmd!r}, check=True, stdout=subprocess.DEVNULL); '
-                'print(time.perf_counter() - t, '
-                'resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)')
-        res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                             check=True)
-    wall, rss = res.stdout.split()
-    return float(wall), float(rss)
+        run = _measured(cmd)
+        if not metrics:
+            return run
+        return run, _measured([exe, 'metrics', os.path.join(tmp, 'mfaflc_random')])
 
 
 def main() -> None:
@@ -135,19 +143,27 @@ def main() -> None:
     if args.skip_cli:
         return
     cli_run(1.0, False)   # warm cache
-    table = {}
+    table, meas = {}, {}
     for duration in (10.0, args.long):
         for bag in (True, False):
-            runs = [cli_run(duration, bag) for _ in range(max(1, args.repeat if duration <= 10
-                                                             else 1))]
+            runs = [cli_run(duration, bag, metrics=bag)
+                    for _ in range(max(1, args.repeat if duration <= 10 else 1))]
+            if bag:
+                meas[duration] = (statistics.median(r[1][0] for r in runs),
+                                  max(r[1][1] for r in runs))
+                runs = [r[0] for r in runs]
             wall = statistics.median(r[0] for r in runs)
             rss = max(r[1] for r in runs)
             table[(duration, bag)] = (wall, rss)
             print(f'halfcar run mfaflc random {duration:5.0f} s {"bag   " if bag else "no bag"}: '
                   f'{wall:6.2f} s wall = {duration / wall:6.1f}x real time, peak RSS {rss:6.1f} MB')
+        print(f'halfcar metrics of the {duration:5.0f} s bag: {meas[duration][0]:6.2f} s wall, '
+              f'peak RSS {meas[duration][1]:6.1f} MB')
     for bag in (True, False):
         r = table[(args.long, bag)][1] / table[(10.0, bag)][1]
         print(f'peak RSS {args.long:.0f} s / 10 s ({"bag" if bag else "no bag"}): {r:.3f}')
+    print(f'halfcar metrics peak RSS {args.long:.0f} s bag / 10 s bag: '
+          f'{meas[args.long][1] / meas[10.0][1]:.3f}')
     print(json.dumps({f'{d:g}s_{"bag" if b else "nobag"}': v for (d, b), v in table.items()}))
 
 

@@ -202,9 +202,9 @@ class MetricsAccumulator:
             if not moved.size:
                 return
             self._t0 = float(block.t[moved[0]])
-        after = block.slice(start=self._t0)
-        for tracker, x in zip(self._settle_moved, (after.heave_acc, after.pitch_acc)):
-            tracker.add(after.t, x)
+        keep = block.t >= self._t0 - 1e-9   # as RunData.slice
+        for tracker, x in zip(self._settle_moved, (block.heave_acc, block.pitch_acc)):
+            tracker.add(block.t[keep], x[keep])
 
     @property
     def complete(self) -> bool:

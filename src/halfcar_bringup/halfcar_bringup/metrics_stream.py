@@ -14,6 +14,7 @@ The derivations are in docs/metrics.md ("Metrics from the run").
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -141,6 +142,28 @@ def _phase(num, n: int) -> np.ndarray:
     return np.exp(-2j * np.pi * (np.asarray(num, dtype=np.int64) % n) / n)
 
 
+@functools.lru_cache(maxsize=32)
+def _chirp_plan(n: int, K: int, B: int):
+    """Constants of the chirp-z transform of B samples to K bins of an n-sample record.
+
+    A pure function of its arguments (cached: a sweep builds many equal accumulators).
+    """
+    L = 1 << int(math.ceil(math.log2(B + K - 1)))
+    r = np.arange(-(B - 1), K, dtype=np.int64)
+    # c_r = exp(-pi i r^2 / n); r^2 mod 2n keeps the phase exact
+    kern = np.zeros(L, complex)
+    kern[:r.size] = np.conj(_chirp(r, n))
+    plan = (L, _chirp(np.arange(B, dtype=np.int64), n), _chirp(np.arange(K, dtype=np.int64), n),
+            np.fft.fft(kern), B - 1)
+    for a in plan[1:4]:
+        a.setflags(write=False)
+    return plan
+
+
+def _chirp(v, n: int) -> np.ndarray:
+    return np.exp(-1j * np.pi * ((v * v) % (2 * n)) / n)
+
+
 class BandDFT:
     """Sum over j of ``x_j w_j exp(-2 pi i k j / n)`` for the band's bins k, block by block.
 
@@ -166,25 +189,9 @@ class BandDFT:
         self.xsum = np.zeros(self.count)
         self.j = 0
         self._pending = np.zeros((self.count, 0))
-        self._plans: dict = {}
 
     def _plan(self, B: int):
-        try:
-            return self._plans[B]
-        except KeyError:
-            pass
-        K, n = self.K, self.n
-        L = 1 << int(math.ceil(math.log2(B + K - 1)))
-        r = np.arange(-(B - 1), K, dtype=np.int64)
-        # c_r = exp(-pi i r^2 / n); r^2 mod 2n keeps the phase exact
-        chirp = lambda v: np.exp(-1j * np.pi * ((v * v) % (2 * n)) / n)  # noqa: E731
-        kern = np.zeros(L, complex)
-        kern[:r.size] = np.conj(chirp(r))
-        m = np.arange(B, dtype=np.int64)
-        plan = (L, chirp(m), chirp(np.arange(K, dtype=np.int64)), np.fft.fft(kern), B - 1)
-        if len(self._plans) < 4:
-            self._plans[B] = plan
-        return plan
+        return _chirp_plan(self.n, self.K, B)
 
     def _zoom(self, y, j0: int) -> np.ndarray:
         """Sum over m of y_m exp(-2 pi i k (j0 + m) / n) for the K band bins, per row of y."""
@@ -233,8 +240,8 @@ def settle_push(sv, st, sn, size, x, t, floor):
     """Push |x_i| onto the stack of strict suffix maxima (values sv, times st, next times sn).
 
     Values not above `floor` (band times the running peak, never lower than
-    the final threshold's share) are not kept.  Returns the new size, or -1
-    when the stack is full (the caller grows it and repeats the block).
+    the final threshold's share) are not kept.  The arrays must have room for
+    every sample of `x`; returns the new size.
     """
     for i in range(x.shape[0]):
         v = abs(x[i])
@@ -243,8 +250,6 @@ def settle_push(sv, st, sn, size, x, t, floor):
         while size > 0 and sv[size - 1] <= v:
             size -= 1
         if v > floor:
-            if size == sv.shape[0]:
-                return -1
             sv[size] = v
             st[size] = t[i]
             sn[size] = math.nan
@@ -273,16 +278,11 @@ class SettlingTracker:
             return
         self.peak = max(self.peak, float(np.max(np.abs(x))))
         self.n += x.size
-        saved = (self.size, self.sv.copy(), self.st.copy(), self.sn.copy())
-        while True:
-            size = settle_push(self.sv, self.st, self.sn, self.size, x, t, self.band * self.peak)
-            if size >= 0:
-                self.size = size
-                return
-            self.size, sv, st, sn = saved
-            grow = 2 * self.sv.size
-            self.sv, self.st, self.sn = (np.resize(a, grow) for a in (sv, st, sn))
-            saved = (self.size, self.sv.copy(), self.st.copy(), self.sn.copy())
+        need = self.size + x.size
+        if need > self.sv.size:   # room for every sample of the block: one kernel call
+            grow = max(2 * self.sv.size, need)
+            self.sv, self.st, self.sn = (np.resize(a, grow) for a in (self.sv, self.st, self.sn))
+        self.size = settle_push(self.sv, self.st, self.sn, self.size, x, t, self.band * self.peak)
 
     def result(self, t0: float) -> float:
         """Settling time after `t0` [s]: nan if not settled at the end, 0 if never out."""

@@ -159,7 +159,9 @@ def simulate_metrics(controller: str, road: str, vehicles: Sequence[Mapping[str,
         acc = MetricsAccumulator(plant.params, plant.dt, scenario.steady_state_from,
                                  bump=(scenario.road.get('profile') == 'bump'),
                                  samples=int(round(dur / plant.dt)))
-        stats = run_graph(r, plant, ctrl, dur, acc, command_timeout=values['command_timeout'])
+        steps = int(round(dur / plant.dt))
+        stats = run_graph(r, plant, ctrl, dur, acc, command_timeout=values['command_timeout'],
+                          block_steps=min(max(steps, 1), 20_000))
         m = acc.result()
         m['steps'] = stats.steps
         m['nonfinite'] = stats.nonfinite
