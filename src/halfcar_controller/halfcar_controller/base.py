@@ -127,6 +127,10 @@ class KernelController:
     def update(self, t, meas: Measurement, dt) -> np.ndarray:
         """Saturated force [N], shape of ``meas.corner_vel``."""
         m = pack_measurement(meas)
+        if m.shape[-1] != MEASUREMENT_SIZE:
+            raise ValueError(f'measurement has {m.shape[-1]} values: expected five [front, rear] '
+                             'pairs (corner_pos, corner_vel, corner_acc, deflection, '
+                             'deflection_rate)')
         if m.ndim == 1:
             self._prepare(dt, 1)
             u = np.empty(2)
