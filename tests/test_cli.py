@@ -28,7 +28,8 @@ def test_run_then_metrics_gives_the_same_numbers(tmp_path):
     assert run.returncode == 0, run.stderr
     bag = tmp_path / 'passive_sine'
     assert (bag / 'metadata.yaml').exists()
-    printed = json.loads(run.stdout.split('\n', 1)[1])
+    printed = json.loads(run.stdout)  # JSON only: the bag line goes to stderr
+    assert f'bag: {bag}' in run.stderr
     again = halfcar('metrics', bag, '--json')
     assert again.returncode == 0, again.stderr
     assert json.loads(again.stdout) == printed

@@ -1,23 +1,37 @@
-"""``halfcar``: run, compare, replay and measure the half-car without ROS (SPEC section 5)."""
+"""``halfcar``: run, compare, replay and measure the half-car without ROS (SPEC section 5).
+
+Every error is one line on stderr; exit statuses are those of `outcome`
+(docs/cli.md).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import signal
 import sys
+import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
-from halfcar_controller import registry
-from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve
-from road_profile.profiles import ROAD_PARAMETERS
+try:  # Ctrl-C while numpy loads: a status, not a traceback
+    from halfcar_controller import registry
+    from halfcar_plant.parameters import (PLANT_PARAMETERS, ParameterError, check_integrable,
+                                          resolve, shown)
+    from road_profile.profiles import ROAD_PARAMETERS
 
-from . import config
-from .run_config import embedded_spec, run_parameters
-from .scenarios import PRESETS, RunSpec, build
+    from . import config
+    from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, json_safe, run_failure,
+                          signal_status)
+    from .run_config import embedded_spec, run_parameters
+    from .scenarios import PRESETS, RunSpec, build
+except KeyboardInterrupt:
+    sys.stderr.write('halfcar: interrupted\n')
+    raise SystemExit(130) from None
 
 DEFAULT_OUT = 'bags'
 
@@ -26,12 +40,22 @@ class CliError(Exception):
     """A user error: printed as one line on stderr, exit status 2."""
 
 
+class RunFailed(Exception):
+    """A run that could not finish (non-finite state, disk full): one line, exit status 1."""
+
+
 # -- building runs ------------------------------------------------------------------------------
 
 def node_sources(args) -> list[dict[str, dict[str, Any]]]:
-    """Per-node overrides from --params files then --set items (later wins)."""
-    sources = [config.load_params_file(p) for p in (args.params or [])]
+    """Per-node overrides from --params files then --set items (later wins).
+
+    Entries of a file for another namespace are left out, each with a note on stderr.
+    """
+    notes: list[str] = []
+    sources = [config.load_params_file(p, notes=notes) for p in (args.params or [])]
     sources.append(config.parse_set(args.set or []))
+    for line in notes:
+        print(f'halfcar: note: {line}', file=sys.stderr)
     return sources
 
 
@@ -49,9 +73,50 @@ def make_spec(controller: str, road: str, duration, sources, seed=None) -> RunSp
     if duration is not None:
         RunSpec(controller, road, duration).resolved_duration()  # its own message
     params = run_parameters(controller, road, duration, sources=sources)
+    plant = params['plant_node']
+    check_integrable({s.name: plant[s.name] for s in PLANT_PARAMETERS})
+    steps = round(plant['duration'] * plant['rate_hz'])
+    if steps < 1:
+        raise CliError(f'duration = {shown(plant["duration"])} s is less than half a step '
+                       f'(dt = {1.0 / plant["rate_hz"]:g} s): expected at least one step')
     spec = embedded_spec(controller, road, params)
     build(spec)  # combinations only the cores can judge
     return spec
+
+
+def replay_spec(bag: Path, controller: str, sources) -> RunSpec:
+    """Validate replay overrides exactly as `make_spec` does for a run, on the bag's vehicle.
+
+    The plant parameters stored in the bag come first, then `sources`; the
+    road preset is the bag's (or sine, for a bag without halfcar metadata).
+    """
+    from .bagio import read_metadata
+
+    meta = read_metadata(bag) or {}
+    try:
+        recorded = json.loads(meta.get('halfcar.plant_parameters', '{}'))
+        if not isinstance(recorded, dict):
+            raise ValueError('not a mapping')
+        resolve(PLANT_PARAMETERS, recorded, node='plant_node')
+    except (ValueError, TypeError) as err:
+        raise CliError(f'{bag}: the plant parameters in its metadata are not usable '
+                       f'({" ".join(str(err).split())[:120]})') from None
+    road = meta.get('halfcar.road')
+    road = road if road in PRESETS else 'sine'
+    return make_spec(controller, road, None, [{'plant_node': recorded}, *sources])
+
+
+def ensure_out_dir(out: Path) -> None:
+    """Make `out` (and its parents) and prove a file can be written there, or refuse it."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix='.halfcar-probe-')
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        reason = err.strerror or type(err).__name__
+        raise CliError(f'--out {shown(str(out))[1:-1]}: cannot write a bag there '
+                       f'({reason})') from None
 
 
 def run_metadata(spec: RunSpec) -> dict[str, str]:
@@ -80,10 +145,14 @@ def prepare_bag_dir(path: Path) -> None:
 
 
 class StopFlag:
-    """Turns SIGINT/SIGTERM into a clean end of the run (the bag is closed properly)."""
+    """Turns SIGINT/SIGTERM into a clean end of the run (the bag is closed properly).
+
+    `status` is the exit status the signal calls for (130, 143), 0 before one.
+    """
 
     def __init__(self):
         self.stopped = False
+        self.status = 0
         self._old = {}
 
     def __enter__(self):
@@ -92,6 +161,8 @@ class StopFlag:
         return self
 
     def _handle(self, signum, frame):
+        if not self.stopped:
+            self.status = signal_status(signum)
         self.stopped = True
 
     def __call__(self) -> bool:
@@ -166,42 +237,104 @@ def format_metrics(metrics: dict[str, Any]) -> str:
 
 # -- commands -----------------------------------------------------------------------------------
 
+def print_metrics(metrics: dict[str, Any], as_json: bool) -> None:
+    """The metrics on stdout: aligned lines, or JSON with null for non-finite values."""
+    if as_json:
+        print(json.dumps(json_safe(metrics), indent=2, allow_nan=False))
+    else:
+        print(format_metrics(metrics))
+
+
+def report_stats(stats, what: str) -> None:
+    """Lines on stderr for what the plant's command gate had to do in a run."""
+    if stats.rejected_commands:
+        print(f'halfcar: note: {what}: the plant rejected {stats.rejected_commands} non-finite '
+              'commands (the watchdog applied u = 0)', file=sys.stderr)
+    trips = sum(1 for _, tripped in stats.watchdog_events if tripped)
+    if trips:
+        print(f'halfcar: note: {what}: the watchdog tripped {trips} times, first at '
+              f't = {stats.watchdog_events[0][0]:.3f} s', file=sys.stderr)
+
+
+def finish(stats, metrics, bag: Path, stop: StopFlag) -> int:
+    """Exit status of a recorded run; says on stderr why it failed or stopped."""
+    failure = run_failure(stats, metrics)
+    if failure:
+        raise RunFailed(f'{failure}; the bag {bag} keeps the samples recorded')
+    if stats.interrupted:
+        print(f'interrupted after {stats.steps} steps; the bag {bag} is closed and readable',
+              file=sys.stderr)
+        return stop.status or 130
+    return 0
+
+
 def cmd_run(args) -> int:
     spec = make_spec(args.controller, args.road, args.duration, node_sources(args), args.seed)
-    bag = Path(args.out) / f'{args.controller}_{args.road}'
+    out = Path(args.out)
+    ensure_out_dir(out)
+    bag = out / f'{args.controller}_{args.road}'
     with StopFlag() as stop:
         metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop)
-    if stats.interrupted:
-        print(f'interrupted after {stats.steps} steps; the bag is closed and readable',
-              file=sys.stderr)
-    print(f'bag: {bag}')
-    print(json.dumps(metrics, indent=2) if args.json else format_metrics(metrics))
-    return 130 if stats.interrupted else 0
+    report_stats(stats, bag.name)
+    status = finish(stats, metrics, bag, stop)
+    print(f'bag: {bag}', file=sys.stderr if args.json else sys.stdout)
+    print_metrics(metrics, args.json)
+    return status
 
 
 def cmd_metrics(args) -> int:
     bag = Path(args.bag)
     if not bag.exists():
         raise CliError(f'{bag}: no such bag')
-    metrics = bag_metrics(bag, args.params)
-    print(json.dumps(metrics, indent=2) if args.json else format_metrics(metrics))
+    print_metrics(bag_metrics(bag, args.params), args.json)
     return 0
 
 
-def cmd_compare(args) -> int:
-    from .compare import run_comparison
+def usable_jobs() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
+
+def _unique(names: Sequence[str], flag: str) -> None:
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise CliError(f'{flag} names {n!r} twice: expected each once')
+        seen.add(n)
+
+
+def cmd_compare(args) -> int:
+    from .compare import StudyFailed, StudyStopped, run_comparison
+
+    cores = usable_jobs()
+    jobs = min(2, cores) if args.jobs is None else args.jobs
+    if not 1 <= jobs <= cores:
+        raise CliError(f'--jobs {args.jobs} is not allowed: expected an integer in [1, {cores}] '
+                       '(the cores this process may use)')
     for c in args.controllers:
         registry.get(c)
     for r in args.roads:
         if r not in PRESETS:
             raise CliError(f'--roads {r!r} is not known: expected one of {", ".join(PRESETS)}')
+    _unique(args.controllers, '--controllers')
+    _unique(args.roads, '--roads')
     sources = node_sources(args)
     specs = [make_spec(c, r, None, sources) for r in args.roads for c in args.controllers]
+    out = Path(args.out)
+    ensure_out_dir(out)
     with StopFlag() as stop:
-        out = run_comparison(specs, Path(args.out), jobs=args.jobs, should_stop=stop,
-                             figures=not args.no_figures)
-    print(f'wrote {out}/metrics.md, {out}/metrics.csv and {out}/figures/')
+        try:
+            run_comparison(specs, out, jobs=jobs, should_stop=stop, figures=not args.no_figures)
+        except StudyStopped as err:
+            print(f'interrupted: {err}', file=sys.stderr)
+            return stop.status or 130
+        except StudyFailed as err:
+            raise RunFailed(str(err)) from None
+    figures = '' if args.no_figures else f' and {out}/figures/'
+    print(f'wrote {out}/metrics.md, {out}/metrics.csv{figures}')
     return 0
 
 
@@ -213,28 +346,33 @@ def cmd_replay(args) -> int:
         raise CliError(f'{bag}: no such bag')
     registry.get(args.controller)
     sources = node_sources(args)
+    replay_spec(bag, args.controller, sources)
     if args.open_loop:
-        report = replay_open_loop(bag, args.controller, sources)
-        print(format_metrics(report))
+        report = replay_open_loop(bag, args.controller, sources, tolerance=args.tolerance)
+        print_metrics(report, args.json)
         return 0
-    out = Path(args.out) / f'{bag.name}_replay_{args.controller}'
+    out_dir = Path(args.out)
+    ensure_out_dir(out_dir)
+    out = out_dir / f'{bag.name}_replay_{args.controller}'
     with StopFlag() as stop:
-        metrics, rejected = replay_closed_loop(bag, args.controller, sources, out,
-                                               should_stop=stop)
+        metrics, rejected, stats = replay_closed_loop(bag, args.controller, sources, out,
+                                                      should_stop=stop)
     if rejected:
         print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
               'one)', file=sys.stderr)
-    print(f'bag: {out}')
-    print(format_metrics(metrics))
-    return 0
+    report_stats(stats, out.name)
+    status = finish(stats, metrics, out, stop)
+    print(f'bag: {out}', file=sys.stderr if args.json else sys.stdout)
+    print_metrics(metrics, args.json)
+    return status
 
 
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (exit status 2)."""
 
     def error(self, message):
-        print(f'{self.prog}: error: {message}', file=sys.stderr)
-        sys.exit(2)
+        print(f'{self.prog}: error: {" ".join(message.split())[:300]}', file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -266,7 +404,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--roads', nargs='+', default=roads, metavar='ROAD')
     q.add_argument('--controllers', nargs='+', default=controllers, metavar='CONTROLLER')
     q.add_argument('--out', default=DEFAULT_OUT)
-    q.add_argument('--jobs', type=int, default=2, help='parallel runs (default 2)')
+    q.add_argument('--jobs', type=int, help='parallel runs, 1 to the number of cores '
+                   '(default 2, or 1 on one core)')
     q.add_argument('--no-figures', action='store_true')
     add_params(q)
     q.set_defaults(func=cmd_compare)
@@ -276,6 +415,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--controller', required=True, choices=controllers)
     q.add_argument('--open-loop', action='store_true',
                    help="feed the bag's body/corners to the controller and compare its forces")
+    q.add_argument('--tolerance', type=float, default=0.0, metavar='N',
+                   help='--open-loop: force difference [N] above which a step differs '
+                   '(default 0: any difference)')
+    q.add_argument('--json', action='store_true', help='print the report or metrics as JSON')
     q.add_argument('--out', default=DEFAULT_OUT)
     add_params(q)
     q.set_defaults(func=cmd_replay)
@@ -289,16 +432,53 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None):
+    """Python warnings as one line on stderr, naming the category."""
+    text = ' '.join(str(message).split())[:300]
+    print(f'halfcar: warning: {text} ({category.__name__})', file=file or sys.stderr)
+
+
+def _error(text: str) -> None:
+    print(f'halfcar: error: {" ".join(str(text).split())[:400]}', file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``halfcar`` console script."""
-    args = build_parser().parse_args(argv)
+    """Entry point of the ``halfcar`` console script: every outcome an exit status.
+
+    HALFCAR_DEBUG=1 lets an unexpected exception show its traceback.
+    """
+    old_show = warnings.showwarning
+    warnings.showwarning = _warning_line
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except (CliError, ParameterError, ValueError) as err:
-        print(f'halfcar: error: {err}', file=sys.stderr)
-        return 2
+        _error(err)
+        return EXIT_BAD_INPUT
+    except RunFailed as err:
+        _error(err)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print('halfcar: interrupted', file=sys.stderr)
+        return 130
     except BrokenPipeError:
         return 0
+    except OSError as err:
+        where = f'{shown(str(err.filename))[1:-1]}: ' if err.filename else ''
+        _error(f'{where}{err.strerror or err}')
+        return EXIT_FAILED
+    except (MemoryError, RecursionError) as err:
+        _error(f'out of {"memory" if isinstance(err, MemoryError) else "stack"} '
+               '(the input is too large)')
+        return EXIT_FAILED
+    except Exception as err:
+        if os.environ.get('HALFCAR_DEBUG') == '1':
+            raise
+        _error(f'internal error (a bug; HALFCAR_DEBUG=1 shows where): '
+               f'{type(err).__name__}: {err}')
+        return EXIT_FAILED
+    finally:
+        warnings.showwarning = old_show
 
 
 if __name__ == '__main__':

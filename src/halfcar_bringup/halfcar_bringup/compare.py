@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import csv
+import multiprocessing as mp
+import multiprocessing.connection as mp_connection
+import os
+import signal
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -34,43 +37,158 @@ COLUMNS = [
 ]
 
 
-def _one(spec: RunSpec, out: Path):
-    from .bagio import read_bag
+class StudyStopped(Exception):
+    """A signal ended the study; the finished runs' bags are complete, nothing else is written."""
+
+
+class StudyFailed(RuntimeError):
+    """Some runs failed (one line saying which and why); the others' tables are written."""
+
+
+def _one(spec: RunSpec, out: Path, should_stop=None):
     from .cli import record_run
+    from .outcome import run_failure
 
     bag = out / f'{spec.controller}_{spec.road}'
-    metrics, stats = record_run(spec, bag, quiet=True)
-    return spec, metrics, read_bag(bag), stats.interrupted
+    metrics, stats = record_run(spec, bag, quiet=True, should_stop=should_stop)
+    return metrics, stats.interrupted, run_failure(stats, metrics)
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to send this process SIGTERM when its parent dies (no-op elsewhere)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _worker(spec: RunSpec, out: Path, parent: int, conn) -> None:
+    """One run in a child process: a signal (or the parent's death) closes its bag early."""
+    stop = {'set': False}
+
+    def handle(signum, frame):
+        stop['set'] = True
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handle)
+    _die_with_parent()
+    if os.getppid() != parent:
+        return
+    try:
+        conn.send(('done', *_one(spec, out, should_stop=lambda: stop['set'])))
+    except BaseException as err:  # reported by the parent as one line
+        try:
+            conn.send(('error', f'{type(err).__name__}: {" ".join(str(err).split())[:300]}'))
+        except OSError:
+            pass
+    finally:
+        conn.close()
+
+
+def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop):
+    """Yield ``(spec, kind, payload)`` per run, `jobs` child processes at a time.
+
+    A stop request sends SIGTERM to the running children (each closes its bag
+    and reports back) and starts no more; with ``jobs == 1`` runs stay in process.
+    """
+    stopped = should_stop if should_stop is not None else (lambda: False)
+    if jobs == 1:
+        for spec in specs:
+            if stopped():
+                return
+            yield spec, 'done', _one(spec, out, should_stop=stopped)
+        return
+    ctx = mp.get_context('fork')
+    pending = list(specs)
+    running: dict[Any, tuple[Any, RunSpec]] = {}
+    stopping = False
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        while pending or running:
+            if not stopping and stopped():
+                stopping = True
+                pending.clear()
+                for proc, _ in running.values():
+                    proc.terminate()
+            while pending and len(running) < jobs:
+                spec = pending.pop(0)
+                recv, send = ctx.Pipe(duplex=False)
+                proc = ctx.Process(target=_worker, args=(spec, out, os.getpid(), send),
+                                   daemon=True)
+                proc.start()
+                send.close()
+                running[recv] = (proc, spec)
+            for conn in mp_connection.wait(list(running), timeout=0.2):
+                proc, spec = running.pop(conn)
+                try:
+                    kind, *payload = conn.recv()
+                except (EOFError, OSError):
+                    kind, payload = 'error', [None]
+                conn.close()
+                proc.join()
+                if kind == 'error' and payload[0] is None:
+                    payload = [f'the worker ended with status {proc.exitcode}']
+                yield spec, kind, payload[0] if kind == 'error' else tuple(payload)
+    finally:
+        for proc, _ in running.values():
+            proc.terminate()
+        for proc, _ in running.values():
+            proc.join(5.0)
 
 
 def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_stop=None,
                    figures: bool = True) -> Path:
-    """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures to `out`."""
+    """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures to `out`.
+
+    Raises
+    ------
+    StudyStopped
+        When `should_stop` turned true: no tables or figures are written.
+    StudyFailed
+        After writing the tables of the runs that succeeded, when some failed.
+    """
+    from .bagio import read_bag
+
     out.mkdir(parents=True, exist_ok=True)
     results: dict[tuple[str, str], tuple[dict[str, Any], Any]] = {}
-    if jobs > 1 and len(specs) > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_one, s, out) for s in specs]
-            for fut in futures:
-                spec, metrics, run, _ = fut.result()
-                results[(spec.road, spec.controller)] = (metrics, run)
-                print(f'done: {spec.controller} on {spec.road}', file=sys.stderr, flush=True)
-    else:
-        for s in specs:
-            if should_stop is not None and should_stop():
-                break
-            spec, metrics, run, _ = _one(s, out)
-            results[(spec.road, spec.controller)] = (metrics, run)
-            print(f'done: {spec.controller} on {spec.road}', file=sys.stderr, flush=True)
-    write_csv(results, out / 'metrics.csv')
-    (out / 'metrics.md').write_text(markdown(results))
-    if figures:
+    failures: list[str] = []
+    interrupted = False
+    for spec, kind, payload in _run_all(specs, out, jobs, should_stop):
+        name = f'{spec.controller} on {spec.road}'
+        if kind == 'error':
+            failures.append(f'{name}: {payload}')
+            continue
+        metrics, stopped, failure = payload
+        if failure:
+            failures.append(f'{name}: {failure}')
+        elif stopped:
+            interrupted = True
+        else:
+            bag = out / f'{spec.controller}_{spec.road}'
+            results[(spec.road, spec.controller)] = (metrics, read_bag(bag))
+            print(f'done: {name}', file=sys.stderr, flush=True)
+    if interrupted or (should_stop is not None and should_stop()):
+        raise StudyStopped(f'{len(results)} of {len(specs)} runs finished; their bags and those '
+                           f'of the runs cut short are closed and readable in {out}; no tables '
+                           'or figures written')
+    if results:
+        write_csv(results, out / 'metrics.csv')
+        (out / 'metrics.md').write_text(markdown(results))
+    if figures and results:
         from .figures import road_figures
 
         vehicle = VehicleParams.from_parameters(specs[0].plant)
         for road in dict.fromkeys(r for r, _ in results):
             runs = {c: run for (r, c), (_, run) in results.items() if r == road}
             road_figures(runs, road, vehicle, out / 'figures')
+    if failures:
+        written = f'tables written for the other {len(results)}' if results else 'no tables'
+        raise StudyFailed(f'{len(failures)} of {len(specs)} runs failed ({written}): '
+                          + '; '.join(failures))
     return out
 
 

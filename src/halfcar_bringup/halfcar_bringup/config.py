@@ -4,6 +4,17 @@ The embedded graph reads the same YAML files that ``ros2 run ... --ros-args
 --params-file`` and the launch file pass to the nodes: ``node_name:`` (or
 ``/**:``, or a namespaced ``/halfcar/node_name:``) -> ``ros__parameters:`` ->
 values.  The values are validated later, against each node's ParamSpec table.
+
+Node keys follow rcl's rules for the graph's namespace `NAMESPACE`: ``*``
+stands for one name, ``**`` for any number; a key for another namespace
+(``/other/plant_node``) does not apply and is reported as a note.  A bare
+``plant_node`` (which ROS would match only in the root namespace) is accepted
+as the node of this graph.  Two keys of one file that reach the same node and
+give one parameter different values are refused: there is no silent file order.
+
+YAML is loaded with limits (`MAX_BYTES`, `MAX_DEPTH`, `MAX_NODES` counting
+every alias as the size of what it repeats), so a billion-laughs file or a
+5,000-deep nesting is refused at once with one line.
 """
 
 from __future__ import annotations
@@ -13,54 +24,228 @@ from typing import Any, Iterable
 
 import yaml
 
-from halfcar_plant.parameters import ParameterError, parse_value
+from halfcar_plant.parameters import ParameterError, shown
+
+NAMESPACE = '/halfcar'
+"""The graph's namespace (``run_config.DEFAULT_NAMESPACE``)."""
+
+MAX_BYTES = 1 << 20
+"""Largest parameter file [bytes]."""
+MAX_DEPTH = 32
+"""Deepest nesting of YAML collections."""
+MAX_NODES = 100_000
+"""Most YAML nodes after expanding aliases."""
+
+_Loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
-def load_params_file(path: str | Path) -> dict[str, dict[str, Any]]:
+def _one_line(err: Exception) -> str:
+    text = ' '.join(str(err).split()).replace(' in "<unicode string>",', ' at')
+    return text if len(text) <= 200 else text[:197] + '...'
+
+
+def _check_shape(text: str, what: str) -> None:
+    """Refuse YAML deeper than MAX_DEPTH or larger than MAX_NODES once aliases are expanded.
+
+    Works on the event stream (flat, no recursion), before anything is built.
+    """
+    sizes: dict[str, int] = {}
+    stack: list[list] = []
+    expanded = 0
+    for ev in yaml.parse(text, Loader=_Loader):
+        if isinstance(ev, (yaml.ScalarEvent, yaml.AliasEvent)):
+            n = sizes.get(ev.anchor, 1) if isinstance(ev, yaml.AliasEvent) else 1
+            if isinstance(ev, yaml.ScalarEvent) and ev.anchor:
+                sizes[ev.anchor] = 1
+        elif isinstance(ev, yaml.CollectionStartEvent):
+            stack.append([1, ev.anchor])
+            if len(stack) > MAX_DEPTH:
+                raise ParameterError(f'{what}: YAML nested deeper than {MAX_DEPTH} levels')
+            n = 0
+            expanded += 1
+        elif isinstance(ev, yaml.CollectionEndEvent):
+            size, anchor = stack.pop()
+            if anchor:
+                sizes[anchor] = size
+            n = size
+            expanded -= size  # counted as it grew
+        else:
+            continue
+        expanded += n
+        if stack and not isinstance(ev, yaml.CollectionStartEvent):
+            stack[-1][0] += n
+        if expanded > MAX_NODES:
+            raise ParameterError(f'{what}: YAML of more than {MAX_NODES} values once its '
+                                 'aliases are expanded (a "billion laughs" file?)')
+
+
+def compose_limited(text: str, what: str) -> yaml.Node | None:
+    """The YAML node tree of `text`, within the limits; `what` names the source in errors."""
+    if len(text) > MAX_BYTES:
+        raise ParameterError(f'{what}: larger than {MAX_BYTES} bytes')
+    try:
+        _check_shape(text, what)
+        return yaml.compose(text, Loader=_Loader)
+    except yaml.YAMLError as err:
+        raise ParameterError(f'{what}: not valid YAML ({_one_line(err)})') from None
+
+
+def construct(node: yaml.Node, what: str) -> Any:
+    """The Python value of one composed YAML node (safe tags only)."""
+    try:
+        return yaml.SafeLoader('').construct_object(node, deep=True)
+    except (yaml.YAMLError, ValueError, OverflowError) as err:
+        raise ParameterError(f'{what}: cannot read {shown(node.value)[:60]} '
+                             f'({_one_line(err)})') from None
+
+
+def load_yaml_limited(text: str, what: str) -> Any:
+    """`yaml.safe_load` within the limits, every error one `ParameterError` line."""
+    node = compose_limited(text, what)
+    return None if node is None else construct(node, what)
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        with path.open('rb') as f:
+            data = f.read(MAX_BYTES + 1)
+    except OSError as err:
+        raise ParameterError(f'{what}: cannot read the file ({err.strerror})') from None
+    if len(data) > MAX_BYTES:
+        raise ParameterError(f'{what}: larger than {MAX_BYTES} bytes')
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise ParameterError(f'{what}: not a text file (byte {err.start} is not UTF-8)') from None
+
+
+def _match(pattern: list[str], names: list[str]) -> bool:
+    """rcl's node-name glob: ``*`` one name, ``**`` any number of names."""
+    if not pattern:
+        return not names
+    head, rest = pattern[0], pattern[1:]
+    if head == '**':
+        return any(_match(rest, names[k:]) for k in range(len(names) + 1))
+    return bool(names) and head in ('*', names[0]) and _match(rest, names[1:])
+
+
+def node_of(key: str, namespace: str = NAMESPACE) -> str | None:
+    """The node that parameter-file key `key` addresses in `namespace`.
+
+    Returns a node name, ``'/**'`` for every node of the namespace, or None
+    when the key is for another namespace.
+    """
+    key = str(key).strip()
+    if not key.startswith('/'):
+        return '/**' if key in ('*', '**') else key
+    parts = [p for p in key.split('/') if p]
+    if not parts:
+        return None
+    ns = [p for p in namespace.split('/') if p]
+    head, last = parts[:-1], parts[-1]
+    if last == '**':
+        hit = any(_match(head, ns[:k]) for k in range(len(ns) + 1))
+        return '/**' if hit else None
+    if not _match(head, ns):
+        return None
+    return '/**' if last == '*' else last
+
+
+def _pairs(node: yaml.Node, what: str) -> list[tuple[str, yaml.Node]]:
+    """Keys and value nodes of a mapping node; refuses non-scalar and repeated keys."""
+    if not isinstance(node, yaml.MappingNode):
+        raise ParameterError(f'{what}: expected a mapping')
+    seen: set[str] = set()
+    out = []
+    for k, v in node.value:
+        if not isinstance(k, yaml.ScalarNode):
+            raise ParameterError(f'{what}: a key is not a name')
+        name = str(k.value)
+        if name in seen:
+            raise ParameterError(f'{what}: {shown(name)} appears twice')
+        seen.add(name)
+        out.append((name, v))
+    return out
+
+
+def load_params_file(path: str | Path, notes: list[str] | None = None,
+                     namespace: str = NAMESPACE) -> dict[str, dict[str, Any]]:
     """Per-node parameter overrides from a ROS 2 parameter file.
 
     ``/**`` entries apply to every node and come first, so that a node's own
-    entry wins (the rule of rclpy's parameter files).
+    entry wins (the rule of rclpy's parameter files).  Entries for another
+    namespace are left out, with one line each appended to `notes`.
     """
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise ParameterError(f'--params {path}: cannot read the file ({err.strerror})') from None
-    except yaml.YAMLError as err:
-        text = str(err).replace('\n', ' ')
-        raise ParameterError(f'--params {path}: not valid YAML ({text})') from None
-    if doc is None:
+    what = f'--params {shown(str(path))[1:-1]}'
+    root = compose_limited(_read_text(path, what), what)
+    if root is None:
         return {}
-    if not isinstance(doc, dict):
-        raise ParameterError(f'--params {path}: expected a mapping of node names')
-    wildcard: dict[str, Any] = {}
     nodes: dict[str, dict[str, Any]] = {}
-    for key, body in doc.items():
-        if not isinstance(body, dict) or not isinstance(body.get('ros__parameters', {}), dict):
-            raise ParameterError(f'--params {path}: {key!r} must hold a ros__parameters mapping')
-        params = dict(body.get('ros__parameters') or {})
-        name = str(key).rstrip('/').split('/')[-1]
-        if str(key) in ('/**', '**'):
-            wildcard.update(params)
-        else:
-            nodes.setdefault(name, {}).update(params)
-    if wildcard:
-        nodes['/**'] = wildcard
+    origin: dict[tuple[str, str], str] = {}
+    for key, body in _pairs(root, f'{what}: the top level'):
+        where = f'{what}: {shown(key)}'
+        if not isinstance(body, yaml.MappingNode):
+            raise ParameterError(f'{where} must hold a ros__parameters mapping')
+        sections = dict(_pairs(body, where))
+        params_node = sections.get('ros__parameters')
+        if params_node is None or (isinstance(params_node, yaml.ScalarNode)
+                                   and params_node.tag.endswith(':null')):
+            continue
+        if not isinstance(params_node, yaml.MappingNode):
+            raise ParameterError(f'{where} must hold a ros__parameters mapping')
+        name = node_of(key, namespace)
+        if name is None:
+            if notes is not None:
+                notes.append(f'{what}: {key!r} is not in namespace {namespace}: not applied')
+            continue
+        target = nodes.setdefault(name, {})
+        for pname, vnode in _pairs(params_node, f'{where}.ros__parameters'):
+            value = construct(vnode, f'{what}: {name}.{pname}')
+            first = origin.setdefault((name, pname), key)
+            if first != key and target[pname] != value:
+                raise ParameterError(
+                    f'{what}: {name}.{pname} is given by both {first!r} and {key!r} with '
+                    'different values: keep one')
+            target[pname] = value
+    if '/**' in nodes:  # first, so that a node's own entry wins
+        nodes = {'/**': nodes.pop('/**'), **nodes}
     return nodes
 
 
-def parse_set(items: Iterable[str]) -> dict[str, dict[str, Any]]:
-    """``NODE.PARAM=VALUE`` strings (``--set``) as per-node overrides."""
+def parse_set(items: Iterable[str], namespace: str = NAMESPACE) -> dict[str, dict[str, Any]]:
+    """``NODE.PARAM=VALUE`` strings (``--set``) as per-node overrides.
+
+    NODE may be fully qualified (``/halfcar/plant_node``), as in parameter files.
+    """
     out: dict[str, dict[str, Any]] = {}
     for item in items:
         key, sep, text = item.partition('=')
-        node, dot, param = key.strip().partition('.')
+        node, dot, param = key.strip().rpartition('/')[2].partition('.')
+        prefix = key.strip()[:len(key.strip()) - len(node + dot + param)]
+        what = f'--set {shown(item)[1:-1]}'
         if not sep or not dot or not node or not param:
-            raise ParameterError(f'--set {item!r}: expected NODE.PARAM=VALUE, '
+            raise ParameterError(f'{what}: expected NODE.PARAM=VALUE, '
                                  'e.g. plant_node.sprung_mass=550')
-        out.setdefault(node, {})[param] = parse_value(text)
+        name = node_of(prefix + node, namespace)
+        if name is None:
+            raise ParameterError(f'{what}: {prefix + node} is not in namespace {namespace}')
+        out.setdefault(name, {})[param.strip()] = parse_text(text, what)
     return out
+
+
+def parse_text(text: str, what: str) -> Any:
+    """A ``--set`` value read as YAML reads it (numbers, lists, true/false), within limits.
+
+    ``nan`` and ``inf`` (numbers to YAML only as ``.nan``, ``.inf``) become floats.
+    """
+    value = load_yaml_limited(text, what)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            pass
+    return value
 
 
 def overrides_for(node: str, *sources: dict[str, dict[str, Any]],
@@ -87,5 +272,5 @@ def check_nodes(known: Iterable[str], *sources: dict[str, dict[str, Any]]) -> No
     for src in sources:
         for node in src:
             if node not in known:
-                raise ParameterError(f'{node} is not a node of this graph: expected one of '
-                                     f'{", ".join(sorted(known - {"/**"}))}')
+                raise ParameterError(f'{shown(node)[1:-1]} is not a node of this graph: '
+                                     f'expected one of {", ".join(sorted(known - {"/**"}))}')

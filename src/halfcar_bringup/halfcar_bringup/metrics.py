@@ -177,7 +177,7 @@ def _window_metrics(run: RunData, vehicle, fft_band) -> dict:
         m[f'deflection_ratio_{c}'] = d / limit
         m[f'tyre_load_ratio_{c}'] = peak(run.tyre_load[:, i]) / float(static[i])
         u = np.abs(np.asarray(run.force[:, i], dtype=float))
-        m[f'force_ratio_{c}'] = peak(u) / flim
+        m[f'force_ratio_{c}'] = peak(u) / flim if flim > 0 else math.nan  # no actuator
         m[f'force_saturated_share_{c}'] = (float(np.mean(u >= flim - SATURATION_TOL))
                                           if u.size else math.nan)
     u = np.abs(np.asarray(run.force, dtype=float))

@@ -52,10 +52,12 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
         The metrics of the new bag.
     rejected : int
         Road samples rejected as non-finite.
+    stats : GraphStats
+        Steps run, and whether a signal ended the replay early.
     """
     from .cli import bag_metrics, prepare_bag_dir
 
-    run = read_bag(bag)
+    run = _samples(bag)
     values = _plant_values(bag, sources)
     dt = 1.0 / values['rate_hz']
     finite = np.isfinite(run.road).all(axis=1) & np.isfinite(run.road_rate).all(axis=1)
@@ -71,14 +73,44 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     prepare_bag_dir(out)
     duration = run.t[-1] - run.t[0] + dt
     with BagRecorder(out, custom_data=meta) as recorder:
-        run_graph(road, plant, ctrl, duration, recorder, should_stop,
-                  command_timeout=values['command_timeout'])
-    return bag_metrics(out), int(np.count_nonzero(~finite))
+        stats = run_graph(road, plant, ctrl, duration, recorder, should_stop,
+                          command_timeout=values['command_timeout'])
+    return bag_metrics(out), int(np.count_nonzero(~finite)), stats
 
 
-def replay_open_loop(bag: Path, controller: str, sources) -> dict[str, Any]:
-    """Forces of `controller` on the bag's samples against the bag's recorded forces."""
+def _samples(bag: Path):
     run = read_bag(bag)
+    if len(run) == 0:
+        raise ValueError(f'{bag}: no complete samples of the SPEC topics to replay')
+    return run
+
+
+def first_difference(u, recorded, tolerance: float = 0.0) -> dict[str, Any]:
+    """Where forces `u` first differ from `recorded` by more than `tolerance` [N].
+
+    Returns the step, its time offset index, the wheel and the size of the
+    difference there, or None values when they agree everywhere.
+    """
+    diff = np.abs(np.asarray(u, dtype=float) - np.asarray(recorded, dtype=float))
+    bad = ~(diff <= tolerance)  # NaN counts as a difference
+    rows = np.flatnonzero(bad.any(axis=1))
+    if rows.size == 0:
+        return {'first_differing_step': None, 'first_difference_wheel': None,
+                'first_difference_N': None}
+    k = int(rows[0])
+    wheel = int(np.flatnonzero(bad[k])[0])
+    return {'first_differing_step': k, 'first_difference_wheel': ('front', 'rear')[wheel],
+            'first_difference_N': float(u[k, wheel] - recorded[k, wheel])}
+
+
+def replay_open_loop(bag: Path, controller: str, sources,
+                     tolerance: float = 0.0) -> dict[str, Any]:
+    """Forces of `controller` on the bag's samples against the bag's recorded forces.
+
+    The report gives the largest and RMS differences [N], and the first step
+    (from the bag's first sample) whose difference exceeds `tolerance` [N].
+    """
+    run = _samples(bag)
     values = _plant_values(bag, sources)
     dt = 1.0 / values['rate_hz']
     ctrl = _controller(controller, sources, values['force_limit'])
@@ -92,4 +124,5 @@ def replay_open_loop(bag: Path, controller: str, sources) -> dict[str, Any]:
         'max_abs_force_difference_rear_N': float(np.max(np.abs(diff[:, 1]))),
         'rms_force_difference_N': float(np.sqrt(np.mean(diff ** 2))),
         'identical': bool(np.array_equal(u, run.force)),
+        **first_difference(u, run.force, tolerance),
     }
