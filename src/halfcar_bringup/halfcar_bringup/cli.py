@@ -6,19 +6,20 @@ Every error is one line on stderr; exit statuses are those of `outcome`
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import shutil
-import signal
 import sys
-import tempfile
-import time
-import warnings
-from pathlib import Path
-from typing import Any, Sequence
 
-try:  # Ctrl-C while numpy loads: a status, not a traceback
+try:  # Ctrl-C while the modules load: a status, not a traceback
+    import argparse
+    import json
+    import os
+    import shutil
+    import signal
+    import tempfile
+    import time
+    import warnings
+    from pathlib import Path
+    from typing import Any, Sequence
+
     from halfcar_controller import registry
     from halfcar_plant.parameters import (PLANT_PARAMETERS, ParameterError, check_integrable,
                                           resolve, shown)
@@ -114,8 +115,9 @@ def ensure_out_dir(out: Path) -> None:
         os.close(fd)
         os.unlink(probe)
     except OSError as err:
-        reason = err.strerror or type(err).__name__
-        raise CliError(f'--out {shown(str(out))[1:-1]}: cannot write a bag there '
+        reason = ('not a directory' if isinstance(err, FileExistsError)
+                  else err.strerror or type(err).__name__)
+        raise CliError(f'--out {config.path_text(out)}: cannot write a bag there '
                        f'({reason})') from None
 
 
@@ -286,7 +288,11 @@ def cmd_metrics(args) -> int:
     bag = Path(args.bag)
     if not bag.exists():
         raise CliError(f'{bag}: no such bag')
-    print_metrics(bag_metrics(bag, args.params), args.json)
+    metrics = bag_metrics(bag, args.params)
+    print_metrics(metrics, args.json)
+    failure = run_failure(None, metrics)
+    if failure:
+        raise RunFailed(f'{bag}: {failure}')
     return 0
 
 
@@ -464,7 +470,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         return 0
     except OSError as err:
-        where = f'{shown(str(err.filename))[1:-1]}: ' if err.filename else ''
+        where = f'{config.path_text(err.filename)}: ' if err.filename else ''
         _error(f'{where}{err.strerror or err}')
         return EXIT_FAILED
     except (MemoryError, RecursionError) as err:

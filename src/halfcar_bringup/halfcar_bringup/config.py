@@ -119,6 +119,12 @@ def _read_text(path: Path, what: str) -> str:
         raise ParameterError(f'{what}: not a text file (byte {err.start} is not UTF-8)') from None
 
 
+def path_text(path: str | Path) -> str:
+    """A path as messages show it: whole up to 200 characters, cut beyond."""
+    text = str(path)
+    return text if len(text) <= 200 else f'{text[:160]}... ({len(text)} characters)'
+
+
 def _match(pattern: list[str], names: list[str]) -> bool:
     """rcl's node-name glob: ``*`` one name, ``**`` any number of names."""
     if not pattern:
@@ -177,7 +183,7 @@ def load_params_file(path: str | Path, notes: list[str] | None = None,
     namespace are left out, with one line each appended to `notes`.
     """
     path = Path(path)
-    what = f'--params {shown(str(path))[1:-1]}'
+    what = f'--params {path_text(path)}'
     root = compose_limited(_read_text(path, what), what)
     if root is None:
         return {}
