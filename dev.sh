@@ -3,6 +3,7 @@
 #   ./dev.sh demo    the embedded graph comparing the controllers: bags, figures, metrics table
 #   ./dev.sh test    the whole test suite (what CI runs)
 #   ./dev.sh bench   the benchmarks in benchmarks/
+#   ./dev.sh reference   regenerate the reference bags of tests/test_reference_bags.py
 #   ./dev.sh shell   a shell with the environment active
 # HALFCAR_VENV (default .venv), PYTHON (default python3) and HALFCAR_CONSTRAINTS (a pip constraints
 # file, e.g. .ci/numpy-1.26.txt) choose the environment; CI uses them for its second leg.
@@ -37,9 +38,15 @@ setup() {
 job=${1:-}
 [ $# -gt 0 ] && shift
 case "$job" in
-    demo)  setup; exec "$venv/bin/halfcar" compare --out bags "$@" ;;
+    demo)  setup
+           force=()  # the demo's own bags are replaced on every run
+           if "$venv/bin/halfcar" compare --help | grep -q -- '--force'; then force=(--force); fi
+           exec "$venv/bin/halfcar" compare --out bags "${force[@]}" "$@" ;;
     test)  setup; exec "$venv/bin/python" -m pytest "$@" ;;
     bench) setup; for b in benchmarks/bench_*.py; do "$venv/bin/python" "$b" "$@"; done ;;
+    reference) setup
+           case "$venv" in /*) bin=$venv/bin ;; *) bin=$PWD/$venv/bin ;; esac
+           HALFCAR="$bin/halfcar" exec bags/reference/make.sh ;;
     shell) setup; exec bash --rcfile <(echo "source $venv/bin/activate") ;;
-    *) echo "usage: ./dev.sh {demo|test|bench|shell} [args...]" >&2; exit 2 ;;
+    *) echo "usage: ./dev.sh {demo|test|bench|reference|shell} [args...]" >&2; exit 2 ;;
 esac
