@@ -13,7 +13,6 @@ try:  # Ctrl-C while the modules load: a status, not a traceback
     import json
     import os
     import shutil
-    import signal
     import tempfile
     import time
     import warnings
@@ -26,8 +25,9 @@ try:  # Ctrl-C while the modules load: a status, not a traceback
     from road_profile.profiles import ROAD_PARAMETERS
 
     from . import config
-    from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, json_safe, run_failure,
-                          signal_status)
+    from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, StopFlag, finish,  # noqa: F401
+                          format_metrics, print_metrics, report_stats, run_failure,
+                          usable_jobs)
     from .run_config import embedded_spec, run_parameters
     from .scenarios import PRESETS, RunSpec, build
 except KeyboardInterrupt:
@@ -39,10 +39,6 @@ DEFAULT_OUT = 'bags'
 
 class CliError(Exception):
     """A user error: printed as one line on stderr, exit status 2."""
-
-
-class RunFailed(Exception):
-    """A run that could not finish (non-finite state, disk full): one line, exit status 1."""
 
 
 # -- building runs ------------------------------------------------------------------------------
@@ -146,36 +142,6 @@ def prepare_bag_dir(path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
 
 
-class StopFlag:
-    """Turns SIGINT/SIGTERM into a clean end of the run (the bag is closed properly).
-
-    `status` is the exit status the signal calls for (130, 143), 0 before one.
-    """
-
-    def __init__(self):
-        self.stopped = False
-        self.status = 0
-        self._old = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        if not self.stopped:
-            self.status = signal_status(signum)
-        self.stopped = True
-
-    def __call__(self) -> bool:
-        return self.stopped
-
-    def __exit__(self, *exc):
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
-        return False
-
-
 class Progress:
     """Wraps a recorder, printing the share done on stderr for runs longer than a few seconds."""
 
@@ -227,48 +193,7 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
                            steady_state_from=steady, bump=(road == 'bump'))
 
 
-def format_metrics(metrics: dict[str, Any]) -> str:
-    """One ``name  value`` line per metric."""
-    width = max(len(k) for k in metrics)
-    lines = []
-    for k, v in metrics.items():
-        text = f'{v:.6g}' if isinstance(v, float) else str(v)
-        lines.append(f'{k:<{width}}  {text}')
-    return '\n'.join(lines)
-
-
 # -- commands -----------------------------------------------------------------------------------
-
-def print_metrics(metrics: dict[str, Any], as_json: bool) -> None:
-    """The metrics on stdout: aligned lines, or JSON with null for non-finite values."""
-    if as_json:
-        print(json.dumps(json_safe(metrics), indent=2, allow_nan=False))
-    else:
-        print(format_metrics(metrics))
-
-
-def report_stats(stats, what: str) -> None:
-    """Lines on stderr for what the plant's command gate had to do in a run."""
-    if stats.rejected_commands:
-        print(f'halfcar: note: {what}: the plant rejected {stats.rejected_commands} non-finite '
-              'commands (the watchdog applied u = 0)', file=sys.stderr)
-    trips = sum(1 for _, tripped in stats.watchdog_events if tripped)
-    if trips:
-        print(f'halfcar: note: {what}: the watchdog tripped {trips} times, first at '
-              f't = {stats.watchdog_events[0][0]:.3f} s', file=sys.stderr)
-
-
-def finish(stats, metrics, bag: Path, stop: StopFlag) -> int:
-    """Exit status of a recorded run; says on stderr why it failed or stopped."""
-    failure = run_failure(stats, metrics)
-    if failure:
-        raise RunFailed(f'{failure}; the bag {bag} keeps the samples recorded')
-    if stats.interrupted:
-        print(f'interrupted after {stats.steps} steps; the bag {bag} is closed and readable',
-              file=sys.stderr)
-        return stop.status or 130
-    return 0
-
 
 def cmd_run(args) -> int:
     spec = make_spec(args.controller, args.road, args.duration, node_sources(args), args.seed)
@@ -294,14 +219,6 @@ def cmd_metrics(args) -> int:
     if failure:
         raise RunFailed(f'{bag}: {failure}')
     return 0
-
-
-def usable_jobs() -> int:
-    """Cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
 
 
 def _unique(names: Sequence[str], flag: str) -> None:
@@ -351,6 +268,9 @@ def cmd_replay(args) -> int:
     if not bag.exists():
         raise CliError(f'{bag}: no such bag')
     registry.get(args.controller)
+    if not (0.0 <= args.tolerance < float('inf')):
+        raise CliError(f'--tolerance {args.tolerance!r} is not allowed: expected a finite '
+                       'number of newtons >= 0')
     sources = node_sources(args)
     replay_spec(bag, args.controller, sources)
     if args.open_loop:

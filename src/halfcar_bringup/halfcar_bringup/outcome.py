@@ -6,7 +6,12 @@ signal number for a run ended by a signal (130 SIGINT, 143 SIGTERM).
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import signal
+import sys
+from pathlib import Path
 from typing import Any
 
 EXIT_FAILED = 1
@@ -48,3 +53,86 @@ def json_safe(value: Any) -> Any:
 def signal_status(signum: int) -> int:
     """Exit status of a process ended by signal `signum`, as a shell reports it."""
     return 128 + int(signum)
+
+
+class RunFailed(Exception):
+    """A run that could not finish (non-finite state, disk full): one line, exit status 1."""
+
+
+class StopFlag:
+    """Turns SIGINT/SIGTERM into a clean end of the run (the bag is closed properly).
+
+    `status` is the exit status the signal calls for (130, 143), 0 before one.
+    """
+
+    def __init__(self):
+        self.stopped = False
+        self.status = 0
+        self._old = {}
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if not self.stopped:
+            self.status = signal_status(signum)
+        self.stopped = True
+
+    def __call__(self) -> bool:
+        return self.stopped
+
+    def __exit__(self, *exc):
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        return False
+
+
+def format_metrics(metrics: dict[str, Any]) -> str:
+    """One ``name  value`` line per metric."""
+    width = max(len(k) for k in metrics)
+    lines = []
+    for k, v in metrics.items():
+        text = f'{v:.6g}' if isinstance(v, float) else str(v)
+        lines.append(f'{k:<{width}}  {text}')
+    return '\n'.join(lines)
+
+
+def print_metrics(metrics: dict[str, Any], as_json: bool) -> None:
+    """The metrics on stdout: aligned lines, or JSON with null for non-finite values."""
+    if as_json:
+        print(json.dumps(json_safe(metrics), indent=2, allow_nan=False))
+    else:
+        print(format_metrics(metrics))
+
+
+def report_stats(stats, what: str) -> None:
+    """Lines on stderr for what the plant's command gate had to do in a run."""
+    if stats.rejected_commands:
+        print(f'halfcar: note: {what}: the plant rejected {stats.rejected_commands} non-finite '
+              'commands (the watchdog applied u = 0)', file=sys.stderr)
+    trips = sum(1 for _, tripped in stats.watchdog_events if tripped)
+    if trips:
+        print(f'halfcar: note: {what}: the watchdog tripped {trips} times, first at '
+              f't = {stats.watchdog_events[0][0]:.3f} s', file=sys.stderr)
+
+
+def finish(stats, metrics, bag: Path, stop: StopFlag) -> int:
+    """Exit status of a recorded run; says on stderr why it failed or stopped."""
+    failure = run_failure(stats, metrics)
+    if failure:
+        raise RunFailed(f'{failure}; the bag {bag} keeps the samples recorded')
+    if stats.interrupted:
+        print(f'interrupted after {stats.steps} steps; the bag {bag} is closed and readable',
+              file=sys.stderr)
+        return stop.status or 130
+    return 0
+
+
+def usable_jobs() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
