@@ -7,6 +7,8 @@ traceback.  The second runs the ends of every range (the validation path of
 accepted and then goes non-finite.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -145,3 +147,23 @@ def test_a_mode_just_inside_the_bound_integrates_and_one_beyond_it_does_not():
             for _ in range(2000):
                 p.step(np.zeros(2), np.zeros(2))
         assert (not np.isfinite(p.x).all() or np.abs(p.x).max() > 1.0) == grows
+
+
+REFERENCE_BAG = Path(__file__).resolve().parents[1] / 'bags' / 'reference' / 'pid_sine'
+
+
+@pytest.mark.parametrize('command', ['replay', 'compare'])
+def test_replay_and_compare_refuse_what_run_refuses(tmp_path, capsys, command):
+    problems = []
+    for i, (controller, node, spec) in enumerate(every_parameter()):
+        item = f'{node}.{spec.name}=nan'
+        if command == 'replay':
+            argv = ['replay', str(REFERENCE_BAG), '--controller', controller, '--open-loop']
+        else:
+            argv = ['compare', '--controllers', controller, '--out', str(tmp_path / str(i))]
+        status = cli.main([*argv, '--set', item])
+        _, err = capsys.readouterr()
+        lines = err.strip().splitlines()
+        if status != 2 or len(lines) != 1 or f'{node}.{spec.name}' not in lines[0]:
+            problems.append(f'{command} --set {item}: status {status}: {err!r}')
+    assert not problems, '\n'.join(problems[:20])

@@ -8,6 +8,7 @@ import multiprocessing.connection as mp_connection
 import os
 import signal
 import sys
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -119,7 +120,10 @@ def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop):
                 recv, send = ctx.Pipe(duplex=False)
                 proc = ctx.Process(target=_worker, args=(spec, out, os.getpid(), send),
                                    daemon=True)
-                proc.start()
+                with warnings.catch_warnings():  # 3.12 counts numpy's idle BLAS threads
+                    warnings.filterwarnings('ignore', 'This process .* is multi-threaded',
+                                            DeprecationWarning)
+                    proc.start()
                 send.close()
                 running[recv] = (proc, spec)
             for conn in mp_connection.wait(list(running), timeout=0.2):
