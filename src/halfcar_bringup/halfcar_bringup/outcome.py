@@ -118,14 +118,15 @@ def report_stats(stats, what: str) -> None:
               f't = {stats.watchdog_events[0][0]:.3f} s', file=sys.stderr)
 
 
-def finish(stats, metrics, bag: Path, stop: StopFlag) -> int:
-    """Exit status of a recorded run; says on stderr why it failed or stopped."""
+def finish(stats, metrics, bag: Path | None, stop: StopFlag) -> int:
+    """Exit status of a run (recorded to `bag`, or not); says on stderr why it failed or stopped."""
     failure = run_failure(stats, metrics)
     if failure:
-        raise RunFailed(f'{failure}; the bag {bag} keeps the samples recorded')
+        kept = f'; the bag {bag} keeps the samples recorded' if bag is not None else ''
+        raise RunFailed(failure + kept)
     if stats.interrupted:
-        print(f'interrupted after {stats.steps} steps; the bag {bag} is closed and readable',
-              file=sys.stderr)
+        closed = f'; the bag {bag} is closed and readable' if bag is not None else ''
+        print(f'interrupted after {stats.steps} steps{closed}', file=sys.stderr)
         return stop.status or 130
     return 0
 
