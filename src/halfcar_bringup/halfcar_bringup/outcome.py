@@ -31,7 +31,7 @@ def run_failure(stats, metrics: dict[str, Any] | None) -> str | None:
     """
     reason = getattr(stats, 'nonfinite', None)
     if reason:
-        return str(reason)
+        return f'the run went non-finite: {reason}'
     bad = [k for k in VITAL_METRICS
            if isinstance((metrics or {}).get(k), float) and not math.isfinite(metrics[k])]
     if bad:
