@@ -20,8 +20,7 @@ try:  # Ctrl-C while the modules load: a status, not a traceback
     from typing import Any, Sequence
 
     from halfcar_controller import registry
-    from halfcar_plant.parameters import (PLANT_PARAMETERS, ParameterError, check_integrable,
-                                          resolve, shown)
+    from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve, shown
     from road_profile.profiles import ROAD_PARAMETERS
 
     from . import config
@@ -71,7 +70,6 @@ def make_spec(controller: str, road: str, duration, sources, seed=None) -> RunSp
         RunSpec(controller, road, duration).resolved_duration()  # its own message
     params = run_parameters(controller, road, duration, sources=sources)
     plant = params['plant_node']
-    check_integrable({s.name: plant[s.name] for s in PLANT_PARAMETERS})
     steps = round(plant['duration'] * plant['rate_hz'])
     if steps < 1:
         raise CliError(f'duration = {shown(plant["duration"])} s is less than half a step '

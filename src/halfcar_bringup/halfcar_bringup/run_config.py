@@ -15,7 +15,7 @@ import yaml
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError,
-                                      resolve)
+                                      check_integrable, resolve)
 from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from .config import check_nodes, load_params_file, overrides_for
@@ -54,7 +54,8 @@ def run_parameters(controller: str, road: str, duration: float | None = None,
     Raises
     ------
     ParameterError
-        For an unknown node or parameter, or a value out of range.
+        For an unknown node or parameter, a value out of range, or a plant
+        whose stiffest mode RK4 at ``rate_hz`` cannot integrate.
     """
     entry = registry.get(controller)
     ctrl_node = entry.node_name
@@ -82,6 +83,7 @@ def run_parameters(controller: str, road: str, duration: float | None = None,
     spec = RunSpec(controller, road, duration, plant=plant_core, road_params=road_core,
                    controller_params=ctrl_core)
     plant = resolve(PLANT_PARAMETERS, plant_core, node='plant_node')
+    check_integrable(plant)                         # what RK4 at rate_hz can follow
     rate_hz, mode = plant['rate_hz'], plant['mode']
     for name, value in (('rate_hz', rate_hz), ('mode', mode)):
         if name in road_extra and road_extra[name] != value:
