@@ -76,6 +76,8 @@ def test_billion_laughs_is_refused_at_once(tmp_path, capsys):
      "given by both 'plant_node' and '/halfcar/plant_node'"),
     ('- 1\n- 2', 'expected a mapping'),
     ('plant_node: 3', 'ros__parameters mapping'),
+    ('plant_node: {foo: 1}', "'plant_node/foo' must hold a ros__parameters mapping"),
+    ('plant_node: {ros__parameters: {a: 1.4}, extra: 2}', "'extra' beside ros__parameters"),
 ])
 def test_bad_parameter_files_are_one_line_naming_the_file(tmp_path, capsys, text, needle):
     path = write(tmp_path, text)
@@ -92,15 +94,20 @@ def test_params_namespaces_follow_rcl(tmp_path, capsys):
     path = write(tmp_path, '/other_ns/plant_node: {ros__parameters: {sprung_mass: 3000.0}}\n'
                            '/halfcar/plant_node: {ros__parameters: {pitch_inertia: 1000.0}}\n'
                            '/**/road_node: {ros__parameters: {speed: 10.0}}\n'
-                           'plant_node: {ros__parameters: {pitch_inertia: 1000.0, a: 1.4}}\n')
+                           'plant_node: {ros__parameters: {pitch_inertia: 1000.0, a: 1.4}}\n'
+                           'halfcar: {pid_node: {ros__parameters: {kp: 2500.0}}}\n'
+                           'other_ns: {pid_node: {ros__parameters: {kp: 1.0}}}\n')
     status, out, err = halfcar(capsys, *RUN, '--out', tmp_path / 'o', '--params', path, '--json')
     assert status == 0, err
     assert "'/other_ns/plant_node' is not in namespace /halfcar: not applied" in err
-    meta = (tmp_path / 'o' / 'pid_bump' / 'metadata.yaml').read_text()
-    plant = json.loads(__import__('halfcar_bringup.bagio', fromlist=['x'])
-                       .read_metadata(tmp_path / 'o' / 'pid_bump')['halfcar.plant_parameters'])
+    from halfcar_bringup.bagio import read_metadata
+
+    meta = read_metadata(tmp_path / 'o' / 'pid_bump')
+    plant = json.loads(meta['halfcar.plant_parameters'])
     assert plant['sprung_mass'] == 500.0 and plant['pitch_inertia'] == 1000.0 and plant['a'] == 1.4
-    assert meta
+    assert json.loads(meta['halfcar.controller_parameters'])['kp'] == 2500.0
+    assert "'/other_ns/pid_node' is not in namespace /halfcar" in err
+    assert json.loads(meta['halfcar.road_parameters'])['speed'] == 10.0
     strict_json(out)
 
 

@@ -49,30 +49,29 @@ def _check_shape(text: str, what: str) -> None:
 
     Works on the event stream (flat, no recursion), before anything is built.
     """
-    sizes: dict[str, int] = {}
-    stack: list[list] = []
+    sizes: dict[str, int] = {}  # anchor -> values it stands for
+    stack: list[list] = []      # open collections: [values so far, anchor]
     expanded = 0
     for ev in yaml.parse(text, Loader=_Loader):
-        if isinstance(ev, (yaml.ScalarEvent, yaml.AliasEvent)):
-            n = sizes.get(ev.anchor, 1) if isinstance(ev, yaml.AliasEvent) else 1
-            if isinstance(ev, yaml.ScalarEvent) and ev.anchor:
-                sizes[ev.anchor] = 1
-        elif isinstance(ev, yaml.CollectionStartEvent):
+        if isinstance(ev, yaml.CollectionStartEvent):
             stack.append([1, ev.anchor])
+            expanded += 1
             if len(stack) > MAX_DEPTH:
                 raise ParameterError(f'{what}: YAML nested deeper than {MAX_DEPTH} levels')
-            n = 0
+            continue
+        if isinstance(ev, yaml.CollectionEndEvent):
+            n, anchor = stack.pop()
+        elif isinstance(ev, yaml.ScalarEvent):
+            n, anchor = 1, ev.anchor
             expanded += 1
-        elif isinstance(ev, yaml.CollectionEndEvent):
-            size, anchor = stack.pop()
-            if anchor:
-                sizes[anchor] = size
-            n = size
-            expanded -= size  # counted as it grew
+        elif isinstance(ev, yaml.AliasEvent):
+            n, anchor = sizes.get(ev.anchor, 1), None
+            expanded += n
         else:
             continue
-        expanded += n
-        if stack and not isinstance(ev, yaml.CollectionStartEvent):
+        if anchor:
+            sizes[anchor] = n
+        if stack:
             stack[-1][0] += n
         if expanded > MAX_NODES:
             raise ParameterError(f'{what}: YAML of more than {MAX_NODES} values once its '
@@ -174,6 +173,37 @@ def _pairs(node: yaml.Node, what: str) -> list[tuple[str, yaml.Node]]:
     return out
 
 
+def _entries(root: yaml.Node, what: str):
+    """(key, ros__parameters node) of every node entry; nested keys are namespace levels.
+
+    ``halfcar: {plant_node: {ros__parameters: ...}}`` is ``/halfcar/plant_node``, as in rcl.
+    """
+    todo = [((), root)]
+    while todo:
+        path, node = todo.pop(0)
+        where = f'{what}: {shown("/".join(path))}' if path else f'{what}: the top level'
+        pairs = _pairs(node, where)
+        names = [k for k, _ in pairs]
+        if path and 'ros__parameters' in names:
+            params = dict(pairs)['ros__parameters']
+            if len(names) > 1:
+                others = ', '.join(shown(n) for n in names if n != 'ros__parameters')
+                raise ParameterError(f'{where}: {others} beside ros__parameters: expected '
+                                     'ros__parameters only')
+            if isinstance(params, yaml.ScalarNode) and params.tag.endswith(':null'):
+                continue
+            if not isinstance(params, yaml.MappingNode):
+                raise ParameterError(f'{where} must hold a ros__parameters mapping')
+            key = path[0] if len(path) == 1 else '/' + '/'.join(p.strip('/') for p in path)
+            yield key, params
+            continue
+        for k, v in pairs:
+            if not isinstance(v, yaml.MappingNode):
+                raise ParameterError(f'{what}: {shown("/".join((*path, k)))} must hold a '
+                                     'ros__parameters mapping')
+            todo.append(((*path, k), v))
+
+
 def load_params_file(path: str | Path, notes: list[str] | None = None,
                      namespace: str = NAMESPACE) -> dict[str, dict[str, Any]]:
     """Per-node parameter overrides from a ROS 2 parameter file.
@@ -189,24 +219,14 @@ def load_params_file(path: str | Path, notes: list[str] | None = None,
         return {}
     nodes: dict[str, dict[str, Any]] = {}
     origin: dict[tuple[str, str], str] = {}
-    for key, body in _pairs(root, f'{what}: the top level'):
-        where = f'{what}: {shown(key)}'
-        if not isinstance(body, yaml.MappingNode):
-            raise ParameterError(f'{where} must hold a ros__parameters mapping')
-        sections = dict(_pairs(body, where))
-        params_node = sections.get('ros__parameters')
-        if params_node is None or (isinstance(params_node, yaml.ScalarNode)
-                                   and params_node.tag.endswith(':null')):
-            continue
-        if not isinstance(params_node, yaml.MappingNode):
-            raise ParameterError(f'{where} must hold a ros__parameters mapping')
+    for key, params_node in _entries(root, what):
         name = node_of(key, namespace)
         if name is None:
             if notes is not None:
                 notes.append(f'{what}: {key!r} is not in namespace {namespace}: not applied')
             continue
         target = nodes.setdefault(name, {})
-        for pname, vnode in _pairs(params_node, f'{where}.ros__parameters'):
+        for pname, vnode in _pairs(params_node, f'{what}: {shown(key)}.ros__parameters'):
             value = construct(vnode, f'{what}: {name}.{pname}')
             first = origin.setdefault((name, pname), key)
             if first != key and target[pname] != value:
