@@ -355,3 +355,16 @@ def test_compare_workers_die_with_their_parent(tmp_path):
     while any(alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not any(alive(w) for w in workers)
+
+
+def test_the_parameter_files_namespace_is_the_graphs():
+    from halfcar_bringup import config, run_config
+
+    assert config.NAMESPACE == run_config.DEFAULT_NAMESPACE
+    assert config.node_of('/halfcar/plant_node') == 'plant_node'
+    assert config.node_of('/**/plant_node') == 'plant_node'
+    assert config.node_of('/halfcar/*') == '/**'
+    assert config.node_of('/*/plant_node') == 'plant_node'
+    assert config.node_of('/plant_node') is None          # the root namespace
+    assert config.node_of('/halfcar/sub/plant_node') is None
+    assert config.node_of('/other/**') is None

@@ -7,7 +7,8 @@ values.  The values are validated later, against each node's ParamSpec table.
 
 Node keys follow rcl's rules for the graph's namespace `NAMESPACE`: ``*``
 stands for one name, ``**`` for any number; a key for another namespace
-(``/other/plant_node``) does not apply and is reported as a note.  A bare
+(``/other/plant_node``) does not apply and is reported as a note; nested keys
+(``halfcar: plant_node: ros__parameters:``) are namespace levels.  A bare
 ``plant_node`` (which ROS would match only in the root namespace) is accepted
 as the node of this graph.  Two keys of one file that reach the same node and
 give one parameter different values are refused: there is no silent file order.
