@@ -88,8 +88,8 @@ def _samples(bag: Path):
 def first_difference(u, recorded, tolerance: float = 0.0) -> dict[str, Any]:
     """Where forces `u` first differ from `recorded` by more than `tolerance` [N].
 
-    Returns the step, its time offset index, the wheel and the size of the
-    difference there, or None values when they agree everywhere.
+    Returns the step (counted from the bag's first sample), the wheel and the
+    signed difference there [N], or None values when they agree everywhere.
     """
     diff = np.abs(np.asarray(u, dtype=float) - np.asarray(recorded, dtype=float))
     bad = ~(diff <= tolerance)  # NaN counts as a difference
