@@ -6,8 +6,22 @@ Every error is one line on stderr; exit statuses are those of `outcome`
 
 from __future__ import annotations
 
+import signal
 import sys
 
+
+def _loading_interrupted(signum, frame):
+    """SIGINT while the modules load: remembered, since numpy turns the interrupt into an
+    ImportError."""
+    _loading_interrupted.seen = True
+    raise KeyboardInterrupt
+
+
+_loading_interrupted.seen = False
+try:
+    _previous_sigint = signal.signal(signal.SIGINT, _loading_interrupted)
+except ValueError:  # not the main thread: nothing to guard
+    _previous_sigint = None
 try:  # Ctrl-C while the modules load: a status, not a traceback
     import argparse
     import json
@@ -29,9 +43,14 @@ try:  # Ctrl-C while the modules load: a status, not a traceback
                           usable_jobs)
     from .run_config import embedded_spec, run_parameters
     from .scenarios import PRESETS, RunSpec, build
-except KeyboardInterrupt:
+except BaseException:
+    if not _loading_interrupted.seen:
+        raise
     sys.stderr.write('halfcar: interrupted\n')
     raise SystemExit(130) from None
+finally:
+    if _previous_sigint is not None:
+        signal.signal(signal.SIGINT, _previous_sigint)
 
 DEFAULT_OUT = 'bags'
 
