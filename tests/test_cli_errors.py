@@ -299,6 +299,7 @@ def test_ctrl_c_during_imports_gives_no_traceback():
     start = ('import sys, runpy; sys.stderr.write("up\\n"); sys.stderr.flush(); '
              'sys.argv = ["halfcar", "metrics", "/nonexistent"]; '
              'runpy.run_module("halfcar_bringup.cli", run_name="__main__")')
+    subprocess.run([sys.executable, '-c', 'import halfcar_bringup.cli'], check=True)  # .pyc
     for delay in (0.02, 0.05, 0.08, 0.1, 0.15, 0.2, 0.3, 0.4):
         proc = subprocess.Popen([sys.executable, '-c', start], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
