@@ -55,6 +55,9 @@ def _one(spec: RunSpec, out: Path, should_stop=None):
     return metrics, stats.interrupted, run_failure(stats, metrics)
 
 
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
 def _die_with_parent() -> None:
     """Ask Linux to send this process SIGTERM when its parent dies (no-op elsewhere)."""
     try:
@@ -73,8 +76,9 @@ def _worker(spec: RunSpec, out: Path, parent: int, conn) -> None:
     def handle(signum, frame):
         stop['set'] = True
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in _STOP_SIGNALS:
         signal.signal(sig, handle)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)  # blocked by the parent at fork
     _die_with_parent()
     if os.getppid() != parent:
         return
@@ -120,10 +124,14 @@ def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop):
                 recv, send = ctx.Pipe(duplex=False)
                 proc = ctx.Process(target=_worker, args=(spec, out, os.getpid(), send),
                                    daemon=True)
-                with warnings.catch_warnings():  # 3.12 counts numpy's idle BLAS threads
-                    warnings.filterwarnings('ignore', 'This process .* is multi-threaded',
-                                            DeprecationWarning)
-                    proc.start()
+                mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+                try:  # a signal now waits for the child's own handlers
+                    with warnings.catch_warnings():  # 3.12 counts numpy's idle BLAS threads
+                        warnings.filterwarnings('ignore', 'This process .* is multi-threaded',
+                                                DeprecationWarning)
+                        proc.start()
+                finally:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
                 send.close()
                 running[recv] = (proc, spec)
             for conn in mp_connection.wait(list(running), timeout=0.2):
