@@ -369,3 +369,27 @@ def test_the_parameter_files_namespace_is_the_graphs():
     assert config.node_of('/plant_node') is None          # the root namespace
     assert config.node_of('/halfcar/sub/plant_node') is None
     assert config.node_of('/other/**') is None
+
+
+@pytest.mark.parametrize('text', ['[1', "'", '@x', '*a', '&a [1, *a]', '!!float abc',
+                                  '!!python/object:os.system x', '1' * 5000])
+def test_parse_value_for_grid_values_is_one_parameter_error(text):
+    """The value parser ``halfcar sweep --grid`` uses: one ParameterError line, bounded."""
+    from halfcar_plant.parameters import ParameterError, parse_value
+
+    with pytest.raises(ParameterError) as err:
+        parse_value(text, '--grid plant_node.a')
+    line = str(err.value)
+    assert '\n' not in line and line.startswith('--grid plant_node.a') and len(line) < 300
+
+
+def test_shown_is_bounded_for_huge_and_shared_values():
+    from halfcar_plant.parameters import shown
+
+    laughs = ['lol'] * 9
+    for _ in range(9):
+        laughs = [laughs] * 9
+    t0 = time.monotonic()
+    assert len(shown(laughs)) < 80 and len(shown(10 ** 5000)) < 80
+    assert len(shown('9' * 309)) < 80 and '(311 characters)' in shown('9' * 309)
+    assert time.monotonic() - t0 < 0.5

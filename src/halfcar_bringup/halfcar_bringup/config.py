@@ -13,7 +13,7 @@ stands for one name, ``**`` for any number; a key for another namespace
 as the node of this graph.  Two keys of one file that reach the same node and
 give one parameter different values are refused: there is no silent file order.
 
-YAML is loaded with limits (`MAX_BYTES`, `MAX_DEPTH`, `MAX_NODES` counting
+Files are loaded with limits (`MAX_BYTES`, `MAX_DEPTH`, `MAX_NODES` counting
 every alias as the size of what it repeats), so a billion-laughs file or a
 5,000-deep nesting is refused at once with one line.
 """
@@ -25,7 +25,7 @@ from typing import Any, Iterable
 
 import yaml
 
-from halfcar_plant.parameters import ParameterError, shown
+from halfcar_plant.parameters import ParameterError, parse_value, shown
 
 NAMESPACE = '/halfcar'
 """The graph's namespace (``run_config.DEFAULT_NAMESPACE``)."""
@@ -243,7 +243,8 @@ def load_params_file(path: str | Path, notes: list[str] | None = None,
 def parse_set(items: Iterable[str], namespace: str = NAMESPACE) -> dict[str, dict[str, Any]]:
     """``NODE.PARAM=VALUE`` strings (``--set``) as per-node overrides.
 
-    NODE may be fully qualified (``/halfcar/plant_node``), as in parameter files.
+    NODE may be fully qualified (``/halfcar/plant_node``), as in parameter files;
+    VALUE is read by `parse_value`, the reader of ``halfcar sweep --grid`` values.
     """
     out: dict[str, dict[str, Any]] = {}
     for item in items:
@@ -257,22 +258,8 @@ def parse_set(items: Iterable[str], namespace: str = NAMESPACE) -> dict[str, dic
         name = node_of(prefix + node, namespace)
         if name is None:
             raise ParameterError(f'{what}: {prefix + node} is not in namespace {namespace}')
-        out.setdefault(name, {})[param.strip()] = parse_text(text, what)
+        out.setdefault(name, {})[param.strip()] = parse_value(text, what)
     return out
-
-
-def parse_text(text: str, what: str) -> Any:
-    """A ``--set`` value read as YAML reads it (numbers, lists, true/false), within limits.
-
-    ``nan`` and ``inf`` (numbers to YAML only as ``.nan``, ``.inf``) become floats.
-    """
-    value = load_yaml_limited(text, what)
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            pass
-    return value
 
 
 def overrides_for(node: str, *sources: dict[str, dict[str, Any]],

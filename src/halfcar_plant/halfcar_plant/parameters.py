@@ -13,6 +13,7 @@ This module is ROS-free; the road and controller packages import
 from __future__ import annotations
 
 import math
+import reprlib
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -31,10 +32,22 @@ SHOWN_CHARS = 40
 """Longest repr of a value echoed in a message; longer ones are cut and their length given."""
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 6, 6, 6
+_REPR.maxstring = _REPR.maxother = 2 * SHOWN_CHARS
+
+
 def shown(value: Any) -> str:
-    """`value` as a message shows it: its repr, cut to `SHOWN_CHARS` characters."""
+    """`value` as a message shows it: its repr, cut to `SHOWN_CHARS` characters.
+
+    Containers go through `reprlib`, so a huge (or alias-shared) structure costs
+    no more than a small one.
+    """
     try:
-        text = repr(value)
+        if isinstance(value, (list, tuple, dict, set, frozenset)):
+            text = _REPR.repr(value)
+        else:
+            text = repr(value)
     except ValueError:  # an int beyond sys.get_int_max_str_digits()
         return f'<an integer of {value.bit_length()} bits>'
     if len(text) <= SHOWN_CHARS:
@@ -133,11 +146,25 @@ class ParamSpec:
         return self._check_number(node, value, value)
 
 
-def parse_value(text: str) -> Any:
-    """Parse a ``--set`` value the way YAML would (numbers, lists, true/false)."""
+def parse_value(text: str, what: str = 'value') -> Any:
+    """Parse a ``--set`` or ``--grid`` value the way YAML would (numbers, lists, true/false).
+
+    Refuses, with one `ParameterError` line, what is not YAML, longer than
+    1000 characters or uses aliases (a value has no use for them, and they are
+    how a few bytes become gigabytes).
+    """
     import yaml  # local: only the CLI path needs it
 
-    value = yaml.safe_load(text)
+    if len(text) > 1000:
+        raise ParameterError(f'{what} {shown(text)}: longer than 1000 characters')
+    try:
+        aliases = any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text))
+        value = None if aliases else yaml.safe_load(text)
+    except (yaml.YAMLError, ValueError, OverflowError) as err:
+        problem = ' '.join(str(err).split()).replace(' in "<unicode string>",', ' at')[:160]
+        raise ParameterError(f'{what} {shown(text)}: not a YAML value ({problem})') from None
+    if aliases:
+        raise ParameterError(f'{what} {shown(text)}: YAML aliases are not allowed in a value')
     if isinstance(value, str):
         try:
             return float(value)  # 'nan', 'inf': numbers to YAML's eye only as '.nan'
@@ -176,7 +203,7 @@ def rk4_stability_radius(angle: float) -> float:
 
     The region is ``|R(z)| <= 1`` with ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``;
     it reaches 2.785 on the negative real axis and 2 sqrt(2) on the imaginary
-    axis (docs/model.md).  `angle` is measured from the positive real axis and
+    axis (docs/cli.md).  `angle` is measured from the positive real axis and
     clipped to [pi/2, pi] (a mode of the passive car does not grow).
     """
     angle = min(max(abs(angle), math.pi / 2), math.pi)
