@@ -113,7 +113,8 @@ class _Window:
             m[f'deflection_peak_m_{c}'] = d
             m[f'deflection_ratio_{c}'] = d / limit
             m[f'tyre_load_ratio_{c}'] = (float(self.tyre[i]) if n else nan) / float(static[i])
-            m[f'force_ratio_{c}'] = (float(self.force[i]) if n else nan) / self.flim
+            m[f'force_ratio_{c}'] = (float(self.force[i]) / self.flim
+                                     if n and self.flim > 0 else nan)   # no actuator
             m[f'force_saturated_share_{c}'] = float(self.sat[i]) / n if n else nan
         m['force_ratio'] = max(m['force_ratio_front'], m['force_ratio_rear'])
         m['force_saturated_share'] = self.sat_any / n if n else nan

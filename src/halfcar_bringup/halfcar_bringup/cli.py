@@ -1,24 +1,56 @@
-"""``halfcar``: run, compare, replay and measure the half-car without ROS (SPEC section 5)."""
+"""``halfcar``: run, compare, replay and measure the half-car without ROS (SPEC section 5).
+
+Every error is one line on stderr; exit statuses are those of `outcome`
+(docs/cli.md).
+"""
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import shlex
 import signal
-import time
 import sys
-from pathlib import Path
-from typing import Any, Sequence
 
-from halfcar_controller import registry
-from halfcar_plant.parameters import ParameterError
 
-from . import config
-from .run_config import embedded_spec, run_parameters
-from .runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401
-from .scenarios import PRESETS, RunSpec, build
+def _loading_interrupted(signum, frame):
+    """SIGINT while the modules load: remembered, since numpy turns the interrupt into an
+    ImportError."""
+    _loading_interrupted.seen = True
+    raise KeyboardInterrupt
+
+
+_loading_interrupted.seen = False
+try:
+    _previous_sigint = signal.signal(signal.SIGINT, _loading_interrupted)
+except ValueError:  # not the main thread: nothing to guard
+    _previous_sigint = None
+try:  # Ctrl-C while the modules load: a status, not a traceback
+    import argparse
+    import json
+    import os
+    import shlex
+    import tempfile
+    import time
+    import warnings
+    from pathlib import Path
+    from typing import Any, Sequence
+
+    from halfcar_controller import registry
+    from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve, shown
+
+    from . import config
+    from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, StopFlag, finish,  # noqa: F401
+                          format_metrics, print_metrics, report_stats, run_failure,
+                          usable_jobs)
+    from .run_config import embedded_spec, run_parameters
+    from .runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401
+    from .scenarios import PRESETS, RunSpec, build
+except BaseException:
+    if not _loading_interrupted.seen:
+        raise
+    sys.stderr.write('halfcar: interrupted\n')
+    raise SystemExit(130) from None
+finally:
+    if _previous_sigint is not None:
+        signal.signal(signal.SIGINT, _previous_sigint)
 
 DEFAULT_OUT = 'bags'
 
@@ -30,9 +62,15 @@ class CliError(Exception):
 # -- building runs ------------------------------------------------------------------------------
 
 def node_sources(args) -> list[dict[str, dict[str, Any]]]:
-    """Per-node overrides from --params files then --set items (later wins)."""
-    sources = [config.load_params_file(p) for p in (args.params or [])]
+    """Per-node overrides from --params files then --set items (later wins).
+
+    Entries of a file for another namespace are left out, each with a note on stderr.
+    """
+    notes: list[str] = []
+    sources = [config.load_params_file(p, notes=notes) for p in (args.params or [])]
     sources.append(config.parse_set(args.set or []))
+    for line in notes:
+        print(f'halfcar: note: {line}', file=sys.stderr)
     return sources
 
 
@@ -50,60 +88,68 @@ def make_spec(controller: str, road: str, duration, sources, seed=None) -> RunSp
     if duration is not None:
         RunSpec(controller, road, duration).resolved_duration()  # its own message
     params = run_parameters(controller, road, duration, sources=sources)
+    plant = params['plant_node']
+    steps = round(plant['duration'] * plant['rate_hz'])
+    if steps < 1:
+        raise CliError(f'duration = {shown(plant["duration"])} s is less than half a step '
+                       f'(dt = {1.0 / plant["rate_hz"]:g} s): expected at least one step')
     spec = embedded_spec(controller, road, params)
     build(spec)  # combinations only the cores can judge
     return spec
 
 
-class StopFlag:
-    """Turns SIGINT/SIGTERM into a clean end of the run (the bag is closed properly)."""
+def replay_spec(bag: Path, controller: str, sources) -> RunSpec:
+    """Validate replay overrides exactly as `make_spec` does for a run, on the bag's vehicle.
 
-    def __init__(self):
-        self.stopped = False
-        self._old = {}
+    The plant parameters stored in the bag come first, then `sources`; the
+    road preset is the bag's (or sine, for a bag without halfcar metadata).
+    """
+    from .bagio import read_metadata
 
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        self.stopped = True
-
-    def __call__(self) -> bool:
-        return self.stopped
-
-    def __exit__(self, *exc):
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
-        return False
+    meta = read_metadata(bag) or {}
+    try:
+        recorded = json.loads(meta.get('halfcar.plant_parameters', '{}'))
+        if not isinstance(recorded, dict):
+            raise ValueError('not a mapping')
+        resolve(PLANT_PARAMETERS, recorded, node='plant_node')
+    except (ValueError, TypeError) as err:
+        raise CliError(f'{bag}: the plant parameters in its metadata are not usable '
+                       f'({" ".join(str(err).split())[:120]})') from None
+    road = meta.get('halfcar.road')
+    road = road if road in PRESETS else 'sine'
+    return make_spec(controller, road, None, [{'plant_node': recorded}, *sources])
 
 
-def format_metrics(metrics: dict[str, Any]) -> str:
-    """One ``name  value`` line per metric."""
-    width = max(len(k) for k in metrics)
-    lines = []
-    for k, v in metrics.items():
-        text = f'{v:.6g}' if isinstance(v, float) else str(v)
-        lines.append(f'{k:<{width}}  {text}')
-    return '\n'.join(lines)
+def ensure_out_dir(out: Path) -> None:
+    """Make `out` (and its parents) and prove a file can be written there, or refuse it."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix='.halfcar-probe-')
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        reason = ('not a directory' if isinstance(err, FileExistsError)
+                  else err.strerror or type(err).__name__)
+        raise CliError(f'--out {config.path_text(out)}: cannot write a bag there '
+                       f'({reason})') from None
 
 
 # -- commands -----------------------------------------------------------------------------------
 
 def cmd_run(args) -> int:
     spec = make_spec(args.controller, args.road, args.duration, node_sources(args), args.seed)
-    bag = None if args.no_bag else Path(args.out) / f'{args.controller}_{args.road}'
+    bag = None
+    if not args.no_bag:
+        ensure_out_dir(Path(args.out))
+        bag = Path(args.out) / f'{args.controller}_{args.road}'
     with StopFlag() as stop:
         metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop)
-    if stats.interrupted:
-        print(f'interrupted after {stats.steps} steps; the bag is closed and readable',
-              file=sys.stderr)
-    if stats.nonfinite:
-        print(f'halfcar: {stats.nonfinite}', file=sys.stderr)
-    print(f'bag: {bag}' if bag is not None else 'bag: none (--no-bag)')
-    print(json.dumps(metrics, indent=2) if args.json else format_metrics(metrics))
-    return 130 if stats.interrupted else 0
+    report_stats(stats, bag.name if bag is not None else 'run')
+    status = finish(stats, metrics, bag, stop)
+    print(f'bag: {bag}' if bag is not None else 'bag: none (--no-bag)',
+          file=sys.stderr if args.json else sys.stdout)
+    print_metrics(metrics, args.json)
+    return status
 
 
 def cmd_metrics(args) -> int:
@@ -111,24 +157,50 @@ def cmd_metrics(args) -> int:
     if not bag.exists():
         raise CliError(f'{bag}: no such bag')
     metrics = bag_metrics(bag, args.params)
-    print(json.dumps(metrics, indent=2) if args.json else format_metrics(metrics))
+    print_metrics(metrics, args.json)
+    failure = run_failure(None, metrics)
+    if failure:
+        raise RunFailed(f'{bag}: {failure}')
     return 0
 
 
-def cmd_compare(args) -> int:
-    from .compare import run_comparison
+def _unique(names: Sequence[str], flag: str) -> None:
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise CliError(f'{flag} names {n!r} twice: expected each once')
+        seen.add(n)
 
+
+def cmd_compare(args) -> int:
+    from .compare import StudyFailed, StudyStopped, run_comparison
+
+    cores = usable_jobs()
+    jobs = min(2, cores) if args.jobs is None else args.jobs
+    if not 1 <= jobs <= cores:
+        raise CliError(f'--jobs {args.jobs} is not allowed: expected an integer in [1, {cores}] '
+                       '(the cores this process may use)')
     for c in args.controllers:
         registry.get(c)
     for r in args.roads:
         if r not in PRESETS:
             raise CliError(f'--roads {r!r} is not known: expected one of {", ".join(PRESETS)}')
+    _unique(args.controllers, '--controllers')
+    _unique(args.roads, '--roads')
     sources = node_sources(args)
     specs = [make_spec(c, r, None, sources) for r in args.roads for c in args.controllers]
+    out = Path(args.out)
+    ensure_out_dir(out)
     with StopFlag() as stop:
-        out = run_comparison(specs, Path(args.out), jobs=args.jobs, should_stop=stop,
-                             figures=not args.no_figures)
-    print(f'wrote {out}/metrics.md, {out}/metrics.csv and {out}/figures/')
+        try:
+            run_comparison(specs, out, jobs=jobs, should_stop=stop, figures=not args.no_figures)
+        except StudyStopped as err:
+            print(f'interrupted: {err}', file=sys.stderr)
+            return stop.status or 130
+        except StudyFailed as err:
+            raise RunFailed(str(err)) from None
+    figures = '' if args.no_figures else f' and {out}/figures/'
+    print(f'wrote {out}/metrics.md, {out}/metrics.csv{figures}')
     return 0
 
 
@@ -139,21 +211,29 @@ def cmd_replay(args) -> int:
     if not bag.exists():
         raise CliError(f'{bag}: no such bag')
     registry.get(args.controller)
+    if not (0.0 <= args.tolerance < float('inf')):
+        raise CliError(f'--tolerance {args.tolerance!r} is not allowed: expected a finite '
+                       'number of newtons >= 0')
     sources = node_sources(args)
+    replay_spec(bag, args.controller, sources)
     if args.open_loop:
-        report = replay_open_loop(bag, args.controller, sources)
-        print(format_metrics(report))
+        report = replay_open_loop(bag, args.controller, sources, tolerance=args.tolerance)
+        print_metrics(report, args.json)
         return 0
-    out = Path(args.out) / f'{bag.name}_replay_{args.controller}'
+    out_dir = Path(args.out)
+    ensure_out_dir(out_dir)
+    out = out_dir / f'{bag.name}_replay_{args.controller}'
     with StopFlag() as stop:
-        metrics, rejected = replay_closed_loop(bag, args.controller, sources, out,
-                                               should_stop=stop)
+        metrics, rejected, stats = replay_closed_loop(bag, args.controller, sources, out,
+                                                      should_stop=stop)
     if rejected:
         print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
               'one)', file=sys.stderr)
-    print(f'bag: {out}')
-    print(format_metrics(metrics))
-    return 0
+    report_stats(stats, out.name)
+    status = finish(stats, metrics, out, stop)
+    print(f'bag: {out}', file=sys.stderr if args.json else sys.stdout)
+    print_metrics(metrics, args.json)
+    return status
 
 
 def cmd_sweep(args) -> int:
@@ -195,8 +275,8 @@ class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (exit status 2)."""
 
     def error(self, message):
-        print(f'{self.prog}: error: {message}', file=sys.stderr)
-        sys.exit(2)
+        print(f'{self.prog}: error: {" ".join(message.split())[:300]}', file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -229,7 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--roads', nargs='+', default=roads, metavar='ROAD')
     q.add_argument('--controllers', nargs='+', default=controllers, metavar='CONTROLLER')
     q.add_argument('--out', default=DEFAULT_OUT)
-    q.add_argument('--jobs', type=int, default=2, help='parallel runs (default 2)')
+    q.add_argument('--jobs', type=int, help='parallel runs, 1 to the number of cores '
+                   '(default 2, or 1 on one core)')
     q.add_argument('--no-figures', action='store_true')
     add_params(q)
     q.set_defaults(func=cmd_compare)
@@ -239,6 +320,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--controller', required=True, choices=controllers)
     q.add_argument('--open-loop', action='store_true',
                    help="feed the bag's body/corners to the controller and compare its forces")
+    q.add_argument('--tolerance', type=float, default=0.0, metavar='N',
+                   help='--open-loop: force difference [N] above which a step differs '
+                   '(default 0: any difference)')
+    q.add_argument('--json', action='store_true', help='print the report or metrics as JSON')
     q.add_argument('--out', default=DEFAULT_OUT)
     add_params(q)
     q.set_defaults(func=cmd_replay)
@@ -273,16 +358,53 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None):
+    """Python warnings as one line on stderr, naming the category."""
+    text = ' '.join(str(message).split())[:300]
+    print(f'halfcar: warning: {text} ({category.__name__})', file=file or sys.stderr)
+
+
+def _error(text: str) -> None:
+    print(f'halfcar: error: {" ".join(str(text).split())[:400]}', file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``halfcar`` console script."""
-    args = build_parser().parse_args(argv)
+    """Entry point of the ``halfcar`` console script: every outcome an exit status.
+
+    HALFCAR_DEBUG=1 lets an unexpected exception show its traceback.
+    """
+    old_show = warnings.showwarning
+    warnings.showwarning = _warning_line
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
-    except (CliError, ParameterError, ValueError) as err:   # SweepError is a ValueError
-        print(f'halfcar: error: {err}', file=sys.stderr)
-        return 2
+    except (CliError, ParameterError, ValueError) as err:
+        _error(err)
+        return EXIT_BAD_INPUT
+    except RunFailed as err:
+        _error(err)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print('halfcar: interrupted', file=sys.stderr)
+        return 130
     except BrokenPipeError:
         return 0
+    except OSError as err:
+        where = f'{config.path_text(err.filename)}: ' if err.filename else ''
+        _error(f'{where}{err.strerror or err}')
+        return EXIT_FAILED
+    except (MemoryError, RecursionError) as err:
+        _error(f'out of {"memory" if isinstance(err, MemoryError) else "stack"} '
+               '(the input is too large)')
+        return EXIT_FAILED
+    except Exception as err:
+        if os.environ.get('HALFCAR_DEBUG') == '1':
+            raise
+        _error(f'internal error (a bug; HALFCAR_DEBUG=1 shows where): '
+               f'{type(err).__name__}: {err}')
+        return EXIT_FAILED
+    finally:
+        warnings.showwarning = old_show
 
 
 if __name__ == '__main__':
