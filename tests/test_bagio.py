@@ -1,4 +1,4 @@
-"""Bag writing and reading (halfcar_bringup.bagio), ROS-free."""
+"""Bag writing and reading (bag_writer, bag_reader, bag_layout), ROS-free."""
 
 from __future__ import annotations
 
@@ -13,14 +13,21 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from halfcar_bringup import bagio
+from halfcar_bringup import bag_layout as bagio
+from halfcar_bringup.bag_reader import iter_blocks, iter_messages, read_bag, read_metadata
+from halfcar_bringup.bag_writer import BagRecorder, _StepLayout
 from halfcar_bringup.rundata import RunBuffer, RunData
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import Plant
 
 N_STEPS = 500  # 0.5 s at 1 kHz
+_INF = QosTime(9223372036, 854775807)
+QOS = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
+          _INF, _INF, QosLiveliness.AUTOMATIC, _INF, False)
 
 
 class _Tee:
@@ -52,7 +59,7 @@ def _drive(recorder, n=N_STEPS, fail_at=None, exc=RuntimeError):
 
 def _record(path, n=N_STEPS, **kw):
     buf = RunBuffer()
-    with bagio.BagRecorder(path, **kw) as rec:
+    with BagRecorder(path, **kw) as rec:
         _drive(_Tee(rec, buf), n)
     return buf.data()
 
@@ -96,7 +103,7 @@ def test_layout_is_ros2_bag_record_naming(recorded):
 
 def test_roundtrip_through_read_bag(recorded):
     path, ref = recorded
-    _assert_same(bagio.read_bag(path), ref)
+    _assert_same(read_bag(path), ref)
 
 
 def test_bytes_equal_rosbags_serializer(recorded):
@@ -120,7 +127,7 @@ def test_bytes_equal_rosbags_serializer(recorded):
 def test_message_fields_follow_spec(recorded):
     path, _ = recorded
     msgs = {}
-    for topic, _, msg in bagio.iter_messages(path):
+    for topic, _, msg in iter_messages(path):
         msgs.setdefault(topic, msg)
     accel = msgs['/halfcar/body/accel']
     assert accel.header.frame_id == 'body'
@@ -149,7 +156,7 @@ def test_mcap_ros2_decoder_reads_values(recorded):
         if rel == 'body/accel':
             got[rel].append([msg.accel.linear.z, msg.accel.angular.y])
         else:
-            names, filled = bagio._JS_FIELDS[rel]
+            names, filled = bagio.JS_FIELDS[rel]
             got[rel].append(np.concatenate([np.asarray(getattr(msg, f)) for f in filled]))
         stamps[rel].append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
         assert message.log_time == message.publish_time == stamps[rel][-1]
@@ -182,7 +189,7 @@ def test_metadata_yaml_consistent(recorded):
         assert md['type_description_hash'] == ts.hash_rihs01(msgtype)
         (qos,) = md['offered_qos_profiles']
         assert (qos['reliability'], qos['history'], qos['depth']) == ('reliable', 'keep_last', 10)
-    assert bagio.read_metadata(path) == {'params': '{"sprung_mass": 500}', 'road': 'sine'}
+    assert read_metadata(path) == {'params': '{"sprung_mass": 500}', 'road': 'sine'}
 
 
 def test_mcap_summary_channels_and_crcs(recorded):
@@ -208,19 +215,35 @@ def test_mcap_summary_channels_and_crcs(recorded):
         assert embedded['message_count'] == 7 * N_STEPS
 
 
-@pytest.mark.parametrize('exc', [RuntimeError, KeyboardInterrupt])
-def test_interrupted_recording_is_closed_and_readable(tmp_path, exc):
+def test_interrupted_recording_is_finalised_and_readable(tmp_path):
+    """Ctrl-C inside the run: a shorter bag, finalised and moved into place."""
     path = tmp_path / 'cut'
     buf = RunBuffer()
-    with pytest.raises(exc):
-        with bagio.BagRecorder(path, chunk_size=16 * 1024) as rec:
-            _drive(_Tee(rec, buf), fail_at=321, exc=exc)
-    assert (path / 'metadata.yaml').exists()
+    with pytest.raises(KeyboardInterrupt):
+        with BagRecorder(path, chunk_size=16 * 1024) as rec:
+            _drive(_Tee(rec, buf), fail_at=321, exc=KeyboardInterrupt)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['.cut.lock', 'cut']
     info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['message_count'] == 7 * 321
     with warnings.catch_warnings():
         warnings.simplefilter('error')  # a complete bag: no warning
-        _assert_same(bagio.read_bag(path), buf.data())
+        _assert_same(read_bag(path), buf.data())
+
+
+def test_failed_run_leaves_no_bag_and_keeps_the_old_one(tmp_path):
+    path = tmp_path / 'run'
+    old = _record(path, n=30)
+    before = {p.name: p.read_bytes() for p in path.iterdir()}
+    with pytest.raises(RuntimeError):
+        with BagRecorder(path, force=True, chunk_size=16 * 1024) as rec:
+            _drive(rec, fail_at=400)
+    assert {p.name: p.read_bytes() for p in path.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['.run.lock', 'run']
+    _assert_same(read_bag(path), old)
+    with pytest.raises(RuntimeError):  # no old bag: nothing at all is left
+        with BagRecorder(tmp_path / 'new') as rec:
+            _drive(rec, fail_at=5)
+    assert not (tmp_path / 'new').exists()
 
 
 def _complete_steps(mcap_file, cut):
@@ -250,8 +273,8 @@ def test_truncated_file_reads_complete_chunks(tmp_path, keep_metadata):
         if not keep_metadata:
             (dst / 'metadata.yaml').unlink()
         n, _ = _complete_steps(mcap_file, cut)
-        with pytest.warns(bagio.BagWarning, match='incomplete'):
-            run = bagio.read_bag(dst)
+        with pytest.warns(bagio.BagWarning, match='incomplete|cut short'):
+            run = read_bag(dst)
         _assert_same(run, ref, n)
         assert 0 < n <= len(ref)
     assert [_complete_steps(mcap_file, c)[0] < len(ref) for c in cuts] == [True, True, False]
@@ -267,7 +290,7 @@ def test_bag_from_other_writer_any_namespace(tmp_path):
     ts = bagio.typestore()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {rel: w.add_connection('/car2/' + rel, msgtype, typestore=ts,
-                                       offered_qos_profiles=[bagio.QOS])
+                                       offered_qos_profiles=[QOS])
                  for rel, msgtype in reversed(bagio.TOPICS.items())}
         clock = w.add_connection('/clock', 'rosgraph_msgs/msg/Clock', typestore=ts)
         for k in range(50):
@@ -288,7 +311,7 @@ def test_bag_from_other_writer_any_namespace(tmp_path):
                     data = bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
                 w.write(conns[rel], ns + 5000, data)
     with pytest.warns(bagio.BagWarning, match='dropped 1 of 50'):
-        run = bagio.read_bag(path)
+        run = read_bag(path)
     keep = np.arange(50) != 17
     assert len(run) == 49
     np.testing.assert_array_equal(run.force, ref.force[keep])
@@ -301,35 +324,88 @@ def test_bag_from_other_writer_any_namespace(tmp_path):
 def test_namespace_detection(tmp_path):
     a = tmp_path / 'a'
     _record(a, n=20, namespace='/')
-    assert bagio.read_bag(a, namespace='/').heave_acc.shape == (20,)
-    assert len(bagio.read_bag(a)) == 20
+    assert read_bag(a, namespace='/').heave_acc.shape == (20,)
+    assert len(read_bag(a)) == 20
     with pytest.raises(ValueError, match='namespace'):
-        bagio.read_bag(a, namespace='/halfcar')
+        read_bag(a, namespace='/halfcar')
 
 
 def test_wrong_shapes_are_refused(tmp_path):
     plant = Plant(VehicleParams())
     out = plant.outputs(np.zeros(2))
-    with bagio.BagRecorder(tmp_path / 'b') as rec:
+    with BagRecorder(tmp_path / 'b') as rec:
         with pytest.raises(ValueError, match='one vehicle'):
             rec.record(0.0, np.zeros(3), np.zeros(2), out, plant.x, np.zeros(2))
         rec.record(0.0, np.zeros(2), np.zeros(2), out, plant.x, np.zeros(2))
-    assert len(bagio.read_bag(tmp_path / 'b')) == 1
+    assert len(read_bag(tmp_path / 'b')) == 1
 
 
-def test_step_template_matches_serializer_for_random_values():
+def test_step_layout_matches_serializer_for_random_values():
     rng = np.random.default_rng(3)
-    tpl = bagio._StepTemplate({rel: i + 1 for i, rel in enumerate(bagio.TOPICS)})
-    for ns in (0, 999_999_999, 1_000_000_000, 12_345_678_901):
-        vals = rng.normal(size=tpl.n_values) * 10.0 ** rng.integers(-6, 6, tpl.n_values)
-        block = tpl.pack(ns, vals.tolist())
-        expected, k = b'', 0
+    lay = _StepLayout({rel: i + 1 for i, rel in enumerate(bagio.TOPICS)})
+    ns = np.array([0, 999_999_999, 1_000_000_000, 12_345_678_901])
+    ref = RunBuffer()
+    _drive(ref, n=len(ns))
+    block = ref.data()
+    for f in fields(RunData):
+        if f.name != 't':
+            v = getattr(block, f.name)
+            setattr(block, f.name, rng.normal(size=v.shape) * 10.0 ** rng.integers(-6, 6, v.shape))
+    block.t = ns / 1e9
+    arr, got_ns = lay.fill(block)
+    np.testing.assert_array_equal(got_ns, ns)
+    rows = _reference_rows(block)
+    for k, stamp in enumerate(ns):
+        expected = b''
         for i, rel in enumerate(bagio.TOPICS):
-            n = bagio._n_values(rel)
-            payload = bagio.serialize(rel, ns, vals[k:k + n])
-            k += n
-            expected += struct.pack('<BQHIQQ', 5, 22 + len(payload), i + 1, 0, ns, ns) + payload
-        assert block == expected
+            payload = bagio.serialize(rel, stamp, rows[rel][k])
+            expected += struct.pack('<BQHIQQ', 5, 22 + len(payload), i + 1, 0, stamp,
+                                    stamp) + payload
+        assert arr[k].tobytes() == expected
+
+
+def test_any_split_into_blocks_gives_the_same_file(tmp_path):
+    """write_block of any block sizes and record step by step write the same bytes."""
+    ref = RunBuffer()
+    _drive(ref, n=2000)
+    ref = ref.data()
+    with BagRecorder(tmp_path / 'steps', chunk_size=16 * 1024) as rec:
+        _drive(rec, n=2000)
+    files = [(tmp_path / 'steps' / 'steps_0.mcap').read_bytes()]
+    for sizes in ([2000], [1, 7, 999, 993], [64] * 31 + [16]):
+        path = tmp_path / f'b{len(sizes)}' / 'steps'  # same name: same metadata record
+        with BagRecorder(path, chunk_size=16 * 1024) as rec:
+            i = 0
+            for n in sizes:
+                rec.write_block(RunData(**{f.name: getattr(ref, f.name)[i:i + n]
+                                           for f in fields(RunData)}))
+                i += n
+        files.append((path / f'{path.name}_0.mcap').read_bytes())
+    assert all(f == files[0] for f in files[1:])
+    with (tmp_path / 'steps' / 'steps_0.mcap').open('rb') as f:
+        assert len(make_reader(f).get_summary().chunk_indexes) > 5
+
+
+def test_without_the_bulk_path_the_payloads_are_the_same(tmp_path, monkeypatch):
+    """Another mcap version without the private names: add_message, same messages."""
+    from halfcar_bringup import bag_file
+    monkeypatch.setattr(bag_file, '_PRIVATE', bag_file._PRIVATE + ('no_such_name',))
+    ref = _record(tmp_path / 'slow', n=300, chunk_size=16 * 1024)
+    monkeypatch.undo()
+    _record(tmp_path / 'fast', n=300, chunk_size=16 * 1024)
+    _assert_same(read_bag(tmp_path / 'slow'), ref)
+
+    def payloads(p):
+        with Reader(p) as r:
+            return [(c.topic, t, bytes(d)) for c, t, d in r.messages()]
+    assert payloads(tmp_path / 'slow') == payloads(tmp_path / 'fast')
+
+
+def test_blocks_are_chunk_sized(recorded, tmp_path):
+    ref = _record(tmp_path / 'long', n=3000, chunk_size=32 * 1024)
+    blocks = list(iter_blocks(tmp_path / 'long'))
+    assert len(blocks) > 5 and max(len(b) for b in blocks) < 100
+    _assert_same(read_bag(tmp_path / 'long'), ref)
 
 
 def test_memory_stays_flat(tmp_path):
@@ -338,7 +414,7 @@ def test_memory_stays_flat(tmp_path):
     out = plant.outputs(z)
     tracemalloc.start()
     try:
-        with bagio.BagRecorder(tmp_path / 'long', chunk_size=64 * 1024) as rec:
+        with BagRecorder(tmp_path / 'long', chunk_size=64 * 1024) as rec:
             for k in range(2000):
                 rec.record(k * 1e-3, z, z, out, plant.x, z)
             early = tracemalloc.get_traced_memory()[0]
@@ -358,20 +434,23 @@ def test_hard_kill_leaves_complete_chunks(tmp_path):
     import sys
     script = (
         'import os, signal, numpy as np\n'
-        'from halfcar_bringup.bagio import BagRecorder\n'
+        'from halfcar_bringup.bag_writer import BagRecorder\n'
         'from halfcar_plant.model import VehicleParams\n'
         'from halfcar_plant.plant import Plant\n'
         'p = Plant(VehicleParams()); z = np.zeros(2); out = p.outputs(z)\n'
-        f'rec = BagRecorder({str(tmp_path / "killed")!r}, chunk_size=16 * 1024).open()\n'
+        f'rec = BagRecorder({str(tmp_path / "killed")!r}, chunk_size=16 * 1024,\n'
+        '                  custom_data={"run": "killed"}).open()\n'
         'for k in range(1000):\n'
         '    rec.record(k * 1e-3, z + k, z, out, p.x, z)\n'
         'os.kill(os.getpid(), signal.SIGKILL)\n')
     proc = subprocess.run([sys.executable, '-c', script], capture_output=True)
     assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()
-    bag = tmp_path / 'killed'
+    assert not (tmp_path / 'killed').exists()  # never renamed into place
+    (bag,) = tmp_path.glob('.killed.partial-*')
     assert not (bag / 'metadata.yaml').exists()
     with pytest.warns(bagio.BagWarning, match='incomplete'):
-        run = bagio.read_bag(bag)
+        run = read_bag(bag)
     assert 500 < len(run) < 1000  # all but the chunk being filled
     np.testing.assert_array_equal(run.road[:, 0], np.arange(len(run)))
     assert os.path.getsize(bag / 'killed_0.mcap') > 0
+    assert read_metadata(bag) == {'run': 'killed'}  # from the record at the file's start

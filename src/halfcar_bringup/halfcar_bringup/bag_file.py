@@ -1,0 +1,346 @@
+"""One rosbag2 MCAP file written through `mcap.writer.Writer`, fed with blocks of records.
+
+`mcap.writer.Writer` writes the header (profile ``ros2``), schemas,
+channels, metadata records, zstd chunks with their CRCs, message indexes,
+chunk indexes, statistics, summary offsets and the footer CRC. Its public
+`add_message` costs several microseconds per message in Python, so
+`_BlockWriter` adds one more entry point, `add_block`: message records
+already serialised (by numpy, in the recorder) plus their message index as
+arrays. It reaches into the writer's chunk builder and statistics (private
+in mcap 1.x); when those are not there (another mcap version), it falls
+back to `add_message` record by record, slower but with the same bytes.
+Schemas and channels are written before the first chunk, outside it, so a
+file cut short by a crash still names its topics.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import zlib
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+import yaml
+import zstandard
+from mcap._chunk_builder import ChunkBuilder
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import Chunk, ChunkIndex
+from mcap.writer import CompressionType, IndexType, Writer
+
+from .bag_layout import typestore
+
+__all__ = ['BagFile', 'rosbag2_info', 'LIBRARY']
+
+LIBRARY = 'halfcar-bag-writer (mcap-python)'
+_REC = struct.Struct('<BQHIQQ')  # message record head: opcode, length, channel, sequence, times
+_PRIVATE = ('statistics', 'maybe_finalize_chunk', 'flush', 'record_builder', 'stream',
+            'enable_crcs', 'index_types', 'chunk_indices')
+
+
+class _ArrayIndex:
+    """A message index record from arrays of log times and chunk offsets."""
+
+    def __init__(self, channel_id: int, times: np.ndarray, offsets: np.ndarray):
+        self.channel_id = channel_id
+        self.records = np.column_stack((times, offsets)).astype('<u8')
+
+    def write(self, stream: RecordBuilder) -> None:
+        pairs = self.records.tobytes()
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(pairs))
+        stream.write(pairs)
+        stream.finish_record()
+
+
+class _BlockChunkBuilder(ChunkBuilder):
+    """The writer's chunk builder, holding records as byte pieces and indexes as arrays."""
+
+    def __init__(self) -> None:  # noqa: D107 - the parent's attributes, kept in arrays
+        self.reset()
+
+    @property
+    def count(self) -> int:
+        return self._size
+
+    @property
+    def message_indices(self) -> dict[int, _ArrayIndex]:
+        return {cid: _ArrayIndex(cid, np.concatenate([t for t, _ in parts]),
+                                 np.concatenate([o for _, o in parts]))
+                for cid, parts in sorted(self._index.items())}
+
+    def end(self) -> bytes:
+        return b''.join(self._pieces)
+
+    def _append_record(self, record) -> None:
+        rb = RecordBuilder()
+        record.write(rb)
+        data = rb.end()
+        self._pieces.append(data)
+        self._size += len(data)
+
+    def add_channel(self, channel) -> None:
+        self._append_record(channel)
+
+    def add_schema(self, schema) -> None:
+        self._append_record(schema)
+
+    def add_message(self, message) -> None:
+        rb = RecordBuilder()
+        message.write(rb)
+        t = np.array([message.log_time], np.uint64)
+        self.add_block(rb.end(), {message.channel_id: (t, np.zeros(1, np.uint64))},
+                       message.log_time, message.log_time, 1)
+
+    def add_block(self, data, index, start: int, end: int, n: int) -> None:
+        """Append records `data` (bytes-like); `index` maps channel -> (log times, offsets)."""
+        base = np.uint64(self._size)
+        self._pieces.append(data)
+        self._size += memoryview(data).nbytes
+        for cid, (t, off) in index.items():
+            self._index.setdefault(cid, []).append((t, off.astype(np.uint64) + base))
+        if self.num_messages == 0:
+            self.message_start_time, self.message_end_time = start, end
+        else:
+            self.message_start_time = min(self.message_start_time, start)
+            self.message_end_time = max(self.message_end_time, end)
+        self.num_messages += n
+
+    def reset(self) -> None:
+        self._pieces: list = []
+        self._size = 0
+        self._index: dict[int, list] = {}
+        self.message_start_time = 0
+        self.message_end_time = 0
+        self.num_messages = 0
+
+
+class _BlockWriter(Writer):
+    """`mcap.writer.Writer` with `add_block` (see the module docstring)."""
+
+    def __init__(self, stream, chunk_size: int, compression: CompressionType, level: int = 1):
+        super().__init__(stream, chunk_size=chunk_size, compression=compression)
+        self.bulk = (isinstance(getattr(self, '_Writer__chunk_builder', None), ChunkBuilder)
+                     and all(hasattr(self, '_Writer__' + a) for a in _PRIVATE))
+        if self.bulk:
+            self._Writer__chunk_builder = _BlockChunkBuilder()
+            self._zstd = (zstandard.ZstdCompressor(level=level)
+                          if compression == CompressionType.ZSTD else None)
+
+    def _Writer__finalize_chunk(self):
+        """The library's chunk finalisation, with a reusable zstd compressor at our level.
+
+        mcap 1.x compresses every chunk at zstd level 3 with a new compressor;
+        level 1 is about twice as fast here for the same size within 4 %.
+        Only used when `bulk` (the private names below exist); else the library's own.
+        """
+        if not self.bulk:
+            return Writer._Writer__finalize_chunk(self)
+        builder = self._Writer__chunk_builder
+        if not builder or builder.num_messages == 0:
+            return
+        self._Writer__statistics.chunk_count += 1
+        data = builder.end()
+        packed = self._zstd.compress(data) if self._zstd is not None else data
+        chunk = Chunk(compression='zstd' if self._zstd is not None else '', data=packed,
+                      message_start_time=builder.message_start_time,
+                      message_end_time=builder.message_end_time,
+                      uncompressed_crc=zlib.crc32(data) if self._Writer__enable_crcs else 0,
+                      uncompressed_size=len(data))
+        rb, stream = self._Writer__record_builder, self._Writer__stream
+        self._Writer__flush()
+        start = stream.tell()
+        chunk.write(rb)
+        index = ChunkIndex(message_start_time=chunk.message_start_time,
+                           message_end_time=chunk.message_end_time, chunk_start_offset=start,
+                           chunk_length=rb.count, message_index_offsets={},
+                           message_index_length=0, compression=chunk.compression,
+                           compressed_size=len(packed), uncompressed_size=len(data))
+        self._Writer__flush()
+        index_start = stream.tell()
+        if self._Writer__index_types & IndexType.MESSAGE:
+            for cid, mi in builder.message_indices.items():
+                index.message_index_offsets[cid] = index_start + rb.count
+                mi.write(rb)
+        index.message_index_length = rb.count
+        self._Writer__flush()
+        self._Writer__chunk_indices.append(index)
+        builder.reset()
+
+    def outside_chunks(self, register, *args):
+        """Call `register` (a schema or channel) so that its record goes before the chunk."""
+        if not self.bulk:
+            return register(*args)
+        builder, self._Writer__chunk_builder = self._Writer__chunk_builder, None
+        try:
+            return register(*args)
+        finally:
+            self._Writer__chunk_builder = builder
+
+    @property
+    def chunk_count(self) -> int:
+        """Chunks written so far (-1 when unknown, in the fallback)."""
+        return self._Writer__statistics.chunk_count if self.bulk else -1
+
+    @property
+    def pending(self) -> int:
+        """Bytes in the chunk being filled."""
+        return self._Writer__chunk_builder.count if self.bulk else 0
+
+    def add_block(self, data: bytes, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
+                  start: int, end: int) -> None:
+        """Add the message records `data` with their `index` (log times, offsets in `data`)."""
+        n = sum(len(t) for t, _ in index.values())
+        if not self.bulk:
+            self._add_one_by_one(data)
+            return
+        st = self._Writer__statistics
+        st.message_start_time = start if st.message_count == 0 else min(
+            st.message_start_time, start)
+        st.message_end_time = max(st.message_end_time, end)
+        for cid, (t, _) in index.items():
+            st.channel_message_counts[cid] += len(t)
+        st.message_count += n
+        self._Writer__chunk_builder.add_block(data, index, start, end, n)
+        self._Writer__maybe_finalize_chunk()
+
+    def _add_one_by_one(self, data: bytes) -> None:
+        pos, view = 0, memoryview(data)
+        while pos < len(data):
+            _, length, cid, seq, log, pub = _REC.unpack_from(data, pos)
+            self.add_message(cid, log, bytes(view[pos + _REC.size:pos + 9 + length]), pub, seq)
+            pos += 9 + length
+
+
+def rosbag2_info(file_name: str, topics: list[dict], start: int, end: int,
+                 custom_data: Mapping[str, str] | None) -> dict:
+    """The ``rosbag2_bagfile_information`` of a one-file MCAP bag (metadata version 9).
+
+    `topics` holds per topic ``name``, ``type``, ``serialization_format``,
+    ``offered_qos_profiles`` (list), ``type_description_hash`` and ``message_count``.
+    """
+    count = sum(t['message_count'] for t in topics)
+    duration = max(0, end - start)
+    return {
+        'version': 9,
+        'storage_identifier': 'mcap',
+        'relative_file_paths': [file_name],
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': count,
+        'topics_with_message_count': [
+            {'topic_metadata': {k: t[k] for k in (
+                'name', 'type', 'serialization_format', 'offered_qos_profiles',
+                'type_description_hash')}, 'message_count': t['message_count']}
+            for t in topics],
+        'compression_format': '',
+        'compression_mode': '',
+        'files': [{'path': file_name, 'starting_time': {'nanoseconds_since_epoch': start},
+                   'duration': {'nanoseconds': duration}, 'message_count': count}],
+        'custom_data': dict(custom_data) if custom_data else None,
+        'ros_distro': 'jazzy',
+    }
+
+
+class BagFile:
+    """``DIR/NAME_0.mcap`` and, on `close`, ``DIR/metadata.yaml`` (a rosbag2 bag).
+
+    Parameters
+    ----------
+    directory : Path
+        Existing directory to write into (the temporary directory of a `BagTarget`).
+    name : str
+        Bag name; the file is ``NAME_0.mcap``.
+    chunk_size : int
+        Uncompressed chunk size [bytes]; each finished chunk is flushed to the OS.
+    compress : bool
+        zstd chunks (the mcap writer's default level).
+    """
+
+    def __init__(self, directory: Path, name: str, chunk_size: int = 768 * 1024,
+                 compress: bool = True):
+        self.directory = Path(directory)
+        self.file_name = f'{name}_0.mcap'
+        self._stream = (self.directory / self.file_name).open('xb')
+        self.writer = _BlockWriter(self._stream, chunk_size,
+                                   CompressionType.ZSTD if compress else CompressionType.NONE)
+        self.writer.start(profile='ros2', library=LIBRARY)
+        self._schemas: dict[str, int] = {}
+        self.topics: dict[int, dict] = {}
+        self._start, self._end = None, None
+        self._chunks = 0
+
+    def add_topic(self, topic: str, msgtype: str, *, msgdef: str | None = None,
+                  schema_encoding: str = 'ros2msg', qos_text: str = '',
+                  type_hash: str | None = None, serialization_format: str = 'cdr') -> int:
+        """Register a topic (schema once per type, full definition); return its channel id."""
+        w = self.writer
+        if msgdef is None:
+            msgdef, _ = typestore().generate_msgdef(msgtype, ros_version=2)
+        if type_hash is None:
+            type_hash = typestore().hash_rihs01(msgtype)
+        if msgtype not in self._schemas:
+            self._schemas[msgtype] = w.outside_chunks(w.register_schema, msgtype,
+                                                      schema_encoding, msgdef.encode())
+        meta = {'offered_qos_profiles': qos_text, 'topic_type_hash': type_hash}
+        cid = w.outside_chunks(w.register_channel, topic, serialization_format,
+                               self._schemas[msgtype], meta)
+        try:
+            qos = yaml.safe_load(qos_text) if qos_text else []
+        except yaml.YAMLError:
+            qos = []
+        self.topics[cid] = {'name': topic, 'type': msgtype,
+                            'serialization_format': serialization_format,
+                            'offered_qos_profiles': qos if isinstance(qos, list) else [],
+                            'type_description_hash': type_hash, 'message_count': 0}
+        w.flush()
+        return cid
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """A metadata record (written at once, outside any chunk)."""
+        self.writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+        self._stream.flush()
+
+    def add_block(self, data: bytes, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
+                  start: int, end: int) -> None:
+        """Message records `data` with their per-channel (log times, offsets in `data`)."""
+        for cid, (t, _) in index.items():
+            self.topics[cid]['message_count'] += len(t)
+        self._start = start if self._start is None else min(self._start, start)
+        self._end = end if self._end is None else max(self._end, end)
+        self.writer.add_block(data, index, start, end)
+        chunks = self.writer.chunk_count
+        if chunks != self._chunks:  # a finished chunk reaches the OS (a hard kill keeps it)
+            self._chunks = chunks
+            self._stream.flush()
+
+    @property
+    def pending(self) -> int:
+        """Bytes in the chunk being filled."""
+        return self.writer.pending
+
+    def close(self, custom_data: Mapping[str, str] | None = None) -> dict:
+        """Write the ``rosbag2`` metadata record, the summary, footer and metadata.yaml."""
+        info = rosbag2_info(self.file_name, list(self.topics.values()), self._start or 0,
+                            self._end or 0, custom_data)
+        self.writer.flush()
+        self.writer.add_metadata('rosbag2', {
+            'serialized_metadata': yaml.safe_dump(info, default_flow_style=False)})
+        self.writer.finish()
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+        self._stream.close()
+        meta = self.directory / 'metadata.yaml'
+        with meta.open('w') as f:
+            yaml.safe_dump({'rosbag2_bagfile_information': info}, f, default_flow_style=False)
+            f.flush()
+            os.fsync(f.fileno())
+        return info
+
+    def abort(self) -> None:
+        """Close the file as it is."""
+        if not self._stream.closed:
+            self._stream.close()

@@ -1,0 +1,215 @@
+"""What a halfcar bag holds, shared by the writer, the reader and the recovery tool.
+
+The seven topics of SPEC section 2, their QoS, the rosbags typestore that is
+the reference serialiser, and the fixed byte layout of each topic's CDR
+payload as this project writes it (`TopicLayout`): where the stamp and each
+value sit, found by serialising sentinel values through rosbags. The writer
+fills that layout with numpy; the reader checks its constant bytes and
+gathers the values back, so both stay byte-identical to ``serialize_cdr``.
+
+Frames: ``body/accel`` has frame ``body`` (SPEC section 2); every
+``JointState`` has an empty frame_id, the ROS convention for joint states.
+JointState arrays that a topic does not use are empty.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Mapping
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import yaml
+from rosbags.typesys import Stores, get_typestore
+
+from .topics import JOINT_NAMES, STATE_NAMES, TOPICS
+
+__all__ = ['TOPICS', 'JOINT_NAMES', 'STATE_NAMES', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID',
+           'JS_FIELDS', 'SOURCES', 'BagError', 'BagWarning', 'typestore', 'serialize',
+           'n_values', 'TopicLayout', 'bag_file_name', 'qos_profiles', 'QOS_TEXT']
+
+ACCEL_FRAME_ID = 'body'
+JOINT_FRAME_ID = ''
+
+JS_FIELDS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    # topic -> (joint names, JointState arrays filled), SPEC section 2
+    'road/profile': (JOINT_NAMES, ('position', 'velocity')),
+    'body/corners': (JOINT_NAMES, ('position', 'velocity', 'effort')),
+    'suspension/deflection': (JOINT_NAMES, ('position', 'velocity')),
+    'tyre/load': (JOINT_NAMES, ('position', 'effort')),
+    'state': (STATE_NAMES, ('position', 'velocity')),
+    'actuator/force': (JOINT_NAMES, ('effort',)),
+}
+
+SOURCES: Mapping[str, tuple[str, ...]] = {
+    # topic -> the RunData fields its values come from, in payload order
+    'road/profile': ('road', 'road_rate'),
+    'body/accel': ('heave_acc', 'pitch_acc'),
+    'body/corners': ('corner_pos', 'corner_vel', 'corner_acc'),
+    'suspension/deflection': ('deflection', 'deflection_rate'),
+    'tyre/load': ('tyre_deflection', 'tyre_load'),
+    'state': ('position', 'velocity'),
+    'actuator/force': ('force',),
+}
+
+_INF = {'sec': 9223372036, 'nsec': 854775807}  # RMW_DURATION_INFINITE, as Jazzy writes it
+
+
+def qos_profiles() -> list[dict]:
+    """Offered QoS of every topic, rosbag2 metadata version 9: reliable, keep-last 10."""
+    return [{'avoid_ros_namespace_conventions': False, 'deadline': dict(_INF), 'depth': 10,
+             'durability': 'volatile', 'history': 'keep_last', 'lifespan': dict(_INF),
+             'liveliness': 'automatic', 'liveliness_lease_duration': dict(_INF),
+             'reliability': 'reliable'}]
+
+
+QOS_TEXT = yaml.safe_dump(qos_profiles(), default_flow_style=False).strip()
+"""The same QoS as the YAML string stored in channel metadata ``offered_qos_profiles``."""
+
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+class BagError(ValueError):
+    """A bag that cannot be read or written: one line naming the file and what is wrong."""
+
+
+class BagWarning(UserWarning):
+    """A bag was read only in part (damage, truncation, incomplete stamps)."""
+
+
+def typestore():
+    """Return the rosbags typestore used for (de)serialisation (``ROS2_JAZZY``)."""
+    return _TYPESTORE
+
+
+def bag_file_name(path: str | Path) -> str:
+    """Name of the single MCAP file of bag directory `path`: ``NAME_0.mcap``."""
+    return f'{Path(path).name}_0.mcap'
+
+
+def n_values(topic: str) -> int:
+    """Number of float values one message of `topic` carries."""
+    if topic == 'body/accel':
+        return 2
+    names, filled = JS_FIELDS[topic]
+    return len(names) * len(filled)
+
+
+def _message(topic: str, sec: int, nsec: int, values: list[float]):
+    ts = _TYPESTORE.types
+    header = ts['std_msgs/msg/Header'](
+        stamp=ts['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec),
+        frame_id=ACCEL_FRAME_ID if topic == 'body/accel' else JOINT_FRAME_ID)
+    if topic == 'body/accel':
+        v3 = ts['geometry_msgs/msg/Vector3']
+        return ts['geometry_msgs/msg/AccelStamped'](header=header, accel=ts[
+            'geometry_msgs/msg/Accel'](linear=v3(x=0.0, y=0.0, z=values[0]),
+                                       angular=v3(x=0.0, y=values[1], z=0.0)))
+    names, filled = JS_FIELDS[topic]
+    n = len(names)
+    arrays = {k: np.empty(0) for k in ('position', 'velocity', 'effort')}
+    for i, k in enumerate(filled):
+        arrays[k] = np.array(values[i * n:(i + 1) * n], dtype=float)
+    return ts['sensor_msgs/msg/JointState'](header=header, name=list(names), **arrays)
+
+
+def serialize(topic: str, stamp_ns: int, values) -> bytes:
+    """CDR bytes of `topic` through rosbags' serialiser (the reference for the layouts).
+
+    `values` are the variable fields in recording order: ``[heave, pitch]`` for
+    ``body/accel``, else the filled JointState arrays one after the other.
+    """
+    sec, nsec = divmod(int(stamp_ns), 10**9)
+    msg = _message(topic, sec, nsec, [float(v) for v in values])
+    return bytes(_TYPESTORE.serialize_cdr(msg, TOPICS[topic]))
+
+
+def _sentinels(n: int, start: int) -> list[float]:
+    # distinct doubles whose 8 bytes cannot occur by accident in a small message
+    return [struct.unpack('<d', struct.pack('<Q', 0x7FF5A5A500000000 | ((start + i) << 8)
+                                            | 0x5A))[0] for i in range(n)]
+
+
+class TopicLayout:
+    """Byte layout of one topic's CDR payload as this project writes it.
+
+    Attributes
+    ----------
+    size : int
+        Payload length [bytes].
+    template : ndarray of uint8, shape (size,)
+        The payload with zero stamp and zero values.
+    stamp : int
+        Offset of ``header.stamp`` (int32 sec, uint32 nanosec).
+    values : ndarray of int, shape (n_values,)
+        Offset of each float64 value, in recording order.
+    groups : list of (RunData field, offset, width)
+        The values grouped by the `SOURCES` field they come from (contiguous).
+    const : ndarray of bool, shape (size,)
+        True where the byte is the same in every message.
+    """
+
+    def __init__(self, topic: str):
+        sec, nsec = 0x5AA5A55A, 0x3A5A5A5A  # nanosec < 1e9
+        vals = _sentinels(n_values(topic), 1)
+        payload = serialize(topic, sec * 10**9 + nsec, vals)
+        self.size = len(payload)
+        self.stamp = payload.index(struct.pack('<iI', sec, nsec))
+        offsets = []
+        for v in vals:
+            pat = struct.pack('<d', v)
+            if payload.count(pat) != 1:
+                raise AssertionError(f'{topic}: sentinel found {payload.count(pat)} times')
+            offsets.append(payload.index(pat))
+        self.values = np.array(offsets)
+        variable = np.zeros(self.size, bool)
+        variable[self.stamp:self.stamp + 8] = True
+        for o in offsets:
+            variable[o:o + 8] = True
+        self.const = ~variable
+        tpl = np.frombuffer(payload, np.uint8).copy()
+        tpl[variable] = 0
+        self.template = tpl
+        self.groups = []
+        k = 0
+        for name in SOURCES[topic]:
+            width = 1 if name in ('heave_acc', 'pitch_acc') else (
+                4 if name in ('position', 'velocity') else 2)
+            first = offsets[k]
+            if offsets[k:k + width] != list(range(first, first + 8 * width, 8)):
+                raise AssertionError(f'{topic}: {name} is not contiguous')
+            self.groups.append((name, first, width))
+            k += width
+
+    def decode(self, buf: np.ndarray, starts: np.ndarray):
+        """Stamps [ns] and values (n, k) of payloads at byte offsets `starts` of `buf`.
+
+        Returns None if any payload differs from the layout in a constant byte
+        (another writer's frame_id or joint order: decode those one by one).
+        """
+        n, size = len(starts), self.size
+        step = int(starts[1] - starts[0]) if n > 1 else size
+        if n and step >= size and int(starts[0]) + step * (n - 1) + size <= len(buf) and (
+                n < 3 or np.all(np.diff(starts) == step)):
+            rows = np.lib.stride_tricks.as_strided(buf[int(starts[0]):], shape=(n, size),
+                                                   strides=(step, 1), writeable=False)
+        else:
+            rows = buf[starts[:, None] + np.arange(size)]
+        if ((rows != self.template) & self.const).any():
+            return None
+        st = rows[:, self.stamp:self.stamp + 8].copy()
+        sec = st[:, :4].copy().view('<i4')[:, 0].astype(np.int64)
+        nsec = st[:, 4:].copy().view('<u4')[:, 0].astype(np.int64)
+        values = np.empty((n, len(self.values)))
+        k = 0
+        for _, off, width in self.groups:
+            values[:, k:k + width] = rows[:, off:off + 8 * width].copy().view('<f8')
+            k += width
+        return sec * 10**9 + nsec, values
+
+
+@lru_cache(maxsize=None)
+def layout(topic: str) -> TopicLayout:
+    """The (cached) `TopicLayout` of `topic`."""
+    return TopicLayout(topic)

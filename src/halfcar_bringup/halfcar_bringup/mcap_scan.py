@@ -1,0 +1,272 @@
+"""A forward scan of an MCAP file that survives damage: chunk by chunk, bounded memory.
+
+Yields each complete, CRC-checked chunk with the byte offsets of its message
+records per channel, found from the chunk's message indexes with numpy when
+they tile the chunk exactly, else by walking its records. A chunk that fails
+its CRC or does not decompress is skipped; a record whose length runs past
+the end (truncation, a flipped length) ends the scan, or, when the file's
+summary is intact, the scan resumes at the next chunk the summary lists.
+Every such event is kept in `damage` as ``(byte offset, what was lost)``.
+Schemas and channels come from the summary when its CRC holds, else from
+the records met on the way (a file cut short by a crash has no summary).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .bag_layout import BagError
+
+__all__ = ['McapScan', 'Chunk', 'MAGIC']
+
+MAGIC = b'\x89MCAP0\r\n'
+_SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MSG_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
+_FOOTER, _CHUNK_INDEX, _METADATA, _DATA_END = 0x02, 0x08, 0x0C, 0x0F
+_MAX_OP = 0x10
+_MAX_CHUNK = 1 << 28  # uncompressed chunk bytes accepted (a flipped size must not eat memory)
+
+
+def _string(buf, pos: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from('<I', buf, pos)
+    if pos + 4 + n > len(buf):
+        raise ValueError('string runs past its record')
+    return bytes(buf[pos + 4:pos + 4 + n]).decode(), pos + 4 + n
+
+
+def _string_map(buf, pos: int) -> tuple[dict[str, str], int]:
+    (n,) = struct.unpack_from('<I', buf, pos)
+    end, pos, out = pos + 4 + n, pos + 4, {}
+    if end > len(buf):
+        raise ValueError('map runs past its record')
+    while pos < end:
+        k, pos = _string(buf, pos)
+        v, pos = _string(buf, pos)
+        out[k] = v
+    return out, end
+
+
+@dataclass
+class Chunk:
+    """One good chunk: its decompressed records and per channel the message record offsets."""
+
+    offset: int
+    data: np.ndarray
+    messages: dict[int, np.ndarray]
+
+
+@dataclass
+class McapScan:
+    """Scan state of one MCAP file (see the module docstring)."""
+
+    path: Path
+    schemas: dict[int, tuple[str, str, str]] = field(default_factory=dict)
+    """schema id -> (name, encoding, definition)"""
+    channels: dict[int, dict] = field(default_factory=dict)
+    """channel id -> {topic, schema_id, encoding, metadata}"""
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    damage: list[tuple[int, str]] = field(default_factory=list)
+    summary_ok: bool = False
+    closed: bool = False
+    """the file has a data-end record (a writer finished it)"""
+
+    def __post_init__(self):
+        self.path = Path(self.path)
+        self._chunk_offsets: list[int] = []
+        self._summary_channels: dict[int, dict] = {}
+
+    # -- records
+    def _record(self, op: int, body, offset: int, summary: bool = False) -> None:
+        try:
+            if op == _SCHEMA:
+                (sid,) = struct.unpack_from('<H', body, 0)
+                name, p = _string(body, 2)
+                enc, p = _string(body, p)
+                (n,) = struct.unpack_from('<I', body, p)
+                self.schemas.setdefault(sid, (name, enc, bytes(body[p + 4:p + 4 + n]).decode()))
+            elif op == _CHANNEL:
+                cid, sid = struct.unpack_from('<HH', body, 0)
+                topic, p = _string(body, 4)
+                enc, p = _string(body, p)
+                meta, _ = _string_map(body, p)
+                ch = {'topic': topic, 'schema_id': sid, 'encoding': enc, 'metadata': meta}
+                if summary:
+                    self._summary_channels[cid] = ch
+                elif cid in self._summary_channels and self._summary_channels[cid] != ch:
+                    self.damage.append((offset, f'channel record {cid} differs from the summary '
+                                                '(used the summary)'))
+                self.channels.setdefault(cid, ch)
+            elif op == _METADATA:
+                name, p = _string(body, 0)
+                meta, _ = _string_map(body, p)
+                self.metadata[name] = meta
+            elif op == _CHUNK_INDEX and summary:
+                (start,) = struct.unpack_from('<Q', body, 16)
+                self._chunk_offsets.append(start)
+        except (struct.error, ValueError, UnicodeDecodeError):
+            self.damage.append((offset, f'unreadable record (opcode {op:#04x})'))
+
+    def _read_summary(self, f, size: int) -> None:
+        """Schemas, channels and chunk offsets from the summary, if its CRC holds."""
+        if size < 8 + 9 + 20 + 8:
+            return
+        f.seek(size - 8 - 29)
+        tail = f.read(29 + 8)
+        if tail[29:] != MAGIC:
+            return
+        op, length, start, _, crc = struct.unpack_from('<BQQQI', tail, 0)
+        if op != _FOOTER or length != 20 or not 8 < start < size - 37:
+            self.damage.append((size - 37, 'footer damaged (summary not used)'))
+            return
+        f.seek(start)
+        summary = f.read(size - 37 - start)
+        if crc and zlib.crc32(tail[:25], zlib.crc32(summary)) != crc:
+            self.damage.append((start, 'summary failed its CRC (not used)'))
+            return
+        pos, records = 0, []
+        while pos + 9 <= len(summary):
+            sop, slen = struct.unpack_from('<BQ', summary, pos)
+            if pos + 9 + slen > len(summary):
+                break
+            records.append((sop, memoryview(summary)[pos + 9:pos + 9 + slen], start + pos))
+            pos += 9 + slen
+        for sop, body, off in records:
+            self._record(sop, body, off, summary=True)
+        self.summary_ok = True
+
+    # -- chunks
+    def _open_chunk(self, body, offset: int):
+        """Decompressed, CRC-checked records of a chunk record, or None (damage noted)."""
+        try:
+            t0, t1, usize, crc = struct.unpack_from('<QQQI', body, 0)
+            comp, p = _string(body, 28)
+            (csize,) = struct.unpack_from('<Q', body, p)
+            payload = bytes(body[p + 8:p + 8 + csize])
+            if len(payload) != csize or usize > _MAX_CHUNK:
+                raise ValueError('size fields')
+            if comp == 'zstd':
+                import zstandard
+                raw = zstandard.ZstdDecompressor().decompress(payload, max_output_size=usize)
+            elif comp == 'lz4':
+                import lz4.frame
+                raw = lz4.frame.decompress(payload)
+            elif comp == '':
+                raw = payload
+            else:
+                raise ValueError(f'compression {comp!r}')
+            if len(raw) != usize or (crc and zlib.crc32(raw) != crc):
+                raise ValueError('CRC')
+        except Exception as exc:  # noqa: BLE001 - any failure of this chunk is damage
+            span = ''
+            try:
+                span = f', log time {t0 / 1e9:.3f}-{t1 / 1e9:.3f} s'
+            except NameError:
+                pass
+            self.damage.append((offset, f'chunk lost ({type(exc).__name__}: {exc}{span})'))
+            return None
+        return raw
+
+    def _messages(self, raw: bytes, index: dict[int, np.ndarray], offset: int):
+        """Per channel, the offsets of the message records of chunk `raw`."""
+        buf = np.frombuffer(raw, np.uint8)
+        if index:
+            offs = np.concatenate(list(index.values()))
+            order = np.argsort(offs, kind='stable')
+            s = offs[order]
+            if (len(s) and s[0] == 0 and int(s[-1]) + 9 <= len(buf)
+                    and np.all(s[1:] > s[:-1])):
+                head = np.frombuffer(raw, np.uint8)
+                lens = head[s[:, None] + np.arange(1, 9)].copy().view('<u8')[:, 0]
+                ends = s + 9 + lens
+                if (np.all(head[s] == _MESSAGE) and np.all(ends[:-1] == s[1:])
+                        and int(ends[-1]) == len(buf)):
+                    cids = head[s[:, None] + np.arange(9, 11)].copy().view('<u2')[:, 0]
+                    out = {}
+                    for cid, o in index.items():
+                        if not np.all(cids[np.searchsorted(s, o)] == cid):
+                            break
+                        out[cid] = np.sort(o).astype(np.int64)
+                    else:
+                        return buf, out
+        out: dict[int, list[int]] = {}
+        pos = 0
+        while pos + 9 <= len(raw):
+            op, length = struct.unpack_from('<BQ', raw, pos)
+            if pos + 9 + length > len(raw):
+                self.damage.append((offset, 'chunk records overrun the chunk (rest dropped)'))
+                break
+            if op == _MESSAGE and length >= 22:
+                (cid,) = struct.unpack_from('<H', raw, pos + 9)
+                out.setdefault(cid, []).append(pos)
+            elif op in (_SCHEMA, _CHANNEL):
+                self._record(op, memoryview(raw)[pos + 9:pos + 9 + length], offset)
+            pos += 9 + length
+        return buf, {cid: np.array(v, np.int64) for cid, v in out.items()}
+
+    def chunks(self):
+        """Yield every good `Chunk` in file order (see the module docstring)."""
+        try:
+            f = self.path.open('rb')
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot open: {exc.strerror}') from None
+        with f:
+            f.seek(0, 2)
+            size = f.tell()
+            f.seek(0)
+            if f.read(8) != MAGIC:
+                raise BagError(f'{self.path}: not an MCAP file (bad magic at byte 0)')
+            self._read_summary(f, size)
+            resume = sorted(self._chunk_offsets)
+            pos, pending = 8, None
+            while True:
+                f.seek(pos)
+                head = f.read(9)
+                op = length = None
+                if len(head) == 9:
+                    op, length = struct.unpack('<BQ', head)
+                if op is not None and op == _MSG_INDEX and pending is not None and \
+                        pos + 9 + length <= size and length >= 6:
+                    body = f.read(length)
+                    (cid, n) = struct.unpack_from('<HI', body, 0)
+                    if n % 16 == 0 and 6 + n <= len(body):
+                        pairs = np.frombuffer(body, '<u8', n // 8, 6).reshape(-1, 2)
+                        pending[2][cid] = pairs[:, 1].astype(np.int64)
+                    pos += 9 + length
+                    continue
+                if pending is not None:
+                    raw, off, index = pending
+                    pending = None
+                    buf, msgs = self._messages(raw, index, off)
+                    yield Chunk(off, buf, msgs)
+                if op is None:
+                    if len(head):
+                        self.damage.append((pos, f'file cut short inside a record header '
+                                                 f'({size - pos} bytes left)'))
+                    break
+                if op == 0 or op > _MAX_OP or pos + 9 + length > size:
+                    nxt = [o for o in resume if o > pos]
+                    what = ('file ends inside a record (cut short)' if op and op <= _MAX_OP
+                            else f'unreadable record (opcode {op:#04x})')
+                    if nxt:
+                        self.damage.append((pos, f'{what}; resumed at byte {nxt[0]} from the '
+                                                 'summary'))
+                        pos = nxt[0]
+                        continue
+                    self.damage.append((pos, f'{what}: the rest of the file '
+                                             f'({size - pos} bytes) is lost'))
+                    break
+                if op in (_DATA_END, _FOOTER):
+                    self.closed = True
+                    break
+                body = f.read(length)
+                if op == _CHUNK:
+                    raw = self._open_chunk(body, pos)
+                    if raw is not None:
+                        pending = (raw, pos, {})
+                else:
+                    self._record(op, body, pos)
+                pos += 9 + length
