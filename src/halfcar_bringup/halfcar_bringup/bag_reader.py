@@ -33,13 +33,14 @@ __all__ = ['iter_blocks', 'read_bag', 'read_metadata', 'iter_messages', 'bag_fil
            'BagError', 'BagWarning']
 
 _MAX_YAML = 16 << 20
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml when there
 
 
 def _load_metadata(meta: Path) -> dict:
     try:
         if meta.stat().st_size > _MAX_YAML:
             raise BagError(f'{meta}: malformed metadata.yaml: larger than 16 MiB')
-        info = yaml.safe_load(meta.read_text())
+        info = yaml.load(meta.read_text(), Loader=_LOADER)
     except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise BagError(f'{meta}: malformed metadata.yaml ({first})') from None
@@ -177,6 +178,24 @@ class _Aligner:
         self.count = {rel: 0 for rel in TOPICS}
         self.dropped = self.duplicates = self.emitted = 0
 
+    def add_chunk(self, decoded: dict) -> RunData | None:
+        """Take one chunk's decoded topics; when all share stamps, as ours do, emit at once."""
+        if len(decoded) == len(TOPICS) and not any(len(s) for s, _ in self.pending.values()):
+            s0 = decoded['road/profile'][0]
+            prev = [x for x in self.last.values() if x is not None]
+            if (len(s0) and np.all(s0[1:] > s0[:-1]) and (not prev or s0[0] > max(prev))
+                    and all(np.array_equal(s, s0) for s, _ in decoded.values())):
+                for rel in TOPICS:
+                    if self.first[rel] is None:
+                        self.first[rel] = int(s0[0])
+                    self.count[rel] += len(s0)
+                    self.last[rel] = int(s0[-1])
+                self.emitted += len(s0)
+                return _run_data(s0, {rel: v for rel, (_, v) in decoded.items()})
+        for rel, (stamps, values) in decoded.items():
+            self.add(rel, stamps, values)
+        return self.take()
+
     def add(self, rel: str, stamps: np.ndarray, values: np.ndarray) -> None:
         if not len(stamps):
             return
@@ -278,11 +297,18 @@ def _iter_file(file: Path, namespace, info) -> Iterator[RunData]:
                 out[cid] = rel
         return out
 
-    def feed(chunk):
+    def feed(chunk) -> RunData | None:
+        decoded: dict = {}
         for cid, rel in chosen.items():
             rec = chunk.messages.get(cid)
             if rec is not None and len(rec):
-                align.add(rel, *_decode(rel, chunk.data, rec, scan, chunk.offset))
+                s, v = _decode(rel, chunk.data, rec, scan, chunk.offset)
+                if rel in decoded:  # one topic on several channels
+                    s0, v0 = decoded[rel]
+                    order = np.argsort(np.concatenate((s0, s)), kind='stable')
+                    s, v = np.concatenate((s0, s))[order], np.concatenate((v0, v))[order]
+                decoded[rel] = (s, v)
+        return align.add_chunk(decoded)
 
     try:
         for chunk in scan.chunks():
@@ -292,10 +318,11 @@ def _iter_file(file: Path, namespace, info) -> Iterator[RunData]:
                     waiting.append(chunk)
                     continue
                 for old in waiting:
-                    feed(old)
+                    block = feed(old)
+                    if block is not None:
+                        yield block
                 waiting.clear()
-            feed(chunk)
-            block = align.take()
+            block = feed(chunk)
             if block is not None:
                 yield block
         if chosen is None:
@@ -308,7 +335,9 @@ def _iter_file(file: Path, namespace, info) -> Iterator[RunData]:
                     extra = f' ({_damage_line(file, scan)})' if scan.damage else ''
                     raise BagError(f'{err}{extra}') from None
             for old in waiting:
-                feed(old)
+                block = feed(old)
+                if block is not None:
+                    yield block
         block = align.take(final=True)
         if block is not None:
             yield block

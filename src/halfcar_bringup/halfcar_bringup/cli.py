@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -70,13 +70,15 @@ def run_metadata(spec: RunSpec) -> dict[str, str]:
     }
 
 
-def prepare_bag_dir(path: Path) -> None:
-    """Make room for a new bag at `path`, replacing an earlier bag of the same name only."""
-    if path.exists():
-        if not (path / 'metadata.yaml').exists() and not any(path.glob('*.mcap')):
-            raise CliError(f'{path} exists and is not a bag: refusing to overwrite it')
-        shutil.rmtree(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def prepare_bag_dir(path: Path, force: bool = False) -> None:
+    """Refuse (one line) a bag target that exists unless `force`; nothing is deleted here.
+
+    The recorder writes beside the target and replaces it only once the new bag
+    is finalised (`bag_dir.BagTarget`), so a run that fails leaves the old bag.
+    """
+    from .bag_dir import check_target
+
+    check_target(path, force)
 
 
 class StopFlag:
@@ -121,13 +123,14 @@ class Progress:
             print(f'{self.label}: {100.0 * t / self.duration:3.0f} %', file=self.stream, flush=True)
 
 
-def record_run(spec: RunSpec, bag: Path, quiet: bool = False, should_stop=None):
+def record_run(spec: RunSpec, bag: Path, quiet: bool = False, should_stop=None,
+               force: bool = False):
     """Run `spec`, record it to `bag`; returns (metrics, stats)."""
-    from .bagio import BagRecorder
+    from .bag_writer import BagRecorder
     from .scenarios import simulate
 
-    prepare_bag_dir(bag)
-    with BagRecorder(bag, custom_data=run_metadata(spec)) as recorder:
+    prepare_bag_dir(bag, force)
+    with BagRecorder(bag, custom_data=run_metadata(spec), force=force) as recorder:
         target = recorder if quiet else Progress(recorder, spec.resolved_duration(), bag.name)
         _, stats = simulate(spec, recorder=target, should_stop=should_stop)
     return bag_metrics(bag), stats
@@ -170,7 +173,8 @@ def cmd_run(args) -> int:
     spec = make_spec(args.controller, args.road, args.duration, node_sources(args), args.seed)
     bag = Path(args.out) / f'{args.controller}_{args.road}'
     with StopFlag() as stop:
-        metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop)
+        metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop,
+                                    force=args.force)
     if stats.interrupted:
         print(f'interrupted after {stats.steps} steps; the bag is closed and readable',
               file=sys.stderr)
@@ -198,9 +202,11 @@ def cmd_compare(args) -> int:
             raise CliError(f'--roads {r!r} is not known: expected one of {", ".join(PRESETS)}')
     sources = node_sources(args)
     specs = [make_spec(c, r, None, sources) for r in args.roads for c in args.controllers]
+    for s in specs:  # refuse before anything runs
+        prepare_bag_dir(Path(args.out) / f'{s.controller}_{s.road}', args.force)
     with StopFlag() as stop:
         out = run_comparison(specs, Path(args.out), jobs=args.jobs, should_stop=stop,
-                             figures=not args.no_figures)
+                             figures=not args.no_figures, force=args.force)
     print(f'wrote {out}/metrics.md, {out}/metrics.csv and {out}/figures/')
     return 0
 
@@ -218,14 +224,23 @@ def cmd_replay(args) -> int:
         print(format_metrics(report))
         return 0
     out = Path(args.out) / f'{bag.name}_replay_{args.controller}'
+    prepare_bag_dir(out, args.force)
     with StopFlag() as stop:
         metrics, rejected = replay_closed_loop(bag, args.controller, sources, out,
-                                               should_stop=stop)
+                                               should_stop=stop, force=args.force)
     if rejected:
         print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
               'one)', file=sys.stderr)
     print(f'bag: {out}')
     print(format_metrics(metrics))
+    return 0
+
+
+def cmd_recover(args) -> int:
+    from .bag_recover import recover
+
+    report = recover(args.bag, args.out, force=args.force)
+    print(report.summary())
     return 0
 
 
@@ -259,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--out', default=DEFAULT_OUT, help='directory for the bag (default: bags)')
     q.add_argument('--json', action='store_true', help='print the metrics as JSON')
     q.add_argument('--quiet', action='store_true', help='no progress lines')
+    q.add_argument('--force', action='store_true', help='replace an existing bag')
     add_params(q)
     q.set_defaults(func=cmd_run)
 
@@ -268,6 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--out', default=DEFAULT_OUT)
     q.add_argument('--jobs', type=int, default=2, help='parallel runs (default 2)')
     q.add_argument('--no-figures', action='store_true')
+    q.add_argument('--force', action='store_true', help='replace existing bags')
     add_params(q)
     q.set_defaults(func=cmd_compare)
 
@@ -277,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--open-loop', action='store_true',
                    help="feed the bag's body/corners to the controller and compare its forces")
     q.add_argument('--out', default=DEFAULT_OUT)
+    q.add_argument('--force', action='store_true', help='replace an existing bag')
     add_params(q)
     q.set_defaults(func=cmd_replay)
 
@@ -286,12 +304,24 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--params',
                    help='parameter file giving the vehicle (for bags from ros2 bag record)')
     q.set_defaults(func=cmd_metrics)
+
+    q = sub.add_parser('recover', help='rewrite the good chunks of a killed or damaged bag')
+    q.add_argument('bag', help='bag directory, .mcap file, or the target of a killed run')
+    q.add_argument('--out', help='new bag (default: the killed run\'s target, else '
+                                 'BAG_recovered)')
+    q.add_argument('--force', action='store_true', help='replace an existing bag at --out')
+    q.set_defaults(func=cmd_recover)
     return p
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f'halfcar: warning: {message}', file=sys.stderr if file is None else file)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``halfcar`` console script."""
     args = build_parser().parse_args(argv)
+    warnings.showwarning = _one_line_warning
     try:
         return args.func(args)
     except (CliError, ParameterError, ValueError) as err:

@@ -34,23 +34,23 @@ COLUMNS = [
 ]
 
 
-def _one(spec: RunSpec, out: Path):
+def _one(spec: RunSpec, out: Path, force: bool = False):
     from .bagio import read_bag
     from .cli import record_run
 
     bag = out / f'{spec.controller}_{spec.road}'
-    metrics, stats = record_run(spec, bag, quiet=True)
+    metrics, stats = record_run(spec, bag, quiet=True, force=force)
     return spec, metrics, read_bag(bag), stats.interrupted
 
 
 def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_stop=None,
-                   figures: bool = True) -> Path:
+                   figures: bool = True, force: bool = False) -> Path:
     """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures to `out`."""
     out.mkdir(parents=True, exist_ok=True)
     results: dict[tuple[str, str], tuple[dict[str, Any], Any]] = {}
     if jobs > 1 and len(specs) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_one, s, out) for s in specs]
+            futures = [pool.submit(_one, s, out, force) for s in specs]
             for fut in futures:
                 spec, metrics, run, _ = fut.result()
                 results[(spec.road, spec.controller)] = (metrics, run)
@@ -59,7 +59,7 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
         for s in specs:
             if should_stop is not None and should_stop():
                 break
-            spec, metrics, run, _ = _one(s, out)
+            spec, metrics, run, _ = _one(s, out, force)
             results[(spec.road, spec.controller)] = (metrics, run)
             print(f'done: {spec.controller} on {spec.road}', file=sys.stderr, flush=True)
     write_csv(results, out / 'metrics.csv')

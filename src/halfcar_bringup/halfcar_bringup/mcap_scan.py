@@ -147,7 +147,7 @@ class McapScan:
             (csize,) = struct.unpack_from('<Q', body, p)
             payload = bytes(body[p + 8:p + 8 + csize])
             if len(payload) != csize or usize > _MAX_CHUNK:
-                raise ValueError('size fields')
+                raise ValueError('size fields out of range')
             if comp == 'zstd':
                 import zstandard
                 raw = zstandard.ZstdDecompressor().decompress(payload, max_output_size=usize)
@@ -158,15 +158,20 @@ class McapScan:
                 raw = payload
             else:
                 raise ValueError(f'compression {comp!r}')
-            if len(raw) != usize or (crc and zlib.crc32(raw) != crc):
-                raise ValueError('CRC')
+            if len(raw) != usize:
+                raise ValueError('size mismatch')
+            if crc and zlib.crc32(raw) != crc:
+                raise ValueError('CRC mismatch')
         except Exception as exc:  # noqa: BLE001 - any failure of this chunk is damage
             span = ''
             try:
                 span = f', log time {t0 / 1e9:.3f}-{t1 / 1e9:.3f} s'
             except NameError:
                 pass
-            self.damage.append((offset, f'chunk lost ({type(exc).__name__}: {exc}{span})'))
+            text = (str(exc).splitlines() or [''])[0]
+            if type(exc) is not ValueError:
+                text = f'{type(exc).__name__}: {text}'
+            self.damage.append((offset, f'chunk lost ({text}{span})'))
             return None
         return raw
 
@@ -177,13 +182,13 @@ class McapScan:
             offs = np.concatenate(list(index.values()))
             order = np.argsort(offs, kind='stable')
             s = offs[order]
-            if (len(s) and s[0] == 0 and int(s[-1]) + 9 <= len(buf)
+            if (len(s) and s[0] == 0 and int(s[-1]) + 31 <= len(buf)
                     and np.all(s[1:] > s[:-1])):
                 head = np.frombuffer(raw, np.uint8)
                 lens = head[s[:, None] + np.arange(1, 9)].copy().view('<u8')[:, 0]
                 ends = s + 9 + lens
-                if (np.all(head[s] == _MESSAGE) and np.all(ends[:-1] == s[1:])
-                        and int(ends[-1]) == len(buf)):
+                if (np.all(head[s] == _MESSAGE) and np.all(lens >= 22)
+                        and np.all(ends[:-1] == s[1:]) and int(ends[-1]) == len(buf)):
                     cids = head[s[:, None] + np.arange(9, 11)].copy().view('<u2')[:, 0]
                     out = {}
                     for cid, o in index.items():
@@ -261,6 +266,10 @@ class McapScan:
                     break
                 if op in (_DATA_END, _FOOTER):
                     self.closed = True
+                    if not self.summary_ok and not any(o >= pos for o, _ in self.damage):
+                        self.damage.append((pos, 'no readable summary or footer after the data '
+                                                 '(other readers fail: `halfcar recover` '
+                                                 'rewrites the bag)'))
                     break
                 body = f.read(length)
                 if op == _CHUNK:

@@ -40,7 +40,8 @@ def _controller(name: str, sources, force_limit: float):
     return entry.create({'force_limit': force_limit, **overrides})
 
 
-def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None):
+def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None,
+                       force: bool = False):
     """Drive plant + `controller` with the road of `bag`; record to `out`.
 
     A road sample with a non-finite value is rejected and counted, and the
@@ -68,9 +69,9 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     meta = dict(read_metadata(bag) or {})
     meta.update({'halfcar.controller': controller, 'halfcar.replayed_from': str(bag),
                  'halfcar.plant_parameters': json.dumps(values)})
-    prepare_bag_dir(out)
+    prepare_bag_dir(out, force)
     duration = run.t[-1] - run.t[0] + dt
-    with BagRecorder(out, custom_data=meta) as recorder:
+    with BagRecorder(out, custom_data=meta, force=force) as recorder:
         run_graph(road, plant, ctrl, duration, recorder, should_stop,
                   command_timeout=values['command_timeout'])
     return bag_metrics(out), int(np.count_nonzero(~finite))
