@@ -19,7 +19,8 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from halfcar_bringup import bag_layout as bagio
 from halfcar_bringup.bag_reader import iter_blocks, iter_messages, read_bag, read_metadata
-from halfcar_bringup.bag_writer import BagRecorder, _StepLayout
+from halfcar_bringup.bag_layout import StepLayout
+from halfcar_bringup.bag_writer import BagRecorder
 from halfcar_bringup.rundata import RunBuffer, RunData
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import Plant
@@ -342,7 +343,7 @@ def test_wrong_shapes_are_refused(tmp_path):
 
 def test_step_layout_matches_serializer_for_random_values():
     rng = np.random.default_rng(3)
-    lay = _StepLayout({rel: i + 1 for i, rel in enumerate(bagio.TOPICS)})
+    lay = StepLayout({rel: i + 1 for i, rel in enumerate(bagio.TOPICS)})
     ns = np.array([0, 999_999_999, 1_000_000_000, 12_345_678_901])
     ref = RunBuffer()
     _drive(ref, n=len(ns))
@@ -454,3 +455,15 @@ def test_hard_kill_leaves_complete_chunks(tmp_path):
     np.testing.assert_array_equal(run.road[:, 0], np.arange(len(run)))
     assert os.path.getsize(bag / 'killed_0.mcap') > 0
     assert read_metadata(bag) == {'run': 'killed'}  # from the record at the file's start
+
+
+def test_whole_step_fast_path_equals_message_by_topic_decoding(tmp_path, monkeypatch):
+    from halfcar_bringup import bag_layout
+    ref = _record(tmp_path / 'b', n=1200, chunk_size=16 * 1024)
+    fast = read_bag(tmp_path / 'b')
+    monkeypatch.setattr(bag_layout.StepLayout, 'read', lambda self, data: None)
+    per_topic = read_bag(tmp_path / 'b')
+    monkeypatch.setattr(bag_layout.TopicLayout, 'decode', lambda self, buf, starts: None)
+    one_by_one = read_bag(tmp_path / 'b')  # rosbags deserialises every message
+    for run in (fast, per_topic, one_by_one):
+        _assert_same(run, ref)

@@ -10,7 +10,9 @@ arrays. It reaches into the writer's chunk builder and statistics (private
 in mcap 1.x); when those are not there (another mcap version), it falls
 back to `add_message` record by record, slower but with the same bytes.
 Schemas and channels are written before the first chunk, outside it, so a
-file cut short by a crash still names its topics.
+file cut short by a crash still names its topics. Chunks are compressed in
+one worker thread while the run goes on (written in order, one chunk later),
+so a hard kill loses the chunk being filled and at most one in flight.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import os
 import struct
 import zlib
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +38,8 @@ from .bag_layout import typestore
 __all__ = ['BagFile', 'rosbag2_info', 'LIBRARY']
 
 LIBRARY = 'halfcar-bag-writer (mcap-python)'
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # libyaml when there
 _REC = struct.Struct('<BQHIQQ')  # message record head: opcode, length, channel, sequence, times
 _PRIVATE = ('statistics', 'maybe_finalize_chunk', 'flush', 'record_builder', 'stream',
             'enable_crcs', 'index_types', 'chunk_indices')
@@ -121,59 +126,112 @@ class _BlockChunkBuilder(ChunkBuilder):
 class _BlockWriter(Writer):
     """`mcap.writer.Writer` with `add_block` (see the module docstring)."""
 
-    def __init__(self, stream, chunk_size: int, compression: CompressionType, level: int = 1):
+    def __init__(self, stream, chunk_size: int, compression: CompressionType, level: int = -3,
+                 pipeline: bool = True):
         super().__init__(stream, chunk_size=chunk_size, compression=compression)
         self.bulk = (isinstance(getattr(self, '_Writer__chunk_builder', None), ChunkBuilder)
                      and all(hasattr(self, '_Writer__' + a) for a in _PRIVATE))
+        self._inflight = None
+        self._pool = None
+        self.written_chunks = 0
         if self.bulk:
             self._Writer__chunk_builder = _BlockChunkBuilder()
             self._zstd = (zstandard.ZstdCompressor(level=level)
                           if compression == CompressionType.ZSTD else None)
+            if pipeline:
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix='bag-zstd')
 
     def _Writer__finalize_chunk(self):
-        """The library's chunk finalisation, with a reusable zstd compressor at our level.
+        """The library's chunk finalisation, with our zstd level, compressing in a thread.
 
         mcap 1.x compresses every chunk at zstd level 3 with a new compressor;
-        level 1 is about twice as fast here for the same size within 4 %.
-        Only used when `bulk` (the private names below exist); else the library's own.
+        level -3 (zstd's fast mode) is about three times as fast on a run's chunks
+        for a file about 5 % larger (docs/bags.md). The chunk is compressed (and
+        its CRC taken) by one worker thread while the run goes on, and written
+        when the next chunk is finished, or on `flush`/`finish`, so chunks stay
+        in order. Only used when `bulk`; else the library's own.
         """
         if not self.bulk:
             return Writer._Writer__finalize_chunk(self)
+        self._drain()
         builder = self._Writer__chunk_builder
         if not builder or builder.num_messages == 0:
             return
         self._Writer__statistics.chunk_count += 1
         data = builder.end()
+        meta = (builder.message_start_time, builder.message_end_time, builder.message_indices)
+        builder.reset()
+        if self._pool is not None:
+            self._inflight = (self._pool.submit(self._pack, data), meta)
+        else:
+            self._inflight = (self._pack(data), meta)
+            self._drain()
+
+    def _pack(self, data: bytes):
         packed = self._zstd.compress(data) if self._zstd is not None else data
+        crc = zlib.crc32(data) if self._Writer__enable_crcs else 0
+        return len(data), packed, crc
+
+    def _drain(self) -> None:
+        """Write the chunk in flight, its message indexes and its chunk index entry."""
+        if self._inflight is None:
+            return
+        job, (t0, t1, indices) = self._inflight
+        self._inflight = None
+        usize, packed, crc = job.result() if hasattr(job, 'result') else job
         chunk = Chunk(compression='zstd' if self._zstd is not None else '', data=packed,
-                      message_start_time=builder.message_start_time,
-                      message_end_time=builder.message_end_time,
-                      uncompressed_crc=zlib.crc32(data) if self._Writer__enable_crcs else 0,
-                      uncompressed_size=len(data))
+                      message_start_time=t0, message_end_time=t1, uncompressed_crc=crc,
+                      uncompressed_size=usize)
         rb, stream = self._Writer__record_builder, self._Writer__stream
         self._Writer__flush()
         start = stream.tell()
         chunk.write(rb)
-        index = ChunkIndex(message_start_time=chunk.message_start_time,
-                           message_end_time=chunk.message_end_time, chunk_start_offset=start,
+        index = ChunkIndex(message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
                            chunk_length=rb.count, message_index_offsets={},
                            message_index_length=0, compression=chunk.compression,
-                           compressed_size=len(packed), uncompressed_size=len(data))
+                           compressed_size=len(packed), uncompressed_size=usize)
         self._Writer__flush()
         index_start = stream.tell()
         if self._Writer__index_types & IndexType.MESSAGE:
-            for cid, mi in builder.message_indices.items():
+            for cid, mi in indices.items():
                 index.message_index_offsets[cid] = index_start + rb.count
                 mi.write(rb)
         index.message_index_length = rb.count
         self._Writer__flush()
         self._Writer__chunk_indices.append(index)
-        builder.reset()
+        self.written_chunks += 1
+
+    def flush(self):
+        """Finish the chunk in progress, write it and flush the stream."""
+        if self.bulk:
+            self._Writer__finalize_chunk()
+            self._drain()
+        super().flush()
+
+    def finish(self):
+        """Write the last chunks, the summary and the footer; stop the worker thread."""
+        if self.bulk:
+            self._Writer__finalize_chunk()
+            self._drain()
+        super().finish()
+        self.stop()
+
+    def add_metadata(self, name, data):
+        """A metadata record, after the chunk in flight."""
+        self._drain()
+        super().add_metadata(name, data)
+
+    def stop(self) -> None:
+        """Stop the worker thread (idempotent; a chunk still in flight is dropped)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     def outside_chunks(self, register, *args):
         """Call `register` (a schema or channel) so that its record goes before the chunk."""
         if not self.bulk:
             return register(*args)
+        self._drain()
         builder, self._Writer__chunk_builder = self._Writer__chunk_builder, None
         try:
             return register(*args)
@@ -182,8 +240,8 @@ class _BlockWriter(Writer):
 
     @property
     def chunk_count(self) -> int:
-        """Chunks written so far (-1 when unknown, in the fallback)."""
-        return self._Writer__statistics.chunk_count if self.bulk else -1
+        """Chunks on the stream so far (-1 when unknown, in the fallback)."""
+        return self.written_chunks if self.bulk else -1
 
     @property
     def pending(self) -> int:
@@ -257,16 +315,17 @@ class BagFile:
     chunk_size : int
         Uncompressed chunk size [bytes]; each finished chunk is flushed to the OS.
     compress : bool
-        zstd chunks (the mcap writer's default level).
+        zstd chunks, at `level` (-3 by default, see `_BlockWriter`).
     """
 
     def __init__(self, directory: Path, name: str, chunk_size: int = 768 * 1024,
-                 compress: bool = True):
+                 compress: bool = True, level: int = -3):
         self.directory = Path(directory)
         self.file_name = f'{name}_0.mcap'
         self._stream = (self.directory / self.file_name).open('xb')
         self.writer = _BlockWriter(self._stream, chunk_size,
-                                   CompressionType.ZSTD if compress else CompressionType.NONE)
+                                   CompressionType.ZSTD if compress else CompressionType.NONE,
+                                   level)
         self.writer.start(profile='ros2', library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self.topics: dict[int, dict] = {}
@@ -289,7 +348,7 @@ class BagFile:
         cid = w.outside_chunks(w.register_channel, topic, serialization_format,
                                self._schemas[msgtype], meta)
         try:
-            qos = yaml.safe_load(qos_text) if qos_text else []
+            qos = yaml.load(qos_text, Loader=_LOADER) if qos_text else []
         except yaml.YAMLError:
             qos = []
         self.topics[cid] = {'name': topic, 'type': msgtype,
@@ -328,19 +387,21 @@ class BagFile:
                             self._end or 0, custom_data)
         self.writer.flush()
         self.writer.add_metadata('rosbag2', {
-            'serialized_metadata': yaml.safe_dump(info, default_flow_style=False)})
+            'serialized_metadata': yaml.dump(info, Dumper=_DUMPER, default_flow_style=False)})
         self.writer.finish()
         self._stream.flush()
         os.fsync(self._stream.fileno())
         self._stream.close()
         meta = self.directory / 'metadata.yaml'
         with meta.open('w') as f:
-            yaml.safe_dump({'rosbag2_bagfile_information': info}, f, default_flow_style=False)
+            yaml.dump({'rosbag2_bagfile_information': info}, f, Dumper=_DUMPER,
+                      default_flow_style=False)
             f.flush()
             os.fsync(f.fileno())
         return info
 
     def abort(self) -> None:
         """Close the file as it is."""
+        self.writer.stop()
         if not self._stream.closed:
             self._stream.close()

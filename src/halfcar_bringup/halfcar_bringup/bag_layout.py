@@ -23,11 +23,12 @@ import numpy as np
 import yaml
 from rosbags.typesys import Stores, get_typestore
 
+from .rundata import RunData
 from .topics import JOINT_NAMES, STATE_NAMES, TOPICS
 
 __all__ = ['TOPICS', 'JOINT_NAMES', 'STATE_NAMES', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID',
            'JS_FIELDS', 'SOURCES', 'BagError', 'BagWarning', 'typestore', 'serialize',
-           'n_values', 'TopicLayout', 'bag_file_name', 'qos_profiles', 'QOS_TEXT']
+           'n_values', 'TopicLayout', 'StepLayout', 'bag_file_name', 'qos_profiles', 'QOS_TEXT']
 
 ACCEL_FRAME_ID = 'body'
 JOINT_FRAME_ID = ''
@@ -68,6 +69,7 @@ QOS_TEXT = yaml.safe_dump(qos_profiles(), default_flow_style=False).strip()
 """The same QoS as the YAML string stored in channel metadata ``offered_qos_profiles``."""
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+_REC = struct.Struct('<BQHIQQ')  # message record head: opcode, length, channel, sequence, times
 
 
 class BagError(ValueError):
@@ -207,6 +209,78 @@ class TopicLayout:
             values[:, k:k + width] = rows[:, off:off + 8 * width].copy().view('<f8')
             k += width
         return sec * 10**9 + nsec, values
+
+
+class StepLayout:
+    """One step (seven message records) as a numpy structured dtype over a byte template."""
+
+    def __init__(self, channel_ids: dict[str, int]):
+        names, formats, offsets = [], [], []
+        template = b''
+        self.record_offsets: list[tuple[int, int]] = []  # (channel id, offset in the step)
+        self.values: list[tuple[str, str, int]] = []  # (dtype field, RunData field, width)
+        for k, topic in enumerate(TOPICS):
+            lay = layout(topic)
+            base = len(template)
+            cid = channel_ids[topic]
+            self.record_offsets.append((cid, base))
+            template += _REC.pack(5, 22 + lay.size, cid, 0, 0, 0) + lay.template.tobytes()
+            head = [(f'log{k}', '<u8', 15), (f'pub{k}', '<u8', 23),
+                    (f'sec{k}', '<i4', 31 + lay.stamp), (f'nsec{k}', '<u4', 35 + lay.stamp)]
+            for name, fmt, off in head:
+                names.append(name)
+                formats.append(fmt)
+                offsets.append(base + off)
+            for src, off, width in lay.groups:
+                names.append(f'{k}:{src}')
+                formats.append('<f8' if width == 1 else ('<f8', (width,)))
+                offsets.append(base + 31 + off)
+                self.values.append((f'{k}:{src}', src, width))
+        self.size = len(template)
+        self.template = np.frombuffer(template, np.uint8)
+        self.dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                               'itemsize': self.size})
+        self.n_topics = len(TOPICS)
+        variable = np.zeros(self.size, bool)
+        for name in names:
+            off, size = offsets[names.index(name)], self.dtype[name].itemsize
+            variable[off:off + size] = True
+        self.const = ~variable
+
+    def fill(self, block: RunData) -> tuple[np.ndarray, np.ndarray]:
+        """The steps of `block` as a structured array (B,), and their stamps [ns]."""
+        t = np.asarray(block.t, dtype=float)
+        b = t.shape[0] if t.ndim == 1 else -1
+        ns = np.round(t * 1e9).astype(np.int64)
+        sec, nsec = np.divmod(ns, 1_000_000_000)
+        arr = np.tile(self.template, b).view(self.dtype)
+        for k in range(self.n_topics):
+            arr[f'log{k}'] = ns
+            arr[f'pub{k}'] = ns
+            arr[f'sec{k}'] = sec
+            arr[f'nsec{k}'] = nsec
+        for name, src, width in self.values:
+            v = getattr(block, src)
+            if np.shape(v) != ((b,) if width == 1 else (b, width)):
+                raise ValueError(f'BagRecorder records one vehicle: block.{src} must have shape '
+                                 f'{(b,) if width == 1 else (b, width)}, not {np.shape(v)}')
+            arr[name] = v
+        return arr, ns
+
+    def read(self, data: np.ndarray) -> tuple[np.ndarray, RunData] | None:
+        """Stamps [ns] and signals of a chunk of whole steps in this layout, else None."""
+        if len(data) == 0 or len(data) % self.size:
+            return None
+        m = len(data) // self.size
+        if ((data.reshape(m, self.size) != self.template) & self.const).any():
+            return None
+        arr = data.view(self.dtype)
+        sec, nsec = arr['sec0'], arr['nsec0']
+        for k in range(1, self.n_topics):
+            if not (np.array_equal(arr[f'sec{k}'], sec) and np.array_equal(arr[f'nsec{k}'], nsec)):
+                return None
+        ns = sec.astype(np.int64) * 1_000_000_000 + nsec
+        return ns, RunData(t=ns / 1e9, **{src: arr[name].copy() for name, src, _ in self.values})
 
 
 @lru_cache(maxsize=None)

@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .bag_layout import (JS_FIELDS, TOPICS, BagError, BagWarning, layout, n_values,
-                         typestore)
+from .bag_layout import (JS_FIELDS, SOURCES, TOPICS, BagError, BagWarning, StepLayout, layout,
+                         n_values, typestore)
 from .mcap_scan import McapScan
 from .rundata import RunData
 
@@ -130,9 +130,10 @@ def _extract(rel: str, msg) -> np.ndarray:
     return np.concatenate([_ordered(msg, names, f) for f in filled])
 
 
-def _decode(rel: str, buf: np.ndarray, rec: np.ndarray, scan: McapScan, chunk_offset: int):
-    """(stamps [ns], values) of the message records at `rec` of one chunk."""
-    lens = buf[rec[:, None] + np.arange(1, 9)].copy().view('<u8')[:, 0].astype(np.int64) - 22
+def _decode(rel: str, buf: np.ndarray, rec: np.ndarray, lens: np.ndarray, scan: McapScan,
+            chunk_offset: int):
+    """(stamps [ns], values) of the message records at `rec` (length fields `lens`)."""
+    lens = lens - 22
     starts = rec + 31
     lay = layout(rel)
     if len(rec) and np.all(lens == lay.size):
@@ -178,19 +179,34 @@ class _Aligner:
         self.count = {rel: 0 for rel in TOPICS}
         self.dropped = self.duplicates = self.emitted = 0
 
+    def _in_order(self, s0: np.ndarray) -> bool:
+        """True when stamps `s0` can be emitted as they are (nothing waiting, all new)."""
+        if any(len(s) for s, _ in self.pending.values()) or not len(s0):
+            return False
+        prev = [x for x in self.last.values() if x is not None]
+        if not (np.all(s0[1:] > s0[:-1]) and (not prev or s0[0] > max(prev))):
+            return False
+        for rel in TOPICS:
+            if self.first[rel] is None:
+                self.first[rel] = int(s0[0])
+            self.count[rel] += len(s0)
+            self.last[rel] = int(s0[-1])
+        self.emitted += len(s0)
+        return True
+
+    def add_steps(self, stamps: np.ndarray, block: RunData) -> RunData | None:
+        """Take a chunk of whole steps (every topic at every stamp)."""
+        if self._in_order(stamps):
+            return block
+        return self.add_chunk({rel: (stamps, np.column_stack([getattr(block, f) for f in src]))
+                               for rel, src in SOURCES.items()})
+
     def add_chunk(self, decoded: dict) -> RunData | None:
         """Take one chunk's decoded topics; when all share stamps, as ours do, emit at once."""
-        if len(decoded) == len(TOPICS) and not any(len(s) for s, _ in self.pending.values()):
+        if len(decoded) == len(TOPICS):
             s0 = decoded['road/profile'][0]
-            prev = [x for x in self.last.values() if x is not None]
-            if (len(s0) and np.all(s0[1:] > s0[:-1]) and (not prev or s0[0] > max(prev))
-                    and all(np.array_equal(s, s0) for s, _ in decoded.values())):
-                for rel in TOPICS:
-                    if self.first[rel] is None:
-                        self.first[rel] = int(s0[0])
-                    self.count[rel] += len(s0)
-                    self.last[rel] = int(s0[-1])
-                self.emitted += len(s0)
+            if (all(np.array_equal(s, s0) for s, _ in decoded.values())
+                    and self._in_order(s0)):
                 return _run_data(s0, {rel: v for rel, (_, v) in decoded.items()})
         for rel, (stamps, values) in decoded.items():
             self.add(rel, stamps, values)
@@ -278,6 +294,7 @@ def _iter_file(file: Path, namespace, info) -> Iterator[RunData]:
     align = _Aligner(where)
     chosen: dict[int, str] | None = None
     waiting: list = []  # chunks read before the namespace is known (a killed foreign bag)
+    steps: dict = {}
 
     def choose() -> dict[int, str] | None:
         topics = {ch['topic'] for ch in scan.channels.values()}
@@ -298,11 +315,18 @@ def _iter_file(file: Path, namespace, info) -> Iterator[RunData]:
         return out
 
     def feed(chunk) -> RunData | None:
+        if len(chosen) == len(TOPICS) and chunk.messages.keys() == chosen.keys():
+            key = tuple(sorted(chosen.items()))
+            if key not in steps:
+                steps[key] = StepLayout({rel: cid for cid, rel in chosen.items()})
+            got = steps[key].read(chunk.data)
+            if got is not None:
+                return align.add_steps(*got)
         decoded: dict = {}
         for cid, rel in chosen.items():
             rec = chunk.messages.get(cid)
             if rec is not None and len(rec):
-                s, v = _decode(rel, chunk.data, rec, scan, chunk.offset)
+                s, v = _decode(rel, chunk.data, rec, chunk.lengths[cid], scan, chunk.offset)
                 if rel in decoded:  # one topic on several channels
                     s0, v0 = decoded[rel]
                     order = np.argsort(np.concatenate((s0, s)), kind='stable')
@@ -410,8 +434,7 @@ def iter_messages(path, topics=None) -> Iterator[tuple[str, int, object]]:
                 if ch is None or (keep is not None and ch['topic'] not in keep):
                     continue
                 msgtype = scan.schemas.get(ch['schema_id'], ('',))[0]
-                for r in rec.tolist():
-                    n = int(chunk.data[r + 1:r + 9].view('<u8')[0]) - 22
+                for r, n in zip(rec.tolist(), (chunk.lengths[cid] - 22).tolist()):
                     log = int(chunk.data[r + 15:r + 23].view('<u8')[0])
                     msg = ts.deserialize_cdr(chunk.data[r + 31:r + 31 + n].tobytes(), msgtype)
                     h = getattr(msg, 'header', None)

@@ -151,7 +151,7 @@ def recover(path, out=None, force: bool = False) -> Recovery:
 
 def _copy_chunk(bag: BagFile, scan: McapScan, chunk, ids, report: Recovery, file: Path):
     data = chunk.data
-    starts, new_ids = [], []
+    starts, new_ids, sizes = [], [], []
     for cid, rec in chunk.messages.items():
         key = (file, cid)
         if key not in ids:
@@ -167,6 +167,7 @@ def _copy_chunk(bag: BagFile, scan: McapScan, chunk, ids, report: Recovery, file
                 type_hash=ch['metadata'].get('topic_type_hash', ''),
                 serialization_format=ch['encoding'])
         starts.append(rec)
+        sizes.append(chunk.lengths[cid] + 9)
         new_ids.append(np.full(len(rec), ids[key], np.uint16))
     if not starts:
         return
@@ -174,7 +175,7 @@ def _copy_chunk(bag: BagFile, scan: McapScan, chunk, ids, report: Recovery, file
     cid = np.concatenate(new_ids)
     order = np.argsort(rec, kind='stable')
     rec, cid = rec[order], cid[order]
-    lens = data[rec[:, None] + np.arange(1, 9)].copy().view('<u8')[:, 0].astype(np.int64) + 9
+    lens = np.concatenate(sizes)[order]
     log = data[rec[:, None] + np.arange(15, 23)].copy().view('<u8')[:, 0]
     pieces, offsets, pos = [], np.empty(len(rec), np.uint64), 0
     for i, (s, n) in enumerate(zip(rec.tolist(), lens.tolist())):

@@ -14,72 +14,18 @@ goes and when it replaces an old one is `bag_dir.BagTarget`'s business.
 from __future__ import annotations
 
 import json
-import struct
 from pathlib import Path
 
 import numpy as np
 
 from .bag_dir import BagTarget
 from .bag_file import BagFile
-from .bag_layout import QOS_TEXT, TOPICS, BagError, layout
+from .bag_layout import QOS_TEXT, TOPICS, BagError, StepLayout
 from .rundata import RunData
 
 __all__ = ['BagRecorder']
 
-_REC = struct.Struct('<BQHIQQ')
 _ROW = 31  # t + the 30 values of one step, in `record`'s order
-
-
-class _StepLayout:
-    """One step (seven message records) as a numpy structured dtype over a byte template."""
-
-    def __init__(self, channel_ids: dict[str, int]):
-        names, formats, offsets = [], [], []
-        template = b''
-        self.record_offsets: list[tuple[int, int]] = []  # (channel id, offset in the step)
-        self.values: list[tuple[str, str, int]] = []  # (dtype field, RunData field, width)
-        for k, topic in enumerate(TOPICS):
-            lay = layout(topic)
-            base = len(template)
-            cid = channel_ids[topic]
-            self.record_offsets.append((cid, base))
-            template += _REC.pack(5, 22 + lay.size, cid, 0, 0, 0) + lay.template.tobytes()
-            head = [(f'log{k}', '<u8', 15), (f'pub{k}', '<u8', 23),
-                    (f'sec{k}', '<i4', 31 + lay.stamp), (f'nsec{k}', '<u4', 35 + lay.stamp)]
-            for name, fmt, off in head:
-                names.append(name)
-                formats.append(fmt)
-                offsets.append(base + off)
-            for src, off, width in lay.groups:
-                names.append(f'{k}:{src}')
-                formats.append('<f8' if width == 1 else ('<f8', (width,)))
-                offsets.append(base + 31 + off)
-                self.values.append((f'{k}:{src}', src, width))
-        self.size = len(template)
-        self.template = np.frombuffer(template, np.uint8)
-        self.dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
-                               'itemsize': self.size})
-        self.n_topics = len(TOPICS)
-
-    def fill(self, block: RunData) -> tuple[np.ndarray, np.ndarray]:
-        """The steps of `block` as a structured array (B,), and their stamps [ns]."""
-        t = np.asarray(block.t, dtype=float)
-        b = t.shape[0] if t.ndim == 1 else -1
-        ns = np.round(t * 1e9).astype(np.int64)
-        sec, nsec = np.divmod(ns, 1_000_000_000)
-        arr = np.tile(self.template, b).view(self.dtype)
-        for k in range(self.n_topics):
-            arr[f'log{k}'] = ns
-            arr[f'pub{k}'] = ns
-            arr[f'sec{k}'] = sec
-            arr[f'nsec{k}'] = nsec
-        for name, src, width in self.values:
-            v = getattr(block, src)
-            if np.shape(v) != ((b,) if width == 1 else (b, width)):
-                raise ValueError(f'BagRecorder records one vehicle: block.{src} must have shape '
-                                 f'{(b,) if width == 1 else (b, width)}, not {np.shape(v)}')
-            arr[name] = v
-        return arr, ns
 
 
 class BagRecorder:
@@ -104,8 +50,8 @@ class BagRecorder:
     compress : bool
         zstd chunk compression.
     chunk_size : int
-        Uncompressed chunk size [bytes]; a hard kill loses at most about one
-        chunk (768 KiB, about 0.85 s of simulation).
+        Uncompressed chunk size [bytes] (768 KiB, about 0.85 s of simulation);
+        a hard kill loses the chunk being filled and the one being compressed.
     """
 
     def __init__(self, path, namespace: str = '/halfcar',
@@ -142,7 +88,7 @@ class BagRecorder:
             self._target.discard()
             raise
         self._bag = bag
-        self._layout = _StepLayout(ids)
+        self._layout = StepLayout(ids)
         self._per_chunk = self._chunk_size // self._layout.size + 1
         self._rows = np.empty((self._per_chunk, _ROW))
         self._n = 0

@@ -57,6 +57,9 @@ class Chunk:
     offset: int
     data: np.ndarray
     messages: dict[int, np.ndarray]
+    """channel id -> start offsets of its message records in `data`"""
+    lengths: dict[int, np.ndarray]
+    """channel id -> those records' length fields (record size - 9)"""
 
 
 @dataclass
@@ -175,29 +178,63 @@ class McapScan:
             return None
         return raw
 
+    @staticmethod
+    def _periodic(buf: np.ndarray, index: dict[int, np.ndarray]):
+        """Offsets and lengths when the chunk repeats one layout of one message per channel.
+
+        That is how this project writes a chunk (whole steps); checked on every
+        record with strided views, no gather. None when it does not hold.
+        """
+        first = sorted((int(o[0]), cid) for cid, o in index.items() if len(o))
+        if not first or first[0][0] != 0 or len(first) != len(index):
+            return None
+        m = len(index[first[0][1]])
+        period = int(index[first[0][1]][1] - index[first[0][1]][0]) if m > 1 else len(buf)
+        if period <= 0 or m * period != len(buf):
+            return None
+        rows = buf.reshape(m, period)
+        starts = [o for o, _ in first] + [period]
+        out, lens = {}, {}
+        for k, (o, cid) in enumerate(first):
+            rec = index[cid]
+            n = starts[k + 1] - o - 9
+            if (len(rec) != m or n < 22 or np.any(rec != o + period * np.arange(m))
+                    or np.any(rows[:, o] != _MESSAGE)
+                    or np.any(rows[:, o + 1:o + 9].copy().view('<u8')[:, 0] != n)
+                    or np.any(rows[:, o + 9:o + 11].copy().view('<u2')[:, 0] != cid)):
+                return None
+            out[cid] = rec.astype(np.int64)
+            lens[cid] = np.full(m, n, np.int64)
+        return out, lens
+
     def _messages(self, raw: bytes, index: dict[int, np.ndarray], offset: int):
-        """Per channel, the offsets of the message records of chunk `raw`."""
+        """Per channel, the offsets and lengths of the message records of chunk `raw`."""
         buf = np.frombuffer(raw, np.uint8)
         if index:
+            fast = self._periodic(buf, index)
+            if fast is not None:
+                return buf, fast[0], fast[1]
             offs = np.concatenate(list(index.values()))
             order = np.argsort(offs, kind='stable')
             s = offs[order]
             if (len(s) and s[0] == 0 and int(s[-1]) + 31 <= len(buf)
                     and np.all(s[1:] > s[:-1])):
-                head = np.frombuffer(raw, np.uint8)
-                lens = head[s[:, None] + np.arange(1, 9)].copy().view('<u8')[:, 0]
+                lens = buf[s[:, None] + np.arange(1, 9)].copy().view('<u8')[:, 0]
                 ends = s + 9 + lens
-                if (np.all(head[s] == _MESSAGE) and np.all(lens >= 22)
+                if (np.all(buf[s] == _MESSAGE) and np.all(lens >= 22)
                         and np.all(ends[:-1] == s[1:]) and int(ends[-1]) == len(buf)):
-                    cids = head[s[:, None] + np.arange(9, 11)].copy().view('<u2')[:, 0]
-                    out = {}
+                    cids = buf[s[:, None] + np.arange(9, 11)].copy().view('<u2')[:, 0]
+                    out, out_lens = {}, {}
                     for cid, o in index.items():
-                        if not np.all(cids[np.searchsorted(s, o)] == cid):
+                        at = np.searchsorted(s, np.sort(o))
+                        if not np.all(cids[at] == cid):
                             break
-                        out[cid] = np.sort(o).astype(np.int64)
+                        out[cid] = s[at].astype(np.int64)
+                        out_lens[cid] = lens[at].astype(np.int64)
                     else:
-                        return buf, out
+                        return buf, out, out_lens
         out: dict[int, list[int]] = {}
+        out_len: dict[int, list[int]] = {}
         pos = 0
         while pos + 9 <= len(raw):
             op, length = struct.unpack_from('<BQ', raw, pos)
@@ -207,10 +244,12 @@ class McapScan:
             if op == _MESSAGE and length >= 22:
                 (cid,) = struct.unpack_from('<H', raw, pos + 9)
                 out.setdefault(cid, []).append(pos)
+                out_len.setdefault(cid, []).append(length)
             elif op in (_SCHEMA, _CHANNEL):
                 self._record(op, memoryview(raw)[pos + 9:pos + 9 + length], offset)
             pos += 9 + length
-        return buf, {cid: np.array(v, np.int64) for cid, v in out.items()}
+        return (buf, {cid: np.array(v, np.int64) for cid, v in out.items()},
+                {cid: np.array(v, np.int64) for cid, v in out_len.items()})
 
     def chunks(self):
         """Yield every good `Chunk` in file order (see the module docstring)."""
@@ -245,8 +284,7 @@ class McapScan:
                 if pending is not None:
                     raw, off, index = pending
                     pending = None
-                    buf, msgs = self._messages(raw, index, off)
-                    yield Chunk(off, buf, msgs)
+                    yield Chunk(off, *self._messages(raw, index, off))
                 if op is None:
                     if len(head):
                         self.damage.append((pos, f'file cut short inside a record header '
