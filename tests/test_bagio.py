@@ -467,3 +467,37 @@ def test_whole_step_fast_path_equals_message_by_topic_decoding(tmp_path, monkeyp
     one_by_one = read_bag(tmp_path / 'b')  # rosbags deserialises every message
     for run in (fast, per_topic, one_by_one):
         _assert_same(run, ref)
+
+
+def test_same_messages_and_metadata_as_the_old_writer(tmp_path):
+    """The file bytes differ from the hand-written MCAP layer's (docs/bags.md); this does not."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'benchmarks'))
+    import baseline_bagio as old
+    buf = RunBuffer()
+    (tmp_path / 'old').mkdir()
+    (tmp_path / 'new').mkdir()
+    custom = {'halfcar.road': 'sine'}
+    with old.BagRecorder(tmp_path / 'old' / 'run', custom_data=custom) as a, \
+            BagRecorder(tmp_path / 'new' / 'run', custom_data=custom) as b:
+        _drive(_Tee(a, b, buf), n=1500)
+
+    def content(path):
+        with (path / 'run_0.mcap').open('rb') as f:
+            reader = make_reader(f, validate_crcs=True)
+            summary = reader.get_summary()
+            channels = sorted((c.topic, c.message_encoding, dict(c.metadata),
+                               summary.schemas[c.schema_id].name,
+                               summary.schemas[c.schema_id].encoding,
+                               summary.schemas[c.schema_id].data)
+                              for c in summary.channels.values())
+            messages = [(ch.topic, m.log_time, m.publish_time, m.sequence, m.data)
+                        for _, ch, m in reader.iter_messages(log_time_order=False)]
+            header = reader.get_header().profile
+        info = yaml.safe_load((path / 'metadata.yaml').read_text())
+        info['rosbag2_bagfile_information'].pop('ros_distro')
+        return channels, messages, header, info
+    assert content(tmp_path / 'old' / 'run') == content(tmp_path / 'new' / 'run')
+    assert (tmp_path / 'old' / 'run' / 'run_0.mcap').read_bytes() != \
+        (tmp_path / 'new' / 'run' / 'run_0.mcap').read_bytes()
