@@ -1,7 +1,8 @@
 """Seeded corruptions of a real bag: each a clean one-line error or correct data (issue 11).
 
 Bit flips, truncations and zeroed runs in the chunks, the summary, the footer,
-the header and metadata.yaml. Each case must end, within a second, in either a
+the header and metadata.yaml. Each case must end, within a second of CPU time
+(wall time under 10 s: a hang), in either a
 `BagError` (one line, naming the bag) or data whose every sample equals the
 recording's sample at the same stamp, with a `BagWarning` whenever samples
 are missing. Any other exception fails the test with its traceback.
@@ -116,7 +117,7 @@ def test_fuzzed_bags_fail_cleanly_or_read_correctly(bag, tmp_path):
         d.mkdir()
         (d / 'ref_0.mcap').write_bytes(data)
         (d / 'metadata.yaml').write_bytes(yml)
-        t0 = time.perf_counter()
+        t0, wall0 = time.process_time(), time.perf_counter()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter('always')
             try:
@@ -136,8 +137,9 @@ def test_fuzzed_bags_fail_cleanly_or_read_correctly(bag, tmp_path):
                     outcome = 'partial'
                 else:
                     outcome = 'warned' if texts else 'intact'
-        slowest = max(slowest, time.perf_counter() - t0)
-        assert time.perf_counter() - t0 < 1.0, (label, time.perf_counter() - t0)
+        cpu, wall = time.process_time() - t0, time.perf_counter() - wall0
+        slowest = max(slowest, cpu)
+        assert cpu < 1.0 and wall < 10.0, (label, cpu, wall)  # CPU: other jobs share the cores
         outcomes[outcome] = outcomes.get(outcome, 0) + 1
         for p in d.iterdir():
             p.unlink()
