@@ -284,3 +284,35 @@ def test_ros2_bag_info_and_play_read_normal_and_recovered_bags(killed, tmp_path)
     play = subprocess.run(['ros2', 'bag', 'play', '--help'], capture_output=True, text=True,
                           timeout=120)
     assert play.returncode == 0 and '--rate' in play.stdout
+
+
+@pytest.mark.ros
+@pytest.mark.skipif(shutil.which('ros2') is None,
+                    reason='ros2 not on PATH (source /work/shared/ros2-jazzy/activate.sh)')
+def test_ros2_bag_play_into_ros2_bag_record_reads_back(tmp_path):
+    """Our bag through `ros2 bag play`, recorded by `ros2 bag record -s mcap`, read by us."""
+    src = tmp_path / 'src'
+    with BagRecorder(src) as rec:
+        rec.write_block(_block(2000))
+    topics = ['/halfcar/' + rel for rel in TOPICS]
+    recorder = subprocess.Popen(['ros2', 'bag', 'record', '-s', 'mcap', '-o',
+                                 str(tmp_path / 'rec'), '--topics', *topics],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+    try:
+        assert _wait_for(lambda: (tmp_path / 'rec').exists(), timeout=60)
+        time.sleep(2.0)  # discovery
+        play = subprocess.run(['ros2', 'bag', 'play', str(src), '--rate', '0.5'],
+                              capture_output=True, text=True, timeout=120)
+        assert play.returncode == 0, play.stderr
+        time.sleep(1.0)
+    finally:
+        os.killpg(recorder.pid, signal.SIGINT)
+        recorder.communicate(timeout=60)
+    ref = read_bag(src)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', BagWarning)  # the first messages go to discovery
+        got = read_bag(tmp_path / 'rec')
+    assert len(got) > 1500
+    idx = np.searchsorted(np.round(ref.t * 1e9), np.round(got.t * 1e9))
+    _same(got, RunData(**{f.name: getattr(ref, f.name)[idx] for f in fields(RunData)}))
