@@ -389,8 +389,8 @@ def test_any_split_into_blocks_gives_the_same_file(tmp_path):
 
 def test_without_the_bulk_path_the_payloads_are_the_same(tmp_path, monkeypatch):
     """Another mcap version without the private names: add_message, same messages."""
-    from halfcar_bringup import bag_file
-    monkeypatch.setattr(bag_file, '_PRIVATE', bag_file._PRIVATE + ('no_such_name',))
+    from halfcar_bringup import mcap_blocks
+    monkeypatch.setattr(mcap_blocks, '_PRIVATE', mcap_blocks._PRIVATE + ('no_such_name',))
     ref = _record(tmp_path / 'slow', n=300, chunk_size=16 * 1024)
     monkeypatch.undo()
     _record(tmp_path / 'fast', n=300, chunk_size=16 * 1024)

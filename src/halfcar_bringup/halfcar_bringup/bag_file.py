@@ -1,276 +1,29 @@
-"""One rosbag2 MCAP file written through `mcap.writer.Writer`, fed with blocks of records.
+"""One rosbag2 MCAP file and its metadata.yaml, written through `mcap_blocks.BlockWriter`.
 
-`mcap.writer.Writer` writes the header (profile ``ros2``), schemas,
-channels, metadata records, zstd chunks with their CRCs, message indexes,
-chunk indexes, statistics, summary offsets and the footer CRC. Its public
-`add_message` costs several microseconds per message in Python, so
-`_BlockWriter` adds one more entry point, `add_block`: message records
-already serialised (by numpy, in the recorder) plus their message index as
-arrays. It reaches into the writer's chunk builder and statistics (private
-in mcap 1.x); when those are not there (another mcap version), it falls
-back to `add_message` record by record, slower but with the same bytes.
-Schemas and channels are written before the first chunk, outside it, so a
-file cut short by a crash still names its topics. Chunks are compressed in
-one worker thread while the run goes on (written in order, one chunk later),
-so a hard kill loses the chunk being filled and at most one in flight.
+`BagFile` registers topics (schema with the full definition, channel with
+QoS and type hash), takes blocks of message records, flushes each finished
+chunk to the OS, and on `close` writes the ``rosbag2`` metadata record, the
+summary and footer (the mcap library's) and metadata.yaml (version 9).
 """
 
 from __future__ import annotations
 
 import os
-import struct
-import zlib
 from collections.abc import Mapping
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import yaml
-import zstandard
-from mcap._chunk_builder import ChunkBuilder
-from mcap.data_stream import RecordBuilder
-from mcap.opcode import Opcode
-from mcap.records import Chunk, ChunkIndex
-from mcap.writer import CompressionType, IndexType, Writer
+from mcap.writer import CompressionType
 
 from .bag_layout import typestore
+from .mcap_blocks import BlockWriter
 
 __all__ = ['BagFile', 'rosbag2_info', 'LIBRARY']
 
 LIBRARY = 'halfcar-bag-writer (mcap-python)'
 _LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 _DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)  # libyaml when there
-_REC = struct.Struct('<BQHIQQ')  # message record head: opcode, length, channel, sequence, times
-_PRIVATE = ('statistics', 'maybe_finalize_chunk', 'flush', 'record_builder', 'stream',
-            'enable_crcs', 'index_types', 'chunk_indices')
-
-
-class _ArrayIndex:
-    """A message index record from arrays of log times and chunk offsets."""
-
-    def __init__(self, channel_id: int, times: np.ndarray, offsets: np.ndarray):
-        self.channel_id = channel_id
-        self.records = np.column_stack((times, offsets)).astype('<u8')
-
-    def write(self, stream: RecordBuilder) -> None:
-        pairs = self.records.tobytes()
-        stream.start_record(Opcode.MESSAGE_INDEX)
-        stream.write2(self.channel_id)
-        stream.write4(len(pairs))
-        stream.write(pairs)
-        stream.finish_record()
-
-
-class _BlockChunkBuilder(ChunkBuilder):
-    """The writer's chunk builder, holding records as byte pieces and indexes as arrays."""
-
-    def __init__(self) -> None:  # noqa: D107 - the parent's attributes, kept in arrays
-        self.reset()
-
-    @property
-    def count(self) -> int:
-        return self._size
-
-    @property
-    def message_indices(self) -> dict[int, _ArrayIndex]:
-        return {cid: _ArrayIndex(cid, np.concatenate([t for t, _ in parts]),
-                                 np.concatenate([o for _, o in parts]))
-                for cid, parts in sorted(self._index.items())}
-
-    def end(self) -> bytes:
-        return b''.join(self._pieces)
-
-    def _append_record(self, record) -> None:
-        rb = RecordBuilder()
-        record.write(rb)
-        data = rb.end()
-        self._pieces.append(data)
-        self._size += len(data)
-
-    def add_channel(self, channel) -> None:
-        self._append_record(channel)
-
-    def add_schema(self, schema) -> None:
-        self._append_record(schema)
-
-    def add_message(self, message) -> None:
-        rb = RecordBuilder()
-        message.write(rb)
-        t = np.array([message.log_time], np.uint64)
-        self.add_block(rb.end(), {message.channel_id: (t, np.zeros(1, np.uint64))},
-                       message.log_time, message.log_time, 1)
-
-    def add_block(self, data, index, start: int, end: int, n: int) -> None:
-        """Append records `data` (bytes-like); `index` maps channel -> (log times, offsets)."""
-        base = np.uint64(self._size)
-        self._pieces.append(data)
-        self._size += memoryview(data).nbytes
-        for cid, (t, off) in index.items():
-            self._index.setdefault(cid, []).append((t, off.astype(np.uint64) + base))
-        if self.num_messages == 0:
-            self.message_start_time, self.message_end_time = start, end
-        else:
-            self.message_start_time = min(self.message_start_time, start)
-            self.message_end_time = max(self.message_end_time, end)
-        self.num_messages += n
-
-    def reset(self) -> None:
-        self._pieces: list = []
-        self._size = 0
-        self._index: dict[int, list] = {}
-        self.message_start_time = 0
-        self.message_end_time = 0
-        self.num_messages = 0
-
-
-class _BlockWriter(Writer):
-    """`mcap.writer.Writer` with `add_block` (see the module docstring)."""
-
-    def __init__(self, stream, chunk_size: int, compression: CompressionType, level: int = -3,
-                 pipeline: bool = True):
-        super().__init__(stream, chunk_size=chunk_size, compression=compression)
-        self.bulk = (isinstance(getattr(self, '_Writer__chunk_builder', None), ChunkBuilder)
-                     and all(hasattr(self, '_Writer__' + a) for a in _PRIVATE))
-        self._inflight = None
-        self._pool = None
-        self.written_chunks = 0
-        if self.bulk:
-            self._Writer__chunk_builder = _BlockChunkBuilder()
-            self._zstd = (zstandard.ZstdCompressor(level=level)
-                          if compression == CompressionType.ZSTD else None)
-            if pipeline:
-                self._pool = ThreadPoolExecutor(1, thread_name_prefix='bag-zstd')
-
-    def _Writer__finalize_chunk(self):
-        """The library's chunk finalisation, with our zstd level, compressing in a thread.
-
-        mcap 1.x compresses every chunk at zstd level 3 with a new compressor;
-        level -3 (zstd's fast mode) is about three times as fast on a run's chunks
-        for a file about 5 % larger (docs/bags.md). The chunk is compressed (and
-        its CRC taken) by one worker thread while the run goes on, and written
-        when the next chunk is finished, or on `flush`/`finish`, so chunks stay
-        in order. Only used when `bulk`; else the library's own.
-        """
-        if not self.bulk:
-            return Writer._Writer__finalize_chunk(self)
-        self._drain()
-        builder = self._Writer__chunk_builder
-        if not builder or builder.num_messages == 0:
-            return
-        self._Writer__statistics.chunk_count += 1
-        data = builder.end()
-        meta = (builder.message_start_time, builder.message_end_time, builder.message_indices)
-        builder.reset()
-        if self._pool is not None:
-            self._inflight = (self._pool.submit(self._pack, data), meta)
-        else:
-            self._inflight = (self._pack(data), meta)
-            self._drain()
-
-    def _pack(self, data: bytes):
-        packed = self._zstd.compress(data) if self._zstd is not None else data
-        crc = zlib.crc32(data) if self._Writer__enable_crcs else 0
-        return len(data), packed, crc
-
-    def _drain(self) -> None:
-        """Write the chunk in flight, its message indexes and its chunk index entry."""
-        if self._inflight is None:
-            return
-        job, (t0, t1, indices) = self._inflight
-        self._inflight = None
-        usize, packed, crc = job.result() if hasattr(job, 'result') else job
-        chunk = Chunk(compression='zstd' if self._zstd is not None else '', data=packed,
-                      message_start_time=t0, message_end_time=t1, uncompressed_crc=crc,
-                      uncompressed_size=usize)
-        rb, stream = self._Writer__record_builder, self._Writer__stream
-        self._Writer__flush()
-        start = stream.tell()
-        chunk.write(rb)
-        index = ChunkIndex(message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
-                           chunk_length=rb.count, message_index_offsets={},
-                           message_index_length=0, compression=chunk.compression,
-                           compressed_size=len(packed), uncompressed_size=usize)
-        self._Writer__flush()
-        index_start = stream.tell()
-        if self._Writer__index_types & IndexType.MESSAGE:
-            for cid, mi in indices.items():
-                index.message_index_offsets[cid] = index_start + rb.count
-                mi.write(rb)
-        index.message_index_length = rb.count
-        self._Writer__flush()
-        self._Writer__chunk_indices.append(index)
-        self.written_chunks += 1
-
-    def flush(self):
-        """Finish the chunk in progress, write it and flush the stream."""
-        if self.bulk:
-            self._Writer__finalize_chunk()
-            self._drain()
-        super().flush()
-
-    def finish(self):
-        """Write the last chunks, the summary and the footer; stop the worker thread."""
-        if self.bulk:
-            self._Writer__finalize_chunk()
-            self._drain()
-        super().finish()
-        self.stop()
-
-    def add_metadata(self, name, data):
-        """A metadata record, after the chunk in flight."""
-        self._drain()
-        super().add_metadata(name, data)
-
-    def stop(self) -> None:
-        """Stop the worker thread (idempotent; a chunk still in flight is dropped)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
-
-    def outside_chunks(self, register, *args):
-        """Call `register` (a schema or channel) so that its record goes before the chunk."""
-        if not self.bulk:
-            return register(*args)
-        self._drain()
-        builder, self._Writer__chunk_builder = self._Writer__chunk_builder, None
-        try:
-            return register(*args)
-        finally:
-            self._Writer__chunk_builder = builder
-
-    @property
-    def chunk_count(self) -> int:
-        """Chunks on the stream so far (-1 when unknown, in the fallback)."""
-        return self.written_chunks if self.bulk else -1
-
-    @property
-    def pending(self) -> int:
-        """Bytes in the chunk being filled."""
-        return self._Writer__chunk_builder.count if self.bulk else 0
-
-    def add_block(self, data: bytes, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
-                  start: int, end: int) -> None:
-        """Add the message records `data` with their `index` (log times, offsets in `data`)."""
-        n = sum(len(t) for t, _ in index.values())
-        if not self.bulk:
-            self._add_one_by_one(data)
-            return
-        st = self._Writer__statistics
-        st.message_start_time = start if st.message_count == 0 else min(
-            st.message_start_time, start)
-        st.message_end_time = max(st.message_end_time, end)
-        for cid, (t, _) in index.items():
-            st.channel_message_counts[cid] += len(t)
-        st.message_count += n
-        self._Writer__chunk_builder.add_block(data, index, start, end, n)
-        self._Writer__maybe_finalize_chunk()
-
-    def _add_one_by_one(self, data: bytes) -> None:
-        pos, view = 0, memoryview(data)
-        while pos < len(data):
-            _, length, cid, seq, log, pub = _REC.unpack_from(data, pos)
-            self.add_message(cid, log, bytes(view[pos + _REC.size:pos + 9 + length]), pub, seq)
-            pos += 9 + length
 
 
 def rosbag2_info(file_name: str, topics: list[dict], start: int, end: int,
@@ -315,7 +68,7 @@ class BagFile:
     chunk_size : int
         Uncompressed chunk size [bytes]; each finished chunk is flushed to the OS.
     compress : bool
-        zstd chunks, at `level` (-3 by default, see `_BlockWriter`).
+        zstd chunks, at `level` (-3 by default, see `BlockWriter`).
     """
 
     def __init__(self, directory: Path, name: str, chunk_size: int = 768 * 1024,
@@ -323,7 +76,7 @@ class BagFile:
         self.directory = Path(directory)
         self.file_name = f'{name}_0.mcap'
         self._stream = (self.directory / self.file_name).open('xb')
-        self.writer = _BlockWriter(self._stream, chunk_size,
+        self.writer = BlockWriter(self._stream, chunk_size,
                                    CompressionType.ZSTD if compress else CompressionType.NONE,
                                    level)
         self.writer.start(profile='ros2', library=LIBRARY)
