@@ -316,3 +316,20 @@ def test_ros2_bag_play_into_ros2_bag_record_reads_back(tmp_path):
     assert len(got) > 1500
     idx = np.searchsorted(np.round(ref.t * 1e9), np.round(got.t * 1e9))
     _same(got, RunData(**{f.name: getattr(ref, f.name)[idx] for f in fields(RunData)}))
+
+
+def test_a_target_that_appears_during_the_run_keeps_the_new_bag(tmp_path):
+    rec = BagRecorder(tmp_path / 'x').open()
+    rec.write_block(_block(10))
+    (tmp_path / 'x').write_text('someone else')
+    with pytest.raises(BagError, match=r'x: the finished bag could not be moved into place '
+                                       r'\(exists and is not a bag directory.*\); it is kept at'):
+        rec.close()
+    (kept,) = tmp_path.glob('.x.partial-*')
+    assert len(read_bag(kept)) == 10 and (tmp_path / 'x').read_text() == 'someone else'
+
+
+@pytest.mark.parametrize('target', ['/proc/halfcar_bag', '/dev/null/halfcar_bag'])
+def test_unwritable_targets_are_one_line_errors(target):
+    with pytest.raises(BagError, match=f'{target}: cannot write there'):
+        BagRecorder(target).open()

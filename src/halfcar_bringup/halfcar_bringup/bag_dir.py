@@ -98,15 +98,23 @@ class BagTarget:
         if tmp is None:
             return
         try:
-            if target.exists():
+            if target.exists() or target.is_symlink():
                 check_target(target, self.force)
                 old = target.parent / f'.{target.name}.old-{os.getpid()}'
                 os.rename(target, old)
-                os.rename(tmp, target)
+                try:
+                    os.rename(tmp, target)
+                except OSError:
+                    os.rename(old, target)
+                    raise
                 shutil.rmtree(old, ignore_errors=True)
             else:
                 os.rename(tmp, target)
             self.tmp = None
+        except (OSError, BagError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) else str(exc).split(': ', 1)[-1]
+            raise BagError(f'{target}: the finished bag could not be moved into place ({why}); '
+                           f'it is kept at {tmp}') from None
         finally:
             self.release()
 

@@ -102,6 +102,10 @@ class BagRecorder:
         try:
             self._flush_rows(bag)
             bag.close(self.custom_data)
+        except OSError as exc:
+            bag.abort()
+            self._target.discard()
+            raise BagError(f'{self.path}: cannot write the bag: {exc.strerror or exc}') from None
         except BaseException:
             bag.abort()
             self._target.discard()
@@ -169,6 +173,12 @@ class BagRecorder:
                 velocity=r[:, 25:29], force=r[:, 29:31]))
 
     def _write(self, bag: BagFile, block: RunData) -> None:
+        try:
+            self._write_steps(bag, block)
+        except OSError as exc:  # a full disk, a vanished directory: one line, not a traceback
+            raise BagError(f'{self.path}: cannot write the bag: {exc.strerror or exc}') from None
+
+    def _write_steps(self, bag: BagFile, block: RunData) -> None:
         lay = self._layout
         arr, ns = lay.fill(block)
         b = len(arr)
