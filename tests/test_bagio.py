@@ -410,6 +410,7 @@ def test_blocks_are_chunk_sized(recorded, tmp_path):
 
 
 def test_memory_stays_flat(tmp_path):
+    """Writing keeps one chunk (and one in flight); only the summary's chunk index grows."""
     plant = Plant(VehicleParams())
     z = np.zeros(2)
     out = plant.outputs(z)
@@ -418,13 +419,16 @@ def test_memory_stays_flat(tmp_path):
         with BagRecorder(tmp_path / 'long', chunk_size=64 * 1024) as rec:
             for k in range(2000):
                 rec.record(k * 1e-3, z, z, out, plant.x, z)
-            early = tracemalloc.get_traced_memory()[0]
+            early, chunks_early = tracemalloc.get_traced_memory()[0], rec._bag.writer.written_chunks
             for k in range(2000, 10000):
                 rec.record(k * 1e-3, z, z, out, plant.x, z)
-            late = tracemalloc.get_traced_memory()[0]
+            late, chunks_late = tracemalloc.get_traced_memory()[0], rec._bag.writer.written_chunks
     finally:
         tracemalloc.stop()
-    assert late - early < 100_000  # bytes, for 8000 more steps (about 8 MB of messages)
+    chunks = chunks_late - chunks_early
+    assert chunks > 100
+    # about 8 MB of messages went by; what stays is ~1 kB of chunk index per chunk
+    assert late - early < 150_000 + 1_500 * chunks, (late - early, chunks)
 
 
 def test_hard_kill_leaves_complete_chunks(tmp_path):
@@ -501,3 +505,26 @@ def test_same_messages_and_metadata_as_the_old_writer(tmp_path):
     assert content(tmp_path / 'old' / 'run') == content(tmp_path / 'new' / 'run')
     assert (tmp_path / 'old' / 'run' / 'run_0.mcap').read_bytes() != \
         (tmp_path / 'new' / 'run' / 'run_0.mcap').read_bytes()
+
+
+def test_reading_blocks_keeps_memory_flat(tmp_path):
+    """A bag 10 times longer is read in blocks in about the same peak memory."""
+    def peak(n):
+        k = np.arange(n)
+        vals = {f.name: np.sin(np.outer(k * 1e-3, np.arange(1, 5 if f.name in (
+            'position', 'velocity') else 3))) for f in fields(RunData)}
+        vals['t'] = k * 1e-3
+        vals['heave_acc'] = vals['pitch_acc'] = np.cos(k * 1e-3)
+        path = tmp_path / f'n{n}'
+        with BagRecorder(path) as rec:
+            rec.write_block(RunData(**vals))
+        del vals
+        tracemalloc.start()
+        try:
+            steps = sum(len(b) for b in iter_blocks(path))
+            return tracemalloc.get_traced_memory()[1], steps
+        finally:
+            tracemalloc.stop()
+    (short, n_short), (long_, n_long) = peak(6_000), peak(60_000)
+    assert (n_short, n_long) == (6_000, 60_000)
+    assert long_ < 1.2 * short, (short, long_)
