@@ -8,15 +8,17 @@ summary and footer (the mcap library's) and metadata.yaml (version 9).
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Mapping
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import yaml
 from mcap.writer import CompressionType
 
-from .bag_layout import typestore
+from .bag_layout import definition
 from .mcap_blocks import BlockWriter
 
 __all__ = ['BagFile', 'rosbag2_info', 'LIBRARY']
@@ -56,6 +58,20 @@ def rosbag2_info(file_name: str, topics: list[dict], start: int, end: int,
     }
 
 
+@lru_cache(maxsize=64)
+def _qos_tuple(text: str) -> tuple:
+    try:
+        qos = yaml.load(text, Loader=_LOADER) if text else []
+    except yaml.YAMLError:
+        qos = []
+    return tuple(qos) if isinstance(qos, list) else ()
+
+
+def _qos_list(text: str) -> list:
+    """The QoS list of a channel's ``offered_qos_profiles`` string ([] when unreadable)."""
+    return copy.deepcopy(list(_qos_tuple(text)))
+
+
 class BagFile:
     """``DIR/NAME_0.mcap`` and, on `close`, ``DIR/metadata.yaml`` (a rosbag2 bag).
 
@@ -91,22 +107,18 @@ class BagFile:
         """Register a topic (schema once per type, full definition); return its channel id."""
         w = self.writer
         if msgdef is None:
-            msgdef, _ = typestore().generate_msgdef(msgtype, ros_version=2)
+            msgdef = definition(msgtype)[0]
         if type_hash is None:
-            type_hash = typestore().hash_rihs01(msgtype)
+            type_hash = definition(msgtype)[1]
         if msgtype not in self._schemas:
             self._schemas[msgtype] = w.outside_chunks(w.register_schema, msgtype,
                                                       schema_encoding, msgdef.encode())
         meta = {'offered_qos_profiles': qos_text, 'topic_type_hash': type_hash}
         cid = w.outside_chunks(w.register_channel, topic, serialization_format,
                                self._schemas[msgtype], meta)
-        try:
-            qos = yaml.load(qos_text, Loader=_LOADER) if qos_text else []
-        except yaml.YAMLError:
-            qos = []
         self.topics[cid] = {'name': topic, 'type': msgtype,
                             'serialization_format': serialization_format,
-                            'offered_qos_profiles': qos if isinstance(qos, list) else [],
+                            'offered_qos_profiles': _qos_list(qos_text),
                             'type_description_hash': type_hash, 'message_count': 0}
         w.flush()
         return cid
@@ -138,17 +150,17 @@ class BagFile:
         """Write the ``rosbag2`` metadata record, the summary, footer and metadata.yaml."""
         info = rosbag2_info(self.file_name, list(self.topics.values()), self._start or 0,
                             self._end or 0, custom_data)
+        text = yaml.dump(info, Dumper=_DUMPER, default_flow_style=False)
         self.writer.flush()
-        self.writer.add_metadata('rosbag2', {
-            'serialized_metadata': yaml.dump(info, Dumper=_DUMPER, default_flow_style=False)})
+        self.writer.add_metadata('rosbag2', {'serialized_metadata': text})
         self.writer.finish()
         self._stream.flush()
         os.fsync(self._stream.fileno())
         self._stream.close()
         meta = self.directory / 'metadata.yaml'
-        with meta.open('w') as f:
-            yaml.dump({'rosbag2_bagfile_information': info}, f, Dumper=_DUMPER,
-                      default_flow_style=False)
+        with meta.open('w') as f:  # the same YAML one level down
+            f.write('rosbag2_bagfile_information:\n')
+            f.writelines('  ' + line + '\n' for line in text.splitlines())
             f.flush()
             os.fsync(f.fileno())
         return info

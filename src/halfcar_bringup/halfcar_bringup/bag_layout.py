@@ -85,6 +85,13 @@ def typestore():
     return _TYPESTORE
 
 
+@lru_cache(maxsize=None)
+def definition(msgtype: str) -> tuple[str, str]:
+    """(full ros2msg definition with its dependencies, RIHS01 type hash) of `msgtype`."""
+    msgdef, _ = _TYPESTORE.generate_msgdef(msgtype, ros_version=2)
+    return msgdef, _TYPESTORE.hash_rihs01(msgtype)
+
+
 def bag_file_name(path: str | Path) -> str:
     """Name of the single MCAP file of bag directory `path`: ``NAME_0.mcap``."""
     return f'{Path(path).name}_0.mcap'
