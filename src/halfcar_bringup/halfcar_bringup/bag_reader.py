@@ -261,7 +261,7 @@ def read_metadata(path) -> dict[str, str]:
         return dict(info.get('custom_data') or {})
     for file in files:
         scan = McapScan(file)
-        for _ in scan.chunks():
+        for _ in scan.chunks(decode=False):
             pass
         if 'rosbag2' in scan.metadata:
             try:

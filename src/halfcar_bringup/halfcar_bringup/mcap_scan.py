@@ -251,8 +251,12 @@ class McapScan:
         return (buf, {cid: np.array(v, np.int64) for cid, v in out.items()},
                 {cid: np.array(v, np.int64) for cid, v in out_len.items()})
 
-    def chunks(self):
-        """Yield every good `Chunk` in file order (see the module docstring)."""
+    def chunks(self, decode: bool = True):
+        """Yield every good `Chunk` in file order (see the module docstring).
+
+        With `decode` False, chunk bodies are skipped unread and nothing is
+        yielded: a quick pass for the schemas, channels and metadata records.
+        """
         try:
             f = self.path.open('rb')
         except OSError as exc:
@@ -309,6 +313,9 @@ class McapScan:
                                                  '(other readers fail: `halfcar recover` '
                                                  'rewrites the bag)'))
                     break
+                if op in (_CHUNK, _MSG_INDEX) and not decode:
+                    pos += 9 + length
+                    continue
                 body = f.read(length)
                 if op == _CHUNK:
                     raw = self._open_chunk(body, pos)
