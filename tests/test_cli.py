@@ -86,7 +86,8 @@ def test_sigint_leaves_a_readable_bag(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     bag = tmp_path / 'passive_random'
     deadline = time.monotonic() + 60
-    while not list(bag.glob('*.mcap')) and time.monotonic() < deadline:
+    while not list(tmp_path.glob('.passive_random.partial-*/*.mcap')) and \
+            time.monotonic() < deadline:  # written beside the target until finalised
         time.sleep(0.1)
     time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
