@@ -12,7 +12,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from halfcar_bringup.bagio import read_bag
+from halfcar_bringup.bag_reader import read_bag
 
 CLI = [sys.executable, '-m', 'halfcar_bringup.cli']
 
@@ -87,7 +87,8 @@ def test_sigint_leaves_a_readable_bag(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     bag = tmp_path / 'passive_random'
     deadline = time.monotonic() + 60
-    while not list(bag.glob('*.mcap')) and time.monotonic() < deadline:
+    while not list(tmp_path.glob('.passive_random.partial-*/*.mcap')) and \
+            time.monotonic() < deadline:  # written beside the target until finalised
         time.sleep(0.1)
     time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
@@ -121,7 +122,7 @@ def test_replay_closed_loop_reproduces_the_recorded_run(tmp_path):
 
 
 def test_replay_rejects_and_counts_a_non_finite_road_sample(tmp_path):
-    from halfcar_bringup.bagio import BagRecorder
+    from halfcar_bringup.bag_writer import BagRecorder
     from halfcar_plant.model import VehicleParams
     from halfcar_plant.plant import Plant
 

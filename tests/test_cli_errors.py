@@ -100,7 +100,7 @@ def test_params_namespaces_follow_rcl(tmp_path, capsys):
     status, out, err = halfcar(capsys, *RUN, '--out', tmp_path / 'o', '--params', path, '--json')
     assert status == 0, err
     assert "'/other_ns/plant_node' is not in namespace /halfcar: not applied" in err
-    from halfcar_bringup.bagio import read_metadata
+    from halfcar_bringup.bag_reader import read_metadata
 
     meta = read_metadata(tmp_path / 'o' / 'pid_bump')
     plant = json.loads(meta['halfcar.plant_parameters'])
@@ -178,7 +178,7 @@ def test_force_limit_zero_runs_and_replays_without_dividing_by_zero(tmp_path, ca
 
 
 def make_bag(path: Path, road_at) -> Path:
-    from halfcar_bringup.bagio import BagRecorder
+    from halfcar_bringup.bag_writer import BagRecorder
     from halfcar_plant.model import VehicleParams
     from halfcar_plant.plant import Plant
 
@@ -215,7 +215,7 @@ def test_a_run_that_goes_non_finite_exits_1_with_one_line_and_keeps_its_bag(tmp_
 
 
 def test_metrics_of_a_bag_with_nan_samples_is_not_silent(tmp_path, capsys):
-    from halfcar_bringup.bagio import BagRecorder
+    from halfcar_bringup.bag_writer import BagRecorder
     from halfcar_plant.model import VehicleParams
     from halfcar_plant.plant import Plant
 

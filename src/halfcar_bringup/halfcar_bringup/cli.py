@@ -104,7 +104,7 @@ def replay_spec(bag: Path, controller: str, sources) -> RunSpec:
     The plant parameters stored in the bag come first, then `sources`; the
     road preset is the bag's (or sine, for a bag without halfcar metadata).
     """
-    from .bagio import read_metadata
+    from .bag_reader import read_metadata
 
     meta = read_metadata(bag) or {}
     try:
@@ -143,7 +143,8 @@ def cmd_run(args) -> int:
         ensure_out_dir(Path(args.out))
         bag = Path(args.out) / f'{args.controller}_{args.road}'
     with StopFlag() as stop:
-        metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop)
+        metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop,
+                                    force=args.force)
     report_stats(stats, bag.name if bag is not None else 'run')
     status = finish(stats, metrics, bag, stop)
     print(f'bag: {bag}' if bag is not None else 'bag: none (--no-bag)',
@@ -191,9 +192,12 @@ def cmd_compare(args) -> int:
     specs = [make_spec(c, r, None, sources) for r in args.roads for c in args.controllers]
     out = Path(args.out)
     ensure_out_dir(out)
+    for s in specs:  # refuse before anything runs
+        prepare_bag_dir(out / f'{s.controller}_{s.road}', args.force)
     with StopFlag() as stop:
         try:
-            run_comparison(specs, out, jobs=jobs, should_stop=stop, figures=not args.no_figures)
+            run_comparison(specs, out, jobs=jobs, should_stop=stop,
+                           figures=not args.no_figures, force=args.force)
         except StudyStopped as err:
             print(f'interrupted: {err}', file=sys.stderr)
             return stop.status or 130
@@ -223,9 +227,10 @@ def cmd_replay(args) -> int:
     out_dir = Path(args.out)
     ensure_out_dir(out_dir)
     out = out_dir / f'{bag.name}_replay_{args.controller}'
+    prepare_bag_dir(out, args.force)
     with StopFlag() as stop:
         metrics, rejected, stats = replay_closed_loop(bag, args.controller, sources, out,
-                                                      should_stop=stop)
+                                                      should_stop=stop, force=args.force)
     if rejected:
         print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
               'one)', file=sys.stderr)
@@ -271,6 +276,14 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_recover(args) -> int:
+    from .bag_recover import recover
+
+    report = recover(args.bag, args.out, force=args.force)
+    print(report.summary())
+    return 0
+
+
 class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (exit status 2)."""
 
@@ -302,6 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--json', action='store_true', help='print the metrics as JSON')
     q.add_argument('--quiet', action='store_true', help='no progress lines')
     q.add_argument('--no-bag', action='store_true', help='no recording: metrics only (studies)')
+    q.add_argument('--force', action='store_true', help='replace an existing bag')
     add_params(q)
     q.set_defaults(func=cmd_run)
 
@@ -312,6 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--jobs', type=int, help='parallel runs, 1 to the number of cores '
                    '(default 2, or 1 on one core)')
     q.add_argument('--no-figures', action='store_true')
+    q.add_argument('--force', action='store_true', help='replace existing bags')
     add_params(q)
     q.set_defaults(func=cmd_compare)
 
@@ -325,6 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
                    '(default 0: any difference)')
     q.add_argument('--json', action='store_true', help='print the report or metrics as JSON')
     q.add_argument('--out', default=DEFAULT_OUT)
+    q.add_argument('--force', action='store_true', help='replace an existing bag')
     add_params(q)
     q.set_defaults(func=cmd_replay)
 
@@ -355,6 +371,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--params',
                    help='parameter file giving the vehicle (for bags from ros2 bag record)')
     q.set_defaults(func=cmd_metrics)
+
+    q = sub.add_parser('recover', help='rewrite the good chunks of a killed or damaged bag')
+    q.add_argument('bag', help='bag directory, .mcap file, or the target of a killed run')
+    q.add_argument('--out', help='new bag (default: the killed run\'s target, else '
+                                 'BAG_recovered)')
+    q.add_argument('--force', action='store_true', help='replace an existing bag at --out')
+    q.set_defaults(func=cmd_recover)
     return p
 
 

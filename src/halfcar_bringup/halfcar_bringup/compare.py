@@ -46,12 +46,12 @@ class StudyFailed(RuntimeError):
     """Some runs failed (one line saying which and why); the others' tables are written."""
 
 
-def _one(spec: RunSpec, out: Path, should_stop=None):
+def _one(spec: RunSpec, out: Path, should_stop=None, force: bool = False):
     from .runner import record_run
     from .outcome import run_failure
 
     bag = out / f'{spec.controller}_{spec.road}'
-    metrics, stats = record_run(spec, bag, quiet=True, should_stop=should_stop)
+    metrics, stats = record_run(spec, bag, quiet=True, should_stop=should_stop, force=force)
     return metrics, stats.interrupted, run_failure(stats, metrics)
 
 
@@ -69,7 +69,7 @@ def _die_with_parent() -> None:
         pass
 
 
-def _worker(spec: RunSpec, out: Path, parent: int, conn) -> None:
+def _worker(spec: RunSpec, out: Path, parent: int, conn, force: bool = False) -> None:
     """One run in a child process: a signal (or the parent's death) closes its bag early."""
     stop = {'set': False}
 
@@ -83,7 +83,7 @@ def _worker(spec: RunSpec, out: Path, parent: int, conn) -> None:
     if os.getppid() != parent:
         return
     try:
-        conn.send(('done', *_one(spec, out, should_stop=lambda: stop['set'])))
+        conn.send(('done', *_one(spec, out, should_stop=lambda: stop['set'], force=force)))
     except BaseException as err:  # reported by the parent as one line
         try:
             conn.send(('error', f'{type(err).__name__}: {" ".join(str(err).split())[:300]}'))
@@ -93,7 +93,7 @@ def _worker(spec: RunSpec, out: Path, parent: int, conn) -> None:
         conn.close()
 
 
-def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop):
+def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop, force: bool = False):
     """Yield ``(spec, kind, payload)`` per run, `jobs` child processes at a time.
 
     A stop request sends SIGTERM to the running children (each closes its bag
@@ -104,7 +104,7 @@ def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop):
         for spec in specs:
             if stopped():
                 return
-            yield spec, 'done', _one(spec, out, should_stop=stopped)
+            yield spec, 'done', _one(spec, out, should_stop=stopped, force=force)
         return
     ctx = mp.get_context('fork')
     pending = list(specs)
@@ -122,7 +122,7 @@ def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop):
             while pending and len(running) < jobs:
                 spec = pending.pop(0)
                 recv, send = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_worker, args=(spec, out, os.getpid(), send),
+                proc = ctx.Process(target=_worker, args=(spec, out, os.getpid(), send, force),
                                    daemon=True)
                 mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
                 try:  # a signal now waits for the child's own handlers
@@ -153,7 +153,7 @@ def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop):
 
 
 def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_stop=None,
-                   figures: bool = True) -> Path:
+                   figures: bool = True, force: bool = False) -> Path:
     """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures to `out`.
 
     Raises
@@ -163,13 +163,13 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
     StudyFailed
         After writing the tables of the runs that succeeded, when some failed.
     """
-    from .bagio import read_bag
+    from .bag_reader import read_bag
 
     out.mkdir(parents=True, exist_ok=True)
     results: dict[tuple[str, str], tuple[dict[str, Any], Any]] = {}
     failures: list[str] = []
     interrupted = False
-    for spec, kind, payload in _run_all(specs, out, jobs, should_stop):
+    for spec, kind, payload in _run_all(specs, out, jobs, should_stop, force):
         name = f'{spec.controller} on {spec.road}'
         if kind == 'error':
             failures.append(f'{name}: {payload}')

@@ -21,7 +21,8 @@ from halfcar_plant.plant import Plant
 from road_profile.profiles import TabulatedRoad
 
 from . import config
-from .bagio import BagRecorder, read_bag, read_metadata
+from .bag_reader import read_bag, read_metadata
+from .bag_writer import BagRecorder
 from .graph import run_graph
 from .scenarios import RunSpec
 
@@ -41,7 +42,8 @@ def _controller(name: str, sources, force_limit: float):
     return entry.create({'force_limit': force_limit, **overrides})
 
 
-def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None):
+def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None,
+                       force: bool = False):
     """Drive plant + `controller` with the road of `bag`; record to `out`.
 
     A road sample with a non-finite value is rejected and counted, and the
@@ -71,11 +73,11 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     meta = dict(read_metadata(bag) or {})
     meta.update({'halfcar.controller': controller, 'halfcar.replayed_from': str(bag),
                  'halfcar.plant_parameters': json.dumps(values)})
-    prepare_bag_dir(out)
+    prepare_bag_dir(out, force)
     duration = run.t[-1] - run.t[0] + dt
     acc = metrics_sink(RunSpec(controller, meta.get('halfcar.road', 'random')), plant.params, dt,
                        int(round(duration / dt)))
-    with BagRecorder(out, custom_data=meta) as recorder:
+    with BagRecorder(out, custom_data=meta, force=force) as recorder:
         stats = run_graph(road, plant, ctrl, duration, [recorder, acc], should_stop,
                           command_timeout=values['command_timeout'])
     return acc.result(), int(np.count_nonzero(~finite)), stats

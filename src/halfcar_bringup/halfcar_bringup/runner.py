@@ -9,7 +9,6 @@ computed from the run itself: nothing reads back a bag it has just written.
 from __future__ import annotations
 
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -41,13 +40,15 @@ def run_metadata(spec: RunSpec) -> dict[str, str]:
     }
 
 
-def prepare_bag_dir(path: Path) -> None:
-    """Make room for a new bag at `path`, replacing an earlier bag of the same name only."""
-    if path.exists():
-        if not (path / 'metadata.yaml').exists() and not any(path.glob('*.mcap')):
-            raise ValueError(f'{path} exists and is not a bag: refusing to overwrite it')
-        shutil.rmtree(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def prepare_bag_dir(path: Path, force: bool = False) -> None:
+    """Refuse (one line) a bag target that exists unless `force`; nothing is deleted here.
+
+    The recorder writes beside the target and replaces it only once the new bag
+    is finalised (`bag_dir`), so a run that fails leaves the old bag.
+    """
+    from .bag_dir import check_target
+
+    check_target(path, force)
 
 
 class Progress:
@@ -67,14 +68,6 @@ class Progress:
                   file=self.stream, flush=True)
 
 
-def _bag_recorder():
-    try:
-        from .bag_writer import BagRecorder
-    except ImportError:   # before the bag modules are split
-        from .bagio import BagRecorder
-    return BagRecorder
-
-
 def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float,
                  samples: int | None = None) -> MetricsAccumulator:
     """The accumulator of `spec`'s preset: steady state for the sine road, settling for the bump.
@@ -85,8 +78,11 @@ def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float,
                               bump=(spec.road == 'bump'), samples=samples)
 
 
-def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop=None):
+def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop=None,
+               force: bool = False):
     """Run `spec`, recording to `bag` (None: no bag); returns (metrics, stats).
+
+    An existing bag at `bag` is refused unless `force`, before anything runs.
 
     The metrics come from a `MetricsAccumulator` fed by the run itself.
     """
@@ -103,29 +99,19 @@ def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop
     if bag is None:
         stats = run([])
     else:
-        prepare_bag_dir(bag)
-        with _bag_recorder()(bag, custom_data=run_metadata(spec)) as recorder:
+        from .bag_writer import BagRecorder
+
+        prepare_bag_dir(bag, force)
+        with BagRecorder(bag, custom_data=run_metadata(spec), force=force) as recorder:
             stats = run([recorder])
     if stats.steps == 0:
         raise ValueError('the run recorded no samples')
     return acc.result(), stats
 
 
-def _bag_blocks(bag: Path):
-    try:
-        from .bag_reader import iter_blocks
-    except ImportError:   # before the bag modules are split
-        from .bagio import read_bag
-        return [read_bag(bag)]
-    return iter_blocks(bag)
-
-
 def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     """Metrics of a bag, judged with the vehicle and window stored in it (or the defaults)."""
-    try:
-        from .bag_reader import read_metadata
-    except ImportError:
-        from .bagio import read_metadata
+    from .bag_reader import iter_blocks, read_metadata
 
     meta = read_metadata(bag) or {}
     plant = json.loads(meta.get('halfcar.plant_parameters', '{}'))
@@ -142,7 +128,7 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
         acc = MetricsAccumulator(VehicleParams.from_parameters(values), dt,
                                  steady_state_from=steady, bump=(road == 'bump'),
                                  samples=samples)
-        for block in _bag_blocks(bag):
+        for block in iter_blocks(bag):
             acc.write_block(block)
         if acc.complete:   # else a cut-off bag: read it again without the length
             break
