@@ -311,7 +311,7 @@ def test_run_parameters_take_a_params_file(composed, tmp_path):
 
 
 def test_recorded_topics_are_the_bag_topics(composed):
-    from halfcar_bringup.bagio import TOPICS
+    from halfcar_bringup.bag_layout import TOPICS
 
     assert tuple(composed['RECORDED_TOPICS']) == tuple(TOPICS)
     m = re.search(r'^TOPICS=\(([^)]*)\)', SCRIPT.read_text(), re.M)
