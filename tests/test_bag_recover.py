@@ -179,20 +179,21 @@ def test_existing_bag_is_refused_without_force_and_kept(tmp_path):
 
 def test_two_concurrent_runs_into_one_target(tmp_path):
     """Real processes: one succeeds, the other refuses with one line."""
-    args = ['run', '--controller', 'passive', '--road', 'sine', '--duration', '20',
+    args = ['run', '--controller', 'passive', '--road', 'sine', '--duration', '3600',
             '--out', str(tmp_path), '--quiet']
     a = subprocess.Popen(CLI + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    try:   # the first run lasts far longer than the second takes to start
         assert _wait_for(lambda: any(tmp_path.glob('.passive_sine.partial-*')))
         b = halfcar(*args)
     finally:
+        a.send_signal(signal.SIGINT)
         out_a, err_a = a.communicate(timeout=300)
-    assert a.returncode == 0, err_a
+    assert a.returncode == 130, err_a
     assert b.returncode == 2
     assert b.stderr.strip().splitlines() == [
         f'halfcar: error: {tmp_path / "passive_sine"}: another run is writing this bag: '
         'refusing a second writer']
-    assert len(read_bag(tmp_path / 'passive_sine')) == 20_000
+    assert len(read_bag(tmp_path / 'passive_sine')) > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ['.passive_sine.lock', 'passive_sine']
 
 

@@ -233,7 +233,8 @@ def test_metrics_of_a_bag_with_nan_samples_is_not_silent(tmp_path, capsys):
 
 def test_python_warnings_are_one_line(tmp_path, capsys):
     bag = make_bag(tmp_path / 'cut', lambda k: np.zeros(2))
-    (bag / 'metadata.yaml').unlink()
+    mcap = next(bag.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[:mcap.stat().st_size * 6 // 10])   # cut short: warns
     status, out, err = halfcar(capsys, 'metrics', bag)
     warn = [x for x in err.splitlines() if 'warning' in x]
     assert warn and all(x.startswith('halfcar: warning: ') for x in warn), err
@@ -260,10 +261,15 @@ def test_compare_refuses_duplicate_names(tmp_path, capsys, flag, names):
 # -- signals ------------------------------------------------------------------------------------
 
 def wait_for_bag(bag: Path, proc, timeout=60.0):
+    """Until the run is writing `bag` (in its temporary directory beside the target)."""
     deadline = time.monotonic() + timeout
-    while not list(bag.glob('*.mcap')) and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    time.sleep(0.5)
+
+    def writing():
+        return list(bag.parent.glob(f'.{bag.name}.partial-*/*.mcap')) or list(bag.glob('*.mcap'))
+
+    while not writing() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    time.sleep(0.2)
 
 
 def test_sigterm_exits_143_with_a_finalised_bag(tmp_path):
@@ -281,7 +287,7 @@ def test_sigterm_exits_143_with_a_finalised_bag(tmp_path):
 
 def test_sigint_of_replay_says_interrupted_and_exits_130(tmp_path):
     assert subprocess.run(CLI + ['run', '--controller', 'passive', '--road', 'sine', '--duration',
-                                 '15', '--out', str(tmp_path), '--quiet'],
+                                 '60', '--out', str(tmp_path), '--quiet'],
                           capture_output=True).returncode == 0
     long_bag = tmp_path / 'passive_sine'
     proc = subprocess.Popen(CLI + ['replay', str(long_bag), '--controller', 'mfaflc', '--out',
@@ -313,7 +319,8 @@ def test_ctrl_c_during_imports_gives_no_traceback():
 
 def compare_proc(tmp_path, *extra):
     return subprocess.Popen(CLI + ['compare', '--roads', 'random', '--controllers', 'passive',
-                                   'pid', 'ipid', '--out', str(tmp_path), '--no-figures', *extra],
+                                   'pid', 'ipid', '--out', str(tmp_path), '--no-figures',
+                                   '--set', 'plant_node.duration=3600', *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
