@@ -9,11 +9,14 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
+    package_data={package_name: ['layouts/*.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
+        # the Foxglove layout of a run, also written into every bag halfcar records
+        (os.path.join('share', package_name, 'layouts'), glob(package_name + '/layouts/*.json')),
         # lib/<pkg>: where `ros2 run halfcar_bringup run_graph.sh` finds it (mode kept: executable)
         (os.path.join('lib', package_name), glob('scripts/*.sh')),
     ],

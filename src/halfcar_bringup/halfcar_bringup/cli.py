@@ -1,3 +1,4 @@
+# PYTHON_ARGCOMPLETE_OK
 """``halfcar``: run, compare, replay and measure the half-car without ROS (SPEC section 5)."""
 
 from __future__ import annotations
@@ -105,33 +106,28 @@ class StopFlag:
         return False
 
 
-class Progress:
-    """Wraps a recorder, printing the share done on stderr for runs longer than a few seconds."""
+def record_run(spec: RunSpec, bag: Path, quiet: bool = False, should_stop=None, live=None):
+    """Run `spec`, record it to `bag` (with its Foxglove layout); returns (metrics, stats).
 
-    def __init__(self, recorder, duration: float, label: str, stream=sys.stderr):
-        self.recorder = recorder
-        self.duration = duration
-        self.label = label
-        self.stream = stream
-        self.next_report = time.monotonic() + 2.0
+    `live`, a started `live.LiveView`, also serves the run as it goes.
+    """
+    from halfcar_plant.model import VehicleParams
 
-    def record(self, t, *rest):
-        self.recorder.record(t, *rest)
-        now = time.monotonic()
-        if now >= self.next_report:
-            self.next_report = now + 2.0
-            print(f'{self.label}: {100.0 * t / self.duration:3.0f} %', file=self.stream, flush=True)
-
-
-def record_run(spec: RunSpec, bag: Path, quiet: bool = False, should_stop=None):
-    """Run `spec`, record it to `bag`; returns (metrics, stats)."""
     from .bagio import BagRecorder
+    from .layout import write_layout
+    from .progress import RunProgress
     from .scenarios import simulate
+    from .sinks import Tee
 
     prepare_bag_dir(bag)
     with BagRecorder(bag, custom_data=run_metadata(spec)) as recorder:
-        target = recorder if quiet else Progress(recorder, spec.resolved_duration(), bag.name)
-        _, stats = simulate(spec, recorder=target, should_stop=should_stop)
+        bar = None if quiet else RunProgress(spec.resolved_duration(), bag.name)
+        try:
+            _, stats = simulate(spec, recorder=Tee(recorder, live, bar), should_stop=should_stop)
+        finally:
+            if bar is not None:
+                bar.close()
+    write_layout(bag, vehicle=VehicleParams.from_parameters(spec.plant))
     return bag_metrics(bag), stats
 
 
@@ -171,8 +167,8 @@ def format_metrics(metrics: dict[str, Any]) -> str:
 def cmd_run(args) -> int:
     spec = make_spec(args.controller, args.road, args.duration, node_sources(args), args.seed)
     bag = Path(args.out) / f'{args.controller}_{args.road}'
-    with StopFlag() as stop:
-        metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop)
+    with StopFlag() as stop, live_view(args, stop) as live:
+        metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop, live=live)
     if stats.interrupted:
         print(f'interrupted after {stats.steps} steps; the bag is closed and readable',
               file=sys.stderr)
@@ -188,6 +184,19 @@ def cmd_metrics(args) -> int:
     metrics = bag_metrics(bag, args.params)
     print(json.dumps(metrics, indent=2) if args.json else format_metrics(metrics))
     return 0
+
+
+def live_view(args, stop):
+    """The `LiveView` of ``--live`` (started), or a do-nothing context without it."""
+    import contextlib
+
+    if getattr(args, 'live', None) is None:
+        if getattr(args, 'rate', None) is not None:
+            raise CliError('--rate paces the live view: give --live too')
+        return contextlib.nullcontext()
+    from .live import LiveView
+
+    return LiveView(args.live, rate=1.0 if args.rate is None else args.rate, should_stop=stop)
 
 
 def cmd_compare(args) -> int:
@@ -220,9 +229,9 @@ def cmd_replay(args) -> int:
         print(format_metrics(report))
         return 0
     out = Path(args.out) / f'{bag.name}_replay_{args.controller}'
-    with StopFlag() as stop:
+    with StopFlag() as stop, live_view(args, stop) as live:
         metrics, rejected = replay_closed_loop(bag, args.controller, sources, out,
-                                               should_stop=stop)
+                                               should_stop=stop, sink=live)
     if rejected:
         print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
               'one)', file=sys.stderr)
@@ -233,6 +242,7 @@ def cmd_replay(args) -> int:
 
 def cmd_sweep(args) -> int:
     from . import sweep
+    from .progress import Counter
     from .sweep_report import read_results, summary_markdown, write_figures
 
     cpus = os.cpu_count() or 1
@@ -248,7 +258,7 @@ def cmd_sweep(args) -> int:
     try:
         results = sweep.run_study(study, out, workers=args.workers or cpus,
                                   scheduler=args.scheduler, resume=args.resume, bags=args.bags,
-                                  progress=None if args.quiet else sweep.ProgressLine())
+                                  progress=None if args.quiet else Counter('sweep'))
     except KeyboardInterrupt:
         print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
               'run the same command with --resume to complete the study', file=sys.stderr)
@@ -274,13 +284,53 @@ class Parser(argparse.ArgumentParser):
         sys.exit(2)
 
 
+def version() -> str:
+    """The installed halfcar_bringup version."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version('halfcar_bringup')
+    except PackageNotFoundError:
+        return 'unknown (not installed)'
+
+
+def positive_float(text: str) -> float:
+    """A float > 0 (argparse type), else one line naming the allowed range."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float('nan')
+    if not value > 0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text!r} is not allowed: expected a number > 0')
+    return value
+
+
+def port_number(text: str) -> int:
+    """A TCP port 0 to 65535 (argparse type); 0 picks a free one."""
+    if not text.isdigit() or not 0 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f'{text!r} is not allowed: expected a TCP port 0 to '
+                                         '65535 (0: any free port)')
+    return int(text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
+    from .live import DEFAULT_PORT
+
     controllers = list(registry.CONTROLLERS)
     roads = list(PRESETS)
     p = Parser(prog='halfcar', description='Half-car active suspension: '
                                 'embedded graph, bags and metrics (no ROS needed).')
+    p.add_argument('--version', action='version', version=f'%(prog)s {version()}')
     sub = p.add_subparsers(dest='command', required=True)
+
+    def add_live(q):
+        q.add_argument('--live', nargs='?', type=port_number, const=DEFAULT_PORT, metavar='PORT',
+                       help='serve the run to Foxglove over WebSocket on 127.0.0.1:PORT '
+                            f'(default {DEFAULT_PORT}); waits for a client to subscribe')
+        q.add_argument('--rate', type=positive_float, metavar='X',
+                       help='with --live: pace the run at X times real time (default 1)')
 
     def add_params(q):
         q.add_argument('--params', action='append', metavar='YAML',
@@ -296,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--out', default=DEFAULT_OUT, help='directory for the bag (default: bags)')
     q.add_argument('--json', action='store_true', help='print the metrics as JSON')
     q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_live(q)
     add_params(q)
     q.set_defaults(func=cmd_run)
 
@@ -314,6 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--open-loop', action='store_true',
                    help="feed the bag's body/corners to the controller and compare its forces")
     q.add_argument('--out', default=DEFAULT_OUT)
+    add_live(q)
     add_params(q)
     q.set_defaults(func=cmd_replay)
 
@@ -349,7 +401,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``halfcar`` console script."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    try:
+        import argcomplete
+    except ImportError:  # completion is a convenience, not a requirement
+        pass
+    else:
+        argcomplete.autocomplete(parser)
+    args = parser.parse_args(argv)
     try:
         return args.func(args)
     except (CliError, ParameterError, ValueError) as err:   # SweepError is a ValueError

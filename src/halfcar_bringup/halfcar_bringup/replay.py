@@ -23,6 +23,8 @@ from road_profile.profiles import TabulatedRoad
 from . import config
 from .bagio import BagRecorder, read_bag, read_metadata
 from .graph import run_graph
+from .layout import write_layout
+from .sinks import Tee
 
 
 def _plant_values(bag: Path, sources) -> dict[str, Any]:
@@ -40,11 +42,14 @@ def _controller(name: str, sources, force_limit: float):
     return entry.create({'force_limit': force_limit, **overrides})
 
 
-def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None):
+def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None,
+                       sink=None):
     """Drive plant + `controller` with the road of `bag`; record to `out`.
 
     A road sample with a non-finite value is rejected and counted, and the
     previous sample is held in its place (as plant_node does with a lost one).
+    `sink` (e.g. a `live.LiveView`) gets every step too; the run's Foxglove
+    layout is written into `out`.
 
     Returns
     -------
@@ -71,8 +76,9 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     prepare_bag_dir(out)
     duration = run.t[-1] - run.t[0] + dt
     with BagRecorder(out, custom_data=meta) as recorder:
-        run_graph(road, plant, ctrl, duration, recorder, should_stop,
+        run_graph(road, plant, ctrl, duration, Tee(recorder, sink), should_stop,
                   command_timeout=values['command_timeout'])
+    write_layout(out, vehicle=plant.params)
     return bag_metrics(out), int(np.count_nonzero(~finite))
 
 

@@ -1,0 +1,147 @@
+"""``halfcar run --live``: a real WebSocket client against the Foxglove server of a run."""
+
+import json
+import os
+import re
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rosbags.typesys import Stores, get_typestore
+
+websockets_sync = pytest.importorskip('websockets.sync.client')
+
+HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli']
+TOPIC = '/halfcar/body/accel'
+SUBPROTOCOL = 'foxglove.sdk.v1'
+
+
+def start_live(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen, int]:
+    """Start a live run; returns the process and the port it printed."""
+    proc = subprocess.Popen([*HALFCAR, 'run', '--controller', 'passive', '--road', 'sine',
+                             '--out', str(tmp_path), '--quiet', '--live', '0', *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        m = re.search(r'ws://127\.0\.0\.1:(\d+)', line)
+        if m:
+            return proc, int(m.group(1))
+    proc.kill()
+    raise AssertionError(f'no live address printed: {proc.communicate()}')
+
+
+def subscribe(ws, topic: str) -> dict:
+    """Read serverInfo and advertise, subscribe to `topic`; returns its channel."""
+    channels = {}
+    deadline = time.monotonic() + 10
+    while topic not in channels and time.monotonic() < deadline:
+        msg = json.loads(ws.recv(timeout=10))
+        if msg['op'] == 'advertise':
+            channels.update({c['topic']: c for c in msg['channels']})
+    channel = channels[topic]
+    ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [{'id': 1, 'channelId':
+                                                              channel['id']}]}))
+    return channel
+
+
+def bag_messages(bag: Path, topic: str) -> tuple[dict[int, bytes], str]:
+    """log time [ns] -> CDR payload of `topic`, and its schema text, from the bag's MCAP file."""
+    out, schema_text = {}, ''
+    with open(next(bag.glob('*.mcap')), 'rb') as f:
+        for schema, channel, message in make_reader(f).iter_messages(topics=[topic]):
+            out[message.log_time] = message.data
+            schema_text = schema.data.decode()
+    return out, schema_text
+
+
+def test_live_client_receives_the_bags_messages_at_the_paced_rate(tmp_path):
+    rate = 2.0
+    proc, port = start_live(tmp_path, '--rate', str(rate), '--duration', '8')
+    arrivals, stamps, payloads = [], [], []
+    try:
+        with websockets_sync.connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL],
+                                     max_size=None) as ws:
+            channel = subscribe(ws, TOPIC)
+            assert (channel['encoding'], channel['schemaEncoding']) == ('cdr', 'ros2msg')
+            assert channel['schemaName'] == 'geometry_msgs/msg/AccelStamped'
+            while True:
+                try:
+                    frame = ws.recv(timeout=20)
+                except Exception:  # the run ended and the server closed the connection
+                    break
+                if isinstance(frame, bytes) and frame[0] == 1:
+                    _, sub_id, log_time = struct.unpack_from('<BIQ', frame)
+                    assert sub_id == 1
+                    arrivals.append(time.monotonic())
+                    stamps.append(log_time)
+                    payloads.append(frame[13:])
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+
+    recorded, schema_text = bag_messages(tmp_path / 'passive_sine', TOPIC)
+    assert channel['schema'] == schema_text
+    assert len(recorded) == 8000
+    assert len(stamps) >= 0.9 * len(recorded), f'{len(stamps)} of {len(recorded)} received'
+    assert np.all(np.diff(stamps) == 1_000_000), 'the live stream skipped or repeated a sample'
+    assert all(p == recorded[s] for s, p in zip(stamps, payloads))
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    for s, p in list(zip(stamps, payloads))[::397]:
+        live = ts.deserialize_cdr(p, 'geometry_msgs/msg/AccelStamped')
+        bag = ts.deserialize_cdr(recorded[s], 'geometry_msgs/msg/AccelStamped')
+        assert (live.header.stamp.sec * 10**9 + live.header.stamp.nanosec) == s
+        assert live.header.frame_id == bag.header.frame_id == 'body'
+        assert live.accel.linear.z == bag.accel.linear.z
+        assert live.accel.angular.y == bag.accel.angular.y
+
+    # rate: sim seconds per wall second, a least-squares slope over >= 2 s of arrivals
+    arr = np.asarray(arrivals)
+    sim = np.asarray(stamps) * 1e-9
+    keep = (arr > arr[0] + 0.25) & (arr < arr[-1] - 0.25)
+    assert arr[keep][-1] - arr[keep][0] >= 2.0
+    slope = np.polyfit(arr[keep], sim[keep], 1)[0]
+    print(f'received {len(stamps)} of {len(recorded)}; paced at {slope:.4f} x real time over '
+          f'{arr[keep][-1] - arr[keep][0]:.2f} s')
+    assert slope == pytest.approx(rate, rel=0.05), f'paced at {slope:.3f} x real time'
+
+
+def test_ctrl_c_while_waiting_for_a_client_stops_run_and_server(tmp_path):
+    proc, port = start_live(tmp_path)
+    try:
+        line = proc.stderr.readline()
+        assert 'waiting for a client' in line
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err
+    assert (tmp_path / 'passive_sine' / 'metadata.yaml').exists()
+    with pytest.raises(OSError):
+        websockets_sync.connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL],
+                                open_timeout=2)
+
+
+@pytest.mark.parametrize('args, expected', [
+    (['--live', '70000'], "'70000' is not allowed: expected a TCP port 0 to 65535"),
+    (['--live', '0', '--rate', '0'], "'0' is not allowed: expected a number > 0"),
+    (['--rate', '2'], '--rate paces the live view: give --live too'),
+])
+def test_bad_live_arguments_are_one_line(tmp_path, args, expected):
+    r = subprocess.run([*HALFCAR, 'run', '--controller', 'passive', '--road', 'sine',
+                        '--out', str(tmp_path), *args], capture_output=True, text=True,
+                       timeout=60, env={**os.environ, 'PYTHONWARNINGS': 'ignore'})
+    assert r.returncode == 2
+    assert expected in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
