@@ -145,3 +145,28 @@ def test_bad_live_arguments_are_one_line(tmp_path, args, expected):
     assert r.returncode == 2
     assert expected in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_every_topic_encodes_to_the_bags_bytes(tmp_path):
+    from halfcar_bringup.bagio import read_bag
+    from halfcar_bringup.live import _Encoder
+    from halfcar_bringup.topics import TOPICS
+
+    r = subprocess.run([*HALFCAR, 'run', '--controller', 'pid', '--road', 'bump', '--duration',
+                        '0.3', '--out', str(tmp_path), '--quiet'], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    bag = tmp_path / 'pid_bump'
+    run = read_bag(bag)
+    rows = {k: getattr(run, k) for k in ('road', 'road_rate', 'heave_acc', 'pitch_acc',
+                                         'corner_pos', 'corner_vel', 'corner_acc', 'deflection',
+                                         'deflection_rate', 'tyre_deflection', 'tyre_load',
+                                         'position', 'velocity', 'force')}
+    for rel in TOPICS:
+        recorded, _ = bag_messages(bag, f'/halfcar/{rel}')
+        enc = _Encoder(rel)
+        stamps = sorted(recorded)
+        assert len(stamps) == len(run) == 300
+        for i in (0, 1, 150, 299):
+            assert enc.encode(stamps[i], rows, i) == recorded[stamps[i]], rel
+            assert enc.reference(stamps[i], rows, i) == recorded[stamps[i]], rel

@@ -11,6 +11,7 @@ pacing. The server listens on loopback only.
 
 from __future__ import annotations
 
+import struct
 import sys
 import time
 from typing import Callable
@@ -25,6 +26,9 @@ HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
 BACKLOG = 1 << 16
 """Messages buffered per client before the oldest is dropped (64 s of one topic at 1 kHz)."""
+
+MAX_LAG = 0.25
+"""Lag behind the pace [s] after which the pace restarts from the current sample."""
 
 ACCEL_FRAME_ID = 'body'
 
@@ -49,37 +53,67 @@ def schema_text(msgtype: str) -> str:
 
 
 class _Encoder:
-    """CDR bytes of one topic's sample, built and serialised by the rosbags typestore."""
+    """CDR bytes of one topic's sample: a template from the rosbags serialiser, refilled.
+
+    The message is serialised once through the rosbags typestore with marker
+    values; the stamp and each array of doubles are then located in those
+    bytes, so `encode` only copies the template and packs the varying fields
+    (about 100 times cheaper than serialising). `reference` is the rosbags path
+    itself, which the tests compare with.
+    """
+
+    _SEC, _NSEC = 0x5AA5A55A, 0x3A5A5A5A
 
     def __init__(self, rel: str):
-        ts = _TYPESTORE.types
         self.rel = rel
         self.msgtype = TOPICS[rel]
-        self._time = ts['builtin_interfaces/msg/Time']
-        self._header = ts['std_msgs/msg/Header']
         if rel == 'body/accel':
-            self._v3 = ts['geometry_msgs/msg/Vector3']
-            self._accel = ts['geometry_msgs/msg/Accel']
-            self._stamped = ts['geometry_msgs/msg/AccelStamped']
+            self.names: tuple[str, ...] = ()
+            self.fields: tuple[tuple[str, str], ...] = (('z', 'heave_acc'), ('y', 'pitch_acc'))
+            width = 1
         else:
-            self._js = ts['sensor_msgs/msg/JointState']
-            self.names, self.arrays = _FIELDS[rel]
+            self.names, self.fields = _FIELDS[rel]
+            width = len(self.names)
+        markers = [struct.unpack('<d', struct.pack('<Q', 0x7FF5A5A500000000 | (k << 8) | 0x5A))[0]
+                   for k in range(len(self.fields) * width)]
+        rows = {f: (np.reshape(markers[j * width:(j + 1) * width], -1 if width > 1 else ()),)
+                for j, (_, f) in enumerate(self.fields)}
+        template = self.reference(self._SEC * 10**9 + self._NSEC, rows, 0)
+        self.template = template
+        self.stamp_at = template.index(struct.pack('<iI', self._SEC, self._NSEC))
+        self.slots = []
+        for j, (_, f) in enumerate(self.fields):
+            first = struct.pack('<d', markers[j * width])
+            if template.count(first) != 1:
+                raise AssertionError(f'{rel}: marker of {f} found {template.count(first)} times')
+            self.slots.append((template.index(first), f, struct.Struct(f'<{width}d')))
 
     def encode(self, ns: int, rows: dict, i: int) -> bytes:
+        """The CDR payload of sample `i` of `rows` (RunData fields), stamped `ns`."""
+        buf = bytearray(self.template)
+        struct.pack_into('<iI', buf, self.stamp_at, *divmod(ns, 1_000_000_000))
+        for offset, field, packer in self.slots:
+            packer.pack_into(buf, offset, *np.ravel(rows[field][i]).tolist())
+        return bytes(buf)
+
+    def reference(self, ns: int, rows: dict, i: int) -> bytes:
+        """The same payload built and serialised by the rosbags typestore (slow)."""
+        ts = _TYPESTORE.types
         sec, nsec = divmod(ns, 1_000_000_000)
-        if self.rel == 'body/accel':
-            header = self._header(stamp=self._time(sec=sec, nanosec=nsec),
-                                  frame_id=ACCEL_FRAME_ID)
-            v3 = self._v3
-            msg = self._stamped(header=header, accel=self._accel(
-                linear=v3(x=0.0, y=0.0, z=float(rows['heave_acc'][i])),
-                angular=v3(x=0.0, y=float(rows['pitch_acc'][i]), z=0.0)))
+        header = ts['std_msgs/msg/Header'](stamp=ts['builtin_interfaces/msg/Time'](
+            sec=sec, nanosec=nsec), frame_id=ACCEL_FRAME_ID if not self.names else '')
+        if not self.names:
+            v3 = ts['geometry_msgs/msg/Vector3']
+            msg = ts['geometry_msgs/msg/AccelStamped'](header=header, accel=ts[
+                'geometry_msgs/msg/Accel'](
+                linear=v3(x=0.0, y=0.0, z=float(np.ravel(rows['heave_acc'][i])[0])),
+                angular=v3(x=0.0, y=float(np.ravel(rows['pitch_acc'][i])[0]), z=0.0)))
         else:
-            header = self._header(stamp=self._time(sec=sec, nanosec=nsec), frame_id='')
             arrays = {'position': np.empty(0), 'velocity': np.empty(0), 'effort': np.empty(0)}
-            for name, field in self.arrays:
-                arrays[name] = np.asarray(rows[field][i], dtype=float)
-            msg = self._js(header=header, name=list(self.names), **arrays)
+            for name, field in self.fields:
+                arrays[name] = np.asarray(rows[field][i], dtype=float).reshape(-1)
+            msg = ts['sensor_msgs/msg/JointState'](header=header, name=list(self.names),
+                                                   **arrays)
         return bytes(_TYPESTORE.serialize_cdr(msg, self.msgtype))
 
 
@@ -120,6 +154,8 @@ class LiveView:
         self._origin: tuple[float, float] | None = None  # (sim t0 [s], wall t0 [s])
         self._next_time_broadcast = 0.0
         self.published = 0
+        self.slips = 0
+        """times the run fell more than MAX_LAG behind the pace (the view was slowed)"""
 
     @property
     def port(self) -> int:
@@ -205,7 +241,15 @@ class LiveView:
                     time.sleep(0.02)
             self._origin = (t, time.monotonic())
         t0, wall0 = self._origin
-        self._sleep_until(wall0 + (t - t0) / self.rate)
+        target = wall0 + (t - t0) / self.rate
+        self._sleep_until(target)
+        lag = time.monotonic() - target
+        if lag > MAX_LAG:  # the run is slower than the pace: go on from here, never burst
+            self._origin = (t0, wall0 + lag)
+            if not self.slips:
+                print(f'live: the run falls behind {self.rate:g} x real time; it goes on at the '
+                      'pace it can', file=self.stream, flush=True)
+            self.slips += 1
         ns = round(t * 1e9)
         for rel, ch in self.channels.items():
             if ch.has_sinks():
