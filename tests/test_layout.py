@@ -1,4 +1,4 @@
-"""The Foxglove layout: every series resolves in a bag of ``halfcar run``; it is the SDK's format."""
+"""The Foxglove layout: every series resolves in a bag of ``halfcar run``, in the SDK format."""
 
 import json
 import subprocess

@@ -199,6 +199,11 @@ def live_view(args, stop):
     return LiveView(args.live, rate=1.0 if args.rate is None else args.rate, should_stop=stop)
 
 
+def command_line() -> str:
+    """This invocation as a shell command line."""
+    return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
+
+
 def cmd_compare(args) -> int:
     from .compare import run_comparison
 
@@ -211,8 +216,8 @@ def cmd_compare(args) -> int:
     specs = [make_spec(c, r, None, sources) for r in args.roads for c in args.controllers]
     with StopFlag() as stop:
         out = run_comparison(specs, Path(args.out), jobs=args.jobs, should_stop=stop,
-                             figures=not args.no_figures)
-    print(f'wrote {out}/metrics.md, {out}/metrics.csv and {out}/figures/')
+                             figures=not args.no_figures, command=command_line())
+    print(f'wrote {out}/metrics.md, {out}/metrics.csv, {out}/report.html and {out}/figures/')
     return 0
 
 
@@ -243,6 +248,7 @@ def cmd_replay(args) -> int:
 def cmd_sweep(args) -> int:
     from . import sweep
     from .progress import Counter
+    from .report import sweep_report
     from .sweep_report import read_results, summary_markdown, write_figures
 
     cpus = os.cpu_count() or 1
@@ -265,13 +271,13 @@ def cmd_sweep(args) -> int:
         return 130
     wall = time.monotonic() - start
     rows = read_results(results.path)
-    (out / 'summary.md').write_text(summary_markdown(
-        rows, f'Sweep: {", ".join(study.controllers)} on the {study.road} road', command))
-    if not args.no_figures:
-        write_figures(rows, out / 'figures')
+    title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
+    (out / 'summary.md').write_text(summary_markdown(rows, title, command))
+    figures = [] if args.no_figures else write_figures(rows, out / 'figures')
+    sweep_report(out, rows, figures, title, command)
     steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
     print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '
-          f'{results.path}, {out / "summary.md"}' + ('' if args.no_figures
+          f'{results.path}, {out / "summary.md"}, {out / "report.html"}' + ('' if args.no_figures
                                                      else f', {out / "figures"}/'))
     return 0
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Sequence
@@ -44,33 +43,41 @@ def _one(spec: RunSpec, out: Path):
 
 
 def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_stop=None,
-                   figures: bool = True) -> Path:
-    """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures to `out`."""
+                   figures: bool = True, command: str = '', progress=None) -> Path:
+    """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures and
+    report.html to `out`. `progress(done, total, note)` hears of each finished run."""
+    from .progress import Counter
+
     out.mkdir(parents=True, exist_ok=True)
     results: dict[tuple[str, str], tuple[dict[str, Any], Any]] = {}
+    progress = progress or Counter('compare', len(specs))
     if jobs > 1 and len(specs) > 1:
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             futures = [pool.submit(_one, s, out) for s in specs]
             for fut in futures:
                 spec, metrics, run, _ = fut.result()
                 results[(spec.road, spec.controller)] = (metrics, run)
-                print(f'done: {spec.controller} on {spec.road}', file=sys.stderr, flush=True)
+                progress(len(results), len(specs), f'done: {spec.controller} on {spec.road}')
     else:
         for s in specs:
             if should_stop is not None and should_stop():
                 break
             spec, metrics, run, _ = _one(s, out)
             results[(spec.road, spec.controller)] = (metrics, run)
-            print(f'done: {spec.controller} on {spec.road}', file=sys.stderr, flush=True)
+            progress(len(results), len(specs), f'done: {spec.controller} on {spec.road}')
     write_csv(results, out / 'metrics.csv')
     (out / 'metrics.md').write_text(markdown(results))
+    written = []
     if figures:
         from .figures import road_figures
 
         vehicle = VehicleParams.from_parameters(specs[0].plant)
         for road in dict.fromkeys(r for r, _ in results):
             runs = {c: run for (r, c), (_, run) in results.items() if r == road}
-            road_figures(runs, road, vehicle, out / 'figures')
+            written += road_figures(runs, road, vehicle, out / 'figures')
+    from .report import comparison_report
+
+    comparison_report(out, results, written, command, specs)
     return out
 
 
