@@ -236,7 +236,8 @@ def cmd_replay(args) -> int:
     out = Path(args.out) / f'{bag.name}_replay_{args.controller}'
     with StopFlag() as stop, live_view(args, stop) as live:
         metrics, rejected = replay_closed_loop(bag, args.controller, sources, out,
-                                               should_stop=stop, sink=live)
+                                               should_stop=stop, sink=live,
+                                               quiet=args.quiet)
     if rejected:
         print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
               'one)', file=sys.stderr)
@@ -371,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--open-loop', action='store_true',
                    help="feed the bag's body/corners to the controller and compare its forces")
     q.add_argument('--out', default=DEFAULT_OUT)
+    q.add_argument('--quiet', action='store_true', help='no progress lines')
     add_live(q)
     add_params(q)
     q.set_defaults(func=cmd_replay)

@@ -22,6 +22,22 @@ def is_terminal(stream) -> bool:
         return False
 
 
+def _size(stream) -> dict:
+    """tqdm's size arguments: follow the terminal, or 80 x 24 where it reports no size.
+
+    A terminal of 0 rows (a bare pseudo-terminal) would make tqdm hide the bar.
+    """
+    import os
+
+    try:
+        size = os.get_terminal_size(stream.fileno())
+    except (AttributeError, OSError, ValueError):
+        return {'ncols': 80, 'nrows': 24}
+    if size.columns > 0 and size.lines > 0:
+        return {'dynamic_ncols': True}
+    return {'ncols': size.columns or 80, 'nrows': size.lines or 24}
+
+
 class Progress:
     """Progress towards `total` (in `unit`), labelled `label`.
 
@@ -43,7 +59,7 @@ class Progress:
             from tqdm import tqdm
 
             self._bar = tqdm(total=self.total, desc=label, unit=unit, file=self.stream,
-                             leave=True, dynamic_ncols=True, mininterval=0.1,
+                             leave=True, mininterval=0.1, **_size(self.stream),
                              bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g}'
                                         '{unit} [{elapsed}<{remaining}]{postfix}')
 
@@ -86,9 +102,13 @@ class RunProgress(Progress):
     def __init__(self, duration: float, label: str, **kwargs):
         super().__init__(duration, label, unit='s', **kwargs)
         self._dt = 0.0
+        self._last: float | None = None
 
     def record(self, t: float, *rest) -> None:
-        """One step at `t` [s]."""
+        """One step at `t` [s]; the step counts as done up to t + dt."""
+        if self._last is not None:
+            self._dt = t - self._last
+        self._last = t
         self.update_to(t + self._dt)
 
     def write_block(self, block) -> None:

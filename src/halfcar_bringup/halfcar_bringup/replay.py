@@ -24,6 +24,7 @@ from . import config
 from .bagio import BagRecorder, read_bag, read_metadata
 from .graph import run_graph
 from .layout import write_layout
+from .progress import RunProgress
 from .sinks import Tee
 
 
@@ -43,13 +44,13 @@ def _controller(name: str, sources, force_limit: float):
 
 
 def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None,
-                       sink=None):
+                       sink=None, quiet: bool = True):
     """Drive plant + `controller` with the road of `bag`; record to `out`.
 
     A road sample with a non-finite value is rejected and counted, and the
     previous sample is held in its place (as plant_node does with a lost one).
     `sink` (e.g. a `live.LiveView`) gets every step too; the run's Foxglove
-    layout is written into `out`.
+    layout is written into `out`; without `quiet`, progress goes to stderr.
 
     Returns
     -------
@@ -75,9 +76,14 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
                  'halfcar.plant_parameters': json.dumps(values)})
     prepare_bag_dir(out)
     duration = run.t[-1] - run.t[0] + dt
+    bar = None if quiet else RunProgress(duration, out.name)
     with BagRecorder(out, custom_data=meta) as recorder:
-        run_graph(road, plant, ctrl, duration, Tee(recorder, sink), should_stop,
-                  command_timeout=values['command_timeout'])
+        try:
+            run_graph(road, plant, ctrl, duration, Tee(recorder, sink, bar), should_stop,
+                      command_timeout=values['command_timeout'])
+        finally:
+            if bar is not None:
+                bar.close()
     write_layout(out, vehicle=plant.params)
     return bag_metrics(out), int(np.count_nonzero(~finite))
 
