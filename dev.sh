@@ -6,10 +6,26 @@
 #   ./dev.sh shell   a shell with the environment active
 # HALFCAR_VENV (default .venv), PYTHON (default python3) and HALFCAR_CONSTRAINTS (a pip constraints
 # file, e.g. .ci/numpy-1.26.txt) choose the environment; CI uses them for its second leg.
+# The set-up says what it does in a few lines; pip's own output goes to $HALFCAR_VENV/setup.log.
 set -euo pipefail
 cd "$(dirname "$0")"
 venv=${HALFCAR_VENV:-.venv}
+log=/dev/null
 python=${PYTHON:-python3}
+
+say() { echo "dev.sh: $*" >&2; }
+
+# pip and setuptools talk a lot (BuildBackendWarning walls for the editable installs): their
+# output goes to $venv/setup.log, and only its tail is shown if a step fails.
+quietly() {
+    local what=$1; shift
+    say "$what"
+    if ! "$@" >>"$log" 2>&1; then
+        say "failed: $what; the last lines of $log:"
+        tail -n 20 "$log" >&2
+        exit 1
+    fi
+}
 
 setup() {
     "$python" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || {
@@ -24,14 +40,22 @@ setup() {
     if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
         return
     fi
-    [ -x "$venv/bin/python" ] || "$python" -m venv "$venv"
-    "$venv/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
-    "$venv/bin/python" -m pip install --quiet -r requirements.txt -r requirements-test.txt \
-        "${constraints[@]}"
-    for pkg in road_profile halfcar_plant halfcar_controller halfcar_bringup; do
-        "$venv/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e "src/$pkg"
-    done
+    local start=$SECONDS
+    [ -x "$venv/bin/python" ] || {
+        say "creating $venv ($("$python" --version 2>&1))"
+        "$python" -m venv "$venv"
+    }
+    log="$venv/setup.log"
+    : > "$log"
+    local pip=("$venv/bin/python" -m pip --disable-pip-version-check --no-input)
+    quietly "installing setuptools and wheel" "${pip[@]}" install --upgrade setuptools wheel
+    quietly "installing the requirements (numpy, rosbags, mcap, matplotlib, dask, foxglove-sdk, pytest ...)" \
+        "${pip[@]}" install -r requirements.txt -r requirements-test.txt "${constraints[@]}"
+    quietly "installing the four packages in editable mode (src/*)" \
+        "${pip[@]}" install --no-deps --no-build-isolation \
+        -e src/road_profile -e src/halfcar_plant -e src/halfcar_controller -e src/halfcar_bringup
     echo "$want" > "$stamp"
+    say "ready in $((SECONDS - start)) s: $venv (log: $log)"
 }
 
 job=${1:-}
