@@ -48,7 +48,8 @@ setup() {
     log="$venv/setup.log"
     : > "$log"
     local pip=("$venv/bin/python" -m pip --disable-pip-version-check --no-input)
-    quietly "installing setuptools and wheel" "${pip[@]}" install --upgrade setuptools wheel
+    # a current pip: older ones fall back to `setup.py develop`, which the setup.cfg files reject
+    quietly "upgrading pip, setuptools and wheel" "${pip[@]}" install --upgrade pip setuptools wheel
     quietly "installing the requirements (numpy, rosbags, mcap, matplotlib, dask, foxglove-sdk, pytest ...)" \
         "${pip[@]}" install -r requirements.txt -r requirements-test.txt "${constraints[@]}"
     quietly "installing the four packages in editable mode (src/*)" \
