@@ -11,13 +11,13 @@ pacing. The server listens on loopback only.
 
 from __future__ import annotations
 
+import functools
 import struct
 import sys
 import time
 from typing import Callable
 
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
 
 from .rundata import RunData
 from .topics import JOINT_NAMES, STATE_NAMES, TOPICS
@@ -44,12 +44,16 @@ _FIELDS = {
     'actuator/force': (JOINT_NAMES, (('effort', 'force'),)),
 }
 
-_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+@functools.lru_cache(maxsize=1)
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def schema_text(msgtype: str) -> str:
     """The full ``ros2msg`` definition of `msgtype`, dependencies included (as in the bags)."""
-    return _TYPESTORE.generate_msgdef(msgtype, ros_version=2)[0]
+    return _typestore().generate_msgdef(msgtype, ros_version=2)[0]
 
 
 class _Encoder:
@@ -98,7 +102,7 @@ class _Encoder:
 
     def reference(self, ns: int, rows: dict, i: int) -> bytes:
         """The same payload built and serialised by the rosbags typestore (slow)."""
-        ts = _TYPESTORE.types
+        ts = _typestore().types
         sec, nsec = divmod(ns, 1_000_000_000)
         header = ts['std_msgs/msg/Header'](stamp=ts['builtin_interfaces/msg/Time'](
             sec=sec, nanosec=nsec), frame_id=ACCEL_FRAME_ID if not self.names else '')
@@ -114,7 +118,7 @@ class _Encoder:
                 arrays[name] = np.asarray(rows[field][i], dtype=float).reshape(-1)
             msg = ts['sensor_msgs/msg/JointState'](header=header, name=list(self.names),
                                                    **arrays)
-        return bytes(_TYPESTORE.serialize_cdr(msg, self.msgtype))
+        return bytes(_typestore().serialize_cdr(msg, self.msgtype))
 
 
 class LiveView:

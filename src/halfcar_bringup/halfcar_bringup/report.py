@@ -121,7 +121,7 @@ def sweep_tables(rows: Sequence[Mapping[str, str]]) -> list[Table]:
 
 
 _STYLE = """
-body{font:15px/1.45 system-ui,-apple-system,'Segoe UI',sans-serif;margin:2em auto;max-width:72em;
+body{font:15px/1.45 system-ui,-apple-system,'Segoe UI',sans-serif;margin:2em auto;max-width:90em;
 color:#1b1f24;background:#fff;padding:0 1em}
 h1{font-size:1.6em;margin-bottom:.2em}
 h2{font-size:1.2em;margin-top:2em;border-bottom:1px solid #ddd}
