@@ -18,7 +18,9 @@ if [ "$1" = -m ] && [ "$2" = pip ]; then
         echo "SetuptoolsDeprecationWarning: BuildBackendWarning line $i" >&2
         echo "  !!"
     done
-    case "$*" in *" -e "*) [ -z "${STUB_PIP_FAIL:-}" ] || { echo "ERROR: stub failure"; exit 1; };; esac
+    case "$*" in
+        *" -e "*) [ -z "${STUB_PIP_FAIL:-}" ] || { echo "ERROR: stub failure"; exit 1; } ;;
+    esac
     exit 0
 fi
 exit 3
