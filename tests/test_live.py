@@ -170,3 +170,32 @@ def test_every_topic_encodes_to_the_bags_bytes(tmp_path):
         for i in (0, 1, 150, 299):
             assert enc.encode(stamps[i], rows, i) == recorded[stamps[i]], rel
             assert enc.reference(stamps[i], rows, i) == recorded[stamps[i]], rel
+
+
+def test_ctrl_c_mid_stream_ends_the_run_the_bag_and_the_stream(tmp_path):
+    proc, port = start_live(tmp_path, '--duration', '30')
+    got = 0
+    try:
+        with websockets_sync.connect(f'ws://127.0.0.1:{port}', subprotocols=[SUBPROTOCOL],
+                                     max_size=None) as ws:
+            subscribe(ws, TOPIC)
+            while got < 300:
+                frame = ws.recv(timeout=20)
+                got += isinstance(frame, bytes) and frame[0] == 1
+            proc.send_signal(signal.SIGINT)
+            closed = False
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:
+                try:
+                    ws.recv(timeout=20)
+                except Exception:  # the server went away with the run
+                    closed = True
+                    break
+            assert closed
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert 'interrupted after' in err and 'Traceback' not in err
+    recorded, _ = bag_messages(tmp_path / 'passive_sine', TOPIC)
+    assert got <= len(recorded) < 30000

@@ -24,7 +24,8 @@
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>ros2run</exec_depend>
   <exec_depend>ros2launch</exec_depend>
-  <!-- pip (no rosdep key; pip install -r requirements.txt): rosbags mcap backports -->
+  <!-- pip (no rosdep key; pip install -r requirements.txt): rosbags mcap backports distributed
+       foxglove tqdm argcomplete -->
 
   <test_depend>python3-pytest</test_depend>
 
