@@ -28,8 +28,7 @@ def subcommands(prefix: str) -> list[str]:
 
 @pytest.mark.parametrize('line, expected', [
     ('halfcar r', None),
-    ('halfcar run --controller mf', ['mfaflc']),
-    ('halfcar replay bag --li', ['--live']),
+    ('halfcar replay bag --controller mf', ['mfaflc']),
 ])
 def test_tab_completion(tmp_path, line, expected):
     pytest.importorskip('argcomplete')

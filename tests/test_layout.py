@@ -1,8 +1,6 @@
 """The Foxglove layout: every series resolves in a bag of ``halfcar run``, in the SDK format."""
 
 import json
-import subprocess
-import sys
 from numbers import Real
 
 import pytest
@@ -14,13 +12,12 @@ from halfcar_bringup import layout
 
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
+    from halfcar_bringup.cli import main
+
     out = tmp_path_factory.mktemp('layout')
-    r = subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli', 'run', '--controller',
-                        'mfaflc', '--road', 'bump', '--duration', '0.2', '--out', str(out),
-                        '--quiet', '--set', 'plant_node.sprung_mass=550',
-                        '--set', 'plant_node.deflection_limit=0.08'],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+    assert main(['run', '--controller', 'mfaflc', '--road', 'bump', '--duration', '0.2',
+                 '--out', str(out), '--quiet', '--set', 'plant_node.sprung_mass=550',
+                 '--set', 'plant_node.deflection_limit=0.08']) == 0
     return out / 'mfaflc_bump'
 
 

@@ -1,7 +1,6 @@
 """``halfcar run --live``: a real WebSocket client against the Foxglove server of a run."""
 
 import json
-import os
 import re
 import signal
 import struct
@@ -138,24 +137,28 @@ def test_ctrl_c_while_waiting_for_a_client_stops_run_and_server(tmp_path):
     (['--live', '0', '--rate', '0'], "'0' is not allowed: expected a number > 0"),
     (['--rate', '2'], '--rate paces the live view: give --live too'),
 ])
-def test_bad_live_arguments_are_one_line(tmp_path, args, expected):
-    r = subprocess.run([*HALFCAR, 'run', '--controller', 'passive', '--road', 'sine',
-                        '--out', str(tmp_path), *args], capture_output=True, text=True,
-                       timeout=60, env={**os.environ, 'PYTHONWARNINGS': 'ignore'})
-    assert r.returncode == 2
-    assert expected in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+def test_bad_live_arguments_are_one_line(tmp_path, capsys, args, expected):
+    from halfcar_bringup.cli import main
+
+    try:
+        rc = main(['run', '--controller', 'passive', '--road', 'sine', '--out', str(tmp_path),
+                   *args])
+    except SystemExit as stop:  # argparse's own errors
+        rc = stop.code
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert expected in err
+    assert len(err.strip().splitlines()) == 1, err
 
 
 def test_every_topic_encodes_to_the_bags_bytes(tmp_path):
     from halfcar_bringup.bagio import read_bag
+    from halfcar_bringup.cli import main
     from halfcar_bringup.live import _Encoder
     from halfcar_bringup.topics import TOPICS
 
-    r = subprocess.run([*HALFCAR, 'run', '--controller', 'pid', '--road', 'bump', '--duration',
-                        '0.3', '--out', str(tmp_path), '--quiet'], capture_output=True, text=True,
-                       timeout=120)
-    assert r.returncode == 0, r.stderr
+    assert main(['run', '--controller', 'pid', '--road', 'bump', '--duration', '0.3', '--out',
+                 str(tmp_path), '--quiet']) == 0
     bag = tmp_path / 'pid_bump'
     run = read_bag(bag)
     rows = {k: getattr(run, k) for k in ('road', 'road_rate', 'heave_acc', 'pitch_acc',

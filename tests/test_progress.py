@@ -45,7 +45,7 @@ def run_on_pty(args, timeout=120):
 
 
 def test_a_terminal_sees_the_run_progress_bar_move(tmp_path):
-    rc, screen = run_on_pty([*HALFCAR, 'run', '--controller', 'mfaflc', '--road', 'sine',
+    rc, screen = run_on_pty([*HALFCAR, 'run', '--controller', 'passive', '--road', 'sine',
                              '--duration', '6', '--out', str(tmp_path)])
     assert rc == 0, screen
     frames = [f for f in screen.split('\r') if '%|' in f]
@@ -53,17 +53,17 @@ def test_a_terminal_sees_the_run_progress_bar_move(tmp_path):
     assert len(set(shares)) >= 3, screen
     assert shares == sorted(shares), shares
     assert shares[-1] == 100
-    assert 'mfaflc_sine' in frames[-1] and '6/6s' in frames[-1]
+    assert 'passive_sine' in frames[-1] and '6/6s' in frames[-1]
 
 
 def test_a_non_terminal_run_prints_no_control_codes(tmp_path):
-    r = subprocess.run([*HALFCAR, 'run', '--controller', 'mfaflc', '--road', 'sine',
+    r = subprocess.run([*HALFCAR, 'run', '--controller', 'passive', '--road', 'sine',
                         '--duration', '6', '--out', str(tmp_path)], capture_output=True,
                        text=True, timeout=120, env={**os.environ, 'TERM': 'xterm'})
     assert r.returncode == 0, r.stderr
     assert not CONTROL.search(r.stderr + r.stdout), repr(r.stderr[:200])
     for line in r.stderr.splitlines():
-        assert re.fullmatch(r'mfaflc_sine: +\d+ % \([\d.]+/6 s\)', line), line
+        assert re.fullmatch(r'passive_sine: +\d+ % \([\d.]+/6 s\)', line), line
 
 
 def block(t0, n, dt=1e-3):
