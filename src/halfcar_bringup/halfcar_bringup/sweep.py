@@ -17,8 +17,6 @@ import csv
 import itertools
 import math
 import os
-import sys
-import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
@@ -387,27 +385,3 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
     results.rewrite_in_order([p.key() for p in points])
     return results
 
-
-class ProgressLine:
-    """Study progress on stderr: a line redrawn in place on a terminal, else every few s."""
-
-    def __init__(self, stream=sys.stderr, period: float = 5.0):
-        self.stream = stream
-        self.tty = stream.isatty()
-        self.period = period
-        self.start = time.monotonic()
-        self.last = -math.inf
-
-    def __call__(self, done: int, total: int) -> None:
-        now = time.monotonic()
-        if not self.tty and now - self.last < self.period and done < total:
-            return
-        self.last = now
-        rate = done / max(now - self.start, 1e-9)
-        text = f'sweep: {done}/{total} runs ({100.0 * done / max(total, 1):.0f} %, ' \
-               f'{rate:.1f} runs/s)'
-        if self.tty:
-            self.stream.write('\r' + text + ('\n' if done >= total else ''))
-        else:
-            self.stream.write(text + '\n')
-        self.stream.flush()
