@@ -202,3 +202,56 @@ def test_ctrl_c_mid_stream_ends_the_run_the_bag_and_the_stream(tmp_path):
     assert 'interrupted after' in err and 'Traceback' not in err
     recorded, _ = bag_messages(tmp_path / 'passive_sine', TOPIC)
     assert got <= len(recorded) < 30000
+
+
+class FakeChannel:
+    def __init__(self):
+        self.logged = []
+
+    def has_sinks(self):
+        return True
+
+    def log(self, data, log_time):
+        self.logged.append((log_time, data))
+
+    def close(self):
+        pass
+
+
+class FakeServer:
+    port = 0
+
+    def broadcast_time(self, ns):
+        pass
+
+    def stop(self):
+        pass
+
+
+def test_blocks_and_steps_publish_the_same_messages():
+    """The block interface of the merged graph (write_block) and the per-step one agree."""
+    from halfcar_bringup.live import LiveView
+    from halfcar_bringup.rundata import RunBuffer
+    from halfcar_bringup.scenarios import simulate
+    from halfcar_bringup.cli import make_spec
+    from halfcar_bringup.topics import TOPICS
+
+    spec = make_spec('ipid', 'bump', 0.05, [{}])
+    views = []
+    for _ in range(2):
+        v = LiveView(0, rate=1000.0, wait=False)
+        v.server, v.channels = FakeServer(), {rel: FakeChannel() for rel in TOPICS}
+        views.append(v)
+    buffer = RunBuffer()
+
+    class Both:
+        def record(self, *args):
+            buffer.record(*args)
+            views[0].record(*args)
+
+    simulate(spec, recorder=Both())
+    data = buffer.data()
+    views[1].write_block(data)
+    for rel in TOPICS:
+        a, b = views[0].channels[rel].logged, views[1].channels[rel].logged
+        assert len(a) == len(b) == 50 and a == b, rel

@@ -159,6 +159,16 @@ class DevTools:
         return found
 
 
+def test_without_chromium_ci_fails_and_elsewhere_skips(monkeypatch):
+    monkeypatch.setattr(shutil, 'which', lambda name: None)
+    monkeypatch.setenv('CI', 'true')
+    with pytest.raises(pytest.fail.Exception, match='chromium is not installed'):
+        chromium_or_skip()
+    monkeypatch.delenv('CI')
+    with pytest.raises(pytest.skip.Exception, match='CI installs it'):
+        chromium_or_skip()
+
+
 @pytest.fixture(scope='module')
 def browser():
     exe = chromium_or_skip()
