@@ -1,3 +1,4 @@
+# PYTHON_ARGCOMPLETE_OK
 """``halfcar``: run, compare, replay and measure the half-car without ROS (SPEC section 5).
 
 Every error is one line on stderr; exit statuses are those of `outcome`
@@ -142,9 +143,9 @@ def cmd_run(args) -> int:
     if not args.no_bag:
         ensure_out_dir(Path(args.out))
         bag = Path(args.out) / f'{args.controller}_{args.road}'
-    with StopFlag() as stop:
+    with StopFlag() as stop, live_view(args, stop) as live:
         metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop,
-                                    force=args.force)
+                                    force=args.force, live=live)
     report_stats(stats, bag.name if bag is not None else 'run')
     status = finish(stats, metrics, bag, stop)
     print(f'bag: {bag}' if bag is not None else 'bag: none (--no-bag)',
@@ -173,6 +174,24 @@ def _unique(names: Sequence[str], flag: str) -> None:
         seen.add(n)
 
 
+def live_view(args, stop):
+    """The `LiveView` of ``--live`` (started), or a do-nothing context without it."""
+    import contextlib
+
+    if getattr(args, 'live', None) is None:
+        if getattr(args, 'rate', None) is not None:
+            raise CliError('--rate paces the live view: give --live too')
+        return contextlib.nullcontext()
+    from .live import LiveView
+
+    return LiveView(args.live, rate=1.0 if args.rate is None else args.rate, should_stop=stop)
+
+
+def command_line() -> str:
+    """This invocation as a shell command line."""
+    return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
+
+
 def cmd_compare(args) -> int:
     from .compare import StudyFailed, StudyStopped, run_comparison
 
@@ -197,14 +216,15 @@ def cmd_compare(args) -> int:
     with StopFlag() as stop:
         try:
             run_comparison(specs, out, jobs=jobs, should_stop=stop,
-                           figures=not args.no_figures, force=args.force)
+                           figures=not args.no_figures, force=args.force,
+                           command=command_line())
         except StudyStopped as err:
             print(f'interrupted: {err}', file=sys.stderr)
             return stop.status or 130
         except StudyFailed as err:
             raise RunFailed(str(err)) from None
     figures = '' if args.no_figures else f' and {out}/figures/'
-    print(f'wrote {out}/metrics.md, {out}/metrics.csv{figures}')
+    print(f'wrote {out}/metrics.md, {out}/metrics.csv, {out}/report.html{figures}')
     return 0
 
 
@@ -228,9 +248,10 @@ def cmd_replay(args) -> int:
     ensure_out_dir(out_dir)
     out = out_dir / f'{bag.name}_replay_{args.controller}'
     prepare_bag_dir(out, args.force)
-    with StopFlag() as stop:
+    with StopFlag() as stop, live_view(args, stop) as live:
         metrics, rejected, stats = replay_closed_loop(bag, args.controller, sources, out,
-                                                      should_stop=stop, force=args.force)
+                                                      should_stop=stop, force=args.force,
+                                                      sink=live, quiet=args.quiet)
     if rejected:
         print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
               'one)', file=sys.stderr)
@@ -243,9 +264,11 @@ def cmd_replay(args) -> int:
 
 def cmd_sweep(args) -> int:
     from . import sweep
+    from .progress import Counter
+    from .report import sweep_report
     from .sweep_report import read_results, summary_markdown, write_figures
 
-    cpus = os.cpu_count() or 1
+    cpus = usable_jobs()
     if args.workers is not None and not 1 <= args.workers <= cpus:
         raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
                        '(the cores of this machine; use --scheduler for more)')
@@ -253,26 +276,26 @@ def cmd_sweep(args) -> int:
                         sweep.parse_seeds(args.seeds), args.duration, tuple(node_sources(args)))
     study.validate()
     out = Path(args.out)
-    command = 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
+    command = command_line()
     start = time.monotonic()
     try:
         results = sweep.run_study(study, out, workers=args.workers or cpus,
                                   scheduler=args.scheduler, resume=args.resume, bags=args.bags,
-                                  progress=None if args.quiet else sweep.ProgressLine())
+                                  progress=None if args.quiet else Counter('sweep'))
     except KeyboardInterrupt:
         print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
               'run the same command with --resume to complete the study', file=sys.stderr)
         return 130
     wall = time.monotonic() - start
     rows = read_results(results.path)
-    (out / 'summary.md').write_text(summary_markdown(
-        rows, f'Sweep: {", ".join(study.controllers)} on the {study.road} road', command))
-    if not args.no_figures:
-        write_figures(rows, out / 'figures')
+    title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
+    (out / 'summary.md').write_text(summary_markdown(rows, title, command))
+    figures = [] if args.no_figures else write_figures(rows, out / 'figures')
+    sweep_report(out, rows, figures, title, command)
     steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
     print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '
-          f'{results.path}, {out / "summary.md"}' + ('' if args.no_figures
-                                                     else f', {out / "figures"}/'))
+          f'{results.path}, {out / "summary.md"}, {out / "report.html"}'
+          + ('' if args.no_figures else f', {out / "figures"}/'))
     return 0
 
 
@@ -292,13 +315,53 @@ class Parser(argparse.ArgumentParser):
         sys.exit(EXIT_BAD_INPUT)
 
 
+def version() -> str:
+    """The installed halfcar_bringup version."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+
+    try:
+        return dist_version('halfcar_bringup')
+    except PackageNotFoundError:
+        return 'unknown (not installed)'
+
+
+def positive_float(text: str) -> float:
+    """A float > 0 (argparse type), else one line naming the allowed range."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float('nan')
+    if not value > 0 or value == float('inf'):
+        raise argparse.ArgumentTypeError(f'{text!r} is not allowed: expected a number > 0')
+    return value
+
+
+def port_number(text: str) -> int:
+    """A TCP port 0 to 65535 (argparse type); 0 picks a free one."""
+    if not text.isdigit() or not 0 <= int(text) <= 65535:
+        raise argparse.ArgumentTypeError(f'{text!r} is not allowed: expected a TCP port 0 to '
+                                         '65535 (0: any free port)')
+    return int(text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
+    from .live import DEFAULT_PORT
+
     controllers = list(registry.CONTROLLERS)
     roads = list(PRESETS)
     p = Parser(prog='halfcar', description='Half-car active suspension: '
                                 'embedded graph, bags and metrics (no ROS needed).')
+    p.add_argument('--version', action='version', version=f'%(prog)s {version()}')
     sub = p.add_subparsers(dest='command', required=True)
+
+    def add_live(q):
+        q.add_argument('--live', nargs='?', type=port_number, const=DEFAULT_PORT, metavar='PORT',
+                       help='serve the run to Foxglove over WebSocket on 127.0.0.1:PORT '
+                            f'(default {DEFAULT_PORT}); waits for a client to subscribe')
+        q.add_argument('--rate', type=positive_float, metavar='X',
+                       help='with --live: pace the run at X times real time (default 1)')
 
     def add_params(q):
         q.add_argument('--params', action='append', metavar='YAML',
@@ -316,6 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--quiet', action='store_true', help='no progress lines')
     q.add_argument('--no-bag', action='store_true', help='no recording: metrics only (studies)')
     q.add_argument('--force', action='store_true', help='replace an existing bag')
+    add_live(q)
     add_params(q)
     q.set_defaults(func=cmd_run)
 
@@ -341,6 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--json', action='store_true', help='print the report or metrics as JSON')
     q.add_argument('--out', default=DEFAULT_OUT)
     q.add_argument('--force', action='store_true', help='replace an existing bag')
+    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_live(q)
     add_params(q)
     q.set_defaults(func=cmd_replay)
 
@@ -398,8 +464,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     old_show = warnings.showwarning
     warnings.showwarning = _warning_line
+    parser = build_parser()
     try:
-        args = build_parser().parse_args(argv)
+        import argcomplete
+    except ImportError:  # completion is a convenience, not a requirement
+        pass
+    else:
+        argcomplete.autocomplete(parser)
+    try:
+        args = parser.parse_args(argv)
         return args.func(args)
     except (CliError, ParameterError, ValueError) as err:
         _error(err)

@@ -153,8 +153,10 @@ def _run_all(specs: Sequence[RunSpec], out: Path, jobs: int, should_stop, force:
 
 
 def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_stop=None,
-                   figures: bool = True, force: bool = False) -> Path:
-    """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures to `out`.
+                   figures: bool = True, force: bool = False, command: str = '',
+                   progress=None) -> Path:
+    """Run `specs` in `jobs` processes; write bags, metrics.md, metrics.csv, figures and
+    report.html to `out`. `progress(done, total, note)` hears of each finished run.
 
     Raises
     ------
@@ -164,11 +166,13 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
         After writing the tables of the runs that succeeded, when some failed.
     """
     from .bag_reader import read_bag
+    from .progress import Counter
 
     out.mkdir(parents=True, exist_ok=True)
     results: dict[tuple[str, str], tuple[dict[str, Any], Any]] = {}
     failures: list[str] = []
     interrupted = False
+    progress = progress or Counter('compare', len(specs))
     for spec, kind, payload in _run_all(specs, out, jobs, should_stop, force):
         name = f'{spec.controller} on {spec.road}'
         if kind == 'error':
@@ -182,7 +186,7 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
         else:
             bag = out / f'{spec.controller}_{spec.road}'
             results[(spec.road, spec.controller)] = (metrics, read_bag(bag))
-            print(f'done: {name}', file=sys.stderr, flush=True)
+            progress(len(results), len(specs), f'done: {name}')
     if interrupted or (should_stop is not None and should_stop()):
         raise StudyStopped(f'{len(results)} of {len(specs)} runs finished; their bags and those '
                            f'of the runs cut short are closed and readable in {out}; no tables '
@@ -190,16 +194,21 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
     if results:
         write_csv(results, out / 'metrics.csv')
         (out / 'metrics.md').write_text(markdown(results))
+    written = []
     if figures and results:
         from .figures import road_figures
 
         vehicle = VehicleParams.from_parameters(specs[0].plant)
         for road in dict.fromkeys(r for r, _ in results):
             runs = {c: run for (r, c), (_, run) in results.items() if r == road}
-            road_figures(runs, road, vehicle, out / 'figures')
+            written += road_figures(runs, road, vehicle, out / 'figures')
+    if results:
+        from .report import comparison_report
+
+        comparison_report(out, results, written, command, specs)
     if failures:
-        written = f'tables written for the other {len(results)}' if results else 'no tables'
-        raise StudyFailed(f'{len(failures)} of {len(specs)} runs failed ({written}): '
+        done = f'tables written for the other {len(results)}' if results else 'no tables'
+        raise StudyFailed(f'{len(failures)} of {len(specs)} runs failed ({done}): '
                           + '; '.join(failures))
     return out
 

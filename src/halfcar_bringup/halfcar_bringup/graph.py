@@ -149,10 +149,12 @@ class _RecordSink:
 
 
 def as_sinks(recorder) -> list:
-    """One sink, a sequence of sinks or None, as a list of objects with ``write_block``."""
+    """One sink, a sequence of sinks (None entries skipped) or None, as a list of objects with
+    ``write_block``."""
     if recorder is None:
         return []
     items = list(recorder) if isinstance(recorder, (list, tuple)) else [recorder]
+    items = [s for s in items if s is not None]
     return [s if hasattr(s, 'write_block') else _RecordSink(s) for s in items]
 
 

@@ -25,6 +25,8 @@ from .bag_reader import read_bag, read_metadata
 from .bag_writer import BagRecorder
 from .graph import run_graph
 from .scenarios import RunSpec
+from .layout import write_layout
+from .progress import RunProgress
 
 
 def _plant_values(bag: Path, sources) -> dict[str, Any]:
@@ -43,11 +45,13 @@ def _controller(name: str, sources, force_limit: float):
 
 
 def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_stop=None,
-                       force: bool = False):
+                       force: bool = False, sink=None, quiet: bool = True):
     """Drive plant + `controller` with the road of `bag`; record to `out`.
 
     A road sample with a non-finite value is rejected and counted, and the
     previous sample is held in its place (as plant_node does with a lost one).
+    `sink` (e.g. a `live.LiveView`) gets every step too; the run's Foxglove
+    layout is written into `out`; without `quiet`, progress goes to stderr.
 
     Returns
     -------
@@ -77,9 +81,15 @@ def replay_closed_loop(bag: Path, controller: str, sources, out: Path, should_st
     duration = run.t[-1] - run.t[0] + dt
     acc = metrics_sink(RunSpec(controller, meta.get('halfcar.road', 'random')), plant.params, dt,
                        int(round(duration / dt)))
+    bar = None if quiet else RunProgress(duration, out.name)
     with BagRecorder(out, custom_data=meta, force=force) as recorder:
-        stats = run_graph(road, plant, ctrl, duration, [recorder, acc], should_stop,
-                          command_timeout=values['command_timeout'])
+        try:
+            stats = run_graph(road, plant, ctrl, duration, [recorder, acc, sink, bar], should_stop,
+                              command_timeout=values['command_timeout'])
+        finally:
+            if bar is not None:
+                bar.close()
+    write_layout(out, vehicle=plant.params)
     return acc.result(), int(np.count_nonzero(~finite)), stats
 
 

@@ -9,8 +9,6 @@ computed from the run itself: nothing reads back a bag it has just written.
 from __future__ import annotations
 
 import json
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +19,7 @@ from road_profile.profiles import ROAD_PARAMETERS
 from . import config
 from .graph import run_graph
 from .metrics import MetricsAccumulator
+from .progress import RunProgress
 from .scenarios import RunSpec, build
 
 
@@ -51,23 +50,6 @@ def prepare_bag_dir(path: Path, force: bool = False) -> None:
     check_target(path, force)
 
 
-class Progress:
-    """A sink printing the share done on stderr every two seconds of wall time."""
-
-    def __init__(self, duration: float, label: str, stream=sys.stderr):
-        self.duration = duration
-        self.label = label
-        self.stream = stream
-        self.next_report = time.monotonic() + 2.0
-
-    def write_block(self, block) -> None:
-        now = time.monotonic()
-        if now >= self.next_report and len(block):
-            self.next_report = now + 2.0
-            print(f'{self.label}: {100.0 * float(block.t[-1]) / self.duration:3.0f} %',
-                  file=self.stream, flush=True)
-
-
 def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float,
                  samples: int | None = None) -> MetricsAccumulator:
     """The accumulator of `spec`'s preset: steady state for the sine road, settling for the bump.
@@ -79,31 +61,36 @@ def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float,
 
 
 def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop=None,
-               force: bool = False):
+               force: bool = False, live=None):
     """Run `spec`, recording to `bag` (None: no bag); returns (metrics, stats).
 
-    An existing bag at `bag` is refused unless `force`, before anything runs.
+    An existing bag at `bag` is refused unless `force`, before anything runs; the bag gets
+    its Foxglove layout beside it. `live`, a started `live.LiveView`, also serves the run.
 
     The metrics come from a `MetricsAccumulator` fed by the run itself.
     """
     road, plant, controller, duration, values = build(spec)
     acc = metrics_sink(spec, plant.params, plant.dt, int(round(duration / plant.dt)))
-    sinks: list = [acc]
-    if not quiet:
-        sinks.append(Progress(duration, bag.name if bag is not None else spec.controller))
+    bar = None if quiet else RunProgress(duration, bag.name if bag is not None else spec.controller)
 
-    def run(extra):
-        return run_graph(road, plant, controller, duration, [*extra, *sinks], should_stop,
-                         command_timeout=values['command_timeout'])
+    def run(recorder):
+        try:
+            return run_graph(road, plant, controller, duration, [recorder, acc, live, bar],
+                             should_stop, command_timeout=values['command_timeout'])
+        finally:
+            if bar is not None:
+                bar.close()
 
     if bag is None:
-        stats = run([])
+        stats = run(None)
     else:
         from .bag_writer import BagRecorder
+        from .layout import write_layout
 
         prepare_bag_dir(bag, force)
         with BagRecorder(bag, custom_data=run_metadata(spec), force=force) as recorder:
-            stats = run([recorder])
+            stats = run(recorder)
+        write_layout(bag, vehicle=plant.params)
     if stats.steps == 0:
         raise ValueError('the run recorded no samples')
     return acc.result(), stats
