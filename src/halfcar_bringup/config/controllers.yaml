@@ -51,10 +51,6 @@ mfaflc_node:
   ros__parameters:
     # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
     force_limit: 2500.0
-    # the paper's kp [1/s]; in (12) + (29) kp e cancels, kept for the iPI part and the docs
-    kp: 18.1409
-    # the paper's ki [1/s^2]; cancels like kp (docs/controllers.md)
-    ki: 18.1413
     # ultra-local input gain alpha [m/s^2 per N]; 0.1 reproduces the paper's PID and iPID results (SPEC 8)
     alpha: 0.1
     # ESO bandwidth [rad/s]: 100; higher isolates the body more but excites wheel hop (tyre load binds)
@@ -71,14 +67,16 @@ mfaflc_node:
     eta2: 0.2
     # phi [m/s]: sat(s/phi) replaces sgn(s) in (29); inside, eta2/phi adds a linear gain
     boundary_layer: 0.02
-    # adaptation gain of (31): the paper's 5000 rings at sqrt(gamma) = 70 rad/s (bump never settles); 10 is damped
-    gamma: 10.0
-    # projection bound on each consequent [m/s^2]: |f_hat| <= theta_max since xi sums to one
-    theta_max: 5.0
-    # sigma-modification [1/s]: forgets slowly, so the adaptation cannot hold the body still (travel)
-    leakage: 1.0
-    # outermost centre of x1 = int(e) [m]: the corner displacements of the paper's roads
+    # adaptation gain of (31) [1/s^2]: a 1 cm/s sliding error moves a consequent by 100 m/s^2 per s; 0 = fuzzy off
+    gamma: 10000.0
+    # projection bound on each consequent [m/s^2]: the fuzzy force stays below 2 theta_max / alpha = 200 N
+    theta_max: 10.0
+    # e-modification nu [1/m]: theta decays at nu |s| while s is large; nothing is forgotten at rest
+    e_modification: 10.0
+    # outermost centre of x1, the washed-out int(e) [m]: the corner displacements of the paper's roads
     fuzzy_int_range: 0.01
+    # washout rate of x1 [1/s]: x1 forgets displacements older than ~0.5 s (no position hold, no drift)
+    fuzzy_washout: 2.0
     # outermost centre of x2 = e [m/s]: the corner velocities of the paper's roads
     fuzzy_err_range: 0.05
     # Gaussian width / centre spacing: 0.5, neighbours cross at exp(-1/2) = 0.61

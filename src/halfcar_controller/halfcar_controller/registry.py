@@ -60,7 +60,7 @@ IPID_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
 )
 
 MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
-    FORCE_LIMIT, _KP, _KI, _ALPHA,
+    FORCE_LIMIT, _ALPHA,
     ParamSpec('eso_bandwidth', 100.0, 'linear ESO bandwidth w0 [rad/s] of the MFAFLC',
               low=1.0, high=2000.0),
     ParamSpec('fo_order', 1.5, 'order lambda of the fractional surface (19), 1 < lambda < 2 '
@@ -74,14 +74,21 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
               low=0.0, high=1.0e3),
     ParamSpec('boundary_layer', 0.02, 'width phi [m/s] of the boundary layer: sat(s/phi) '
               'replaces sgn(s)', low=1.0e-9, high=10.0),
-    ParamSpec('gamma', 10.0, 'adaptation gain gamma of theta\' = gamma s xi(x), (31) '
-              '[1/s^2 in SI]', low=0.0, high=1.0e6),
-    ParamSpec('theta_max', 5.0, 'projection bound |theta_l| <= theta_max on each fuzzy '
-              'consequent [m/s^2]', low=0.0, high=1.0e4),
-    ParamSpec('leakage', 1.0, 'sigma-modification leakage of the adaptive law [1/s]',
-              low=0.0, high=1.0e3),
-    ParamSpec('fuzzy_int_range', 0.01, 'outermost membership centre of x1 = int(e) [m]; five '
-              'Gaussians evenly spaced on [-range, range]', low=1.0e-6, high=10.0),
+    ParamSpec('gamma', 1.0e4, 'adaptation gain gamma of theta\' = gamma s psi(x), (31) '
+              '[1/s^2]: m/s^2 of consequent per s, per m/s of s; 0 = fuzzy part off',
+              low=0.0, high=1.0e7),
+    ParamSpec('theta_max', 10.0, 'projection bound |theta_l| <= theta_max on each fuzzy '
+              'consequent [m/s^2]; the fuzzy force stays below 2 theta_max / alpha',
+              low=0.0, high=1.0e4),
+    ParamSpec('e_modification', 10.0, 'e-modification nu [1/m] of the adaptive law: theta '
+              'decays at nu |s| while the sliding error is large, not at rest', low=0.0,
+              high=1.0e4),
+    ParamSpec('fuzzy_int_range', 0.01, 'outermost membership centre of x1, the washed-out '
+              'int(e) [m]; five Gaussians evenly spaced on [-range, range]',
+              low=1.0e-6, high=10.0),
+    ParamSpec('fuzzy_washout', 2.0, 'washout rate w [1/s] of x1\' = e - w x1: x1 is the '
+              'corner displacement over the last ~1/w s, not since the start', low=0.0,
+              high=1.0e3),
     ParamSpec('fuzzy_err_range', 0.05, 'outermost membership centre of x2 = e [m/s]',
               low=1.0e-6, high=100.0),
     ParamSpec('fuzzy_sigma_ratio', 0.5, 'Gaussian width / centre spacing [no unit]',
@@ -136,10 +143,11 @@ def _ipid(values):
 def _mfaflc(values):
     v = values
     return MFAFLCController(
-        v['kp'], v['ki'], v['alpha'], v['eso_bandwidth'], v['fo_order'], v['fo_gain'],
-        v['fo_exponent'], v['eta1'], v['eta2'], v['boundary_layer'], v['gamma'], v['theta_max'],
-        v['leakage'], v['fuzzy_int_range'], v['fuzzy_err_range'], v['fuzzy_sigma_ratio'],
-        v['gl_memory'], v['force_limit'], _travel(v), v['fo_filter_hz'])
+        v['alpha'], v['eso_bandwidth'], v['fo_order'], v['fo_gain'], v['fo_exponent'],
+        v['eta1'], v['eta2'], v['boundary_layer'], v['gamma'], v['theta_max'],
+        v['e_modification'], v['fuzzy_int_range'], v['fuzzy_err_range'],
+        v['fuzzy_sigma_ratio'], v['gl_memory'], v['force_limit'], _travel(v),
+        v['fo_filter_hz'], v['fuzzy_washout'])
 
 
 CONTROLLERS: dict[str, ControllerEntry] = {
