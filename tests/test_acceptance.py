@@ -16,6 +16,7 @@ import pytest
 from halfcar_bringup.metrics import compute_metrics
 from halfcar_bringup.rundata import RunData
 from halfcar_bringup.scenarios import PRESETS, VEHICLE_GRID, simulate_batch
+from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 
 pytestmark = pytest.mark.acceptance
@@ -47,11 +48,13 @@ class Runs:
             return [(v, s) for v in VEHICLES for s in SEEDS]
         return [(v, None) for v in VEHICLES]
 
-    def get(self, road, controller, variant='protected'):
-        key = (road, controller, 'protected' if controller == 'passive' else variant)
+    def get(self, road, controller, variant='protected', **extra):
+        key = (road, controller, 'protected' if controller == 'passive' else variant,
+               tuple(sorted(extra.items())))
         if key not in self._cache:
             cols = self.columns(road)
             params = {'travel_protection': False} if key[2] == 'paper_only' else {}
+            params.update(extra)
             run = simulate_batch(controller, road, [v for v, _ in cols],
                                  seeds=None if road != 'random' else [s for _, s in cols],
                                  controller_params=params)
@@ -179,14 +182,77 @@ def test_travel_protection_acts_only_near_the_limit(runs):
 
 
 def test_travel_protection_keeps_the_limit_when_adaptation_holds_the_body():
-    """SPEC 8 trap: a strong adaptation (gamma 200, no leakage) holds the body still and the
+    """SPEC 8 trap: a strong adaptation on the paper's un-washed int(e) (a body position since
+    the start), with a wide projection and no e-modification, holds the body still and the
     suspension absorbs the whole random road; the protected controller keeps |d| < 0.1 m."""
     cols = [NOMINAL] * len(SEEDS)
     peak = {}
+    stress = {'fuzzy_washout': 0.0, 'gamma': 1.0e4, 'theta_max': 100.0, 'e_modification': 0.0}
     for tp in (False, True):
         run = simulate_batch('mfaflc', 'random', cols, seeds=list(SEEDS),
-                             controller_params={'gamma': 200.0, 'leakage': 0.0,
-                                                'travel_protection': tp})
+                             controller_params={**stress, 'travel_protection': tp})
         peak[tp] = np.abs(run.deflection).max(axis=(0, 1))
     assert peak[False].max() > 0.1          # paper-only: past the limit
     assert peak[True].max() < 0.1           # protected: inside
+
+
+# ------------------------------------------------------------------ issue 10: what each part buys
+
+FUZZY_OFF = {'gamma': 0.0}
+ESO_BANDWIDTH = next(p.default for p in registry.get('mfaflc').parameters
+                     if p.name == 'eso_bandwidth')
+SAME_ESO = {'eso_bandwidth': ESO_BANDWIDTH}
+
+
+def test_mfaflc_sine_settling_and_grid_targets(runs):
+    """Sine steady-state peak pitch rate <= 0.30 deg/s (paper 0.5478) on every car; bump
+    settling no later than the 0.87 s of the issue-3 controller."""
+    pr = _values(runs.get('sine', 'mfaflc'), 'ss_pitch_rate_peak_degps')
+    assert np.all(pr <= 0.30), np.round(pr, 4)
+    ts = _nominal(runs.get('bump', 'mfaflc'))['settling_time_s']
+    assert ts <= 0.87, ts
+
+
+def test_fuzzy_part_earns_its_name_on_the_sine(runs):
+    """gamma = 0 (fuzzy part off) is >= 10 % worse on the sine's steady-state pitch rate,
+    on every car."""
+    on = _values(runs.get('sine', 'mfaflc'), 'ss_pitch_rate_peak_degps')
+    off = _values(runs.get('sine', 'mfaflc', **FUZZY_OFF), 'ss_pitch_rate_peak_degps')
+    assert np.all(off >= 1.10 * on), np.round(off / on, 3)
+
+
+def test_fuzzy_part_helps_on_the_bump_and_the_random_road(runs):
+    """The fuzzy part lowers the bump's RMS heave acceleration and settling time, and the
+    random road's RMS heave and pitch in every seed (issue 10 asked >= 10 % on RMS heave:
+    not reached, see docs/controllers.md section 5.5)."""
+    on, off = _nominal(runs.get('bump', 'mfaflc')), _nominal(runs.get('bump', 'mfaflc',
+                                                                       **FUZZY_OFF))
+    assert off['heave_acc_rms_mps2'] > on['heave_acc_rms_mps2']
+    assert off['settling_time_s'] > on['settling_time_s']
+    n = len(SEEDS)
+    for key in ('heave_acc_rms_mps2', 'pitch_acc_rms_radps2'):
+        on_r = _values(runs.get('random', 'mfaflc')[:n], key)
+        off_r = _values(runs.get('random', 'mfaflc', **FUZZY_OFF)[:n], key)
+        assert np.all(off_r > on_r), (key, np.round(off_r / on_r, 3))
+
+
+@pytest.mark.parametrize('road, key', [('sine', 'ss_pitch_rate_peak_degps'),
+                                       ('bump', 'heave_acc_rms_mps2'),
+                                       ('random', 'heave_acc_rms_mps2')])
+def test_ipid_with_the_same_eso_still_loses(runs, road, key):
+    """The iPID given MFAFLC's ESO bandwidth is worse than MFAFLC on every road (and seed)."""
+    n = len(SEEDS) if road == 'random' else 1
+    mf = _values(runs.get(road, 'mfaflc')[:n], key)
+    ip = _values(runs.get(road, 'ipid', **SAME_ESO)[:n], key)
+    assert np.all(mf < ip), (mf, ip)
+
+
+def test_compare_ablation_table_rows():
+    """`halfcar compare` (all roads, mfaflc and ipid) appends this table to metrics.md."""
+    from halfcar_bringup.compare import ABLATION, ablation_table
+
+    md = ablation_table()
+    rows = [line for line in md.splitlines() if line.startswith('| ') and 'variant' not in line]
+    assert [r.split(' | ')[0][2:] for r in rows] == [label for label, _, _ in ABLATION]
+    sine = [float(r.split(' | ')[1]) for r in rows]
+    assert sine[1] >= 1.10 * sine[0] and sine[3] > sine[0]   # fuzzy off; iPID at the same ESO

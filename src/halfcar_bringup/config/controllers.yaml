@@ -69,8 +69,8 @@ mfaflc_node:
     boundary_layer: 0.02
     # adaptation gain of (31) [1/s^2]: a 1 cm/s sliding error moves a consequent by 100 m/s^2 per s; 0 = fuzzy off
     gamma: 10000.0
-    # projection bound on each consequent [m/s^2]: the fuzzy force stays below 2 theta_max / alpha = 200 N
-    theta_max: 10.0
+    # projection bound [m/s^2]: fuzzy force < 2 theta_max / alpha = 60 N; 6 lifts a wheel (random road)
+    theta_max: 3.0
     # e-modification nu [1/m]: theta decays at nu |s| while s is large; nothing is forgotten at rest
     e_modification: 10.0
     # outermost centre of x1, the washed-out int(e) [m]: the corner displacements of the paper's roads

@@ -63,7 +63,11 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
             results[(spec.road, spec.controller)] = (metrics, run)
             print(f'done: {spec.controller} on {spec.road}', file=sys.stderr, flush=True)
     write_csv(results, out / 'metrics.csv')
-    (out / 'metrics.md').write_text(markdown(results))
+    md = markdown(results)
+    if {'sine', 'bump', 'random'} <= {r for r, _ in results} and \
+            {'mfaflc', 'ipid'} <= {c for _, c in results}:   # the full comparison
+        md += '\n' + ablation_table(specs[0].plant)
+    (out / 'metrics.md').write_text(md)
     if figures:
         from .figures import road_figures
 
@@ -140,4 +144,54 @@ def markdown(results) -> str:
             ours = None if mf is None or other is None else _reduction(mf, other)
             lines.append(f'| MFAFLC peak z̈c reduction vs {ctrl} [%] | {paper} | {_fmt(ours)} |')
         lines.append('')
+    return '\n'.join(lines)
+
+
+ABLATION = (
+    ('MFAFLC', 'mfaflc', {}),
+    ('MFAFLC without the fuzzy part (gamma = 0)', 'mfaflc', {'gamma': 0.0}),
+    ('MFAFLC without the fractional term (k = 0)', 'mfaflc', {'fo_gain': 0.0}),
+    ('iPID at MFAFLC\'s ESO bandwidth', 'ipid', 'same_eso'),
+    ('iPID, paper-calibrated', 'ipid', {}),
+)
+"""Rows of the ablation table: label, controller, controller_params ('same_eso': MFAFLC's w0)."""
+
+
+def ablation_table(plant=None) -> str:
+    """What each part of MFAFLC buys: the ablation rows on the three roads, as Markdown.
+
+    Runs in memory (no bags); every observer-based row uses MFAFLC's ESO unless its label
+    says otherwise.
+    """
+    from halfcar_controller import registry
+
+    from .metrics import compute_metrics
+    from .scenarios import PRESETS, simulate
+
+    plant = dict(plant or {})
+    vehicle = VehicleParams.from_parameters(plant)
+    w0 = next(p.default for p in registry.get('mfaflc').parameters if p.name == 'eso_bandwidth')
+    cols = (('sine', 'ss_pitch_rate_peak_degps', 'sine: ss peak θ̇ [deg/s]'),
+            ('bump', 'heave_acc_rms_mps2', 'bump: RMS z̈c [m/s²]'),
+            ('bump', 'settling_time_s', 'bump: settling [s]'),
+            ('random', 'heave_acc_rms_mps2', 'random: RMS z̈c [m/s²]'),
+            ('random', 'pitch_acc_rms_radps2', 'random: RMS θ̈ [rad/s²]'),
+            ('random', 'tyre_load_ratio', 'random: Fdyn/Fstat'))
+    lines = ['## Ablation: what each part of MFAFLC buys', '',
+             f'Nominal car; every ESO at ω0 = {w0:g} rad/s unless the row says otherwise '
+             '(the paper-calibrated iPID keeps its own). Random road: seed 1.', '',
+             '| variant | ' + ' | '.join(h for _, _, h in cols) + ' |',
+             '|---|' + '---|' * len(cols)]
+    for label, ctrl, params in ABLATION:
+        params = {'eso_bandwidth': w0} if params == 'same_eso' else params
+        ms = {}
+        for road in ('sine', 'bump', 'random'):
+            run, _ = simulate(RunSpec(ctrl, road, plant=plant, controller_params=dict(params)))
+            ms[road] = compute_metrics(run, vehicle,
+                                       steady_state_from=PRESETS[road].steady_state_from,
+                                       bump=(road == 'bump'))
+            ms[road]['tyre_load_ratio'] = max(ms[road]['tyre_load_ratio_front'],
+                                              ms[road]['tyre_load_ratio_rear'])
+        lines.append(f'| {label} | ' + ' | '.join(_fmt(ms[r].get(k)) for r, k, _ in cols) + ' |')
+    lines.append('')
     return '\n'.join(lines)

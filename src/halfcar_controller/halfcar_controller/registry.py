@@ -77,7 +77,7 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
     ParamSpec('gamma', 1.0e4, 'adaptation gain gamma of theta\' = gamma s psi(x), (31) '
               '[1/s^2]: m/s^2 of consequent per s, per m/s of s; 0 = fuzzy part off',
               low=0.0, high=1.0e7),
-    ParamSpec('theta_max', 10.0, 'projection bound |theta_l| <= theta_max on each fuzzy '
+    ParamSpec('theta_max', 3.0, 'projection bound |theta_l| <= theta_max on each fuzzy '
               'consequent [m/s^2]; the fuzzy force stays below 2 theta_max / alpha',
               low=0.0, high=1.0e4),
     ParamSpec('e_modification', 10.0, 'e-modification nu [1/m] of the adaptive law: theta '
