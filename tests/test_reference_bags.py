@@ -65,11 +65,11 @@ ACTIVE_GAINS = {
     'pid': ['kp', 'ki', 'kd', 'alpha'],
     'ipid': ['kp', 'ki', 'alpha', 'eso_bandwidth'],
     'mfaflc': ['alpha', 'eso_bandwidth', 'fo_order', 'fo_gain', 'fo_exponent', 'eta1', 'eta2',
-               'boundary_layer', 'gamma', 'e_modification', 'fuzzy_int_range', 'fuzzy_washout',
-               'fuzzy_err_range', 'fuzzy_sigma_ratio', 'fo_filter_hz'],
+               'boundary_layer', 'gamma', 'theta_max', 'e_modification', 'fuzzy_int_range',
+               'fuzzy_washout', 'fuzzy_err_range', 'fuzzy_sigma_ratio', 'fo_filter_hz'],
 }
-"""Gains that act within 0.5 s on the sine road and are not 0 by default (travel protection,
-the projection bound and a 1 s fractional memory do not act there: a 1 % change is not seen)."""
+"""Gains that act within 0.5 s on the sine road and are not 0 by default (travel protection
+and a 1 s fractional memory do not act there: a 1 % change is not seen)."""
 
 
 @pytest.mark.parametrize('controller, gain', [(c, g) for c, gs in ACTIVE_GAINS.items()

@@ -5,15 +5,15 @@ rosbag2_bagfile_information:
     halfcar.controller: passive
     halfcar.controller_parameters: '{"force_limit": 2500.0}'
     halfcar.duration: '0.5'
-    halfcar.plant_parameters: '{"sprung_mass": 500.0, "pitch_inertia": 910.0, "a":
-      1.5, "b": 1.5, "suspension_stiffness": [10000.0, 10000.0], "suspension_damping":
-      [1000.0, 1000.0], "tyre_stiffness": [100000.0, 100000.0], "unsprung_mass": [30.0,
-      30.0], "deflection_limit": 0.1, "force_limit": 2500.0, "rate_hz": 1000, "mode":
-      "lockstep", "command_timeout": 0.02}'
+    halfcar.plant_parameters: '{"sprung_mass": 500.0, "pitch_inertia": 910.0, "a": 1.5,
+      "b": 1.5, "suspension_stiffness": [10000.0, 10000.0], "suspension_damping": [1000.0,
+      1000.0], "tyre_stiffness": [100000.0, 100000.0], "unsprung_mass": [30.0, 30.0],
+      "deflection_limit": 0.1, "force_limit": 2500.0, "rate_hz": 1000, "mode": "lockstep",
+      "command_timeout": 0.02}'
     halfcar.road: bump
-    halfcar.road_parameters: '{"profile": "bump", "speed": 15.0, "wheelbase": 3.0,
-      "bump_height": 0.05, "bump_length": 3.0, "sine_amplitude": 0.006, "sine_frequency":
-      1.0, "iso_class": "D", "seed": 1}'
+    halfcar.road_parameters: '{"profile": "bump", "speed": 15.0, "wheelbase": 3.0, "bump_height":
+      0.05, "bump_length": 3.0, "sine_amplitude": 0.006, "sine_frequency": 1.0, "iso_class":
+      "D", "seed": 1}'
     halfcar.steady_state_from: 'null'
   duration:
     nanoseconds: 499000000
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
   message_count: 3500
   relative_file_paths:
   - passive_bump_0.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
@@ -53,8 +53,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/body/accel
@@ -76,8 +75,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: geometry_msgs/msg/AccelStamped
-      type_description_hash: 
-        RIHS01_ef1df9eabae0a708cc049a061ebcddc4e2a5f745730100ba680e086a9698b165
+      type_description_hash: RIHS01_ef1df9eabae0a708cc049a061ebcddc4e2a5f745730100ba680e086a9698b165
   - message_count: 500
     topic_metadata:
       name: /halfcar/body/corners
@@ -99,8 +97,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/suspension/deflection
@@ -122,8 +119,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/tyre/load
@@ -145,8 +141,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/state
@@ -168,8 +163,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/actuator/force
@@ -191,6 +185,5 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   version: 9

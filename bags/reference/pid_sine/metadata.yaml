@@ -4,18 +4,18 @@ rosbag2_bagfile_information:
   custom_data:
     halfcar.controller: pid
     halfcar.controller_parameters: '{"force_limit": 2500.0, "kp": 18.1409, "ki": 18.1413,
-      "kd": 0.0021, "alpha": 0.1, "travel_protection": true, "travel_start": 0.07,
-      "travel_rate": 20.0}'
+      "kd": 0.0021, "alpha": 0.1, "travel_protection": true, "travel_start": 0.07, "travel_rate":
+      20.0}'
     halfcar.duration: '0.5'
-    halfcar.plant_parameters: '{"sprung_mass": 500.0, "pitch_inertia": 910.0, "a":
-      1.5, "b": 1.5, "suspension_stiffness": [10000.0, 10000.0], "suspension_damping":
-      [1000.0, 1000.0], "tyre_stiffness": [100000.0, 100000.0], "unsprung_mass": [30.0,
-      30.0], "deflection_limit": 0.1, "force_limit": 2500.0, "rate_hz": 1000, "mode":
-      "lockstep", "command_timeout": 0.02}'
+    halfcar.plant_parameters: '{"sprung_mass": 500.0, "pitch_inertia": 910.0, "a": 1.5,
+      "b": 1.5, "suspension_stiffness": [10000.0, 10000.0], "suspension_damping": [1000.0,
+      1000.0], "tyre_stiffness": [100000.0, 100000.0], "unsprung_mass": [30.0, 30.0],
+      "deflection_limit": 0.1, "force_limit": 2500.0, "rate_hz": 1000, "mode": "lockstep",
+      "command_timeout": 0.02}'
     halfcar.road: sine
-    halfcar.road_parameters: '{"profile": "sine", "speed": 15.0, "wheelbase": 3.0,
-      "bump_height": 0.05, "bump_length": 3.0, "sine_amplitude": 0.006, "sine_frequency":
-      1.0, "iso_class": "D", "seed": 1}'
+    halfcar.road_parameters: '{"profile": "sine", "speed": 15.0, "wheelbase": 3.0, "bump_height":
+      0.05, "bump_length": 3.0, "sine_amplitude": 0.006, "sine_frequency": 1.0, "iso_class":
+      "D", "seed": 1}'
     halfcar.steady_state_from: '5.0'
   duration:
     nanoseconds: 499000000
@@ -29,7 +29,7 @@ rosbag2_bagfile_information:
   message_count: 3500
   relative_file_paths:
   - pid_sine_0.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
@@ -55,8 +55,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/body/accel
@@ -78,8 +77,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: geometry_msgs/msg/AccelStamped
-      type_description_hash: 
-        RIHS01_ef1df9eabae0a708cc049a061ebcddc4e2a5f745730100ba680e086a9698b165
+      type_description_hash: RIHS01_ef1df9eabae0a708cc049a061ebcddc4e2a5f745730100ba680e086a9698b165
   - message_count: 500
     topic_metadata:
       name: /halfcar/body/corners
@@ -101,8 +99,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/suspension/deflection
@@ -124,8 +121,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/tyre/load
@@ -147,8 +143,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/state
@@ -170,8 +165,7 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 500
     topic_metadata:
       name: /halfcar/actuator/force
@@ -193,6 +187,5 @@ rosbag2_bagfile_information:
         reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   version: 9
