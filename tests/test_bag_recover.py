@@ -179,7 +179,7 @@ def test_existing_bag_is_refused_without_force_and_kept(tmp_path):
 
 def test_two_concurrent_runs_into_one_target(tmp_path):
     """Real processes: one succeeds, the other refuses with one line."""
-    args = ['run', '--controller', 'passive', '--road', 'sine', '--duration', '20',
+    args = ['run', '--controller', 'passive', '--road', 'sine', '--duration', '300',
             '--out', str(tmp_path), '--quiet']
     a = subprocess.Popen(CLI + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -192,7 +192,7 @@ def test_two_concurrent_runs_into_one_target(tmp_path):
     assert b.stderr.strip().splitlines() == [
         f'halfcar: error: {tmp_path / "passive_sine"}: another run is writing this bag: '
         'refusing a second writer']
-    assert len(read_bag(tmp_path / 'passive_sine')) == 20_000
+    assert len(read_bag(tmp_path / 'passive_sine')) == 300_000
     assert sorted(p.name for p in tmp_path.iterdir()) == ['.passive_sine.lock', 'passive_sine']
 
 

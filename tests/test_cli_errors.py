@@ -232,8 +232,11 @@ def test_metrics_of_a_bag_with_nan_samples_is_not_silent(tmp_path, capsys):
 
 
 def test_python_warnings_are_one_line(tmp_path, capsys):
+    """A bag cut short (its MCAP ends inside a record, no metadata.yaml) warns in one line."""
     bag = make_bag(tmp_path / 'cut', lambda k: np.zeros(2))
     (bag / 'metadata.yaml').unlink()
+    (mcap,) = bag.glob('*.mcap')
+    os.truncate(mcap, mcap.stat().st_size * 7 // 10)
     status, out, err = halfcar(capsys, 'metrics', bag)
     warn = [x for x in err.splitlines() if 'warning' in x]
     assert warn and all(x.startswith('halfcar: warning: ') for x in warn), err
@@ -260,8 +263,10 @@ def test_compare_refuses_duplicate_names(tmp_path, capsys, flag, names):
 # -- signals ------------------------------------------------------------------------------------
 
 def wait_for_bag(bag: Path, proc, timeout=60.0):
+    """Until the run writes its MCAP (beside the target in ``.NAME.partial-*`` until finalised)."""
     deadline = time.monotonic() + timeout
-    while not list(bag.glob('*.mcap')) and time.monotonic() < deadline and proc.poll() is None:
+    while not list(bag.parent.glob(f'.{bag.name}.partial-*/*.mcap')) and \
+            time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.05)
     time.sleep(0.5)
 
@@ -281,7 +286,7 @@ def test_sigterm_exits_143_with_a_finalised_bag(tmp_path):
 
 def test_sigint_of_replay_says_interrupted_and_exits_130(tmp_path):
     assert subprocess.run(CLI + ['run', '--controller', 'passive', '--road', 'sine', '--duration',
-                                 '15', '--out', str(tmp_path), '--quiet'],
+                                 '120', '--out', str(tmp_path), '--quiet'],
                           capture_output=True).returncode == 0
     long_bag = tmp_path / 'passive_sine'
     proc = subprocess.Popen(CLI + ['replay', str(long_bag), '--controller', 'mfaflc', '--out',
