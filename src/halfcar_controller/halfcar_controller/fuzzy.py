@@ -1,10 +1,10 @@
 """The fuzzy approximator of equations (20)-(22) and its adaptive law (31).
 
-Two inputs ``x1`` (the integral of the error, eq. 17) and ``x2`` (the
-error), five Gaussian membership functions each, 25 rules ``R^(l1 l2)``: if
-``x1`` is ``A1^l1`` and ``x2`` is ``A2^l2`` then ``f`` is ``B^(l1 l2)``,
-product inference, singleton consequents ``theta_(l1 l2)`` and the
-centre-average defuzzifier:
+Two inputs ``x1`` (the integral of the error, eq. 17; MFAFLC feeds it washed
+out, `mfaflc`) and ``x2`` (the error), five Gaussian membership functions
+each, 25 rules ``R^(l1 l2)``: if ``x1`` is ``A1^l1`` and ``x2`` is ``A2^l2``
+then ``f`` is ``B^(l1 l2)``, product inference, singleton consequents
+``theta_(l1 l2)`` and the centre-average defuzzifier:
 
     f_hat(x | theta) = theta^T xi(x),
     xi_(l1 l2)(x) = mu_1^l1(x1) mu_2^l2(x2) / sum_(l1, l2) mu_1^l1(x1) mu_2^l2(x2)   (22)
