@@ -193,7 +193,13 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
                            'or figures written')
     if results:
         write_csv(results, out / 'metrics.csv')
-        (out / 'metrics.md').write_text(markdown(results))
+        md = markdown(results)
+        ablation = None
+        if {'sine', 'bump', 'random'} <= {r for r, _ in results} and \
+                {'mfaflc', 'ipid'} <= {c for _, c in results}:   # the full comparison
+            ablation = ablation_rows(specs[0].plant)
+            md += '\n' + ablation_markdown(*ablation)
+        (out / 'metrics.md').write_text(md)
     written = []
     if figures and results:
         from .figures import road_figures
@@ -203,9 +209,11 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
             runs = {c: run for (r, c), (_, run) in results.items() if r == road}
             written += road_figures(runs, road, vehicle, out / 'figures')
     if results:
-        from .report import comparison_report
+        from .report import Table, comparison_report
 
-        comparison_report(out, results, written, command, specs)
+        extra = [] if ablation is None else [Table(ABLATION_CAPTION, ablation[0], ablation[1],
+                                                   note=ablation[2])]
+        comparison_report(out, results, written, command, specs, extra=extra)
     if failures:
         done = f'tables written for the other {len(results)}' if results else 'no tables'
         raise StudyFailed(f'{len(failures)} of {len(specs)} runs failed ({done}): '
@@ -280,3 +288,62 @@ def markdown(results) -> str:
             lines.append(f'| MFAFLC peak z̈c reduction vs {ctrl} [%] | {paper} | {_fmt(ours)} |')
         lines.append('')
     return '\n'.join(lines)
+
+
+ABLATION = (
+    ('MFAFLC', 'mfaflc', {}),
+    ('MFAFLC without the fuzzy part (gamma = 0)', 'mfaflc', {'gamma': 0.0}),
+    ('MFAFLC without the fractional term (k = 0)', 'mfaflc', {'fo_gain': 0.0}),
+    ('iPID at MFAFLC\'s ESO bandwidth', 'ipid', 'same_eso'),
+    ('iPID, paper-calibrated', 'ipid', {}),
+)
+"""Rows of the ablation table: label, controller, controller_params ('same_eso': MFAFLC's w0)."""
+
+
+def ablation_rows(plant=None):
+    """What each part of MFAFLC buys: ``(header, rows, note)`` of the ablation on three roads.
+
+    Metrics only (no bags, `runner.record_run` into an accumulator); every observer-based
+    row uses MFAFLC's ESO unless its label says otherwise.
+    """
+    from halfcar_controller import registry
+
+    from .runner import record_run
+
+    plant = dict(plant or {})
+    w0 = next(p.default for p in registry.get('mfaflc').parameters if p.name == 'eso_bandwidth')
+    cols = (('sine', 'ss_pitch_rate_peak_degps', 'sine: ss peak θ̇ [deg/s]'),
+            ('bump', 'heave_acc_rms_mps2', 'bump: RMS z̈c [m/s²]'),
+            ('bump', 'settling_time_s', 'bump: settling [s]'),
+            ('random', 'heave_acc_rms_mps2', 'random: RMS z̈c [m/s²]'),
+            ('random', 'pitch_acc_rms_radps2', 'random: RMS θ̈ [rad/s²]'),
+            ('random', 'tyre_load_ratio', 'random: Fdyn/Fstat'))
+    note = (f'Nominal car; every ESO at ω0 = {w0:g} rad/s unless the row says otherwise '
+            '(the paper-calibrated iPID keeps its own). Random road: seed 1.')
+    rows = []
+    for label, ctrl, params in ABLATION:
+        params = {'eso_bandwidth': w0} if params == 'same_eso' else params
+        ms = {}
+        for road in ('sine', 'bump', 'random'):
+            spec = RunSpec(ctrl, road, plant=plant, controller_params=dict(params))
+            ms[road], _ = record_run(spec, None, quiet=True)
+            ms[road]['tyre_load_ratio'] = max(ms[road]['tyre_load_ratio_front'],
+                                              ms[road]['tyre_load_ratio_rear'])
+        rows.append([label] + [_fmt(ms[r].get(k)) for r, k, _ in cols])
+    return ['variant'] + [h for _, _, h in cols], rows, note
+
+
+ABLATION_CAPTION = 'Ablation: what each part of MFAFLC buys'
+
+
+def ablation_markdown(header, rows, note) -> str:
+    """The ablation of `ablation_rows` as a Markdown section."""
+    lines = [f'## {ABLATION_CAPTION}', '', note, '',
+             '| ' + ' | '.join(header) + ' |', '|---|' + '---|' * (len(header) - 1)]
+    lines += ['| ' + ' | '.join(r) + ' |' for r in rows]
+    return '\n'.join(lines) + '\n'
+
+
+def ablation_table(plant=None) -> str:
+    """The ablation as Markdown (what ``halfcar compare`` appends to metrics.md)."""
+    return ablation_markdown(*ablation_rows(plant))
