@@ -47,7 +47,8 @@ SCRIPT = SRC / 'halfcar_bringup' / 'scripts' / 'run_graph.sh'
 LAUNCH = SRC / 'halfcar_bringup' / 'launch'
 
 NODE_MODULES = {
-    'halfcar_plant.plant_node', 'halfcar_plant.ros_parameters', 'road_profile.road_node',
+    'halfcar_plant.plant_node', 'halfcar_plant.ros_parameters', 'halfcar_plant.lean_loop',
+    'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
     'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed',
@@ -95,6 +96,8 @@ def test_run_parameter_builder_needs_no_bag_library():
 def test_cores_do_not_import_rclpy():
     mods = core_modules()
     assert 'halfcar_plant.parameters' in mods and 'halfcar_bringup.graph' in mods
+    assert {'halfcar_plant.lockstep', 'halfcar_plant.realtime', 'halfcar_plant.stamps',
+            'halfcar_plant.qos'} <= set(mods), 'the protocols are ROS-free cores'
     code = textwrap.dedent(f'''
         import importlib, sys
         for name in {mods!r}:
@@ -212,8 +215,9 @@ def test_node_only_tables_are_valid_and_disjoint(node_tables):
         for spec in (*core, *extra):
             spec.validate(spec.default)
             assert spec.description
-    assert {s.name for s in node_tables['ROAD_NODE_PARAMETERS']} == {'mode', 'rate_hz'}
-    plant = {s.name: s for s in PLANT_PARAMETERS}
+    assert {s.name for s in node_tables['ROAD_NODE_PARAMETERS']} == {'mode', 'rate_hz',
+                                                                     'duration'}
+    plant = {s.name: s for s in PLANT_PARAMETERS + node_tables['PLANT_NODE_PARAMETERS']}
     for spec in node_tables['ROAD_NODE_PARAMETERS']:
         assert spec is plant[spec.name], 'road_node shares the plant spec object'
 

@@ -134,19 +134,33 @@ def record_run(spec: RunSpec, bag: Path, quiet: bool = False, should_stop=None):
 
 
 def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
-    """Metrics of a bag, judged with the vehicle and window stored in it (or the defaults)."""
+    """Metrics of a bag, judged with the vehicle and window stored in it (or the defaults).
+
+    A bag from ``ros2 bag record`` has no halfcar metadata: `params_file` (the file
+    run_graph.sh writes) gives the vehicle, the road preset and so its window.
+    """
     from halfcar_plant.model import VehicleParams
 
-    from .bagio import read_bag, read_metadata
+    try:
+        from .bagio import read_bag, read_metadata
+    except ImportError as err:
+        raise CliError(f'reading bags needs the bag libraries ({err.name} is missing): '
+                       'pip install rosbags mcap mcap-ros2-support') from None
     from .metrics import compute_metrics
 
     meta = read_metadata(bag) or {}
+    names = [s.name for s in PLANT_PARAMETERS]
     plant = json.loads(meta.get('halfcar.plant_parameters', '{}'))
-    if params_file:
-        plant.update(config.overrides_for('plant_node', config.load_params_file(params_file),
-                                          accepted=[s.name for s in PLANT_PARAMETERS]))
     steady = json.loads(meta.get('halfcar.steady_state_from', 'null'))
     road = meta.get('halfcar.road')
+    if params_file:
+        given = config.load_params_file(params_file)
+        plant.update(config.overrides_for('plant_node', given, accepted=names))
+        plant = {k: v for k, v in plant.items() if k in names}
+        if road is None:
+            road = config.overrides_for('road_node', given).get('profile')
+            if road in PRESETS:
+                steady = PRESETS[road].steady_state_from
     run = read_bag(bag)
     if len(run) == 0:
         raise CliError(f'{bag}: no complete samples of the SPEC topics')

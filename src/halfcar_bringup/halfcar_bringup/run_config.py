@@ -90,8 +90,12 @@ def run_parameters(controller: str, road: str, duration: float | None = None,
     plant_node = {**plant, **resolve(PLANT_NODE_PARAMETERS, {
         **plant_extra, 'duration': spec.resolved_duration(), 'wait_for_recorder': record},
         node='plant_node')}
+    if 'duration' in road_extra and road_extra['duration'] != plant_node['duration']:
+        raise ParameterError(f'road_node.duration = {road_extra["duration"]!r} differs from '
+                             f'plant_node.duration = {plant_node["duration"]!r}: expected the '
+                             'same value')
     road_node = resolve(ROAD_PARAMETERS, spec.road_values(), node='road_node')
-    road_node.update(mode=mode, rate_hz=rate_hz)
+    road_node.update(mode=mode, rate_hz=rate_hz, duration=plant_node['duration'])
     ctrl = resolve(entry.parameters, {'force_limit': plant['force_limit'], **ctrl_core},
                    node=ctrl_node)
     entry.factory(ctrl)                             # combinations the factory refuses

@@ -17,6 +17,7 @@ set -euo pipefail
 set -m
 
 NAMESPACE=/halfcar
+QUEUE_DEPTH=2000   # halfcar_plant.qos.QUEUE_DEPTH (tests check it)
 # The seven recorded topics: halfcar_bringup.composed.RECORDED_TOPICS (tests check it).
 TOPICS=(road/profile body/accel body/corners suspension/deflection tyre/load state actuator/force)
 
@@ -71,9 +72,15 @@ gen=(ros2 run halfcar_bringup halfcar_composed --write-params "$params_file"
 "${gen[@]}" >/dev/null || exit 2
 
 ros_args=(--ros-args -r "__ns:=$NAMESPACE" --params-file "$params_file")
+# The recorder's readers get the graph's QoS (halfcar_plant.qos: reliable, keep-last QUEUE_DEPTH),
+# so that it never drops a sample while it falls behind for a moment.
+qos_file="$out/$name.recorder_qos.yaml"
+: > "$qos_file"
 record_topics=()
 for topic in "${TOPICS[@]}"; do
     record_topics+=("$NAMESPACE/$topic")
+    printf '%s:\n  history: keep_last\n  depth: %d\n  reliability: reliable\n  durability: volatile\n' \
+        "$NAMESPACE/$topic" "$QUEUE_DEPTH" >> "$qos_file"
 done
 
 pids=()
@@ -124,7 +131,8 @@ shutdown_all() {  # plant first (it ends at a step boundary), then controller an
 trap 'interrupted=1' INT TERM
 trap 'shutdown_all' EXIT
 
-start 'ros2 bag record' ros2 bag record -s mcap -o "$bag" --topics "${record_topics[@]}"
+start 'ros2 bag record' ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
+    --topics "${record_topics[@]}"
 start road_node ros2 run road_profile road_node "${ros_args[@]}"
 start "${controller}_node" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
 start plant_node ros2 run halfcar_plant plant_node "${ros_args[@]}"
@@ -163,4 +171,5 @@ fi
 [ "$interrupted" -eq 0 ] || echo "run_graph.sh: interrupted; the bag holds every step up to the stop" >&2
 echo "bag: $bag"
 echo "parameters: $params_file"
-ros2 run halfcar_bringup halfcar metrics "$bag" || echo "run_graph.sh: halfcar metrics failed" >&2
+python3 -m halfcar_bringup.cli metrics "$bag" --params "$params_file" \
+    || echo "run_graph.sh: halfcar metrics failed (the bag is complete)" >&2

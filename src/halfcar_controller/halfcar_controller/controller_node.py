@@ -20,20 +20,19 @@ one can replace another while road and plant keep running:
 
 * subscribes ``body/corners`` and ``suspension/deflection``, pairs them by
   exact header.stamp, builds a `Measurement` ([front, rear] float64 arrays);
-* ``u = core.update(t, meas, sample_time)`` with t on the plant's grid, bit
-  for bit the embedded graph's t;
+* ``u = core.update(t, meas, sample_time)`` with t = k * sample_time on the
+  plant's grid, bit for bit the embedded graph's t;
 * publishes ``actuator/force`` (effort = u, already saturated by the core),
-  header.stamp = the ``body/corners`` stamp it answers; a repeated sample (the
-  plant's discovery retry) is answered with the same message, never by a
-  second update;
+  header.stamp = the stamp it answers, once per stamp (a repeated sample is
+  counted in `repeated`, never answered twice);
 * rejects and counts a non-finite or malformed input, and never publishes a
-  non-finite force (the plant's watchdog covers the gap).
+  non-finite force.
 
 Parameters come from the registry entry's spec table; ``sample_time`` is
 read-only.  ``ros2 param set`` of a gain is validated by its spec and by the
-controller factory, and applied between two samples by building a fresh core:
-the controller's state (integrators, observers, adaptation) starts again
-from zero.
+controller factory; a new value is applied between two samples by building a
+fresh core (its state starts again from zero); a value set to itself changes
+nothing.  Runs on `LeanLoop`.
 """
 
 from __future__ import annotations
@@ -43,14 +42,16 @@ import sys
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from halfcar_plant.lean_loop import StopRequest, serve, topic_qos
 from halfcar_plant.parameters import ParameterError
-from halfcar_plant.plant_node import PAIR, TOPIC_QOS, finite_pair, pair_names_ok, stamp_ns
+from halfcar_plant.plant import ns_step, step_ns
 from halfcar_plant.ros_parameters import SpecParameters
+from halfcar_plant.stamps import PAIR, finite_pair, pair_names_ok, stamp_ns
 
 from . import registry
 from .base import CONTROLLER_NODE_PARAMETERS, Measurement
@@ -79,16 +80,19 @@ class ControllerNode(Node):
         self.dt = float(self.params.values['sample_time'])
         self.core = self.entry.create(self._core_values(self.params.values))
         self._pending_core = None
-        self.pub = self.create_publisher(JointState, 'actuator/force', TOPIC_QOS)
+        self.rate_hz = int(round(1.0 / self.dt))
+        qos = topic_qos()
+        self.pub = self.create_publisher(JointState, 'actuator/force', qos)
         self.sub_corners = self.create_subscription(
-            JointState, 'body/corners', self.corners_callback, TOPIC_QOS)
+            JointState, 'body/corners', self.corners_callback, qos)
         self.sub_deflection = self.create_subscription(
-            JointState, 'suspension/deflection', self.deflection_callback, TOPIC_QOS)
+            JointState, 'suspension/deflection', self.deflection_callback, qos)
+        self.msg = JointState(name=list(PAIR))
         self.corners: dict[int, JointState] = {}
         self.deflection: dict[int, JointState] = {}
         self.last_ns = None
-        self.last_msg = None
         self.rejected = 0
+        self.repeated = 0
         self.bad_outputs = 0
         self.get_logger().info(f'{controller} controller, sample time {self.dt:g} s')
 
@@ -111,47 +115,34 @@ class ControllerNode(Node):
     def corners_callback(self, msg: JointState) -> None:
         """Buffer a body/corners sample and answer when its deflection sample is there."""
         if not (finite_pair(msg.position) and finite_pair(msg.velocity)
-                and finite_pair(msg.effort) and pair_names_ok(msg)):
+                and finite_pair(msg.effort) and pair_names_ok(msg.name)):
             self.rejected += 1
             return
-        ns = stamp_ns(msg.header.stamp)
-        if self._seen(ns, answer_again=True):
-            return
-        self.corners[ns] = msg
-        self._answer(ns)
+        self._take(self.corners, stamp_ns(msg.header.stamp), msg)
 
     def deflection_callback(self, msg: JointState) -> None:
         """Buffer a suspension/deflection sample and answer when its corners sample is there."""
-        if not (finite_pair(msg.position) and finite_pair(msg.velocity) and pair_names_ok(msg)):
+        if not (finite_pair(msg.position) and finite_pair(msg.velocity)
+                and pair_names_ok(msg.name)):
             self.rejected += 1
             return
-        ns = stamp_ns(msg.header.stamp)
-        if self._seen(ns, answer_again=False):
+        self._take(self.deflection, stamp_ns(msg.header.stamp), msg)
+
+    def _take(self, buf: dict, ns: int, msg: JointState) -> None:
+        if self.last_ns is not None and ns < self.last_ns:
+            # Time went backwards: the plant was restarted.  Start from scratch.
+            self.get_logger().warning(f'sample at {ns * 1e-9:.3f} s is older than the last '
+                                      f'one ({self.last_ns * 1e-9:.3f} s): plant restarted? '
+                                      'controller reset')
+            self.core.reset()
+            self.corners.clear()
+            self.deflection.clear()
+            self.last_ns = None
+        if (self.last_ns is not None and ns == self.last_ns) or ns in buf:
+            self.repeated += 1
             return
-        self.deflection[ns] = msg
+        buf[ns] = (msg.position, msg.velocity, msg.effort)
         self._answer(ns)
-
-    def _seen(self, ns: int, answer_again: bool) -> bool:
-        """True for a sample already answered.
-
-        The plant's retry sends both inputs again; only the ``body/corners``
-        copy re-sends the answer, so one retry draws one answer.
-        """
-        if self.last_ns is None or ns > self.last_ns:
-            return False
-        if ns == self.last_ns:
-            if answer_again:
-                self.pub.publish(self.last_msg)
-            return True
-        # Time went backwards: the plant was restarted.  Start from scratch.
-        self.get_logger().warning(f'sample at {ns * 1e-9:.3f} s is older than the last one '
-                                  f'({self.last_ns * 1e-9:.3f} s): plant restarted? '
-                                  'controller reset')
-        self.core.reset()
-        self.corners.clear()
-        self.deflection.clear()
-        self.last_ns = self.last_msg = None
-        return False
 
     def _answer(self, ns: int) -> None:
         c = self.corners.get(ns)
@@ -164,29 +155,30 @@ class ControllerNode(Node):
         for buf in (self.corners, self.deflection):
             for old in [k for k in buf if k <= ns]:
                 del buf[old]
-        meas = Measurement(np.array(c.position, dtype=float), np.array(c.velocity, dtype=float),
-                           np.array(c.effort, dtype=float), np.array(d.position, dtype=float),
-                           np.array(d.velocity, dtype=float))
-        k = round(ns * 1e-9 / self.dt)
-        t = k * self.dt if abs(k * self.dt * 1e9 - ns) < 1.0 else ns * 1e-9
+        meas = Measurement(np.array(c[0], dtype=float), np.array(c[1], dtype=float),
+                           np.array(c[2], dtype=float), np.array(d[0], dtype=float),
+                           np.array(d[1], dtype=float))
+        k = ns_step(ns, self.rate_hz)
+        t = k * self.dt if step_ns(k, self.rate_hz) == ns else ns * 1e-9
         u = np.asarray(self.core.update(t, meas, self.dt), dtype=float)
+        self.last_ns = ns
         if u.shape != (2,) or not (math.isfinite(u[0]) and math.isfinite(u[1])):
             self.bad_outputs += 1
             if self.bad_outputs == 1:
                 self.get_logger().error(f'controller output {u!r} at t = {t:.6f} s is not two '
-                                        'finite numbers: not published (the plant holds, then '
-                                        'fails safe)')
+                                        'finite numbers: not published (the plant waits '
+                                        'in lockstep, fails safe in realtime)')
             return
-        out = JointState(name=list(PAIR))
-        out.header.stamp = c.header.stamp
+        out = self.msg
+        out.header.stamp.sec, out.header.stamp.nanosec = divmod(ns, 1_000_000_000)
         out.effort = u.tolist()
         self.pub.publish(out)
-        self.last_ns, self.last_msg = ns, out
 
 
 def main(args=None, controller: str = 'passive'):
-    """Run the controller node `controller` until Ctrl-C; exit 2 on a bad parameter."""
-    rclpy.init(args=args)
+    """Run the controller node `controller` until SIGINT/SIGTERM; exit 2 on a bad parameter."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
     try:
         node = ControllerNode(controller)
     except (ParameterError, ValueError) as exc:
@@ -194,9 +186,7 @@ def main(args=None, controller: str = 'passive'):
         rclpy.try_shutdown()
         return 2
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        serve(node, stop)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

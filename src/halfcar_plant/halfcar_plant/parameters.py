@@ -178,12 +178,12 @@ PLANT_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('duration', 0.0, 'simulated time to run [s]; the plant stops stepping after '
               'round(duration * rate_hz) steps and exits; 0 runs until stopped',
               low=0.0, high=86400.0),
-    ParamSpec('lockstep_wait', 0.05, 'lockstep: wall time [s] to wait for the command '
-              'answering a sample before stepping with the held command (watchdog)',
-              low=1.0e-3, high=10.0),
-    ParamSpec('lockstep_retry', 0.02, 'lockstep: wall time [s] after which an unanswered '
-              '/clock (and the pending controller inputs) are published again',
-              low=1.0e-3, high=1.0),
+    ParamSpec('lockstep_wait', 1.0, 'wall time [s] between the warnings while the plant waits '
+              'for the road sample or the command of a step (it never steps without them)',
+              low=1.0e-2, high=60.0),
+    ParamSpec('lockstep_timeout', 30.0, 'wall time [s] after which a step still waiting for its '
+              'road sample or command ends the run with exit status 1; 0 waits forever',
+              low=0.0, high=86400.0),
     ParamSpec('wait_for_recorder', False, 'before step 0, also wait until a recorder '
               'subscribes to every recorded topic', BOOL),
     ParamSpec('report_period', 5.0, 'wall time between progress reports [s]',

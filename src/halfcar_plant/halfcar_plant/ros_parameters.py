@@ -227,10 +227,13 @@ class SpecParameters:
         return SetParametersResult(successful=True)
 
     def post_set_callback(self, parameters: list) -> None:
-        """Take accepted values and tell the node which changed."""
-        changed = {p.name for p in parameters if p.name in self.table}
+        """Take accepted values and tell the node which changed (a value set to itself is no
+        change: the controller keeps its state)."""
+        new = self.candidate(parameters)
+        changed = {p.name for p in parameters
+                   if p.name in self.table and new[p.name] != self.values[p.name]}
+        self.values = new
         if not changed:
             return
-        self.values = self.candidate(parameters)
         if self._on_change is not None:
             self._on_change(changed, dict(self.values))

@@ -34,8 +34,8 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from halfcar_plant.parameters import (INTEGER, PLANT_PARAMETERS, STRING, ParameterError,
-                                      ParamSpec, resolve)
+from halfcar_plant.parameters import (INTEGER, PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, STRING,
+                                      ParameterError, ParamSpec, resolve)
 
 __all__ = [
     'ISO_CLASSES', 'N0', 'N00', 'ROAD_PARAMETERS', 'BumpRoad', 'SineRoad', 'RandomRoad',
@@ -82,9 +82,11 @@ ROAD_PARAMETERS: tuple[ParamSpec, ...] = (
 """Parameters of ``road_node`` (SPEC section 4); all read-only."""
 
 ROAD_NODE_PARAMETERS: tuple[ParamSpec, ...] = tuple(
-    s for s in PLANT_PARAMETERS if s.name in ('mode', 'rate_hz'))
-"""Node-only parameters of road_node: the plant's own ``mode`` and ``rate_hz`` specs (the
-road follows the plant's clock; the embedded graph takes both from the plant)."""
+    s for s in PLANT_PARAMETERS + PLANT_NODE_PARAMETERS
+    if s.name in ('mode', 'rate_hz', 'duration'))
+"""Node-only parameters of road_node: the plant's own ``mode``, ``rate_hz`` and ``duration``
+specs (the road follows the plant's clock and publishes no sample past the plant's last
+step; the embedded graph takes all three from the plant)."""
 
 
 # --------------------------------------------------------------------------- ISO 8608

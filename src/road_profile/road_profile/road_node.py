@@ -12,40 +12,34 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""road_node: publishes the road under the wheels on ``road/profile``.
+"""road_node: publishes the road under the wheels on ``road/profile``, ahead of the plant.
 
-Lockstep (``mode: lockstep``, default): the node subscribes to ``/clock``
-itself (reliable, keep-last 10, like the plant's publisher) and answers every
-clock time t_k with the road sample at t_k, stamped t_k.  A sim-time timer is
-not used on purpose: rclpy's time source takes ``/clock`` best-effort with
-depth 1 and a timer fires on period boundaries of a clock that jumps, so it
-can skip or merge steps; a reliable subscription sees every step exactly once
-(and a repeated ``/clock`` -- the plant's discovery retry -- is answered with
-the same message again).
-
-Realtime: a steady-clock timer at ``rate_hz`` publishes t_k = k / rate_hz.
+The plant is the clock of the graph in both modes.  The node subscribes to
+``/clock`` (reliable, like the plant's publisher) and answers t_k with every
+sample up to t_k + ``ROAD_AHEAD_STEPS`` / rate_hz not yet published
+(`lockstep.RoadAhead`), each stamped on the plant's grid: the plant finds the
+sample of a step already waiting, one message per step and no round trip.
+Runs on `LeanLoop`.
 """
 
 from __future__ import annotations
 
-import math
 import sys
 
 import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from halfcar_plant.lean_loop import StopRequest, serve, topic_qos
+from halfcar_plant.lockstep import RoadAhead
 from halfcar_plant.parameters import ParameterError
-from halfcar_plant.plant import ns_step, step_ns
-from halfcar_plant.plant_node import PAIR, TOPIC_QOS, ns_stamp, stamp_ns
 from halfcar_plant.ros_parameters import SpecParameters
+from halfcar_plant.stamps import PAIR, set_stamp, stamp_ns
 
 from .profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, make_road
-
 
 
 class RoadNode(Node):
@@ -57,21 +51,15 @@ class RoadNode(Node):
                                      check=self._check, on_change=self._rebuild)
         v = self.params.values
         self.rate_hz = int(v['rate_hz'])
-        self.dt = 1.0 / self.rate_hz
-        self.road = make_road(self._road_values(v), self.dt)
-        self.pub = self.create_publisher(JointState, 'road/profile', TOPIC_QOS)
-        self.last_ns = None
-        self.last_msg = None
-        self.off_grid = 0
-        self.bad_samples = 0
-        if v['mode'] == 'lockstep':
-            self.sub = self.create_subscription(ClockMsg, '/clock', self.clock_callback,
-                                                TOPIC_QOS)
-        else:
-            self.k = 0
-            self.timer = self.create_timer(self.dt, self.timer_callback,
-                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'{v["profile"]} road at {v["speed"]:g} m/s, {v["mode"]}')
+        self.n_steps = int(round(v['duration'] * self.rate_hz))
+        self.ahead = RoadAhead(make_road(self._road_values(v), 1.0 / self.rate_hz), self.rate_hz,
+                               n_steps=self.n_steps)
+        qos = topic_qos()
+        self.pub = self.create_publisher(JointState, 'road/profile', qos)
+        self.sub = self.create_subscription(ClockMsg, '/clock', self.clock_callback, qos)
+        self.msg = JointState(name=list(PAIR))
+        self.get_logger().info(f'{v["profile"]} road at {v["speed"]:g} m/s, '
+                               f'{self.ahead.window} samples ahead of /clock')
 
     @staticmethod
     def _road_values(values: dict) -> dict:
@@ -81,56 +69,31 @@ class RoadNode(Node):
         make_road(self._road_values(values), 1.0 / values['rate_hz'])
 
     def _rebuild(self, changed: set, values: dict) -> None:
-        self.road = make_road(self._road_values(values), self.dt)
-        self.last_ns = self.last_msg = None
+        self.ahead = RoadAhead(make_road(self._road_values(values), 1.0 / self.rate_hz),
+                               self.rate_hz, n_steps=self.n_steps)
         self.get_logger().info(f'road rebuilt ({", ".join(sorted(changed))} changed)')
 
-    def _sample_message(self, ns: int, t: float):
-        z, z_rate = self.road.sample(t)
-        if not all(math.isfinite(v) for v in (z[0], z[1], z_rate[0], z_rate[1])):
-            self.bad_samples += 1
-            if self.bad_samples == 1:
-                self.get_logger().error(f'road sample at t = {t:.6f} s is not finite: '
-                                        'not published')
-            return None
-        msg = JointState(name=list(PAIR))
-        msg.header.stamp = ns_stamp(ns)
-        msg.position = [float(z[0]), float(z[1])]
-        msg.velocity = [float(z_rate[0]), float(z_rate[1])]
-        return msg
-
     def clock_callback(self, msg: ClockMsg) -> None:
-        """Answer the plant's clock time with the road sample at that time."""
-        ns = stamp_ns(msg.clock)
-        if ns == self.last_ns:
-            self.pub.publish(self.last_msg)   # the plant asked again: same answer
-            return
-        k = ns_step(ns, self.rate_hz)
-        if step_ns(k, self.rate_hz) == ns:
-            t = k * self.dt                   # bit for bit the plant's k * dt
-        else:
-            t = ns * 1e-9
-            self.off_grid += 1
-            if self.off_grid == 1:
-                self.get_logger().warning(
-                    f'/clock {ns} ns is not on the {self.rate_hz} Hz grid: road_node.rate_hz '
-                    'must equal plant_node.rate_hz')
-        out = self._sample_message(ns, t)
-        if out is not None:
-            self.pub.publish(out)
-            self.last_ns, self.last_msg = ns, out
-
-    def timer_callback(self) -> None:
-        """Realtime: publish the next sample on the rate_hz grid."""
-        out = self._sample_message(step_ns(self.k, self.rate_hz), self.k * self.dt)
-        self.k += 1
-        if out is not None:
-            self.pub.publish(out)
+        """Publish the samples the plant's clock time asks for."""
+        off_grid, bad = self.ahead.off_grid, self.ahead.bad_samples
+        m = self.msg
+        for ns, z, z_rate in self.ahead.clock(stamp_ns(msg.clock)):
+            set_stamp(m.header.stamp, ns)
+            m.position = z
+            m.velocity = z_rate
+            self.pub.publish(m)
+        if self.ahead.off_grid and not off_grid:
+            self.get_logger().warning(f'/clock {stamp_ns(msg.clock)} ns is not on the '
+                                      f'{self.rate_hz} Hz grid: road_node.rate_hz must equal '
+                                      'plant_node.rate_hz')
+        if self.ahead.bad_samples and not bad:
+            self.get_logger().error('a road sample is not finite: not published')
 
 
 def main(args=None):
-    """Run road_node until Ctrl-C; exit 2 on a bad parameter."""
-    rclpy.init(args=args)
+    """Run road_node until SIGINT/SIGTERM; exit 2 on a bad parameter."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
     try:
         node = RoadNode()
     except ParameterError as exc:
@@ -138,9 +101,7 @@ def main(args=None):
         rclpy.try_shutdown()
         return 2
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        serve(node, stop)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

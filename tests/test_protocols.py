@@ -1,0 +1,268 @@
+"""The ROS graph's protocols without ROS: `Lockstep`, `RoadAhead` and `Realtime`
+driven by in-process message queues, against the embedded graph (`halfcar run`).
+
+Messages travel as the nodes send them: lists of floats through per-topic FIFO
+queues, delivered in a seeded random interleaving of the topics (what any load
+on the machine can do to the order of arrival); the plant's answer is what the
+controller node computes from the message fields.  Every payload must equal
+the embedded graph's, bit for bit.
+"""
+
+from __future__ import annotations
+
+import random
+from collections import defaultdict, deque
+
+import numpy as np
+import pytest
+
+from halfcar_bringup.scenarios import RunSpec, build, simulate
+from halfcar_controller.base import Measurement
+from halfcar_plant.lockstep import ROAD_AHEAD_STEPS, Lockstep, RoadAhead, RoadBuffer
+from halfcar_plant.plant import CommandGate, ns_step, step_ns
+from halfcar_plant.realtime import Realtime
+
+TOPICS = ('clock', 'road', 'outputs', 'command')
+
+
+class Graph:
+    """Road (`RoadAhead`), plant protocol and controller exchanging messages through queues.
+
+    `drop` names command stamps (ns) the controller never answers; `hold` is a
+    predicate on a topic: True keeps its queue from being delivered this turn.
+    """
+
+    def __init__(self, spec: RunSpec, mode='lockstep', seed=None, drop=(), timeout=30.0):
+        road, plant, controller, duration, values = build(spec)
+        self.rate = int(values['rate_hz'])
+        self.dt = 1.0 / self.rate
+        self.n = int(round(duration * self.rate))
+        gate = CommandGate(values['force_limit'], values['command_timeout'])
+        self.plant = plant
+        self.ahead = RoadAhead(road, self.rate)
+        self.controller = controller
+        self.queues = {topic: deque() for topic in TOPICS}
+        self.rng = random.Random(seed) if seed is not None else None
+        self.drop = set(drop)
+        self.rows = defaultdict(dict)
+        self.logs = []
+        if mode == 'lockstep':
+            self.protocol = Lockstep(plant, gate, self.n, self, warn_every=1.0, timeout=timeout)
+        else:
+            self.protocol = Realtime(plant, gate, self.n, self)
+
+    # Port
+    def clock(self, ns):
+        self.queues['clock'].append(ns)
+
+    def outputs(self, ns, out, x):
+        r = self.rows
+        for name, value in (('heave_acc', float(out.heave_acc)),
+                            ('pitch_acc', float(out.pitch_acc)),
+                            ('corner_pos', out.corner_pos.tolist()),
+                            ('corner_vel', out.corner_vel.tolist()),
+                            ('corner_acc', out.corner_acc.tolist()),
+                            ('deflection', out.deflection.tolist()),
+                            ('deflection_rate', out.deflection_rate.tolist()),
+                            ('tyre_deflection', out.tyre_deflection.tolist()),
+                            ('tyre_load', out.tyre_load.tolist()),
+                            ('position', x[:4].tolist()), ('velocity', x[4:].tolist())):
+            assert ns not in r[name], f'{name} published twice at {ns}'
+            r[name][ns] = value
+        self.queues['outputs'].append((ns, r['corner_pos'][ns], r['corner_vel'][ns],
+                                       r['corner_acc'][ns], r['deflection'][ns],
+                                       r['deflection_rate'][ns]))
+
+    def log(self, level, text):
+        self.logs.append((level, text))
+
+    # the other two nodes
+    def deliver(self, topic, now=0.0):
+        item = self.queues[topic].popleft()
+        if topic == 'clock':
+            for ns, z, z_rate in self.ahead.clock(item):
+                assert ns not in self.rows['road'], 'road sample published twice'
+                self.rows['road'][ns], self.rows['road_rate'][ns] = list(z), list(z_rate)
+                self.queues['road'].append((ns, list(z), list(z_rate)))
+        elif topic == 'road':
+            self.protocol.road(item[0], item[1], item[2], ['front', 'rear'], now)
+        elif topic == 'outputs':
+            ns, *fields = item
+            if ns in self.drop:
+                return
+            meas = Measurement(*(np.array(f, dtype=float) for f in fields))
+            k = ns_step(ns, self.rate)
+            u = np.asarray(self.controller.update(k * self.dt, meas, self.dt), dtype=float)
+            self.rows['force'][ns] = u.tolist()
+            self.queues['command'].append((ns, u.tolist()))
+        else:
+            self.protocol.command(item[0], item[1], ['front', 'rear'], now)
+
+    def pending(self):
+        return [t for t in TOPICS if self.queues[t]]
+
+    def deliver_some(self, now=0.0):
+        """Deliver one message of a random (or the first) non-empty queue; False if none."""
+        ready = self.pending()
+        if not ready:
+            return False
+        self.deliver(self.rng.choice(ready) if self.rng else ready[0], now)
+        return True
+
+    def run_lockstep(self):
+        self.protocol.start(0.0)
+        while self.deliver_some():
+            pass
+        return self
+
+    def data(self, key, stamps):
+        return np.array([self.rows[key][ns] for ns in stamps], dtype=float)
+
+
+def assert_equal_to_embedded(graph, spec):
+    ref, stats = simulate(spec)
+    n = len(ref)
+    stamps = [step_ns(k, graph.rate) for k in range(n)]
+    assert graph.plant.k == n
+    for key in ('heave_acc', 'pitch_acc', 'corner_pos', 'corner_vel', 'corner_acc',
+                'deflection', 'deflection_rate', 'tyre_deflection', 'tyre_load', 'position',
+                'velocity', 'force', 'road', 'road_rate'):
+        assert sorted(graph.rows[key])[:n] == stamps, key
+        np.testing.assert_array_equal(graph.data(key, stamps), getattr(ref, key), err_msg=key)
+        assert graph.data(key, stamps).tobytes() == getattr(ref, key).tobytes(), key
+
+
+ROADS = ('bump', 'sine', 'random')
+CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+
+
+@pytest.mark.parametrize('road', ROADS)
+@pytest.mark.parametrize('controller', CONTROLLERS)
+def test_lockstep_equals_the_embedded_graph_in_any_arrival_order(controller, road):
+    spec = RunSpec(controller, road, 0.6)
+    graph = Graph(spec, seed=hash((controller, road)) % 1000).run_lockstep()
+    assert graph.protocol.done and not graph.protocol.failed
+    assert_equal_to_embedded(graph, spec)
+    assert graph.protocol.counts == dict(late_commands=0, rejected_commands=0, waits=0)
+    assert graph.protocol.road_buffer.counts == dict(rejected_road=0, late_road=0)
+    assert graph.logs == []
+
+
+def test_the_road_runs_ahead_by_its_window_and_publishes_each_sample_once():
+    graph = Graph(RunSpec('passive', 'sine', 0.5)).run_lockstep()
+    assert len(graph.rows['road']) == graph.n + ROAD_AHEAD_STEPS
+    assert sorted(graph.rows['road']) == [step_ns(k, graph.rate)
+                                          for k in range(graph.n + ROAD_AHEAD_STEPS)]
+
+
+def test_a_missing_answer_is_waited_for_loudly_and_fails_after_the_timeout():
+    spec = RunSpec('pid', 'bump', 0.2)
+    lost = step_ns(50, 1000)
+    graph = Graph(spec, drop=[lost], timeout=5.0)
+    graph.protocol.start(0.0)
+    while graph.deliver_some():
+        pass
+    p = graph.protocol
+    assert graph.plant.k == 50 and p.phase == p.WAIT_COMMAND and not p.done
+    for now in (0.5, 1.0, 1.5, 2.0, 3.0):
+        p.poll(now)
+    assert graph.plant.k == 50, 'the plant never steps without the answer'
+    warnings = [t for level, t in graph.logs if level == 'warn']
+    assert len(warnings) == 3 and all('WAITING' in t and 't = 0.050 s' in t for t in warnings)
+    p.poll(5.0)
+    assert p.done and p.failed and graph.plant.k == 50
+    assert graph.logs[-1][0] == 'error' and 'lockstep_timeout = 5 s' in graph.logs[-1][1]
+
+
+def test_a_late_answer_continues_the_run_unchanged():
+    spec = RunSpec('mfaflc', 'bump', 0.3)
+    late = step_ns(100, 1000)
+    graph = Graph(spec, drop=[late])
+    graph.protocol.start(0.0)
+    while graph.deliver_some():
+        pass
+    graph.protocol.poll(2.5)
+    # The answer arrives after all (the controller computes it now).
+    graph.drop.clear()
+    graph.queues['outputs'].append((late, *(graph.rows[k][late] for k in (
+        'corner_pos', 'corner_vel', 'corner_acc', 'deflection', 'deflection_rate'))))
+    while graph.deliver_some():
+        pass
+    assert graph.protocol.done and not graph.protocol.failed
+    assert_equal_to_embedded(graph, spec)
+    assert graph.protocol.counts['waits'] == 1
+
+
+def test_duplicates_and_bad_samples_are_counted_not_used():
+    buf = RoadBuffer()
+    assert buf.put(5, [0.0, 0.0], [0.0, 0.0], ['front', 'rear'])
+    assert not buf.put(5, [1.0, 1.0], [0.0, 0.0])
+    assert not buf.put(6, [float('nan'), 0.0], [0.0, 0.0])
+    assert not buf.put(7, [0.0, 0.0], [0.0, 0.0], ['rear', 'front'])
+    assert not buf.put(3, [0.0, 0.0], [0.0, 0.0], now_ns=4)
+    assert buf.counts == dict(rejected_road=2, late_road=2)
+    assert buf.take(5)[0].tolist() == [0.0, 0.0] and buf.take(5) is None
+
+
+def test_road_ahead_restarts_with_a_restarted_plant_and_ignores_off_grid_clocks():
+    graph = Graph(RunSpec('passive', 'sine', 0.1))
+    first = graph.ahead.clock(0)
+    assert [ns for ns, *_ in first] == [step_ns(k, 1000) for k in range(ROAD_AHEAD_STEPS + 1)]
+    assert len(graph.ahead.clock(step_ns(1, 1000))) == 1
+    assert graph.ahead.clock(1234) == [] and graph.ahead.off_grid == 1
+    again = graph.ahead.clock(0)
+    assert again == [] or again[0][0] <= step_ns(ROAD_AHEAD_STEPS + 1, 1000)
+
+
+def run_realtime(graph, answer_within=1, jitter=0.0):
+    """Tick the realtime protocol on a simulated wall clock.
+
+    The road is delivered at once; the controller's answer to tick k arrives
+    before tick k + `answer_within` (1: in time), `jitter` [s] of lateness per tick.
+    """
+    p = graph.protocol
+    p.prime()
+    while graph.queues['clock']:
+        graph.deliver('clock')
+    while graph.queues['road']:
+        graph.deliver('road')
+    assert p.ready()
+    p.start(0.0)
+    backlog = deque()
+    while not p.done:
+        while graph.queues['clock']:
+            graph.deliver('clock')
+        while graph.queues['road']:
+            graph.deliver('road')
+        while graph.queues['outputs']:
+            graph.deliver('outputs')
+        while graph.queues['command']:
+            backlog.append((graph.plant.k, graph.queues['command'].popleft()))
+        while backlog and graph.plant.k - backlog[0][0] >= answer_within - 1:
+            _, (ns, u) = backlog.popleft()
+            p.command(ns, u, ['front', 'rear'])
+        p.tick(p.next_due() + jitter)
+    return graph
+
+
+@pytest.mark.parametrize('controller', CONTROLLERS)
+def test_realtime_with_every_answer_in_time_is_the_lockstep_run(controller):
+    spec = RunSpec(controller, 'bump', 0.4)
+    graph = run_realtime(Graph(spec, mode='realtime'))
+    c = graph.protocol.counts
+    assert c == dict(late_ticks=0, stale_commands=0, stale_after_start=0, missing_road=0,
+                     late_commands=0, rejected_commands=0)
+    assert not any('WATCHDOG' in t for _, t in graph.logs), 'quiet at start'
+    # the last outputs (t = duration) are not part of the embedded run
+    assert_equal_to_embedded(graph, spec)
+
+
+def test_realtime_late_answers_are_stale_then_trip_the_watchdog():
+    graph = run_realtime(Graph(RunSpec('pid', 'sine', 0.2), mode='realtime'), answer_within=2,
+                         jitter=0.0008)
+    c = graph.protocol.counts
+    n = graph.n
+    assert c['late_ticks'] == n and c['stale_commands'] == n
+    assert c['stale_after_start'] == n - 20
+    assert any('WATCHDOG at t = 0.021 s' in t for _, t in graph.logs)
+    assert np.array_equal(graph.plant.u, [0.0, 0.0])
