@@ -1,28 +1,36 @@
-"""The ROS 2 node graph with real rclpy (issue 4): needs a sourced ROS 2 Jazzy.
+"""The ROS 2 node graph on a real Jazzy (rclpy, ros2 run/launch/param/bag): issue 7.
 
-Skipped, with the reason, where rclpy cannot be imported (no fake rclpy is
-ever used: what can be checked without ROS is in test_node_layer_static.py).
-Run on a Jazzy machine after ``colcon build`` and ``source install/setup.bash``::
+Needs a sourced ROS 2 Jazzy and this workspace built and sourced (``colcon build
+--symlink-install; source install/local_setup.bash``); skipped, with the reason,
+where rclpy cannot be imported, and a failure under ``HALFCAR_REQUIRE_ROS=1`` (CI's
+ROS leg).  Every check is on counts, stamps and bytes, never on timing:
 
-    python3 -m pytest tests/test_ros_nodes.py -m ros -v
-
-* the graph (road, plant, pid controller and a recorder on one executor)
-  runs lockstep for 2 s of sim time and every recorded message equals the
-  embedded graph's (``run_graph`` with a ``RunBuffer``) exactly;
-* removing the controller node mid-run trips the plant's watchdog (u = 0)
-  and a new controller node makes it recover;
-* a bad parameter refuses to start with one line naming it, its value and the
-  allowed range; a bad ``ros2 param set`` is refused with the reason, a good
-  one rebuilds the controller;
-* non-finite road samples are rejected and counted;
-* realtime mode steps on its wall timer.
+* in one process (nodes on one `LeanLoop`): lockstep on 3 roads x 4 controllers
+  equals the embedded graph bit for bit; a realtime run stamps road and plant alike;
+  a gain set to its current value keeps the controller, a new one rebuilds it, an
+  out-of-range one is refused with its range (also through ``ros2 param set``);
+* run_graph.sh (road, controller, plant, ros2 bag record): every payload of the bag
+  is byte-identical to ``halfcar run``'s, with two busy loops competing for the cores;
+  ``halfcar metrics`` of it equals the embedded run's;
+* SIGINT and SIGTERM of run_graph.sh and of the launch file leave finalised bags and
+  no process behind;
+* a realtime controller swap: the watchdog trips, the new controller takes over, the
+  bag shows the gap and the handover.
 """
 
 from __future__ import annotations
 
 import functools
+import json
+import os
 import random
+import signal
+import struct
+import subprocess
+import sys
 import time
+import uuid
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,7 +40,6 @@ rclpy = pytest.importorskip(
     '(the node layer is checked without ROS in test_node_layer_static.py)')
 
 from geometry_msgs.msg import AccelStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -41,9 +48,11 @@ from halfcar_bringup.run_config import RECORDED_TOPICS, run_parameters  # noqa: 
 from halfcar_bringup.run_config import write_parameters_file  # noqa: E402
 from halfcar_bringup.scenarios import RunSpec, simulate  # noqa: E402
 from halfcar_controller.controller_node import ControllerNode  # noqa: E402
+from halfcar_plant.lean_loop import LeanLoop, topic_qos  # noqa: E402
 from halfcar_plant.parameters import ParameterError  # noqa: E402
-from halfcar_plant.plant_node import PlantNode, TOPIC_QOS, ns_stamp, stamp_ns  # noqa: E402
 from halfcar_plant.plant import step_ns  # noqa: E402
+from halfcar_plant.plant_node import PlantNode  # noqa: E402
+from halfcar_plant.stamps import stamp_ns  # noqa: E402
 from road_profile.road_node import RoadNode  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -51,21 +60,26 @@ pytestmark = pytest.mark.ros
 NAMESPACE = '/halfcar_test'
 TYPES = {topic: (AccelStamped if topic == 'body/accel' else JointState)
          for topic in RECORDED_TOPICS}
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class Recorder(Node):
-    """Keeps the first message of every (topic, stamp), like a bag read back."""
+    """Every message of the seven topics by stamp; a second copy of a stamp is counted."""
 
     def __init__(self):
         super().__init__('test_recorder')
         self.messages = {topic: {} for topic in RECORDED_TOPICS}
+        self.duplicates = 0
         self.subs = [self.create_subscription(TYPES[topic], topic,
                                               functools.partial(self.callback, topic),
-                                              TOPIC_QOS)
+                                              topic_qos())
                      for topic in RECORDED_TOPICS]
 
     def callback(self, topic, msg):
-        self.messages[topic].setdefault(stamp_ns(msg.header.stamp), msg)
+        ns = stamp_ns(msg.header.stamp)
+        if ns in self.messages[topic]:
+            self.duplicates += 1
+        self.messages[topic][ns] = msg
 
 
 @pytest.fixture
@@ -82,98 +96,85 @@ def ros(tmp_path):
     rclpy.try_shutdown()
 
 
-def spin_until(executor, condition, timeout=60.0):
+def spin_until(loop, condition, timeout=120.0, plant=None):
     deadline = time.monotonic() + timeout
     while not condition():
         assert time.monotonic() < deadline, 'timed out'
-        executor.spin_once(timeout_sec=0.05)
+        wait = 0.05 if plant is None else plant.poll(time.monotonic())
+        loop.spin_once(min(wait, 0.05))
+
+
+def run_in_process(params, controller, seconds_after=0.3):
+    nodes = [RoadNode(), ControllerNode(controller), PlantNode(), Recorder()]
+    road, ctrl, plant, rec = nodes
+    loop = LeanLoop(nodes)
+    try:
+        spin_until(loop, lambda: plant.done, plant=plant)
+        plant.flush()
+        end = time.monotonic() + seconds_after
+        spin_until(loop, lambda: time.monotonic() > end)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+    return plant, rec
 
 
 def _stack(msgs, stamps, field):
     return np.array([list(getattr(msgs[ns], field)) for ns in stamps], dtype=float)
 
 
-def test_lockstep_graph_equals_the_embedded_graph(ros):
-    params = run_parameters('pid', 'bump', duration=2.0, record=True)
-    ros(params)
-    nodes = [RoadNode(), ControllerNode('pid'), PlantNode(), Recorder()]
-    road, ctrl, plant, rec = nodes
-    executor = SingleThreadedExecutor()
-    for node in nodes:
-        executor.add_node(node)
-    try:
-        spin_until(executor, plant.finished.done, timeout=300.0)
-        plant.flush()
-        spin_until(executor, lambda: len(rec.messages['state']) >= 2000
-                   and len(rec.messages['actuator/force']) >= 2000, timeout=30.0)
-        executor.spin_once(timeout_sec=0.2)
-    finally:
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-
-    data, stats = simulate(RunSpec('pid', 'bump', 2.0))
+def assert_messages_equal_embedded(rec, data):
     n = len(data)
-    assert n == 2000 and plant.plant.k == n
     stamps = [step_ns(k, 1000) for k in range(n)]
     m = rec.messages
     for topic in RECORDED_TOPICS:
         assert sorted(m[topic]) == stamps, topic
-    assert np.array_equal(_stack(m['road/profile'], stamps, 'position'), data.road)
-    assert np.array_equal(_stack(m['road/profile'], stamps, 'velocity'), data.road_rate)
+    pairs = [('road/profile', 'position', data.road), ('road/profile', 'velocity', data.road_rate),
+             ('body/corners', 'position', data.corner_pos),
+             ('body/corners', 'velocity', data.corner_vel),
+             ('body/corners', 'effort', data.corner_acc),
+             ('suspension/deflection', 'position', data.deflection),
+             ('suspension/deflection', 'velocity', data.deflection_rate),
+             ('tyre/load', 'position', data.tyre_deflection),
+             ('tyre/load', 'effort', data.tyre_load),
+             ('state', 'position', data.position), ('state', 'velocity', data.velocity),
+             ('actuator/force', 'effort', data.force)]
+    for topic, field, ref in pairs:
+        assert _stack(m[topic], stamps, field).tobytes() == ref.tobytes(), (topic, field)
     accel = m['body/accel']
-    assert np.array_equal([accel[ns].accel.linear.z for ns in stamps], data.heave_acc)
-    assert np.array_equal([accel[ns].accel.angular.y for ns in stamps], data.pitch_acc)
-    assert np.array_equal(_stack(m['body/corners'], stamps, 'position'), data.corner_pos)
-    assert np.array_equal(_stack(m['body/corners'], stamps, 'velocity'), data.corner_vel)
-    assert np.array_equal(_stack(m['body/corners'], stamps, 'effort'), data.corner_acc)
-    assert np.array_equal(_stack(m['suspension/deflection'], stamps, 'position'),
-                          data.deflection)
-    assert np.array_equal(_stack(m['suspension/deflection'], stamps, 'velocity'),
-                          data.deflection_rate)
-    assert np.array_equal(_stack(m['tyre/load'], stamps, 'position'), data.tyre_deflection)
-    assert np.array_equal(_stack(m['tyre/load'], stamps, 'effort'), data.tyre_load)
-    assert np.array_equal(_stack(m['state'], stamps, 'position'), data.position)
-    assert np.array_equal(_stack(m['state'], stamps, 'velocity'), data.velocity)
-    assert np.array_equal(_stack(m['actuator/force'], stamps, 'effort'), data.force)
-    assert all(list(m['body/corners'][ns].name) == ['front', 'rear'] for ns in stamps[:3])
-    assert accel[stamps[0]].header.frame_id == 'body'
-    c = plant.counts
-    assert c['missed_commands'] == c['late_commands'] == c['rejected_road'] == 0
-    assert plant.gate.rejected == 0 and not plant.gate.tripped
-    assert stats.rejected_commands == 0 and not stats.watchdog_events
+    assert np.array([accel[ns].accel.linear.z for ns in stamps]).tobytes() == \
+        data.heave_acc.tobytes()
+    assert np.array([accel[ns].accel.angular.y for ns in stamps]).tobytes() == \
+        data.pitch_acc.tobytes()
+    assert rec.duplicates == 0
 
 
-def test_swapping_the_controller_trips_the_watchdog_and_recovers(ros):
-    params = run_parameters('pid', 'sine', duration=10.0)
-    params['plant_node'].update(lockstep_wait=0.01, lockstep_retry=0.005)
+@pytest.mark.parametrize('road', ['bump', 'sine', 'random'])
+@pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc'])
+def test_lockstep_in_one_process_equals_the_embedded_graph(ros, controller, road):
+    ros(run_parameters(controller, road, duration=0.3, record=True))
+    plant, rec = run_in_process(None, controller)
+    data, stats = simulate(RunSpec(controller, road, 0.3))
+    assert plant.plant.k == len(data) == 300 and not plant.failed
+    assert_messages_equal_embedded(rec, data)
+    c = plant.counts()
+    assert c == dict(late_commands=0, rejected_commands=0, waits=c['waits'], rejected_road=0,
+                     late_road=0)
+    assert not plant.gate.tripped and stats.rejected_commands == 0
+
+
+def test_realtime_in_one_process_stamps_road_and_plant_alike(ros):
+    params = run_parameters('pid', 'sine', duration=0.5, record=True)
+    params['plant_node']['mode'] = 'realtime'
+    params['road_node']['mode'] = 'realtime'
     ros(params)
-    road, plant, first = RoadNode(), PlantNode(), ControllerNode('pid')
-    executor = SingleThreadedExecutor()
-    for node in (road, plant, first):
-        executor.add_node(node)
-    second = None
-    try:
-        spin_until(executor, lambda: plant.plant.k >= 300)
-        assert not plant.gate.tripped
-        executor.remove_node(first)
-        first.destroy_node()
-        spin_until(executor, lambda: plant.gate.tripped, timeout=60.0)
-        k_tripped = plant.plant.k
-        spin_until(executor, lambda: plant.plant.k >= k_tripped + 5)
-        assert np.array_equal(plant.plant.u, [0.0, 0.0]), 'the fail-safe applies u = 0'
-        second = ControllerNode('passive')
-        executor.add_node(second)
-        spin_until(executor, lambda: not plant.gate.tripped, timeout=60.0)
-        k_back = plant.plant.k
-        spin_until(executor, lambda: plant.plant.k >= k_back + 100)
-        assert not plant.gate.tripped
-        assert plant.counts['missed_commands'] >= 20   # the gap was bridged by the watchdog
-    finally:
-        executor.shutdown()
-        for node in (road, plant, second):
-            if node is not None:
-                node.destroy_node()
+    plant, rec = run_in_process(None, 'pid')
+    assert plant.plant.k == 500 and not plant.failed
+    stamps = [step_ns(k, 1000) for k in range(500)]
+    for topic in ('road/profile', 'body/corners', 'state', 'body/accel'):
+        assert sorted(rec.messages[topic]) == stamps, topic
+    assert rec.duplicates == 0
+    assert 'steps/s wall' in plant.summary()
 
 
 def test_a_bad_parameter_refuses_to_start(ros):
@@ -182,93 +183,279 @@ def test_a_bad_parameter_refuses_to_start(ros):
     ros(params)
     with pytest.raises(ParameterError) as err:
         PlantNode()
-    text = str(err.value)
-    assert text == ('plant_node.sprung_mass = -1.0 is not allowed: expected a finite number '
-                    'in [100, 3000]')
-    assert '\n' not in text
+    assert str(err.value) == ('plant_node.sprung_mass = -1.0 is not allowed: expected a '
+                              'finite number in [100, 3000]')
 
 
-def test_an_unknown_parameter_refuses_to_start(ros):
-    params = run_parameters('pid', 'bump')
-    params['road_node']['sped'] = 10.0
-    ros(params)
-    with pytest.raises(ParameterError, match=r'road_node\.sped is not a parameter'):
-        RoadNode()
-
-
-def test_runtime_gain_change_is_validated_and_applied(ros):
+def test_gain_changes_apply_once_and_refuse_out_of_range(ros):
     ros(run_parameters('pid', 'bump'))
     node = ControllerNode('pid')
     try:
-        desc = node.describe_parameter('kp')
-        assert desc.read_only is False and desc.floating_point_range
-        assert node.describe_parameter('sample_time').read_only is True
         core = node.core
+        kp = node.get_parameter('kp').value
+        (same,) = node.set_parameters([Parameter('kp', Parameter.Type.DOUBLE, kp)])
+        assert same.successful and node.core is core, 'a gain set to itself keeps the state'
         (bad,) = node.set_parameters([Parameter('kp', Parameter.Type.DOUBLE, -5.0)])
-        assert not bad.successful and 'kp' in bad.reason
+        assert not bad.successful
+        assert bad.reason == 'Parameter kp out of range Min: 0.0, Max: 10000.0, value: -5.0'
         assert node.core is core
         (good,) = node.set_parameters([Parameter('kp', Parameter.Type.INTEGER, 20)])
-        assert good.successful, good.reason
-        assert node.get_parameter('kp').value == 20.0 and node.core is not core
+        assert good.successful and node.get_parameter('kp').value == 20.0
+        assert node.core is not core
         (ro,) = node.set_parameters([Parameter('sample_time', Parameter.Type.DOUBLE, 0.002)])
         assert not ro.successful
     finally:
         node.destroy_node()
 
 
-def test_plant_descriptors_carry_the_spec_ranges(ros):
-    ros(run_parameters('passive', 'sine'))
-    node = PlantNode()
+def test_ros2_param_set_through_the_cli(ros, tmp_path):
+    ros(run_parameters('pid', 'bump'))
+    node = ControllerNode('pid')
+    loop = LeanLoop([node])
+    env = dict(os.environ, ROS_DOMAIN_ID=str(node.context.get_domain_id()))
     try:
-        d = node.describe_parameter('sprung_mass')
-        assert d.read_only and d.floating_point_range[0].from_value == 100.0
-        assert d.floating_point_range[0].to_value == 3000.0
-        assert 'kg' in d.description
-        assert node.describe_parameter('rate_hz').integer_range[0].to_value == 20000
-        assert 'lockstep' in node.describe_parameter('mode').additional_constraints
+        def ros2(*args):
+            proc = subprocess.Popen(['ros2', 'param', *args], env=env, text=True,
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+            spin_until(loop, lambda: proc.poll() is not None, timeout=60.0)
+            return proc.stdout.read()
+
+        full = f'{NAMESPACE}/pid_node'
+        kp = node.get_parameter('kp').value
+        core = node.core
+        assert 'Set parameter successful' in ros2('set', full, 'kp', str(kp))
+        assert node.core is core
+        out = ros2('set', full, 'kp', '-5.0')
+        assert 'Setting parameter failed' in out and 'Min: 0.0, Max: 10000.0' in out, out
+        assert 'Set parameter successful' in ros2('set', full, 'kp', '21.0')
+        assert node.get_parameter('kp').value == 21.0 and node.core is not core
     finally:
         node.destroy_node()
 
 
-def test_non_finite_road_samples_are_rejected(ros):
-    ros(run_parameters('passive', 'sine'))
-    plant = PlantNode()
-    talker = Node('test_talker')
-    pub = talker.create_publisher(JointState, 'road/profile', TOPIC_QOS)
-    executor = SingleThreadedExecutor()
-    executor.add_node(plant)
-    executor.add_node(talker)
-    try:
-        spin_until(executor, lambda: pub.get_subscription_count() >= 1)
-        msg = JointState(name=['front', 'rear'], position=[float('nan'), 0.0],
-                         velocity=[0.0, 0.0])
-        msg.header.stamp = ns_stamp(0)
-        pub.publish(msg)
-        spin_until(executor, lambda: plant.counts['rejected_road'] == 1, timeout=10.0)
-        assert not plant.road_buffer
-    finally:
-        executor.shutdown()
-        plant.destroy_node()
-        talker.destroy_node()
+# ------------------------------------------------------------------ processes: ros2 run, launch
+
+def bag_payloads(bag: Path) -> dict[str, dict[int, bytes]]:
+    """Raw CDR payloads of a bag by topic and header stamp (duplicates fail)."""
+    from mcap.reader import make_reader
+    out: dict[str, dict[int, bytes]] = {}
+    files = sorted(Path(bag).glob('*.mcap'))
+    assert files, f'no mcap file in {bag}'
+    for f in files:
+        with open(f, 'rb') as fh:
+            for _, channel, message in make_reader(fh).iter_messages():
+                sec, nsec = struct.unpack_from('<iI', message.data, 4)
+                topic = out.setdefault(channel.topic, {})
+                key = sec * 1_000_000_000 + nsec
+                assert key not in topic, f'duplicate {channel.topic} at {key} ns'
+                topic[key] = bytes(message.data)
+    return out
 
 
-def test_realtime_mode_steps_on_its_timer(ros):
-    params = run_parameters('pid', 'sine', duration=0.5)
-    params['plant_node']['mode'] = 'realtime'
-    params['road_node'].update(mode='realtime', use_sim_time=False)
-    params['pid_node']['use_sim_time'] = False
-    ros(params)
-    nodes = [RoadNode(), ControllerNode('pid'), PlantNode()]
-    plant = nodes[-1]
-    executor = SingleThreadedExecutor()
-    for node in nodes:
-        executor.add_node(node)
+@pytest.fixture
+def graph_env(tmp_path):
+    """Environment of a run in its own domain, tagged to find every process it left."""
+    tag = uuid.uuid4().hex
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), HALFCAR_TEST_TAG=tag)
+    yield env
+    left = tagged_processes(tag)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f'processes left behind: {left}'
+
+
+def tagged_processes(tag: str) -> list[int]:
+    pids = []
+    for proc in Path('/proc').iterdir():
+        if proc.name.isdigit():
+            try:
+                if f'HALFCAR_TEST_TAG={tag}'.encode() in (proc / 'environ').read_bytes():
+                    pids.append(int(proc.name))
+            except OSError:
+                pass
+    return pids
+
+
+def busy_loops(n=2):
+    return [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(n)]
+
+
+def run_graph(env, out, *args, timeout=300):
+    cmd = ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', *args, '--out', str(out)]
+    return subprocess.run(cmd, env=env, text=True, capture_output=True, timeout=timeout)
+
+
+def only_bag(out: Path) -> Path:
+    bags = [p for p in out.iterdir() if p.is_dir()]
+    assert len(bags) == 1, bags
+    return bags[0]
+
+
+@pytest.mark.parametrize('controller,road,busy', [('pid', 'bump', 2), ('mfaflc', 'random', 0)])
+def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, controller,
+                                                         road, busy):
+    loops = busy_loops(busy)
     try:
-        spin_until(executor, plant.finished.done, timeout=60.0)
+        proc = run_graph(graph_env, tmp_path / 'ros', '--controller', controller, '--road', road,
+                         '--duration', '1')
     finally:
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-    assert plant.plant.k == 500
-    assert plant.counts['stale_commands'] < 500
-    assert 'steps' in plant.summary()
+        for p in loops:
+            p.kill()
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    bag = only_bag(tmp_path / 'ros')
+    subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli', 'run', '--controller',
+                    controller, '--road', road, '--duration', '1', '--out',
+                    str(tmp_path / 'emb'), '--quiet'], check=True, capture_output=True)
+    ros_bag, emb_bag = bag_payloads(bag), bag_payloads(tmp_path / 'emb' / f'{controller}_{road}')
+    assert sorted(ros_bag) == sorted(emb_bag) == sorted(f'/halfcar/{t}' for t in RECORDED_TOPICS)
+    stamps = [step_ns(k, 1000) for k in range(1000)]
+    for topic in ros_bag:
+        assert sorted(ros_bag[topic]) == stamps, topic
+        assert ros_bag[topic] == emb_bag[topic], topic
+    assert 'no rejected, late or missed messages' in proc.stderr
+    # halfcar metrics of the ROS bag, with the script's parameter file, equals the embedded run's
+    params = next((tmp_path / 'ros').glob('*.params.yaml'))
+    metrics = [json.loads(subprocess.run(
+        [sys.executable, '-m', 'halfcar_bringup.cli', 'metrics', str(b), '--json', *extra],
+        check=True, capture_output=True, text=True).stdout)
+        for b, extra in ((bag, ['--params', str(params)]),
+                         (tmp_path / 'emb' / f'{controller}_{road}', []))]
+    assert metrics[0] == metrics[1]
+    if road == 'bump':
+        assert 'settling_time_s' in metrics[0]
+
+
+def assert_finalised_consecutive(bag: Path) -> int:
+    """The bag has its metadata and every topic holds steps 0..n-1 once; returns n."""
+    assert (bag / 'metadata.yaml').exists(), 'the recorder did not finalise the bag'
+    payloads = bag_payloads(bag)
+    counts = {}
+    for topic, msgs in payloads.items():
+        stamps = sorted(msgs)
+        assert stamps == [step_ns(k, 1000) for k in range(len(stamps))], topic
+        counts[topic] = len(stamps)
+    plant = {counts[f'/halfcar/{t}'] for t in ('body/accel', 'body/corners', 'state',
+                                                'suspension/deflection', 'tyre/load')}
+    assert len(plant) == 1, counts
+    n = plant.pop()
+    assert n > 0 and counts['/halfcar/actuator/force'] in (n - 1, n), counts
+    assert counts['/halfcar/road/profile'] >= n, counts
+    return n
+
+
+def wait_for_text(proc, path: Path, text: str, timeout=120.0):
+    deadline = time.monotonic() + timeout
+    while text not in path.read_text(errors='replace'):
+        assert proc.poll() is None, path.read_text()[-3000:]
+        assert time.monotonic() < deadline, f'no {text!r} in time'
+        time.sleep(0.1)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_run_graph_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, tmp_path, sig):
+    log = tmp_path / 'log.txt'
+    with open(log, 'w') as fh:
+        # The script itself (ros2 run's wrapper does not pass signals on): as `kill PID` would.
+        prefix = subprocess.run(['ros2', 'pkg', 'prefix', 'halfcar_bringup'], env=graph_env,
+                                check=True, capture_output=True, text=True).stdout.strip()
+        proc = subprocess.Popen([f'{prefix}/lib/halfcar_bringup/run_graph.sh',
+                                 '--controller', 'pid', '--road', 'sine', '--duration', '600',
+                                 '--out', str(tmp_path / 'out')], env=graph_env,
+                                stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            wait_for_text(proc, log, 'connected: stepping')
+            time.sleep(1.0)
+            os.kill(proc.pid, sig)
+            proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    text = log.read_text()
+    assert 'interrupted' in text, text[-2000:]
+    assert assert_finalised_consecutive(only_bag(tmp_path / 'out')) > 10
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_the_launch_file_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, tmp_path, sig):
+    log = tmp_path / 'log.txt'
+    bag = tmp_path / 'launch_bag'
+    with open(log, 'w') as fh:
+        proc = subprocess.Popen(['ros2', 'launch', 'halfcar_bringup', 'halfcar.launch.py',
+                                 'controller:=pid', 'road:=sine', 'duration:=600',
+                                 'record:=true', f'bag:={bag}'], env=graph_env,
+                                stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            wait_for_text(proc, log, 'connected: stepping')
+            time.sleep(1.0)
+            os.kill(proc.pid, sig)
+            proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    # On SIGTERM ros2 launch exits at once ("can result in orphaned processes"); the nodes
+    # stop on their parent's death (PR_SET_PDEATHSIG) and the recorder after them.
+    wait_gone(graph_env['HALFCAR_TEST_TAG'])
+    assert assert_finalised_consecutive(bag) > 10
+
+
+def wait_gone(tag: str, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while tagged_processes(tag) and time.monotonic() < deadline:
+        time.sleep(0.2)
+
+
+def test_realtime_controller_swap_trips_the_watchdog_and_hands_over(graph_env, tmp_path):
+    """Realtime (in lockstep a missing controller only pauses the plant)."""
+    out = tmp_path / 'out'
+    out.mkdir()
+    params = tmp_path / 'rt.yaml'
+    user = tmp_path / 'user.yaml'
+    user.write_text('/**:\n  ros__parameters:\n    mode: realtime\n')
+    subprocess.run(['ros2', 'run', 'halfcar_bringup', 'halfcar_composed', '--write-params',
+                    str(params), '--controller', 'pid', '--road', 'sine', '--duration', '4',
+                    '--params', str(user), '--record'], env=graph_env, check=True,
+                   capture_output=True)
+    args = ['--ros-args', '-r', '__ns:=/halfcar', '--params-file', str(params)]
+    logs = {name: open(tmp_path / f'{name}.log', 'w') for name in ('rec', 'road', 'pid',
+                                                                   'plant', 'passive')}
+
+    def start(name, cmd):
+        return subprocess.Popen(cmd, env=graph_env, stdout=logs[name], stderr=subprocess.STDOUT,
+                                start_new_session=True)
+
+    from halfcar_bringup.run_config import write_recorder_qos
+    qos = write_recorder_qos(tmp_path / 'qos.yaml')
+    bag = out / 'swap'
+    procs = [start('rec', ['ros2', 'bag', 'record', '-s', 'mcap', '-o', str(bag),
+                           '--qos-profile-overrides-path', str(qos), '--topics',
+                           *[f'/halfcar/{t}' for t in RECORDED_TOPICS]]),
+             start('road', ['ros2', 'run', 'road_profile', 'road_node', *args]),
+             start('pid', ['ros2', 'run', 'halfcar_controller', 'pid_node', *args])]
+    try:
+        plant = start('plant', ['ros2', 'run', 'halfcar_plant', 'plant_node', *args])
+        procs.append(plant)
+        wait_for_text(plant, tmp_path / 'plant.log', 'connected: stepping')
+        time.sleep(1.0)
+        os.killpg(procs[2].pid, signal.SIGINT)
+        procs[2].wait(timeout=30)
+        procs.append(start('passive', ['ros2', 'run', 'halfcar_controller', 'passive_node',
+                                       '--ros-args', '-r', '__ns:=/halfcar']))
+        plant.wait(timeout=120)
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+        for fh in logs.values():
+            fh.close()
+    text = (tmp_path / 'plant.log').read_text()
+    assert plant.returncode == 0, text[-3000:]
+    assert 'WATCHDOG at t = ' in text and 'applying u = 0' in text, text[-3000:]
+    assert 'control resumed' in text.split('WATCHDOG at t = ')[1], text[-3000:]
+    force = sorted(bag_payloads(bag)['/halfcar/actuator/force'])
+    gaps = [(a, b) for a, b in zip(force, force[1:]) if b - a > 20_000_000]
+    assert gaps, 'the bag shows the controller gap'
+    assert force[-1] > gaps[0][1] >= gaps[0][0], 'and the new controller after it'

@@ -29,6 +29,7 @@ setup(
         'console_scripts': [
             'halfcar = halfcar_bringup.cli:main',
             'halfcar_composed = halfcar_bringup.composed:main',
+            'halfcar_record = halfcar_bringup.record:main',
         ],
     },
 )

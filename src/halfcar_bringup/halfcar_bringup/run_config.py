@@ -16,6 +16,7 @@ from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError,
                                       resolve)
+from halfcar_plant.qos import recorder_overrides
 from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from .config import check_nodes, load_params_file, overrides_for
@@ -133,3 +134,13 @@ def embedded_spec(controller: str, road: str, params: dict[str, dict]) -> RunSpe
         plant={s.name: plant[s.name] for s in PLANT_PARAMETERS},
         road_params={s.name: params['road_node'][s.name] for s in ROAD_PARAMETERS},
         controller_params={s.name: params[entry.node_name][s.name] for s in entry.parameters})
+
+
+def write_recorder_qos(path: str | Path, namespace: str = DEFAULT_NAMESPACE) -> Path:
+    """``ros2 bag record --qos-profile-overrides-path`` file: the graph's QoS on every topic."""
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    doc = recorder_overrides([f'{ns}/{topic}' for topic in RECORDED_TOPICS])
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=False))
+    return path

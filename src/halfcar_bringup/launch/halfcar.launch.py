@@ -30,12 +30,12 @@ import tempfile
 import time
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, LogInfo, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.actions import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from halfcar_bringup.run_config import RECORDED_TOPICS, run_parameters, write_parameters_file
+from halfcar_bringup.run_config import run_parameters, write_parameters_file
 
 
 def _truthy(text: str) -> bool:
@@ -75,12 +75,12 @@ def _setup(context):
         ]
     if not bag:
         bag = f'halfcar_{controller}_{road}_{time.strftime("%Y%m%d-%H%M%S")}'
-    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     if record:
-        actions.append(ExecuteProcess(
-            cmd=['ros2', 'bag', 'record', '-s', 'mcap', '-o', bag, '--topics',
-                 *[f'{ns}/{topic}' for topic in RECORDED_TOPICS]],
-            output='screen'))
+        # halfcar_record outlives the nodes (the launch stops everything at once): complete bag.
+        actions.append(Node(
+            package='halfcar_bringup', executable='halfcar_record',
+            arguments=['--out', bag, '--namespace', namespace], output='screen',
+            sigterm_timeout='40', sigkill_timeout='10'))
     return actions
 
 

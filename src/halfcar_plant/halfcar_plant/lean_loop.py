@@ -18,7 +18,10 @@ rclpy API used (jazzy, rclpy/executors.py and wait_for_message.py):
 
 from __future__ import annotations
 
+import ctypes
+import os
 import signal
+import sys
 import time
 
 import rclpy
@@ -128,7 +131,10 @@ class StopRequest:
 
     rclpy's own handlers shut the context down wherever Python happens to be,
     which could leave a step half published; the processes of the graph init
-    rclpy with ``SignalHandlerOptions.NO`` and install this instead.
+    rclpy with ``SignalHandlerOptions.NO`` and install this instead.  On Linux
+    the process also asks for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``):
+    ``ros2 launch`` exits on SIGTERM without stopping its processes, and ``ros2
+    run`` does not pass signals on; the nodes then stop as cleanly as on Ctrl-C.
     """
 
     def __init__(self):
@@ -136,10 +142,27 @@ class StopRequest:
         self.signal = None
         signal.signal(signal.SIGINT, self._handler)
         signal.signal(signal.SIGTERM, self._handler)
+        _stop_with_parent()
 
     def _handler(self, signum, frame):
         self.requested = True
         self.signal = signal.Signals(signum).name
+
+
+def _stop_with_parent() -> None:
+    if not sys.platform.startswith('linux'):
+        return
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:        # the parent died before the request took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+_PR_SET_PDEATHSIG = 1
 
 
 def serve(node, stop: StopRequest) -> None:

@@ -135,8 +135,13 @@ class PlantNode(Node):
         self.pub_state.publish(m)
 
     def log(self, level: str, text: str) -> None:
-        logger = self.get_logger()
-        {'info': logger.info, 'warn': logger.warning, 'error': logger.error}[level](text)
+        # One call site per severity: rclpy refuses a second severity from the same line.
+        if level == 'info':
+            self.get_logger().info(text)
+        elif level == 'warn':
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().error(text)
 
     # -- messages ---------------------------------------------------------------------------
     def road_callback(self, msg: JointState) -> None:
