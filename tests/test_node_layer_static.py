@@ -51,7 +51,7 @@ NODE_MODULES = {
     'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
-    'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed',
+    'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed', 'halfcar_bringup.record',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
 
@@ -337,7 +337,7 @@ def _console_scripts(setup_py: Path) -> list[str]:
 EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
     'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node'},
-    'halfcar_bringup': {'halfcar', 'halfcar_composed'},
+    'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
 }
 
 
@@ -415,7 +415,10 @@ def test_launch_files_and_composed_compile():
     declared = {c.args[0].value for c in _calls(tree, 'DeclareLaunchArgument')}
     assert declared == {'controller', 'road', 'duration', 'params_file', 'record', 'bag',
                         'composed', 'namespace'}
-    assert _calls(tree, 'ExecuteProcess')
+    recorder = [c for c in _calls(tree, 'Node')
+                if any(k.arg == 'executable' and getattr(k.value, 'value', None) == 'halfcar_record'
+                       for k in c.keywords)]
+    assert recorder, 'the launch file records through halfcar_record'
     choices = {c.args[0].value: c for c in _calls(tree, 'DeclareLaunchArgument')}
     for flag in ('record', 'composed'):  # _setup reads them as exactly 'true' / 'false'
         kw = {k.arg: k.value for k in choices[flag].keywords}
@@ -518,6 +521,14 @@ def test_run_graph_script_stops_in_order_at_the_end(tmp_path):
         f'start {w}' for w in ORDER)
     assert _stops(events) == ORDER, events
     assert 'bag: ' in out
+    # the recorder's QoS: the graph's profile on every recorded topic
+    import yaml
+
+    from halfcar_bringup.run_config import RECORDED_TOPICS
+    from halfcar_plant.qos import recorder_overrides
+    (qos,) = (tmp_path / 'out').glob('*.recorder_qos.yaml')
+    assert yaml.safe_load(qos.read_text()) == recorder_overrides(
+        [f'/halfcar/{t}' for t in RECORDED_TOPICS])
 
 
 @pytest.mark.skipif(sys.platform != 'linux', reason='process groups as on Linux')

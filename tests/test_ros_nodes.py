@@ -459,3 +459,35 @@ def test_realtime_controller_swap_trips_the_watchdog_and_hands_over(graph_env, t
     gaps = [(a, b) for a, b in zip(force, force[1:]) if b - a > 20_000_000]
     assert gaps, 'the bag shows the controller gap'
     assert force[-1] > gaps[0][1] >= gaps[0][0], 'and the new controller after it'
+
+
+def readme_ros_commands() -> str:
+    """The bash block of the README's "With ROS 2 Jazzy" section, verbatim."""
+    text = (ROOT / 'README.md').read_text()
+    section = text.split('## With ROS 2 Jazzy', 1)[1].split('\n## ', 1)[0]
+    return section.split('```bash\n', 1)[1].split('```', 1)[0]
+
+
+def test_readme_ros_section(graph_env):
+    """Every command of the README's ROS section, in order, in the repository root."""
+    script = readme_ros_commands()
+    jazzy = ROOT.parent / 'shared' / 'ros2-jazzy'
+    if not (jazzy / 'activate.sh').exists():
+        # a worktree not next to ../shared (CI's clone is): the same commands, its real place
+        where = os.environ.get('HALFCAR_ROS2_JAZZY', '/work/shared/ros2-jazzy')
+        script = script.replace('../shared/ros2-jazzy', where)
+    out = ROOT / 'bags' / 'ros'
+    subprocess.run(['rm', '-rf', str(out)], check=True)
+    try:
+        proc = subprocess.run(['bash', '-euo', 'pipefail', '-c', script], cwd=ROOT,
+                              env=graph_env, capture_output=True, text=True, timeout=600)
+        text = proc.stdout + proc.stderr
+        assert proc.returncode == 0, text[-4000:]
+        ros_bags = sorted(p.name.rsplit('_', 2)[0] for p in out.iterdir()
+                          if p.is_dir() and p.name != 'pid_bump')
+        assert ros_bags == ['mfaflc_bump']
+        assert assert_finalised_consecutive(out / 'pid_bump') == 1000
+        assert text.count('settling_time_s') == 2      # run_graph.sh's metrics and the launch's
+        assert text.count('stopped (duration reached: 1000 steps') == 5   # replay included
+    finally:
+        subprocess.run(['rm', '-rf', str(out)], check=True)

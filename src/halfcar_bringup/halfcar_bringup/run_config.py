@@ -50,7 +50,7 @@ def run_parameters(controller: str, road: str, duration: float | None = None,
     controller's ``sample_time`` are filled in as in `scenarios.build`;
     `params_file` (a ROS 2 parameter file) overrides, then `sources` (per-node
     override mappings, e.g. from ``--set``).  Road and controller use sim time
-    in lockstep.
+    (the plant's ``/clock``) in both modes.
 
     Raises
     ------
@@ -102,11 +102,10 @@ def run_parameters(controller: str, road: str, duration: float | None = None,
     entry.factory(ctrl)                             # combinations the factory refuses
     ctrl.update(resolve(CONTROLLER_NODE_PARAMETERS,
                         {'sample_time': 1.0 / rate_hz, **ctrl_extra}, node=ctrl_node))
-    sim_time = mode == 'lockstep'
-    return {
+    return {   # one time base in both modes: the plant's /clock (realtime paces it by the wall)
         'plant_node': _plain(plant_node),
-        'road_node': {**_plain(road_node), 'use_sim_time': sim_time},
-        ctrl_node: {**_plain(ctrl), 'use_sim_time': sim_time},
+        'road_node': {**_plain(road_node), 'use_sim_time': True},
+        ctrl_node: {**_plain(ctrl), 'use_sim_time': True},
     }
 
 
