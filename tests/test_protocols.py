@@ -18,7 +18,8 @@ import pytest
 
 from halfcar_bringup.scenarios import RunSpec, build, simulate
 from halfcar_controller.base import Measurement
-from halfcar_plant.lockstep import ROAD_AHEAD_STEPS, Lockstep, RoadAhead, RoadBuffer
+from halfcar_plant.lockstep import (CLOCK_EVERY, ROAD_AHEAD_STEPS, Lockstep, RoadAhead,
+                                    RoadBuffer)
 from halfcar_plant.plant import CommandGate, ns_step, step_ns
 from halfcar_plant.realtime import Realtime
 
@@ -39,7 +40,7 @@ class Graph:
         self.n = int(round(duration * self.rate))
         gate = CommandGate(values['force_limit'], values['command_timeout'])
         self.plant = plant
-        self.ahead = RoadAhead(road, self.rate)
+        self.ahead = RoadAhead(road, self.rate, n_steps=self.n)
         self.controller = controller
         self.queues = {topic: deque() for topic in TOPICS}
         self.rng = random.Random(seed) if seed is not None else None
@@ -148,11 +149,14 @@ def test_lockstep_equals_the_embedded_graph_in_any_arrival_order(controller, roa
     assert graph.logs == []
 
 
-def test_the_road_runs_ahead_by_its_window_and_publishes_each_sample_once():
+def test_the_road_runs_ahead_and_publishes_each_sample_once_up_to_the_end():
     graph = Graph(RunSpec('passive', 'sine', 0.5)).run_lockstep()
-    assert len(graph.rows['road']) == graph.n + ROAD_AHEAD_STEPS
-    assert sorted(graph.rows['road']) == [step_ns(k, graph.rate)
-                                          for k in range(graph.n + ROAD_AHEAD_STEPS)]
+    assert sorted(graph.rows['road']) == [step_ns(k, graph.rate) for k in range(graph.n)]
+    clocks = []
+    graph = Graph(RunSpec('passive', 'sine', 0.05))
+    graph.clock = lambda ns: (clocks.append(ns), Graph.clock(graph, ns))
+    graph.run_lockstep()
+    assert clocks == [step_ns(k, 1000) for k in range(0, 50, CLOCK_EVERY)]
 
 
 def test_a_missing_answer_is_waited_for_loudly_and_fails_after_the_timeout():
@@ -204,14 +208,18 @@ def test_duplicates_and_bad_samples_are_counted_not_used():
     assert buf.take(5)[0].tolist() == [0.0, 0.0] and buf.take(5) is None
 
 
-def test_road_ahead_restarts_with_a_restarted_plant_and_ignores_off_grid_clocks():
+def test_road_ahead_keeps_its_window_restarts_and_ignores_off_grid_clocks():
     graph = Graph(RunSpec('passive', 'sine', 0.1))
-    first = graph.ahead.clock(0)
+    ahead = RoadAhead(graph.ahead.road, 1000)
+    first = ahead.clock(0)
     assert [ns for ns, *_ in first] == [step_ns(k, 1000) for k in range(ROAD_AHEAD_STEPS + 1)]
-    assert len(graph.ahead.clock(step_ns(1, 1000))) == 1
-    assert graph.ahead.clock(1234) == [] and graph.ahead.off_grid == 1
-    again = graph.ahead.clock(0)
-    assert again == [] or again[0][0] <= step_ns(ROAD_AHEAD_STEPS + 1, 1000)
+    assert [ns for ns, *_ in ahead.clock(step_ns(10, 1000))] == [
+        step_ns(k, 1000) for k in range(ROAD_AHEAD_STEPS + 1, ROAD_AHEAD_STEPS + 11)]
+    assert ahead.clock(1234) == [] and ahead.off_grid == 1
+    restarted = ahead.clock(0)                        # a restarted plant: from its clock on
+    assert [ns for ns, *_ in restarted] == [step_ns(k, 1000) for k in range(ROAD_AHEAD_STEPS + 1)]
+    limited = RoadAhead(graph.ahead.road, 1000, n_steps=30)
+    assert len(limited.clock(0)) == 30 and limited.clock(step_ns(20, 1000)) == []
 
 
 def run_realtime(graph, answer_within=1, jitter=0.0):

@@ -6,7 +6,7 @@ tested without ROS against the embedded graph (tests/test_protocols.py).
 
 Per step k (t_k = k / rate_hz, stamp ns_k = ``step_ns(k)``), SPEC section 3:
 
-1. ``port.clock(ns_k)``;
+1. ``port.clock(ns_k)`` when k is a multiple of `CLOCK_EVERY`;
 2. the road sample stamped ns_k (``road``; samples are buffered by stamp, so the
    road may run ahead and ``ros2 bag play`` may replace it);
 3. ``port.outputs(ns_k, outputs, x)`` with ``plant.outputs(z_k)``;
@@ -30,6 +30,10 @@ from .stamps import finite_pair, pair_names_ok
 
 ROAD_AHEAD_STEPS = 200
 """Samples the road publishes ahead of the plant's clock (0.2 s at 1 kHz); below QUEUE_DEPTH."""
+
+CLOCK_EVERY = 10
+"""The plant publishes ``/clock`` at every CLOCK_EVERY-th step (100 Hz at 1 kHz): enough for
+the road to stay ahead and for the nodes' sim time, at a tenth of the wake-ups."""
 
 MAX_BUFFERED = 1_000_000
 """Road samples kept ahead of the plant (a bag played far ahead of the plant)."""
@@ -154,7 +158,8 @@ class Lockstep:
         self.ns = step_ns(self.plant.k, self.rate_hz)
         self.phase = self.WAIT_ROAD
         self._since = self._warned = now
-        self.port.clock(self.ns)
+        if self.plant.k % CLOCK_EVERY == 0:
+            self.port.clock(self.ns)
         sample = self.road_buffer.take(self.ns)
         if sample is not None:
             self._road_ready(sample, now)

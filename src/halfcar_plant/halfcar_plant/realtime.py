@@ -3,9 +3,9 @@
 One time base for the graph: the plant's step grid.  Tick k is due at wall time
 ``t0 + k / rate_hz`` (steady clock).  At tick k >= 1 the plant integrates
 t_k-1 -> t_k with the gate's command (the answer to the outputs of t_k-1, if it
-came in time) and the road sample of t_k-1, then sends ``/clock`` = t_k and the
-outputs of t_k on the road sample stamped t_k, which the road (`RoadAhead`)
-published up to ``ROAD_AHEAD_STEPS`` ticks earlier.  Road, plant and command
+came in time) and the road sample of t_k-1, then sends ``/clock`` = t_k (every
+`CLOCK_EVERY` ticks) and the outputs of t_k on the road sample stamped t_k, which
+the road (`RoadAhead`) published up to ``ROAD_AHEAD_STEPS`` ticks earlier.  Road, plant and command
 stamps are therefore equal, and with every answer in time the trajectory is
 the lockstep one.
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .lockstep import Port, RoadBuffer, say_watchdog
+from .lockstep import CLOCK_EVERY, Port, RoadBuffer, say_watchdog
 from .plant import CommandGate, Plant, ns_step, step_ns
 from .stamps import pair_names_ok
 
@@ -109,7 +109,8 @@ class Realtime:
             self.stop(f'duration reached: {self.plant.k} steps, t = {self.plant.t:g} s')
             return
         ns = step_ns(self.plant.k, self.rate_hz)
-        self.port.clock(ns)
+        if self.plant.k % CLOCK_EVERY == 0:
+            self.port.clock(ns)
         sample = self.road_buffer.take(ns)
         if sample is None:
             self.counts['missing_road'] += 1
