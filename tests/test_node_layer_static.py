@@ -613,3 +613,24 @@ def test_stamp_grid_round_trips():
             assert ns_step(ns, rate) == k
             assert abs(ns - k * 1e9 / rate) <= 0.5 + 1e-6 * k
     assert step_ns(1500, 1000) == 1_500_000_000
+
+
+def test_metrics_without_the_bag_libraries_is_one_line(tmp_path):
+    """run_graph.sh ends with ``halfcar metrics``: without rosbags it says so, no traceback."""
+    (tmp_path / 'bag').mkdir()
+    code = ('import sys; sys.modules["rosbags"] = None; '
+            'from halfcar_bringup.cli import main; '
+            f'sys.exit(main(["metrics", {str(tmp_path / "bag")!r}]))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        'halfcar: error: reading bags needs the bag libraries (rosbags is missing): '
+        'pip install rosbags mcap mcap-ros2-support']
+
+
+def test_composed_builds_its_own_parameters_from_its_options():
+    """``halfcar_composed --road R --duration S`` runs that case (it ignored them before)."""
+    tree = parse(module_file('halfcar_bringup.composed'))
+    names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
+    assert {'road', 'duration', 'params', 'record', 'namespace', '--params-file'} <= names

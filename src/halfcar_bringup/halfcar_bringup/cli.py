@@ -144,7 +144,8 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     try:
         from .bagio import read_bag, read_metadata
     except ImportError as err:
-        raise CliError(f'reading bags needs the bag libraries ({err.name} is missing): '
+        missing = (err.name or '?').split('.')[0]
+        raise CliError(f'reading bags needs the bag libraries ({missing} is missing): '
                        'pip install rosbags mcap mcap-ros2-support') from None
     from .metrics import compute_metrics
 

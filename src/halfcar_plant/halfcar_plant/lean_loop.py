@@ -3,7 +3,7 @@ executor loop over rclpy's wait set: subscriptions and services only.
 
 rclpy's ``SingleThreadedExecutor`` costs ~125 us per message it hands to a
 callback (it rebuilds its wait set, makes a task per callback and runs it as a
-coroutine; /work/shared/RCLPY-LIMITS.md), which caps a lockstep graph far below
+coroutine; see docs/ros2.md), which caps a lockstep graph far below
 1 kHz.  `LeanLoop` waits on a wait set of exactly the nodes' subscriptions
 and services, takes *every* message ready on a subscription in one go and
 calls the callback directly.  Services are served so that ``ros2 param``
