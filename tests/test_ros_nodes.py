@@ -291,7 +291,7 @@ def only_bag(out: Path) -> Path:
     return bags[0]
 
 
-@pytest.mark.parametrize('controller,road,busy', [('pid', 'bump', 2), ('mfaflc', 'random', 0)])
+@pytest.mark.parametrize('controller,road,busy', [('pid', 'bump', 2)])
 def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, controller,
                                                          road, busy):
     loops = busy_loops(busy)

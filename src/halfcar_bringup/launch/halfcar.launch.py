@@ -26,6 +26,7 @@ plant stops (its duration) or on Ctrl-C.
 """
 
 import os
+import subprocess
 import tempfile
 import time
 
@@ -40,6 +41,15 @@ from halfcar_bringup.run_config import run_parameters, write_parameters_file
 
 def _truthy(text: str) -> bool:
     return text.strip().lower() == 'true'   # the arguments' choices are 'true' and 'false'
+
+
+def _realtime_prefix():
+    """``chrt -f 20`` (SCHED_FIFO) for realtime nodes where permitted, as run_graph.sh does."""
+    try:
+        ok = subprocess.run(['chrt', '-f', '20', 'true'], capture_output=True).returncode == 0
+    except OSError:
+        ok = False
+    return 'chrt -f 20' if ok else None
 
 
 def _setup(context):
@@ -58,19 +68,20 @@ def _setup(context):
     os.close(fd)
     write_parameters_file(path, params, namespace)
     actions = [LogInfo(msg=f'halfcar: {controller} on the {road} road, parameters in {path}')]
+    prefix = _realtime_prefix() if params['plant_node']['mode'] == 'realtime' else None
     if composed:
         actions.append(Node(
             package='halfcar_bringup', executable='halfcar_composed', namespace=namespace,
             arguments=['--controller', controller], parameters=[path], output='screen',
-            on_exit=Shutdown(reason='halfcar_composed stopped')))
+            prefix=prefix, on_exit=Shutdown(reason='halfcar_composed stopped')))
     else:
         actions += [
             Node(package='road_profile', executable='road_node', namespace=namespace,
-                 parameters=[path], output='screen'),
+                 parameters=[path], output='screen', prefix=prefix),
             Node(package='halfcar_controller', executable=f'{controller}_node',
-                 namespace=namespace, parameters=[path], output='screen'),
+                 namespace=namespace, parameters=[path], output='screen', prefix=prefix),
             Node(package='halfcar_plant', executable='plant_node', namespace=namespace,
-                 parameters=[path], output='screen',
+                 parameters=[path], output='screen', prefix=prefix,
                  on_exit=Shutdown(reason='plant_node stopped')),
         ]
     if not bag:

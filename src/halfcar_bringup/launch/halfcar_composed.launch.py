@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""halfcar.launch.py with composed:=true: the three nodes in one process, one executor.
+"""halfcar.launch.py with composed:=true: the three nodes in one process, one loop.
 
     ros2 launch halfcar_bringup halfcar_composed.launch.py controller:=ipid road:=bump
 """

@@ -72,6 +72,16 @@ gen=(ros2 run halfcar_bringup halfcar_composed --write-params "$params_file"
 "${gen[@]}" >/dev/null || exit 2
 
 ros_args=(--ros-args -r "__ns:=$NAMESPACE" --params-file "$params_file")
+# Realtime: the three nodes at SCHED_FIFO priority 20 where the system allows it (1 kHz held while
+# other processes compete for the cores); lockstep needs none.
+rt=()
+if grep -q '^ *mode: realtime' "$params_file"; then
+    if chrt -f 20 true 2>/dev/null; then
+        rt=(chrt -f 20)
+    else
+        echo "run_graph.sh: realtime without SCHED_FIFO (not permitted here): normal priority" >&2
+    fi
+fi
 # The recorder's readers get the graph's QoS (halfcar_plant.qos: reliable, keep-last QUEUE_DEPTH),
 # so that it never drops a sample while it falls behind for a moment.
 qos_file="$out/$name.recorder_qos.yaml"
@@ -133,9 +143,9 @@ trap 'shutdown_all' EXIT
 
 start 'ros2 bag record' ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
     --topics "${record_topics[@]}"
-start road_node ros2 run road_profile road_node "${ros_args[@]}"
-start "${controller}_node" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
-start plant_node ros2 run halfcar_plant plant_node "${ros_args[@]}"
+start road_node "${rt[@]}" ros2 run road_profile road_node "${ros_args[@]}"
+start "${controller}_node" "${rt[@]}" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
+start plant_node "${rt[@]}" ros2 run halfcar_plant plant_node "${ros_args[@]}"
 
 failed=''
 while [ "$interrupted" -eq 0 ]; do

@@ -50,6 +50,7 @@ from sensor_msgs.msg import JointState
 from halfcar_plant.lean_loop import StopRequest, serve, topic_qos
 from halfcar_plant.parameters import ParameterError
 from halfcar_plant.plant import ns_step, step_ns
+from halfcar_plant.qos import QUEUE_DEPTH
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import PAIR, finite_pair, pair_names_ok, stamp_ns
 
@@ -57,8 +58,9 @@ from . import registry
 from .base import CONTROLLER_NODE_PARAMETERS, Measurement
 
 
-_BUFFERED = 64
-"""Unpaired samples kept per input topic."""
+_BUFFERED = QUEUE_DEPTH
+"""Unpaired samples kept per input topic: as many as a reader queue holds (the loop takes
+every ready ``body/corners`` sample before the ``suspension/deflection`` ones)."""
 
 
 class ControllerNode(Node):
@@ -88,8 +90,8 @@ class ControllerNode(Node):
         self.sub_deflection = self.create_subscription(
             JointState, 'suspension/deflection', self.deflection_callback, qos)
         self.msg = JointState(name=list(PAIR))
-        self.corners: dict[int, JointState] = {}
-        self.deflection: dict[int, JointState] = {}
+        self.corners: dict[int, tuple] = {}
+        self.deflection: dict[int, tuple] = {}
         self.last_ns = None
         self.rejected = 0
         self.repeated = 0
@@ -105,7 +107,7 @@ class ControllerNode(Node):
         self._pending_core = self.entry.create(self._core_values(values))
 
     def _apply(self, changed: set, values: dict) -> None:
-        # Runs in the executor between two samples: the next update uses the new core.
+        # Runs in the loop between two samples: the next update uses the new core.
         self.core = self._pending_core or self.entry.create(self._core_values(values))
         self._pending_core = None
         self.get_logger().info(f'{", ".join(sorted(changed))} changed: controller rebuilt, '

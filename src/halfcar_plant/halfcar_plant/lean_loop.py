@@ -19,6 +19,7 @@ rclpy API used (jazzy, rclpy/executors.py and wait_for_message.py):
 from __future__ import annotations
 
 import ctypes
+import gc
 import os
 import signal
 import sys
@@ -165,9 +166,20 @@ def _stop_with_parent() -> None:
 _PR_SET_PDEATHSIG = 1
 
 
+def settle_memory() -> None:
+    """Move every object made at start-up out of the garbage collector's sight (``gc.freeze``).
+
+    A full collection over rclpy's and numpy's start-up objects takes milliseconds: at 1 kHz
+    that is a missed tick.  What the loop allocates per message is still collected.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def serve(node, stop: StopRequest) -> None:
     """Run `node` on a `LeanLoop` until SIGINT/SIGTERM, then flush its publishers."""
     loop = LeanLoop([node])
+    settle_memory()
     while not stop.requested and rclpy.ok():
         loop.spin_once(0.1)
     flush_publishers(node.publishers)

@@ -38,7 +38,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from .lean_loop import LeanLoop, StopRequest, flush_publishers, topic_qos
+from .lean_loop import LeanLoop, StopRequest, flush_publishers, settle_memory, topic_qos
 from .lockstep import Lockstep
 from .model import VehicleParams
 from .parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
@@ -266,6 +266,7 @@ class PlantNode(Node):
 
 def spin_plant(loop: LeanLoop, plant: PlantNode, stop: StopRequest) -> str:
     """Run `loop` until the plant is done, a stop was requested or the context ended."""
+    settle_memory()
     while not stop.requested and not plant.done and rclpy.ok():
         timeout = plant.poll(time.monotonic())
         if plant.done:
