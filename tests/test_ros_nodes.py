@@ -24,6 +24,7 @@ import functools
 import json
 import os
 import random
+import re
 import signal
 import struct
 import subprocess
@@ -479,15 +480,18 @@ def test_readme_ros_section(graph_env):
     out = ROOT / 'bags' / 'ros'
     subprocess.run(['rm', '-rf', str(out)], check=True)
     try:
-        proc = subprocess.run(['bash', '-euo', 'pipefail', '-c', script], cwd=ROOT,
-                              env=graph_env, capture_output=True, text=True, timeout=600)
-        text = proc.stdout + proc.stderr
+        log = out.parent / 'ros_readme.log'
+        with open(log, 'w') as fh:   # a file, not a pipe: a stray background job cannot hang it
+            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=ROOT,
+                                  env=graph_env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
+        text = log.read_text()
         assert proc.returncode == 0, text[-4000:]
-        ros_bags = sorted(p.name.rsplit('_', 2)[0] for p in out.iterdir()
+        ros_bags = sorted(p.name.rsplit('_', 1)[0] for p in out.iterdir()
                           if p.is_dir() and p.name != 'pid_bump')
         assert ros_bags == ['mfaflc_bump']
         assert assert_finalised_consecutive(out / 'pid_bump') == 1000
-        assert text.count('settling_time_s') == 2      # run_graph.sh's metrics and the launch's
+        # run_graph.sh's metrics and the launch bag's: settling times (a bump) for both
+        assert len(re.findall(r'^settling_time_s ', text, re.M)) == 2
         assert text.count('stopped (duration reached: 1000 steps') == 5   # replay included
     finally:
-        subprocess.run(['rm', '-rf', str(out)], check=True)
+        subprocess.run(['rm', '-rf', str(out), str(out.parent / 'ros_readme.log')], check=True)
