@@ -47,10 +47,11 @@ SCRIPT = SRC / 'halfcar_bringup' / 'scripts' / 'run_graph.sh'
 LAUNCH = SRC / 'halfcar_bringup' / 'launch'
 
 NODE_MODULES = {
-    'halfcar_plant.plant_node', 'halfcar_plant.ros_parameters', 'road_profile.road_node',
+    'halfcar_plant.plant_node', 'halfcar_plant.ros_parameters', 'halfcar_plant.lean_loop',
+    'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
-    'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed',
+    'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed', 'halfcar_bringup.record',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
 
@@ -95,6 +96,8 @@ def test_run_parameter_builder_needs_no_bag_library():
 def test_cores_do_not_import_rclpy():
     mods = core_modules()
     assert 'halfcar_plant.parameters' in mods and 'halfcar_bringup.graph' in mods
+    assert {'halfcar_plant.lockstep', 'halfcar_plant.realtime', 'halfcar_plant.stamps',
+            'halfcar_plant.qos'} <= set(mods), 'the protocols are ROS-free cores'
     code = textwrap.dedent(f'''
         import importlib, sys
         for name in {mods!r}:
@@ -212,8 +215,9 @@ def test_node_only_tables_are_valid_and_disjoint(node_tables):
         for spec in (*core, *extra):
             spec.validate(spec.default)
             assert spec.description
-    assert {s.name for s in node_tables['ROAD_NODE_PARAMETERS']} == {'mode', 'rate_hz'}
-    plant = {s.name: s for s in PLANT_PARAMETERS}
+    assert {s.name for s in node_tables['ROAD_NODE_PARAMETERS']} == {'mode', 'rate_hz',
+                                                                     'duration'}
+    plant = {s.name: s for s in PLANT_PARAMETERS + node_tables['PLANT_NODE_PARAMETERS']}
     for spec in node_tables['ROAD_NODE_PARAMETERS']:
         assert spec is plant[spec.name], 'road_node shares the plant spec object'
 
@@ -333,7 +337,7 @@ def _console_scripts(setup_py: Path) -> list[str]:
 EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
     'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node'},
-    'halfcar_bringup': {'halfcar', 'halfcar_composed'},
+    'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
 }
 
 
@@ -411,7 +415,10 @@ def test_launch_files_and_composed_compile():
     declared = {c.args[0].value for c in _calls(tree, 'DeclareLaunchArgument')}
     assert declared == {'controller', 'road', 'duration', 'params_file', 'record', 'bag',
                         'composed', 'namespace'}
-    assert _calls(tree, 'ExecuteProcess')
+    recorder = [c for c in _calls(tree, 'Node')
+                if any(k.arg == 'executable' and getattr(k.value, 'value', None) == 'halfcar_record'
+                       for k in c.keywords)]
+    assert recorder, 'the launch file records through halfcar_record'
     choices = {c.args[0].value: c for c in _calls(tree, 'DeclareLaunchArgument')}
     for flag in ('record', 'composed'):  # _setup reads them as exactly 'true' / 'false'
         kw = {k.arg: k.value for k in choices[flag].keywords}
@@ -514,6 +521,14 @@ def test_run_graph_script_stops_in_order_at_the_end(tmp_path):
         f'start {w}' for w in ORDER)
     assert _stops(events) == ORDER, events
     assert 'bag: ' in out
+    # the recorder's QoS: the graph's profile on every recorded topic
+    import yaml
+
+    from halfcar_bringup.run_config import RECORDED_TOPICS
+    from halfcar_plant.qos import recorder_overrides
+    (qos,) = (tmp_path / 'out').glob('*.recorder_qos.yaml')
+    assert yaml.safe_load(qos.read_text()) == recorder_overrides(
+        [f'/halfcar/{t}' for t in RECORDED_TOPICS])
 
 
 @pytest.mark.skipif(sys.platform != 'linux', reason='process groups as on Linux')
@@ -598,3 +613,24 @@ def test_stamp_grid_round_trips():
             assert ns_step(ns, rate) == k
             assert abs(ns - k * 1e9 / rate) <= 0.5 + 1e-6 * k
     assert step_ns(1500, 1000) == 1_500_000_000
+
+
+def test_metrics_without_the_bag_libraries_is_one_line(tmp_path):
+    """run_graph.sh ends with ``halfcar metrics``: without rosbags it says so, no traceback."""
+    (tmp_path / 'bag').mkdir()
+    code = ('import sys; sys.modules["rosbags"] = None; '
+            'from halfcar_bringup.cli import main; '
+            f'sys.exit(main(["metrics", {str(tmp_path / "bag")!r}]))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        'halfcar: error: reading bags needs the bag libraries (rosbags is missing): '
+        'pip install rosbags mcap mcap-ros2-support']
+
+
+def test_composed_builds_its_own_parameters_from_its_options():
+    """``halfcar_composed --road R --duration S`` runs that case (it ignored them before)."""
+    tree = parse(module_file('halfcar_bringup.composed'))
+    names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant)}
+    assert {'road', 'duration', 'params', 'record', 'namespace', '--params-file'} <= names

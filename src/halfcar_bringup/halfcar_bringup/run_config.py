@@ -16,6 +16,7 @@ from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError,
                                       check_integrable, resolve)
+from halfcar_plant.qos import recorder_overrides
 from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from .config import check_nodes, load_params_file, overrides_for
@@ -49,7 +50,7 @@ def run_parameters(controller: str, road: str, duration: float | None = None,
     controller's ``sample_time`` are filled in as in `scenarios.build`;
     `params_file` (a ROS 2 parameter file) overrides, then `sources` (per-node
     override mappings, e.g. from ``--set``).  Road and controller use sim time
-    in lockstep.
+    (the plant's ``/clock``) in both modes.
 
     Raises
     ------
@@ -92,18 +93,21 @@ def run_parameters(controller: str, road: str, duration: float | None = None,
     plant_node = {**plant, **resolve(PLANT_NODE_PARAMETERS, {
         **plant_extra, 'duration': spec.resolved_duration(), 'wait_for_recorder': record},
         node='plant_node')}
+    if 'duration' in road_extra and road_extra['duration'] != plant_node['duration']:
+        raise ParameterError(f'road_node.duration = {road_extra["duration"]!r} differs from '
+                             f'plant_node.duration = {plant_node["duration"]!r}: expected the '
+                             'same value')
     road_node = resolve(ROAD_PARAMETERS, spec.road_values(), node='road_node')
-    road_node.update(mode=mode, rate_hz=rate_hz)
+    road_node.update(mode=mode, rate_hz=rate_hz, duration=plant_node['duration'])
     ctrl = resolve(entry.parameters, {'force_limit': plant['force_limit'], **ctrl_core},
                    node=ctrl_node)
     entry.factory(ctrl)                             # combinations the factory refuses
     ctrl.update(resolve(CONTROLLER_NODE_PARAMETERS,
                         {'sample_time': 1.0 / rate_hz, **ctrl_extra}, node=ctrl_node))
-    sim_time = mode == 'lockstep'
-    return {
+    return {   # one time base in both modes: the plant's /clock (realtime paces it by the wall)
         'plant_node': _plain(plant_node),
-        'road_node': {**_plain(road_node), 'use_sim_time': sim_time},
-        ctrl_node: {**_plain(ctrl), 'use_sim_time': sim_time},
+        'road_node': {**_plain(road_node), 'use_sim_time': True},
+        ctrl_node: {**_plain(ctrl), 'use_sim_time': True},
     }
 
 
@@ -131,3 +135,13 @@ def embedded_spec(controller: str, road: str, params: dict[str, dict]) -> RunSpe
         plant={s.name: plant[s.name] for s in PLANT_PARAMETERS},
         road_params={s.name: params['road_node'][s.name] for s in ROAD_PARAMETERS},
         controller_params={s.name: params[entry.node_name][s.name] for s in entry.parameters})
+
+
+def write_recorder_qos(path: str | Path, namespace: str = DEFAULT_NAMESPACE) -> Path:
+    """``ros2 bag record --qos-profile-overrides-path`` file: the graph's QoS on every topic."""
+    ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+    doc = recorder_overrides([f'{ns}/{topic}' for topic in RECORDED_TOPICS])
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=False))
+    return path

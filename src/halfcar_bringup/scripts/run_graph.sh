@@ -17,6 +17,7 @@ set -euo pipefail
 set -m
 
 NAMESPACE=/halfcar
+QUEUE_DEPTH=2000   # halfcar_plant.qos.QUEUE_DEPTH (tests check it)
 # The seven recorded topics: halfcar_bringup.composed.RECORDED_TOPICS (tests check it).
 TOPICS=(road/profile body/accel body/corners suspension/deflection tyre/load state actuator/force)
 
@@ -71,9 +72,25 @@ gen=(ros2 run halfcar_bringup halfcar_composed --write-params "$params_file"
 "${gen[@]}" >/dev/null || exit 2
 
 ros_args=(--ros-args -r "__ns:=$NAMESPACE" --params-file "$params_file")
+# Realtime: the three nodes at SCHED_FIFO priority 20 where the system allows it (1 kHz held while
+# other processes compete for the cores); lockstep needs none.
+rt=()
+if grep -q '^ *mode: realtime' "$params_file"; then
+    if chrt -f 20 true 2>/dev/null; then
+        rt=(chrt -f 20)
+    else
+        echo "run_graph.sh: realtime without SCHED_FIFO (not permitted here): normal priority" >&2
+    fi
+fi
+# The recorder's readers get the graph's QoS (halfcar_plant.qos: reliable, keep-last QUEUE_DEPTH),
+# so that it never drops a sample while it falls behind for a moment.
+qos_file="$out/$name.recorder_qos.yaml"
+: > "$qos_file"
 record_topics=()
 for topic in "${TOPICS[@]}"; do
     record_topics+=("$NAMESPACE/$topic")
+    printf '%s:\n  history: keep_last\n  depth: %d\n  reliability: reliable\n  durability: volatile\n' \
+        "$NAMESPACE/$topic" "$QUEUE_DEPTH" >> "$qos_file"
 done
 
 pids=()
@@ -124,10 +141,11 @@ shutdown_all() {  # plant first (it ends at a step boundary), then controller an
 trap 'interrupted=1' INT TERM
 trap 'shutdown_all' EXIT
 
-start 'ros2 bag record' ros2 bag record -s mcap -o "$bag" --topics "${record_topics[@]}"
-start road_node ros2 run road_profile road_node "${ros_args[@]}"
-start "${controller}_node" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
-start plant_node ros2 run halfcar_plant plant_node "${ros_args[@]}"
+start 'ros2 bag record' ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
+    --topics "${record_topics[@]}"
+start road_node "${rt[@]}" ros2 run road_profile road_node "${ros_args[@]}"
+start "${controller}_node" "${rt[@]}" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
+start plant_node "${rt[@]}" ros2 run halfcar_plant plant_node "${ros_args[@]}"
 
 failed=''
 while [ "$interrupted" -eq 0 ]; do
@@ -163,4 +181,5 @@ fi
 [ "$interrupted" -eq 0 ] || echo "run_graph.sh: interrupted; the bag holds every step up to the stop" >&2
 echo "bag: $bag"
 echo "parameters: $params_file"
-ros2 run halfcar_bringup halfcar metrics "$bag" || echo "run_graph.sh: halfcar metrics failed" >&2
+python3 -m halfcar_bringup.cli metrics "$bag" --params "$params_file" \
+    || echo "run_graph.sh: halfcar metrics failed (the bag is complete)" >&2
