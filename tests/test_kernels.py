@@ -188,3 +188,22 @@ def test_per_step_api_matches_the_compiled_loop():
     assert steps == 500 and code == -1
     np.testing.assert_array_equal(block.position, buf.data().position)
     np.testing.assert_array_equal(block.force, buf.data().force)
+
+
+def test_the_kernel_cache_follows_every_kernel_source(tmp_path, monkeypatch):
+    """numba checks only a kernel's own file: the cache directory must change with any kernel
+    file of the packages (a caller's cache would hold a changed callee's old code)."""
+    from halfcar_plant import jit
+
+    pkg = tmp_path / 'kpkg'
+    pkg.mkdir()
+    (pkg / '__init__.py').write_text('')
+    (pkg / 'a.py').write_text('@kernel\ndef f(x):\n    return x\n')
+    (pkg / 'b.py').write_text('def g(x):\n    return x\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    first = jit.kernel_fingerprint(('kpkg',))
+    (pkg / 'b.py').write_text('def g(x):\n    return 2 * x\n')   # no kernel in it
+    assert jit.kernel_fingerprint(('kpkg',)) == first
+    (pkg / 'a.py').write_text('@kernel\ndef f(x):\n    return x + 1\n')
+    assert jit.kernel_fingerprint(('kpkg',)) != first
+    assert jit.cache_dir().endswith('kernels-' + jit.kernel_fingerprint())

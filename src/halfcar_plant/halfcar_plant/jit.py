@@ -10,12 +10,21 @@ the equations, compiled or not (docs/kernels.md).
 Degradation is loud once and never fatal: no numba, or no writable cache
 location, each gives one `RuntimeWarning` and the code runs (uncompiled, or
 compiled without the disk cache).
+
+The cache lives in a directory named after a hash of every kernel-bearing
+source file (`cache_dir`): numba keys a cache entry on the mtime of its own
+file only, so `run_block` (graph.py) would otherwise load stale machine code
+after a change to a controller kernel it calls (seen: MFAFLC's new law ran
+with the old one's layout).
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import os
 import warnings
+from pathlib import Path
 
 try:
     import numba
@@ -28,6 +37,34 @@ _warned: set = set()
 
 COMPILED = numba is not None and os.environ.get('NUMBA_DISABLE_JIT', '0') in ('', '0')
 """True when kernels are compiled (numba importable and not disabled)."""
+
+KERNEL_PACKAGES = ('halfcar_plant', 'road_profile', 'halfcar_controller', 'halfcar_bringup')
+
+
+def kernel_fingerprint(packages=KERNEL_PACKAGES) -> str:
+    """Hash of the source of every module of `packages` that defines a kernel."""
+    h = hashlib.sha256()
+    for pkg in packages:
+        spec = importlib.util.find_spec(pkg)
+        for where in (spec.submodule_search_locations or []) if spec else []:
+            for f in sorted(Path(where).glob('*.py')):
+                text = f.read_bytes()
+                if b'@kernel' in text:
+                    h.update(f'{pkg}/{f.name}'.encode() + b'\0' + text)
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> str:
+    """Where the compiled kernels are cached: ``$NUMBA_CACHE_DIR`` (default
+    ``${XDG_CACHE_HOME:-~/.cache}/halfcar``) / ``kernels-<fingerprint>``."""
+    base = os.environ.get('NUMBA_CACHE_DIR') or os.path.join(
+        os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache'),
+        'halfcar')
+    return os.path.join(base, 'kernels-' + kernel_fingerprint())
+
+
+if COMPILED:
+    numba.config.CACHE_DIR = cache_dir()
 
 
 def _warn_once(key: str, message: str) -> None:
