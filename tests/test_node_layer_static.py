@@ -626,7 +626,7 @@ def test_metrics_without_the_bag_libraries_is_one_line(tmp_path):
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == [
         'halfcar: error: reading bags needs the bag libraries (rosbags is missing): '
-        'pip install rosbags mcap mcap-ros2-support']
+        'pip install rosbags mcap mcap-ros2-support zstandard']
 
 
 def test_composed_builds_its_own_parameters_from_its_options():

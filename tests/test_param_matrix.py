@@ -94,9 +94,11 @@ def test_the_ends_of_every_range_are_refused_up_front_or_stay_finite():
             silent.append(f'{controller} {road} {node}.{name}={value}')
     assert not silent, f'{len(silent)} accepted runs went non-finite: {silent[:10]}'
     assert ran > 0.9 * len(cases)
-    # the ones refused are the stiff damper and the road rate differing from the plant's
+    # the ones refused are the stiff damper, and the road's rate and duration differing from
+    # the plant's
     assert set(refused) == {'plant_node.suspension_damping=1000000.0', 'road_node.rate_hz=100',
-                            'road_node.rate_hz=20000'}
+                            'road_node.rate_hz=20000', 'road_node.duration=0.0',
+                            'road_node.duration=86400.0'}
 
 
 @pytest.mark.parametrize('sets, names', [
