@@ -114,9 +114,13 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     plant = json.loads(meta.get('halfcar.plant_parameters', '{}'))
     steady = json.loads(meta.get('halfcar.steady_state_from', 'null'))
     road = meta.get('halfcar.road')
+    duration = meta.get('halfcar.duration')
     if params_file:
         given = config.load_params_file(params_file)
+        node = config.overrides_for('plant_node', given)
         plant.update(config.overrides_for('plant_node', given, accepted=names))
+        if duration is None and node.get('duration'):   # the run's length: the same sums
+            duration = repr(float(node['duration']))
         plant = {k: v for k, v in plant.items() if k in names}   # node-only ones too
         if road is None:
             road = config.overrides_for('road_node', given).get('profile')
@@ -124,7 +128,6 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
                 steady = PRESETS[road].steady_state_from
     values = resolve(PLANT_PARAMETERS, plant, node='plant_node')
     dt = 1.0 / values['rate_hz']
-    duration = meta.get('halfcar.duration')
     expected = int(round(float(duration) / dt)) if duration else None
     for samples in ([expected, None] if expected else [None]):
         acc = MetricsAccumulator(VehicleParams.from_parameters(values), dt,
