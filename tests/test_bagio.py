@@ -85,7 +85,7 @@ def recorded(tmp_path_factory):
 
 
 def _reference_rows(ref: RunData):
-    """Per topic, the expected flat values of each step (layout of bagio)."""
+    """Per topic, the expected flat values of each step (layout of bag_layout)."""
     return {
         'road/profile': np.hstack([ref.road, ref.road_rate]),
         'body/accel': np.column_stack([ref.heave_acc, ref.pitch_acc]),

@@ -152,7 +152,7 @@ def test_bad_live_arguments_are_one_line(tmp_path, capsys, args, expected):
 
 
 def test_every_topic_encodes_to_the_bags_bytes(tmp_path):
-    from halfcar_bringup.bagio import read_bag
+    from halfcar_bringup.bag_reader import read_bag
     from halfcar_bringup.cli import main
     from halfcar_bringup.live import _Encoder
     from halfcar_bringup.topics import TOPICS
