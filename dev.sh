@@ -63,10 +63,7 @@ setup() {
 job=${1:-}
 [ $# -gt 0 ] && shift
 case "$job" in
-    demo)  setup
-           force=()  # the demo's own bags are replaced on every run
-           if "$venv/bin/halfcar" compare --help | grep -q -- '--force'; then force=(--force); fi
-           exec "$venv/bin/halfcar" compare --out bags "${force[@]}" "$@" ;;
+    demo)  setup; exec "$venv/bin/halfcar" compare --out bags --force "$@" ;;  # its own bags, anew
     test)  setup; exec "$venv/bin/python" -m pytest "$@" ;;
     bench) setup; for b in benchmarks/bench_*.py; do "$venv/bin/python" "$b" "$@"; done ;;
     reference) setup
