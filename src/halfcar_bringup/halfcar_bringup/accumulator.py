@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .metrics import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND, WK_PARAMS, fft_peak)
-from .metrics_stream import BandDFT, SettlingTracker, WkFilter, add_squares
+from .metrics_stream import BandDFT, SettlingTracker, WkFilter, add_squares, window_stats
 from .rundata import RunData
 
 
@@ -66,13 +66,7 @@ class _Window:
         self.flim = float(vehicle.force_limit)
         self.dt = dt
         self.n = 0
-        self.sumsq = np.zeros(2)
-        self.peaks = np.zeros(3)    # heave acc, pitch acc, pitch rate
-        self.defl = np.zeros(2)
-        self.tyre = np.zeros(2)
-        self.force = np.zeros(2)
-        self.sat = np.zeros(2, dtype=np.int64)
-        self.sat_any = 0
+        self.st = np.zeros(14)   # see metrics_stream.window_stats
         self.wk_sumsq = 0.0
         self.spectra = _Spectra(samples, dt, fft_band)
 
@@ -83,41 +77,33 @@ class _Window:
         self.n += len(b)
         self.wk_sumsq = add_squares(self.wk_sumsq, np.ascontiguousarray(wk))
         heave, pitch = b.heave_acc, b.pitch_acc
-        self.sumsq[0] = add_squares(self.sumsq[0], np.ascontiguousarray(heave))
-        self.sumsq[1] = add_squares(self.sumsq[1], np.ascontiguousarray(pitch))
-        self.peaks = np.maximum(self.peaks, [np.max(np.abs(heave)), np.max(np.abs(pitch)),
-                                             np.max(np.abs(b.velocity[:, 1]))])
-        self.defl = np.maximum(self.defl, np.abs(b.deflection).max(axis=0))
-        self.tyre = np.maximum(self.tyre, np.abs(b.tyre_load).max(axis=0))
-        u = np.abs(b.force)
-        self.force = np.maximum(self.force, u.max(axis=0))
-        hit = u >= self.flim - SATURATION_TOL
-        self.sat += hit.sum(axis=0)
-        self.sat_any += int(np.count_nonzero(hit.any(axis=1)))
+        window_stats(self.st, heave, pitch, b.velocity[:, 1], b.deflection, b.tyre_load,
+                     b.force, self.flim - SATURATION_TOL)
         self.spectra.add(heave, pitch)
 
     def metrics(self, vehicle) -> dict:
         n, nan = self.n, math.nan
-        pk = [float(v) if n else nan for v in self.peaks]
+        st = self.st
+        pk = [float(v) if n else nan for v in st[2:5]]
         m: dict = {'samples': n, 'duration_s': float(n * self.dt),
                    'heave_acc_peak_mps2': pk[0],
-                   'heave_acc_rms_mps2': math.sqrt(self.sumsq[0] / n) if n else nan,
+                   'heave_acc_rms_mps2': math.sqrt(st[0] / n) if n else nan,
                    'heave_acc_wk_rms_mps2': math.sqrt(self.wk_sumsq / n) if n else nan,
                    'pitch_acc_peak_radps2': pk[1],
-                   'pitch_acc_rms_radps2': math.sqrt(self.sumsq[1] / n) if n else nan,
+                   'pitch_acc_rms_radps2': math.sqrt(st[1] / n) if n else nan,
                    'pitch_rate_peak_degps': math.degrees(pk[2])}
         static = np.asarray(vehicle.static_tyre_load, dtype=float)
         limit = float(vehicle.deflection_limit)
         for i, c in enumerate(_CORNERS):
-            d = float(self.defl[i]) if n else nan
+            d = float(st[5 + i]) if n else nan
             m[f'deflection_peak_m_{c}'] = d
             m[f'deflection_ratio_{c}'] = d / limit
-            m[f'tyre_load_ratio_{c}'] = (float(self.tyre[i]) if n else nan) / float(static[i])
-            m[f'force_ratio_{c}'] = (float(self.force[i]) / self.flim
+            m[f'tyre_load_ratio_{c}'] = (float(st[7 + i]) if n else nan) / float(static[i])
+            m[f'force_ratio_{c}'] = (float(st[9 + i]) / self.flim
                                      if n and self.flim > 0 else nan)   # no actuator
-            m[f'force_saturated_share_{c}'] = float(self.sat[i]) / n if n else nan
+            m[f'force_saturated_share_{c}'] = float(st[11 + i]) / n if n else nan
         m['force_ratio'] = max(m['force_ratio_front'], m['force_ratio_rear'])
-        m['force_saturated_share'] = self.sat_any / n if n else nan
+        m['force_saturated_share'] = float(st[13]) / n if n else nan
         for i, (name, unit) in enumerate((('heave_acc', 'mps2'), ('pitch_acc', 'radps2'))):
             f, a = self.spectra.peak(i)
             m[f'{name}_fft_peak_hz'] = f

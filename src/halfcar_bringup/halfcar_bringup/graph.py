@@ -24,7 +24,7 @@ from halfcar_controller.base import Measurement
 from halfcar_controller.ipid import ipid_step
 from halfcar_controller.mfaflc import mfaflc_step
 from halfcar_controller.pid import pid_step
-from halfcar_plant.integrators import rk4_halfcar
+from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
 from halfcar_plant.model import NOUTPUTS, NSTATES, OUTPUT_NAMES, STATE_NAMES, outputs_into
 from halfcar_plant.plant import CommandGate, Plant, gate_accept, gate_command
@@ -89,6 +89,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_lim
     out = np.empty(NOUTPUTS)
     u = np.empty(2)
     xn = np.empty(NSTATES)
+    stages = np.empty((4, NSTATES))
     n = road.shape[0]
     for i in range(n):
         t = (k0 + i) * dt
@@ -122,7 +123,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_lim
         u_applied[1] = min(max(u2, -force_limit), force_limit)
         w[0] = u_applied[0]
         w[1] = u_applied[1]
-        rk4_halfcar(x, w, c, dt, xn)
+        rk4_halfcar_into(x, w, c, dt, xn, stages)
         for j in range(NSTATES):
             x[j] = xn[j]
     return n, -1

@@ -87,6 +87,44 @@ def add_squares(acc, x):
     return acc
 
 
+@kernel
+def _peak(cur, v):
+    """max(cur, |v|) with a NaN kept once seen (as numpy's maximum)."""
+    a = abs(v)
+    return a if (a > cur or a != a) else cur
+
+
+@kernel
+def window_stats(st, heave, pitch, pitch_rate, defl, tyre, force, sat_level):
+    """One pass over a block into the running statistics `st` (14,), in place.
+
+    st = [sum heave^2, sum pitch^2, peak |heave|, |pitch|, |pitch rate|,
+    peak |deflection| (2), |tyre load| (2), |force| (2), steps with |u_c| >=
+    `sat_level` (2), steps with either].  Sums in index order (the bits of
+    `add_squares`); `defl`, `tyre`, `force` are (B, 2).
+    """
+    s0 = st[0]
+    s1 = st[1]
+    for i in range(heave.shape[0]):
+        s0 += heave[i] * heave[i]
+        s1 += pitch[i] * pitch[i]
+        st[2] = _peak(st[2], heave[i])
+        st[3] = _peak(st[3], pitch[i])
+        st[4] = _peak(st[4], pitch_rate[i])
+        hit = False
+        for c in range(2):
+            st[5 + c] = _peak(st[5 + c], defl[i, c])
+            st[7 + c] = _peak(st[7 + c], tyre[i, c])
+            st[9 + c] = _peak(st[9 + c], force[i, c])
+            if abs(force[i, c]) >= sat_level:
+                st[11 + c] += 1.0
+                hit = True
+        if hit:
+            st[13] += 1.0
+    st[0] = s0
+    st[1] = s1
+
+
 class WkFilter:
     """The Wk filter run over consecutive blocks of one signal (zero initial state)."""
 
@@ -164,6 +202,31 @@ def _chirp(v, n: int) -> np.ndarray:
     return np.exp(-1j * np.pi * ((v * v) % (2 * n)) / n)
 
 
+@kernel
+def band_dft_add(S, x, w, anchor, step):
+    """S[c, q] += sum_m x[c, m] w[m] p_q(m), and S[C, q] += sum_m w[m] p_q(m), per bin q.
+
+    ``p_q(m) = anchor[q] step[q]^m`` by repeated multiplication from the exact
+    phase of the chunk's first sample (`anchor`), so the phase error stays
+    below a chunk's length times the rounding of one product.  `x` (C, B), `w` (B,).
+    """
+    C = x.shape[0]
+    acc = np.zeros(C + 1, dtype=np.complex128)
+    for q in range(anchor.shape[0]):
+        p = anchor[q]
+        r = step[q]
+        for c in range(C + 1):
+            acc[c] = 0.0
+        for m in range(w.shape[0]):
+            wm = w[m]
+            for c in range(C):
+                acc[c] += (x[c, m] * wm) * p
+            acc[C] += wm * p
+            p = p * r
+        for c in range(C + 1):
+            S[c, q] += acc[c]
+
+
 class BandDFT:
     """Sum over j of ``x_j w_j exp(-2 pi i k j / n)`` for the band's bins k, block by block.
 
@@ -177,6 +240,10 @@ class BandDFT:
     """Samples are transformed in chunks aligned to multiples of CHUNK of the record, so
     the result does not depend on how the caller cuts the record into blocks."""
 
+    DIRECT_BINS = 64
+    """Up to this many bins the chunk's sums are direct (the compiled `band_dft_add`, about
+    3 K complex products per sample); beyond, the chirp-z transform is cheaper."""
+
     def __init__(self, n: int, dt: float, band, count: int = 1):
         self.n = int(n)
         self.dt = float(dt)
@@ -185,6 +252,7 @@ class BandDFT:
         self.k0 = int(self.bins[0]) if self.bins.size else 0
         self.K = int(self.bins.size)
         self.S = np.zeros((self.count + 1, self.K), complex)   # X of each signal, then W
+        self._step = _phase(self.bins, self.n)
         self.wsum = 0.0
         self.xsum = np.zeros(self.count)
         self.j = 0
@@ -198,9 +266,12 @@ class BandDFT:
         B = y.shape[1]
         L, cm, cq, fk, off = self._plan(B)
         m = np.arange(B, dtype=np.int64)
-        a = y * (_phase(self.k0 * (j0 + m), self.n) * cm)
-        conv = np.fft.ifft(np.fft.fft(a, L, axis=1) * fk, axis=1)[:, off:off + self.K]
-        return (_phase(np.arange(self.K, dtype=np.int64) * j0, self.n) * cq) * conv
+        pre = _phase(self.k0 * (j0 + m), self.n) * cm
+        post = _phase(np.arange(self.K, dtype=np.int64) * j0, self.n) * cq
+        out = np.empty((y.shape[0], self.K), complex)
+        for r in range(y.shape[0]):   # row by row: a third of the temporaries at a time
+            out[r] = post * np.fft.ifft(np.fft.fft(y[r] * pre, L) * fk)[off:off + self.K]
+        return out
 
     def add(self, *xs) -> None:
         """The next samples of each of the `count` signals (equal lengths)."""
@@ -220,8 +291,11 @@ class BandDFT:
         w = hann(np.arange(j0, j0 + x.shape[1]), self.n)
         self.wsum += float(w.sum())
         self.xsum += x.sum(axis=1)
-        if self.K:
+        if self.K > self.DIRECT_BINS:
             self.S += self._zoom(np.vstack([x * w, w]), j0)
+        elif self.K:
+            band_dft_add(self.S, np.ascontiguousarray(x), w, _phase(self.bins * j0, self.n),
+                         self._step)
 
     def peak(self, i: int = 0) -> tuple[float, float]:
         """(frequency [Hz], amplitude) of signal `i`'s largest line, as `metrics.fft_peak`."""

@@ -54,8 +54,8 @@ def gl_push(wrev, buf, pos, f, out):
 
     `wrev` (m, L) holds the scaled weights oldest first; ``out[o, c]`` is
     order o of column c.  Returns the next write position.  The sums run over
-    the window in index order; for the MFAFLC surface (two orders, two
-    columns) the four are interleaved (independent additions, not one chain).
+    the window in index order, except for the MFAFLC surface (two orders, two
+    columns), where each is the sum of four interleaved partial sums.
     """
     L = wrev.shape[1]
     C = f.shape[0]
@@ -63,20 +63,48 @@ def gl_push(wrev, buf, pos, f, out):
         buf[pos, c] = f[c]
         buf[pos + L, c] = f[c]
     if wrev.shape[0] == 2 and C == 2:
-        a00 = a01 = a10 = a11 = 0.0
-        for j in range(L):
-            b0 = buf[pos + 1 + j, 0]
-            b1 = buf[pos + 1 + j, 1]
-            w0 = wrev[0, j]
-            w1 = wrev[1, j]
-            a00 += w0 * b0
-            a01 += w0 * b1
-            a10 += w1 * b0
-            a11 += w1 * b1
-        out[0, 0] = a00
-        out[0, 1] = a01
-        out[1, 0] = a10
-        out[1, 1] = a11
+        # the four sums of the MFAFLC surface, each split by j mod 4 into four partial sums
+        # added at the end as (p0 + p1) + (p2 + p3): sixteen independent additions per four
+        # samples instead of four chains; no reassociation is left to the compiler
+        w0 = wrev[0]
+        w1 = wrev[1]
+        seg = buf[pos + 1:pos + 1 + L].reshape(2 * L)
+        a0 = a1 = a2 = a3 = 0.0
+        b0 = b1 = b2 = b3 = 0.0
+        c0 = c1 = c2 = c3 = 0.0
+        d0 = d1 = d2 = d3 = 0.0
+        q = L - L % 4
+        for j in range(0, q, 4):
+            k = 2 * j
+            x0, y0, x1, y1 = seg[k], seg[k + 1], seg[k + 2], seg[k + 3]
+            x2, y2, x3, y3 = seg[k + 4], seg[k + 5], seg[k + 6], seg[k + 7]
+            v0, v1, v2, v3 = w0[j], w0[j + 1], w0[j + 2], w0[j + 3]
+            u0, u1, u2, u3 = w1[j], w1[j + 1], w1[j + 2], w1[j + 3]
+            a0 += v0 * x0
+            a1 += v1 * x1
+            a2 += v2 * x2
+            a3 += v3 * x3
+            b0 += v0 * y0
+            b1 += v1 * y1
+            b2 += v2 * y2
+            b3 += v3 * y3
+            c0 += u0 * x0
+            c1 += u1 * x1
+            c2 += u2 * x2
+            c3 += u3 * x3
+            d0 += u0 * y0
+            d1 += u1 * y1
+            d2 += u2 * y2
+            d3 += u3 * y3
+        for j in range(q, L):
+            a0 += w0[j] * seg[2 * j]
+            b0 += w0[j] * seg[2 * j + 1]
+            c0 += w1[j] * seg[2 * j]
+            d0 += w1[j] * seg[2 * j + 1]
+        out[0, 0] = (a0 + a1) + (a2 + a3)
+        out[0, 1] = (b0 + b1) + (b2 + b3)
+        out[1, 0] = (c0 + c1) + (c2 + c3)
+        out[1, 1] = (d0 + d1) + (d2 + d3)
     else:
         for o in range(wrev.shape[0]):
             for c in range(C):

@@ -23,7 +23,7 @@ from halfcar_plant.jit import kernel
 
 from .base import KernelController
 from .eso import LinearESO, eso_step
-from .pid import travel_params, travel_reference
+from .pid import travel_params, travel_values
 
 
 @kernel
@@ -41,16 +41,15 @@ def ipid_step(p, s, m, dt, u):
             s[i] = 0.0
     z = s[5:15]
     eso_step(p[8:18], z, m[2], m[3], s[1], s[2], first)
-    ref = np.zeros(4)
-    moved = travel_reference(p[5], p[6], p[7], m, ref)
+    moved, r0, r1, r2, r3 = travel_values(p[5], p[6], p[7], m)
     for i in range(2):
         e = -m[2 + i]
         v = -z[2 + i]
         if kd != 0.0:
             v -= kd * m[4 + i]
         if moved:
-            e = e + ref[i]
-            v += (1.0 + kd) * ref[2 + i]
+            e = e + (r0 if i == 0 else r1)
+            v += (1.0 + kd) * (r2 if i == 0 else r3)
         integral = s[3 + i] + e * dt
         w = (kp * e + ki * integral + v) * inv_a
         if abs(w) > lim:

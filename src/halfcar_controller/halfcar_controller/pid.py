@@ -36,24 +36,34 @@ def clamp_integrate(integral, e, dt, u_raw, limit):
 
 
 @kernel
+def travel_values(on, start, rate, m):
+    """`travel_reference` as floats ``(active, y1*, y2*, y1*', y2*')`` (no array)."""
+    if on == 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0
+    d0, d1 = m[6], m[7]
+    if max(d0, d1) <= start and min(d0, d1) >= -start:   # inside the free travel
+        return False, 0.0, 0.0, 0.0, 0.0
+    excess0 = max(d0 - start, 0.0) + min(d0 + start, 0.0)
+    excess1 = max(d1 - start, 0.0) + min(d1 + start, 0.0)
+    r0 = m[8] if excess0 != 0.0 else 0.0
+    r1 = m[9] if excess1 != 0.0 else 0.0
+    return True, -rate * excess0, -rate * excess1, -rate * r0, -rate * r1
+
+
+@kernel
 def travel_reference(on, start, rate, m, ref):
     """Travel-protection reference into `ref` = (y1*, y2*, y1*', y2*'); False when inactive.
 
     `on` 0 disables it; `m` is the flat measurement (deflections m[6:8],
     their rates m[8:10]).  See `TravelReference`.
     """
-    if on == 0.0:
-        return False
-    d0, d1 = m[6], m[7]
-    if max(d0, d1) <= start and min(d0, d1) >= -start:   # inside the free travel
-        return False
-    for i in range(2):
-        d = m[6 + i]
-        excess = max(d - start, 0.0) + min(d + start, 0.0)
-        r = m[8 + i] if excess != 0.0 else 0.0
-        ref[i] = -rate * excess
-        ref[2 + i] = -rate * r
-    return True
+    moved, a, b, c, d = travel_values(on, start, rate, m)
+    if moved:
+        ref[0] = a
+        ref[1] = b
+        ref[2] = c
+        ref[3] = d
+    return moved
 
 
 class TravelReference:
@@ -99,25 +109,19 @@ def pid_step(p, s, m, dt, u):
         s[0] = 1.0
         s[3] = 0.0
         s[4] = 0.0
-    ref = np.zeros(4)
-    moved = travel_reference(p[4], p[5], p[6], m, ref)
-    e = np.empty(2)
-    de = np.empty(2)
-    raw = np.empty(2)
+    moved, r0, r1, r2, r3 = travel_values(p[4], p[5], p[6], m)
     for i in range(2):
-        e[i] = -m[2 + i]
-        de[i] = -m[4 + i]
+        e = -m[2 + i]
+        de = -m[4 + i]
         if moved:
-            e[i] = e[i] + ref[i]
-            de[i] = de[i] + ref[2 + i]
-        raw[i] = cp * e[i] + ci * (s[3 + i] + e[i] * dt) + cd * de[i]
-    for i in range(2):
-        integral = s[3 + i] + e[i] * dt
-        v = raw[i]
+            e = e + (r0 if i == 0 else r1)
+            de = de + (r2 if i == 0 else r3)
+        v = cp * e + ci * (s[3 + i] + e * dt) + cd * de
+        integral = s[3 + i] + e * dt
         if abs(v) > lim:
-            if e[i] * v > 0.0:   # conditional integration: hold the integral
+            if e * v > 0.0:   # conditional integration: hold the integral
                 integral = s[3 + i]
-                v = cp * e[i] + ci * integral + cd * de[i]
+                v = cp * e + ci * integral + cd * de
             v = min(max(v, -lim), lim)
         s[3 + i] = integral
         s[1 + i] = v

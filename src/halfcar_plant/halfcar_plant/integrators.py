@@ -26,15 +26,21 @@ def rk4_step(f, t, x, u, dt, params):
 def rk4_halfcar(x, w, c, dt, out):
     """`rk4_step` of the half-car (`model.derivatives_into`) for one vehicle, into `out` (8,).
 
-    The same arithmetic as `rk4_step`, element by element, with no allocation
-    but four stage buffers; `out` may not be `x`.
+    The same arithmetic as `rk4_step`, element by element (`rk4_halfcar_into`
+    with its four stage buffers allocated here); `out` may not be `x`.
     """
+    rk4_halfcar_into(x, w, c, dt, out, np.empty((4, x.shape[0])))
+
+
+@kernel
+def rk4_halfcar_into(x, w, c, dt, out, k):
+    """`rk4_halfcar` with the stage buffers `k` (4, 8) given: no allocation (the graph loop)."""
     n = x.shape[0]
     h2 = 0.5 * dt
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
+    k1 = k[0]
+    k2 = k[1]
+    k3 = k[2]
+    k4 = k[3]
     derivatives_into(x, w, c, k1)
     for i in range(n):
         out[i] = x[i] + h2 * k1[i]
