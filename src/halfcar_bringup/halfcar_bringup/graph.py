@@ -214,7 +214,6 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
         x = np.array(plant.x, dtype=float)
         u_applied = np.array(plant.u, dtype=float)
         lim = float(plant.params.force_limit)
-        rec = np.empty((block_steps, RECORD_WIDTH))
         events = np.zeros(block_steps, dtype=np.int64)
     done = 0
     while done < n:
@@ -226,6 +225,7 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
         if compiled:
             rejected = gate.rejected
             samples = road.sample_block(k0, b, dt)
+            rec = np.empty((b, RECORD_WIDTH))   # each block its own rows: the sinks get views
             steps, code = run_block(kind, cp, cs, plant.params.vector, x, u_applied, gate.state,
                                     samples, k0, dt, gate.timeout, lim, rec, events)
             stats.rejected_commands += gate.rejected - rejected
@@ -234,7 +234,7 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
             plant.x = x.copy()
             plant.u = u_applied.copy()
             plant.k = k0 + steps
-            block = RunData.from_record(rec[:steps])
+            block = RunData.from_record(rec[:steps], copy=False)
         else:
             block, steps, code = _python_block(road, plant, controller, gate, b, stats)
         stats.steps += steps

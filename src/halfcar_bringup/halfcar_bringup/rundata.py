@@ -82,9 +82,11 @@ _RECORD_COLUMNS = (('t', 0, None), ('road', 1, 3), ('road_rate', 3, 5), ('heave_
                    ('velocity', 25, 29), ('force', 29, 31))
 
 
-def _from_record(rec: np.ndarray) -> RunData:
-    """A `RunData` (compact copies) from record rows (B, RECORD_WIDTH)."""
-    return RunData(**{name: np.ascontiguousarray(rec[:, i] if j is None else rec[:, i:j])
+def _from_record(rec: np.ndarray, copy: bool = True) -> RunData:
+    """A `RunData` from record rows (B, RECORD_WIDTH): compact copies, or with `copy` False
+    views of `rec` (which the caller then must not reuse)."""
+    take = np.ascontiguousarray if copy else (lambda a: a)
+    return RunData(**{name: take(rec[:, i] if j is None else rec[:, i:j])
                       for name, i, j in _RECORD_COLUMNS})
 
 

@@ -17,7 +17,7 @@ from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 from road_profile.profiles import ROAD_PARAMETERS
 
 from . import config
-from .graph import run_graph
+from .graph import BLOCK_STEPS, run_graph
 from .metrics import MetricsAccumulator
 from .progress import RunProgress
 from .scenarios import RunSpec, build
@@ -61,11 +61,12 @@ def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float,
 
 
 def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop=None,
-               force: bool = False, live=None):
+               force: bool = False, live=None, block_steps: int = BLOCK_STEPS):
     """Run `spec`, recording to `bag` (None: no bag); returns (metrics, stats).
 
     An existing bag at `bag` is refused unless `force`, before anything runs; the bag gets
     its Foxglove layout beside it. `live`, a started `live.LiveView`, also serves the run.
+    `block_steps`: steps per block handed to the sinks (larger for a study without bags).
 
     The metrics come from a `MetricsAccumulator` fed by the run itself.
     """
@@ -76,7 +77,8 @@ def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop
     def run(recorder):
         try:
             return run_graph(road, plant, controller, duration, [recorder, acc, live, bar],
-                             should_stop, command_timeout=values['command_timeout'])
+                             should_stop, command_timeout=values['command_timeout'],
+                             block_steps=block_steps)
         finally:
             if bar is not None:
                 bar.close()

@@ -24,10 +24,13 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError, parse_value
 
+from .graph import BLOCK_STEPS
 from .run_config import embedded_spec, run_parameters
 from .scenarios import PRESETS, RunSpec
 
 RESULTS = 'results.csv'
+STUDY_BLOCK_STEPS = 10_000
+"""Steps per block of a run without a bag (metrics only): fewer trips through Python."""
 KEY_COLUMNS = ('controller', 'road', 'seed')
 STATUS_OK = 'ok'
 
@@ -213,7 +216,8 @@ def run_points(study: Study, points: Sequence[Point], bags: str | None = None) -
             spec = replace(specs[group], road_params={**specs[group].road_params,
                                                       'seed': p.seed})
             bag = None if bags is None else Path(bags) / _bag_name(p)
-            metrics, stats = record_run(spec, bag, quiet=True)
+            metrics, stats = record_run(spec, bag, quiet=True,
+                                        block_steps=BLOCK_STEPS if bag else STUDY_BLOCK_STEPS)
             row['status'] = status_of(metrics, getattr(stats, 'nonfinite', None))
             row.update(metrics)
         except Exception as err:   # noqa: BLE001 - the row carries the reason
