@@ -14,7 +14,6 @@ from typing import Any
 
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
-from road_profile.profiles import ROAD_PARAMETERS
 
 from . import config
 from .graph import BLOCK_STEPS, run_graph
@@ -25,15 +24,14 @@ from .scenarios import RunSpec, build
 
 def run_metadata(spec: RunSpec) -> dict[str, str]:
     """What a bag must carry so that ``halfcar metrics`` can judge it alone."""
-    plant = resolve(PLANT_PARAMETERS, spec.plant, node='plant_node')
+    plant = spec.plant_values
     scenario = spec.scenario()
     return {
         'halfcar.controller': spec.controller,
         'halfcar.road': spec.road,
         'halfcar.duration': repr(spec.resolved_duration()),
         'halfcar.plant_parameters': json.dumps(plant),
-        'halfcar.road_parameters': json.dumps(resolve(ROAD_PARAMETERS, spec.road_values(),
-                                                      node='road_node')),
+        'halfcar.road_parameters': json.dumps(spec.road_node_values),
         'halfcar.controller_parameters': json.dumps(spec.controller_params),
         'halfcar.steady_state_from': json.dumps(scenario.steady_state_from),
     }

@@ -7,7 +7,8 @@ vectorised loop for robustness sweeps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -16,7 +17,7 @@ from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 from halfcar_plant.plant import Plant
-from road_profile.profiles import make_road
+from road_profile.profiles import ROAD_PARAMETERS, road_from_values
 
 from .graph import GraphStats, run_graph
 from .rundata import RunBuffer, RunData
@@ -46,9 +47,14 @@ VEHICLE_GRID: tuple[dict[str, Any], ...] = tuple(
 """The paper's mass ranges, corners of M in [450, 550] kg and m_t in [27, 33] kg, plus M = 500."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class RunSpec:
-    """Everything that defines one run: names and the per-node parameter overrides."""
+    """Everything that defines one run: names and the per-node parameter overrides.
+
+    Immutable: the resolved values (`plant_values`, `road_node_values`,
+    `controller_values`, `resolved_duration`) are validated once, on first use, and
+    kept; `build` and the runner read them and resolve nothing again.
+    """
 
     controller: str
     road: str
@@ -65,31 +71,61 @@ class RunSpec:
             raise ValueError(f'road {self.road!r} is not known: expected one of '
                              f'{", ".join(PRESETS)}') from None
 
+    @cached_property
+    def plant_values(self) -> dict[str, Any]:
+        """Every plant_node core parameter, validated (defaults filled in)."""
+        return resolve(PLANT_PARAMETERS, self.plant, node='plant_node')
+
     def road_values(self) -> dict[str, Any]:
         """road_node parameters: the preset's, then the overrides; wheelbase follows a + b."""
-        plant = resolve(PLANT_PARAMETERS, self.plant, node='plant_node')
+        plant = self.plant_values
         values = {'wheelbase': plant['a'] + plant['b'], **self.scenario().road}
         values.update(self.road_params)
         return values
 
-    def resolved_duration(self) -> float:
-        """The run's duration [s]: given, or the preset's."""
+    @cached_property
+    def road_node_values(self) -> dict[str, Any]:
+        """Every road_node core parameter of the run, validated."""
+        return resolve(ROAD_PARAMETERS, self.road_values(), node='road_node')
+
+    @cached_property
+    def controller_values(self) -> dict[str, Any]:
+        """Every parameter of the controller's table, validated (force_limit from the plant)."""
+        entry = registry.get(self.controller)
+        return resolve(entry.parameters, {'force_limit': self.plant_values['force_limit'],
+                                          **self.controller_params}, node=entry.node_name)
+
+    @cached_property
+    def _duration(self) -> float:
         d = self.scenario().duration if self.duration is None else float(self.duration)
         if not np.isfinite(d) or d <= 0.0 or d > 3600.0:
             raise ValueError(f'duration = {self.duration!r} is not allowed: expected a number of '
                              'seconds in (0, 3600]')
         return d
 
+    def resolved_duration(self) -> float:
+        """The run's duration [s]: given, or the preset's."""
+        return self._duration
+
+    def with_seed(self, seed: int) -> 'RunSpec':
+        """The same run on road seed `seed`; the plant and controller values already
+        resolved are shared (only the road changes)."""
+        spec = replace(self, road_params={**self.road_params, 'seed': int(seed)})
+        for name in ('plant_values', 'controller_values', '_duration'):
+            if name in self.__dict__:
+                spec.__dict__[name] = self.__dict__[name]
+        return spec
+
 
 def build(spec: RunSpec):
-    """Validated (road, plant, controller, duration, plant parameter values) for `spec`."""
+    """(road, plant, controller, duration, plant parameter values) for `spec`, from its
+    resolved values (validated once, when first asked for)."""
     duration = spec.resolved_duration()
-    plant_values = resolve(PLANT_PARAMETERS, spec.plant, node='plant_node')
-    entry = registry.get(spec.controller)
-    road = make_road(spec.road_values(), dt=1.0 / plant_values['rate_hz'])
-    controller = entry.create({'force_limit': plant_values['force_limit'],
-                               **spec.controller_params})
-    plant = Plant(VehicleParams.from_parameters(plant_values), dt=1.0 / plant_values['rate_hz'])
+    plant_values = spec.plant_values
+    dt = 1.0 / plant_values['rate_hz']
+    road = road_from_values(spec.road_node_values, dt=dt)
+    controller = registry.get(spec.controller).factory(spec.controller_values)
+    plant = Plant(VehicleParams.from_parameters(plant_values), dt=dt)
     return road, plant, controller, duration, plant_values
 
 

@@ -17,7 +17,7 @@ import csv
 import itertools
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
@@ -213,8 +213,7 @@ def run_points(study: Study, points: Sequence[Point], bags: str | None = None) -
             group = (p.controller, p.values)
             if group not in specs:
                 specs[group] = study.spec(p)
-            spec = replace(specs[group], road_params={**specs[group].road_params,
-                                                      'seed': p.seed})
+            spec = specs[group].with_seed(p.seed)
             bag = None if bags is None else Path(bags) / _bag_name(p)
             metrics, stats = record_run(spec, bag, quiet=True,
                                         block_steps=BLOCK_STEPS if bag else STUDY_BLOCK_STEPS)

@@ -781,7 +781,11 @@ def make_road(values: Mapping[str, Any] | None = None, dt: float = 1.0e-3):
         For an unknown parameter or an out-of-range value; the message names
         the parameter, the value and the allowed range.
     """
-    p = resolve(ROAD_PARAMETERS, values, node='road_node')
+    return road_from_values(resolve(ROAD_PARAMETERS, values, node='road_node'), dt)
+
+
+def road_from_values(p: Mapping[str, Any], dt: float = 1.0e-3):
+    """`make_road` of values already resolved against `ROAD_PARAMETERS` (not validated again)."""
     if p['profile'] == 'bump':
         return BumpRoad(p['speed'], p['wheelbase'], p['bump_height'], p['bump_length'])
     if p['profile'] == 'sine':
