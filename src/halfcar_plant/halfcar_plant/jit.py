@@ -14,11 +14,8 @@ compiled without the disk cache).
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
 import os
 import warnings
-from pathlib import Path
 
 try:
     import numba
@@ -37,47 +34,6 @@ def _warn_once(key: str, message: str) -> None:
     if key not in _warned:
         _warned.add(key)
         warnings.warn(message, RuntimeWarning, stacklevel=3)
-
-
-_PACKAGES = ('halfcar_plant', 'halfcar_controller', 'road_profile', 'halfcar_bringup')
-
-
-def _drop_stale_caches() -> None:
-    """Drop the packages' cached kernels when any of their sources changed.
-
-    numba keys a kernel's disk cache on the kernel's own file only: a kernel
-    that calls a kernel of another file (``run_block`` -> ``mfaflc_step`` ->
-    ``gl_push``) would load machine code built from the old callee.  One stamp
-    (path, mtime, size of every module of the four packages) is kept beside this
-    module; when it differs, every ``*.nbi``/``*.nbc`` in the packages'
-    ``__pycache__`` goes and the next call compiles.  Best effort: an unwritable
-    tree is left as it is.
-    """
-    try:
-        dirs = []
-        for name in _PACKAGES:
-            spec = importlib.util.find_spec(name)
-            if spec is not None and spec.submodule_search_locations:
-                dirs += [Path(d) for d in spec.submodule_search_locations]
-        digest = hashlib.sha1()
-        for d in sorted(dirs):
-            for f in sorted(d.glob('*.py')):
-                st = f.stat()
-                digest.update(f'{f}:{st.st_mtime_ns}:{st.st_size}\n'.encode())
-        mark = Path(__file__).parent / '__pycache__' / 'halfcar-kernels.stamp'
-        if mark.is_file() and mark.read_text() == digest.hexdigest():
-            return
-        for d in dirs:
-            for f in (d / '__pycache__').glob('*.nb[ic]'):
-                f.unlink(missing_ok=True)
-        mark.parent.mkdir(exist_ok=True)
-        mark.write_text(digest.hexdigest())
-    except OSError:
-        pass
-
-
-if COMPILED:
-    _drop_stale_caches()
 
 
 def kernel(func):
