@@ -19,7 +19,7 @@ from . import config
 from .graph import BLOCK_STEPS, run_graph
 from .metrics import MetricsAccumulator
 from .progress import RunProgress
-from .scenarios import RunSpec, build
+from .scenarios import PRESETS, RunSpec, build
 
 
 def run_metadata(spec: RunSpec) -> dict[str, str]:
@@ -97,19 +97,37 @@ def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop
 
 
 def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
-    """Metrics of a bag, judged with the vehicle and window stored in it (or the defaults)."""
-    from .bag_reader import iter_blocks, read_metadata
+    """Metrics of a bag, judged with the vehicle and window stored in it (or the defaults).
+
+    A bag from ``ros2 bag record`` has no halfcar metadata: `params_file` (the file
+    run_graph.sh writes) gives the vehicle, the road preset and so its window.
+    """
+    try:
+        from .bag_reader import iter_blocks, read_metadata
+    except ImportError as err:
+        missing = (err.name or '?').split('.')[0]
+        raise ValueError(f'reading bags needs the bag libraries ({missing} is missing): '
+                         'pip install rosbags mcap mcap-ros2-support zstandard') from None
 
     meta = read_metadata(bag) or {}
+    names = [s.name for s in PLANT_PARAMETERS]
     plant = json.loads(meta.get('halfcar.plant_parameters', '{}'))
-    if params_file:
-        plant.update(config.overrides_for('plant_node', config.load_params_file(params_file),
-                                          accepted=[s.name for s in PLANT_PARAMETERS]))
     steady = json.loads(meta.get('halfcar.steady_state_from', 'null'))
     road = meta.get('halfcar.road')
+    duration = meta.get('halfcar.duration')
+    if params_file:
+        given = config.load_params_file(params_file)
+        node = config.overrides_for('plant_node', given)
+        plant.update(config.overrides_for('plant_node', given, accepted=names))
+        if duration is None and node.get('duration'):   # the run's length: the same sums
+            duration = repr(float(node['duration']))
+        plant = {k: v for k, v in plant.items() if k in names}   # node-only ones too
+        if road is None:
+            road = config.overrides_for('road_node', given).get('profile')
+            if road in PRESETS:
+                steady = PRESETS[road].steady_state_from
     values = resolve(PLANT_PARAMETERS, plant, node='plant_node')
     dt = 1.0 / values['rate_hz']
-    duration = meta.get('halfcar.duration')
     expected = int(round(float(duration) / dt)) if duration else None
     for samples in ([expected, None] if expected else [None]):
         acc = MetricsAccumulator(VehicleParams.from_parameters(values), dt,
