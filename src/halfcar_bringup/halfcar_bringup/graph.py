@@ -24,7 +24,7 @@ from halfcar_controller.base import Measurement
 from halfcar_controller.ipid import ipid_step
 from halfcar_controller.mfaflc import mfaflc_step
 from halfcar_controller.pid import pid_step
-from halfcar_plant.integrators import rk4_halfcar
+from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
 from halfcar_plant.model import NOUTPUTS, NSTATES, OUTPUT_NAMES, STATE_NAMES, outputs_into
 from halfcar_plant.plant import CommandGate, Plant, gate_accept, gate_command
@@ -89,6 +89,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_lim
     out = np.empty(NOUTPUTS)
     u = np.empty(2)
     xn = np.empty(NSTATES)
+    stages = np.empty((4, NSTATES))
     n = road.shape[0]
     for i in range(n):
         t = (k0 + i) * dt
@@ -122,7 +123,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_lim
         u_applied[1] = min(max(u2, -force_limit), force_limit)
         w[0] = u_applied[0]
         w[1] = u_applied[1]
-        rk4_halfcar(x, w, c, dt, xn)
+        rk4_halfcar_into(x, w, c, dt, xn, stages)
         for j in range(NSTATES):
             x[j] = xn[j]
     return n, -1
@@ -213,7 +214,6 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
         x = np.array(plant.x, dtype=float)
         u_applied = np.array(plant.u, dtype=float)
         lim = float(plant.params.force_limit)
-        rec = np.empty((block_steps, RECORD_WIDTH))
         events = np.zeros(block_steps, dtype=np.int64)
     done = 0
     while done < n:
@@ -225,6 +225,7 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
         if compiled:
             rejected = gate.rejected
             samples = road.sample_block(k0, b, dt)
+            rec = np.empty((b, RECORD_WIDTH))   # each block its own rows: the sinks get views
             steps, code = run_block(kind, cp, cs, plant.params.vector, x, u_applied, gate.state,
                                     samples, k0, dt, gate.timeout, lim, rec, events)
             stats.rejected_commands += gate.rejected - rejected
@@ -233,7 +234,7 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
             plant.x = x.copy()
             plant.u = u_applied.copy()
             plant.k = k0 + steps
-            block = RunData.from_record(rec[:steps])
+            block = RunData.from_record(rec[:steps], copy=False)
         else:
             block, steps, code = _python_block(road, plant, controller, gate, b, stats)
         stats.steps += steps

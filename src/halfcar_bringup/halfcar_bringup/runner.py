@@ -14,10 +14,9 @@ from typing import Any
 
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
-from road_profile.profiles import ROAD_PARAMETERS
 
 from . import config
-from .graph import run_graph
+from .graph import BLOCK_STEPS, run_graph
 from .metrics import MetricsAccumulator
 from .progress import RunProgress
 from .scenarios import PRESETS, RunSpec, build
@@ -25,15 +24,14 @@ from .scenarios import PRESETS, RunSpec, build
 
 def run_metadata(spec: RunSpec) -> dict[str, str]:
     """What a bag must carry so that ``halfcar metrics`` can judge it alone."""
-    plant = resolve(PLANT_PARAMETERS, spec.plant, node='plant_node')
+    plant = spec.plant_values
     scenario = spec.scenario()
     return {
         'halfcar.controller': spec.controller,
         'halfcar.road': spec.road,
         'halfcar.duration': repr(spec.resolved_duration()),
         'halfcar.plant_parameters': json.dumps(plant),
-        'halfcar.road_parameters': json.dumps(resolve(ROAD_PARAMETERS, spec.road_values(),
-                                                      node='road_node')),
+        'halfcar.road_parameters': json.dumps(spec.road_node_values),
         'halfcar.controller_parameters': json.dumps(spec.controller_params),
         'halfcar.steady_state_from': json.dumps(scenario.steady_state_from),
     }
@@ -61,11 +59,12 @@ def metrics_sink(spec: RunSpec, vehicle: VehicleParams, dt: float,
 
 
 def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop=None,
-               force: bool = False, live=None):
+               force: bool = False, live=None, block_steps: int = BLOCK_STEPS):
     """Run `spec`, recording to `bag` (None: no bag); returns (metrics, stats).
 
     An existing bag at `bag` is refused unless `force`, before anything runs; the bag gets
     its Foxglove layout beside it. `live`, a started `live.LiveView`, also serves the run.
+    `block_steps`: steps per block handed to the sinks (larger for a study without bags).
 
     The metrics come from a `MetricsAccumulator` fed by the run itself.
     """
@@ -76,7 +75,8 @@ def record_run(spec: RunSpec, bag: Path | None, quiet: bool = False, should_stop
     def run(recorder):
         try:
             return run_graph(road, plant, controller, duration, [recorder, acc, live, bar],
-                             should_stop, command_timeout=values['command_timeout'])
+                             should_stop, command_timeout=values['command_timeout'],
+                             block_steps=block_steps)
         finally:
             if bar is not None:
                 bar.close()

@@ -17,17 +17,20 @@ import csv
 import itertools
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError, parse_value
 
+from .graph import BLOCK_STEPS
 from .run_config import embedded_spec, run_parameters
 from .scenarios import PRESETS, RunSpec
 
 RESULTS = 'results.csv'
+STUDY_BLOCK_STEPS = 10_000
+"""Steps per block of a run without a bag (metrics only): fewer trips through Python."""
 KEY_COLUMNS = ('controller', 'road', 'seed')
 STATUS_OK = 'ok'
 
@@ -210,10 +213,10 @@ def run_points(study: Study, points: Sequence[Point], bags: str | None = None) -
             group = (p.controller, p.values)
             if group not in specs:
                 specs[group] = study.spec(p)
-            spec = replace(specs[group], road_params={**specs[group].road_params,
-                                                      'seed': p.seed})
+            spec = specs[group].with_seed(p.seed)
             bag = None if bags is None else Path(bags) / _bag_name(p)
-            metrics, stats = record_run(spec, bag, quiet=True)
+            metrics, stats = record_run(spec, bag, quiet=True,
+                                        block_steps=BLOCK_STEPS if bag else STUDY_BLOCK_STEPS)
             row['status'] = status_of(metrics, getattr(stats, 'nonfinite', None))
             row.update(metrics)
         except Exception as err:   # noqa: BLE001 - the row carries the reason
@@ -256,8 +259,10 @@ def chunks(points: Sequence[Point], size: int) -> list[list[Point]]:
 
 
 def task_size(n_points: int, workers: int) -> int:
-    """Points per task: about eight tasks per worker, so a lost worker costs little."""
-    return max(1, min(64, math.ceil(n_points / (8 * max(1, workers)))))
+    """Points per task: about sixteen tasks per worker and at most 32 points (a second or so
+    of 10 s runs), so a lost worker costs little and the last tasks leave no worker idle
+    for long."""
+    return max(1, min(32, math.ceil(n_points / (16 * max(1, workers)))))
 
 
 # -- results.csv -------------------------------------------------------------------------------
