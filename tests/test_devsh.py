@@ -53,7 +53,7 @@ def test_first_setup_says_what_it_does_in_a_few_lines(tmp_path):
     assert 3 <= len(before) <= 30, before
     assert all(line.startswith('dev.sh: ') for line in before), before
     assert not any('Warning' in line or '!!' in line for line in lines)
-    assert r.stdout.strip() == 'FIRST RUN STARTS compare --out bags --roads bump'
+    assert r.stdout.strip() == 'FIRST RUN STARTS compare --out bags --force --roads bump'
     assert (venv / 'setup.log').read_text().count('BuildBackendWarning') == 3 * 40
     calls = (venv / 'pip-calls').read_text().splitlines()
     assert len(calls) == 3 and calls[-1].count(' -e src/') == 4

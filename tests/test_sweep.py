@@ -123,7 +123,8 @@ def test_a_local_study_writes_rows_summary_and_figures(local_study):
     for ctrl in ('passive', 'pid', 'ipid', 'mfaflc'):
         assert f'| {ctrl} | 8 | 0 | 0 | 0 |' in summary
     assert (out / 'figures' / 'worst_tyre_load_mass_grid.png').stat().st_size > 1000
-    assert (out / 'figures' / 'dist_heave_acc_rms_mps2.png').stat().st_size > 1000
+    assert (out / 'figures' / 'distributions_comfort.png').stat().st_size > 1000
+    assert (out / 'figures' / 'distributions_safety.png').stat().st_size > 1000
     assert 'vehicle-steps/s' in res.stdout
 
 

@@ -93,24 +93,25 @@ def _pyplot():
 
 
 def write_figures(rows: Sequence[Mapping[str, str]], out: Path) -> list[Path]:
-    """One distribution figure per metric (a box per controller); the worst tyre load over
-    M x m_t per controller when both masses are gridded."""
+    """The distribution of every metric per controller (a box per controller, one panel per
+    metric: one figure for comfort, one for safety); the worst tyre load over M x m_t per
+    controller when both masses are gridded."""
     plt = _pyplot()
     out.mkdir(parents=True, exist_ok=True)
     ctrls = list(dict.fromkeys(r['controller'] for r in rows))
+    by_ctrl = {c: [r for r in rows if r['controller'] == c] for c in ctrls}
     written = []
-    for key in COMFORT + SAFETY:
-        data = [_values([r for r in rows if r['controller'] == c], key) for c in ctrls]
-        if not any(d.size for d in data):
-            continue
-        fig, ax = plt.subplots(figsize=(6, 3.6))
-        ax.boxplot([d if d.size else [math.nan] for d in data], showfliers=True)
-        ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
-        ax.set_title(key)
-        ax.grid(True, alpha=0.3)
+    for name, keys in (('comfort', COMFORT), ('safety', SAFETY)):
+        fig, axes = plt.subplots(2, 3, figsize=(13, 6.4), squeeze=False)
+        for ax, key in zip(axes.flat, keys):
+            data = [_values(by_ctrl[c], key) for c in ctrls]
+            ax.boxplot([d if d.size else [math.nan] for d in data], showfliers=True)
+            ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
+            ax.set_title(key, fontsize=10)
+            ax.grid(True, alpha=0.3)
         fig.tight_layout()
-        path = out / f'dist_{key}.png'
-        fig.savefig(path, dpi=110)
+        path = out / f'distributions_{name}.png'
+        fig.savefig(path, dpi=100)
         plt.close(fig)
         written.append(path)
     m_col, mt_col = 'plant_node.sprung_mass', 'plant_node.unsprung_mass'
