@@ -171,18 +171,28 @@ class Lockstep:
         self.port.outputs(self.ns, self.plant.outputs(sample[0]), self.plant.x)
 
     def _step(self, now: float) -> None:
-        t = self.plant.t
-        u, changed = self.gate.command(t)
-        if changed:
-            say_watchdog(self.port, self.gate, t)
-        self.plant.step(u, self.z[0])
-        if not np.all(np.isfinite(self.plant.x)):
-            self.port.log('error', f'the plant state is not finite after t = {t:.6f} s')
-            self.stop('plant state not finite', failed=True)
-        elif self.n_steps and self.plant.k >= self.n_steps:
-            self.stop(f'duration reached: {self.plant.k} steps, t = {self.plant.t:g} s')
-        else:
+        if advance(self):
             self._begin(now)
+
+
+def advance(proto) -> bool:
+    """Integrate t_k -> t_k+1 of `proto` (a `Lockstep` or `realtime.Realtime`) with its gate's
+    command, saying a watchdog change once; False when the run stopped there (a non-finite
+    state, or its duration reached)."""
+    plant, gate = proto.plant, proto.gate
+    t = plant.t
+    u, changed = gate.command(t)
+    if changed:
+        say_watchdog(proto.port, gate, t)
+    plant.step(u, proto.z[0])
+    if not np.all(np.isfinite(plant.x)):
+        proto.port.log('error', f'the plant state is not finite after t = {t:.6f} s')
+        proto.stop('plant state not finite', failed=True)
+        return False
+    if proto.n_steps and plant.k >= proto.n_steps:
+        proto.stop(f'duration reached: {plant.k} steps, t = {plant.t:g} s')
+        return False
+    return True
 
 
 def say_watchdog(port: Port, gate: CommandGate, t: float) -> None:

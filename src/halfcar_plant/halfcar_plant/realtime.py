@@ -18,9 +18,7 @@ command_timeout) and missing road samples (the previous one is held).
 
 from __future__ import annotations
 
-import numpy as np
-
-from .lockstep import CLOCK_EVERY, Port, RoadBuffer, say_watchdog
+from .lockstep import CLOCK_EVERY, Port, RoadBuffer, advance
 from .plant import CommandGate, Plant, ns_step, step_ns
 from .stamps import pair_names_ok
 
@@ -97,16 +95,7 @@ class Realtime:
             self.counts['stale_commands'] += 1
             if t >= self.gate.timeout:
                 self.counts['stale_after_start'] += 1
-        u, changed = self.gate.command(t)
-        if changed:
-            say_watchdog(self.port, self.gate, t)
-        self.plant.step(u, self.z[0])
-        if not np.all(np.isfinite(self.plant.x)):
-            self.port.log('error', f'the plant state is not finite after t = {t:.6f} s')
-            self.stop('plant state not finite', failed=True)
-            return
-        if self.n_steps and self.plant.k >= self.n_steps:
-            self.stop(f'duration reached: {self.plant.k} steps, t = {self.plant.t:g} s')
+        if not advance(self):
             return
         ns = step_ns(self.plant.k, self.rate_hz)
         if self.plant.k % CLOCK_EVERY == 0:
