@@ -243,28 +243,42 @@ def _reduction(ours: float, other: float) -> float:
     return 100.0 * (other - ours) / other if other else float('nan')
 
 
+EXTRA_KEYS = ('settling_time_s', 'heave_acc_fft_peak_mps2', 'pitch_acc_fft_peak_radps2')
+"""Per-road metrics shown in a table of their own when present (bump settling, random spectra)."""
+
+
+def road_tables(results):
+    """What metrics.md and report.html tabulate per road, from the metrics present.
+
+    Yields ``(road, {controller: metrics}, windows, extra)``: `windows` lists
+    ``(prefix, caption, [(key, header), ...])`` for the whole run and the steady state,
+    `extra` the `EXTRA_KEYS` present.
+    """
+    for road in dict.fromkeys(r for r, _ in results):
+        rows = {c: m for (r, c), (m, _) in results.items() if r == road}
+        windows = []
+        for prefix, caption in (('', 'whole run'), ('ss_', 'steady state')):
+            cols = [(prefix + k, h) for k, h in COLUMNS
+                    if any(prefix + k in m for m in rows.values())]
+            if cols:
+                windows.append((prefix, caption, cols))
+        extra = [k for k in EXTRA_KEYS if any(k in m for m in rows.values())]
+        yield road, rows, windows, extra
+
+
 def markdown(results) -> str:
     """The comparison as Markdown: one table per road, then the paper's headline numbers."""
     lines = ['# Controller comparison', '',
              'Nominal car (M = 500 kg, m_t = 30 kg), presets of SPEC §4. '
              'Metric definitions: docs/metrics.md. Lower is better everywhere.', '']
-    roads = list(dict.fromkeys(r for r, _ in results))
-    for road in roads:
-        rows = {c: m for (r, c), (m, _) in results.items() if r == road}
-        for prefix, caption in (('', 'whole run'), ('ss_', 'steady state')):
-            cols = [(prefix + k, h) for k, h in COLUMNS
-                    if any(prefix + k in m for m in rows.values())]
-            if not cols:
-                continue
+    for road, rows, windows, extra in road_tables(results):
+        for _, caption, cols in windows:
             lines += [f'## {road} road — {caption}', '',
                       '| controller | ' + ' | '.join(h for _, h in cols) + ' |',
                       '|---|' + '---|' * len(cols)]
             for ctrl, m in rows.items():
                 lines.append(f'| {ctrl} | ' + ' | '.join(_fmt(m.get(k)) for k, _ in cols) + ' |')
             lines.append('')
-        extra = [k for k in ('settling_time_s', 'heave_acc_fft_peak_mps2',
-                             'pitch_acc_fft_peak_radps2')
-                 if any(k in m for m in rows.values())]
         if extra:
             lines += ['| controller | ' + ' | '.join(extra) + ' |', '|---|' + '---|' * len(extra)]
             for ctrl, m in rows.items():

@@ -52,7 +52,7 @@ def _difference(ours, paper) -> str:
 
 def comparison_tables(results: Mapping[tuple[str, str], tuple[dict, Any]]) -> list[Table]:
     """The tables of metrics.md from `results` ((road, controller) -> (metrics, run))."""
-    from .compare import COLUMNS, PAPER_SINE_HEAVE_REDUCTION, PAPER_SINE_PITCH
+    from .compare import PAPER_SINE_HEAVE_REDUCTION, PAPER_SINE_PITCH, road_tables
 
     tables = []
     sine = {c: m for (r, c), (m, _) in results.items() if r == 'sine'}
@@ -74,13 +74,8 @@ def comparison_tables(results: Mapping[tuple[str, str], tuple[dict, Any]]) -> li
             ['quantity', 'paper', 'ours', 'ours − paper'], rows, paper_columns=(1,),
             note='The paper\'s "maximum body angular acceleration" reads as the peak pitch '
                  'rate in deg/s (SPEC §8).'))
-    for road in dict.fromkeys(r for r, _ in results):
-        mine = {c: m for (r, c), (m, _) in results.items() if r == road}
-        for prefix, caption in (('', 'whole run'), ('ss_', 'steady state')):
-            cols = [(prefix + k, h) for k, h in COLUMNS
-                    if any(prefix + k in m for m in mine.values())]
-            if not cols:
-                continue
+    for road, mine, windows, extra in road_tables(results):
+        for prefix, caption, cols in windows:
             header = ['controller'] + [h for _, h in cols]
             paper_col = []
             if road == 'sine' and prefix == 'ss_':
@@ -94,8 +89,6 @@ def comparison_tables(results: Mapping[tuple[str, str], tuple[dict, Any]]) -> li
                 rows.append(row)
             tables.append(Table(f'{road} road — {caption}', header, rows,
                                 paper_columns=paper_col))
-        extra = [k for k in ('settling_time_s', 'heave_acc_fft_peak_mps2',
-                             'pitch_acc_fft_peak_radps2') if any(k in m for m in mine.values())]
         if extra:
             tables.append(Table(f'{road} road — more', ['controller'] + extra,
                                 [[c] + [fmt(m.get(k)) for k in extra] for c, m in mine.items()]))
