@@ -352,17 +352,11 @@ def wait_for_text(proc, path: Path, text: str, timeout=120.0):
         time.sleep(0.1)
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_run_graph_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, tmp_path, sig):
-    log = tmp_path / 'log.txt'
+def signal_once_stepping(cmd, env, log: Path, sig) -> None:
+    """Start `cmd` (output to `log`), send `sig` a second after the plant starts stepping, and
+    wait for it to end (killed after 60 s)."""
     with open(log, 'w') as fh:
-        # The script itself (ros2 run's wrapper does not pass signals on): as `kill PID` would.
-        prefix = subprocess.run(['ros2', 'pkg', 'prefix', 'halfcar_bringup'], env=graph_env,
-                                check=True, capture_output=True, text=True).stdout.strip()
-        proc = subprocess.Popen([f'{prefix}/lib/halfcar_bringup/run_graph.sh',
-                                 '--controller', 'pid', '--road', 'sine', '--duration', '600',
-                                 '--out', str(tmp_path / 'out')], env=graph_env,
-                                stdout=fh, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen(cmd, env=env, stdout=fh, stderr=subprocess.STDOUT)
         try:
             wait_for_text(proc, log, 'connected: stepping')
             time.sleep(1.0)
@@ -371,6 +365,17 @@ def test_run_graph_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, tmp_pat
         finally:
             if proc.poll() is None:
                 proc.kill()
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_run_graph_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, tmp_path, sig):
+    log = tmp_path / 'log.txt'
+    # The script itself (ros2 run's wrapper does not pass signals on): as `kill PID` would.
+    prefix = subprocess.run(['ros2', 'pkg', 'prefix', 'halfcar_bringup'], env=graph_env,
+                            check=True, capture_output=True, text=True).stdout.strip()
+    signal_once_stepping([f'{prefix}/lib/halfcar_bringup/run_graph.sh', '--controller', 'pid',
+                          '--road', 'sine', '--duration', '600', '--out', str(tmp_path / 'out')],
+                         graph_env, log, sig)
     text = log.read_text()
     assert 'interrupted' in text, text[-2000:]
     assert assert_finalised_consecutive(only_bag(tmp_path / 'out')) > 10
@@ -378,21 +383,10 @@ def test_run_graph_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, tmp_pat
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_the_launch_file_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, tmp_path, sig):
-    log = tmp_path / 'log.txt'
     bag = tmp_path / 'launch_bag'
-    with open(log, 'w') as fh:
-        proc = subprocess.Popen(['ros2', 'launch', 'halfcar_bringup', 'halfcar.launch.py',
-                                 'controller:=pid', 'road:=sine', 'duration:=600',
-                                 'record:=true', f'bag:={bag}'], env=graph_env,
-                                stdout=fh, stderr=subprocess.STDOUT)
-        try:
-            wait_for_text(proc, log, 'connected: stepping')
-            time.sleep(1.0)
-            os.kill(proc.pid, sig)
-            proc.wait(timeout=60)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
+    signal_once_stepping(['ros2', 'launch', 'halfcar_bringup', 'halfcar.launch.py',
+                          'controller:=pid', 'road:=sine', 'duration:=600', 'record:=true',
+                          f'bag:={bag}'], graph_env, tmp_path / 'log.txt', sig)
     # On SIGTERM ros2 launch exits at once ("can result in orphaned processes"); the nodes
     # stop on their parent's death (PR_SET_PDEATHSIG) and the recorder after them.
     wait_gone(graph_env['HALFCAR_TEST_TAG'])
