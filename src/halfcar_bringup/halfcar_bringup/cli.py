@@ -11,47 +11,41 @@ import signal
 import sys
 
 
-def _loading_interrupted(signum, frame):
-    """SIGINT while the modules load: remembered, since numpy turns the interrupt into an
-    ImportError."""
-    _loading_interrupted.seen = True
-    raise KeyboardInterrupt
+def _sigint_while_loading(signum, frame):
+    """SIGINT while the modules load: remembered and acted on once they have loaded.
+
+    Raising here would surface inside importlib's or numpy's own frames (a traceback, or
+    an ImportError); a flag cannot.
+    """
+    _sigint_while_loading.seen = True
 
 
-_loading_interrupted.seen = False
+_sigint_while_loading.seen = False
 try:
-    _previous_sigint = signal.signal(signal.SIGINT, _loading_interrupted)
+    _previous_sigint = signal.signal(signal.SIGINT, _sigint_while_loading)
 except ValueError:  # not the main thread: nothing to guard
     _previous_sigint = None
-try:  # Ctrl-C while the modules load: a status, not a traceback
-    import argparse
-    import json
-    import os
-    import shlex
-    import tempfile
-    import time
-    import warnings
-    from pathlib import Path
-    from typing import Any, Sequence
 
-    from halfcar_controller import registry
-    from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve, shown
+import argparse
+import json
+import os
+import shlex
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any, Sequence
 
-    from . import config
-    from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, StopFlag, finish,  # noqa: F401
-                          format_metrics, print_metrics, report_stats, run_failure,
-                          usable_jobs)
-    from .run_config import embedded_spec, run_parameters
-    from .runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401
-    from .scenarios import PRESETS, RunSpec, build
-except BaseException:
-    if not _loading_interrupted.seen:
-        raise
-    sys.stderr.write('halfcar: interrupted\n')
-    raise SystemExit(130) from None
-finally:
-    if _previous_sigint is not None:
-        signal.signal(signal.SIGINT, _previous_sigint)
+from halfcar_controller import registry
+from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve, shown
+
+from . import config
+from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, StopFlag, finish,  # noqa: F401
+                      format_metrics, print_metrics, report_stats, run_failure,
+                      usable_jobs)
+from .run_config import embedded_spec, run_parameters
+from .runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401
+from .scenarios import PRESETS, RunSpec, build
 
 DEFAULT_OUT = 'bags'
 
@@ -464,14 +458,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     old_show = warnings.showwarning
     warnings.showwarning = _warning_line
-    parser = build_parser()
     try:
-        import argcomplete
-    except ImportError:  # completion is a convenience, not a requirement
-        pass
-    else:
-        argcomplete.autocomplete(parser)
-    try:
+        parser = build_parser()
+        try:
+            import argcomplete
+        except ImportError:  # completion is a convenience, not a requirement
+            pass
+        else:
+            argcomplete.autocomplete(parser)
         args = parser.parse_args(argv)
         return args.func(args)
     except (CliError, ParameterError, ValueError) as err:
@@ -502,6 +496,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         warnings.showwarning = old_show
 
+
+def _end_of_loading() -> None:
+    """Give SIGINT back its handler; one that came while loading ends the program now."""
+    if _previous_sigint is not None:
+        signal.signal(signal.SIGINT, _previous_sigint)
+    if _sigint_while_loading.seen:
+        sys.stderr.write('halfcar: interrupted\n')
+        raise SystemExit(130)
+
+
+_end_of_loading()
 
 if __name__ == '__main__':
     sys.exit(main())
