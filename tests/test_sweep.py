@@ -157,8 +157,9 @@ def _wait_for_rows(path: Path, n: int, proc, timeout: float = 120.0) -> int:
 
 
 BIG = ['--controllers', 'passive', 'pid', '--road', 'bump', '--grid',
-       'plant_node.sprung_mass=450,475,500,525,550', '--seeds', '1:12', '--duration', '1.0']
-"""120 runs: long enough that an interruption lands mid-study."""
+       'plant_node.sprung_mass=450,475,500,525,550', '--seeds', '1:12', '--duration', '20']
+"""120 runs of 20 s (2.4e6 vehicle-steps, seconds on one worker after the first row): long
+enough that an interruption lands mid-study on a fast, idle machine too."""
 
 
 def test_ctrl_c_keeps_finished_rows_and_resume_completes_the_same_study(tmp_path):
