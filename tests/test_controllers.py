@@ -370,3 +370,38 @@ def test_gains_are_runtime_settable_and_the_force_limit_is_not():
     for entry in registry.CONTROLLERS.values():
         for spec in entry.parameters:
             assert spec.read_only == (spec.name == 'force_limit'), (entry.name, spec.name)
+
+
+_ALLOCS = '''
+import json
+from numba.core.runtime import rtsys
+from halfcar_bringup.graph import run_graph
+from halfcar_bringup.scenarios import RunSpec, build
+out = {}
+for c in ('passive', 'mfaflc'):
+    run_graph(*build(RunSpec(c, 'random', 1.0))[:3], 0.1, None)
+    road, plant, ctrl, _, _ = build(RunSpec(c, 'random', 3.0))
+    before = rtsys.get_allocation_stats().alloc
+    run_graph(road, plant, ctrl, 2.0, None)
+    out[c] = rtsys.get_allocation_stats().alloc - before
+print(json.dumps(out))
+'''
+
+
+def test_mfaflc_step_allocates_nothing():
+    """The compiled MFAFLC step keeps its work arrays in the state: over 2000 steps of the
+    compiled graph it makes no more NRT allocations than the passive car (nine a step before)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from halfcar_plant import jit
+
+    if not jit.COMPILED:
+        pytest.skip('kernels not compiled')
+    res = subprocess.run([sys.executable, '-c', _ALLOCS], capture_output=True, text=True,
+                         env=dict(os.environ, NUMBA_NRT_STATS='1'), check=True)
+    allocs = json.loads(res.stdout.splitlines()[-1])
+    assert allocs['passive'] < 100, allocs
+    assert allocs['mfaflc'] <= allocs['passive'], allocs

@@ -39,12 +39,15 @@ from .base import KernelController
 from .eso import LinearESO, eso_step
 from .fractional import ShortMemoryGL, gl_push
 from .fuzzy import FuzzyBasis, gaussian_sets, normalized_grades
-from .pid import travel_params, travel_reference
+from .pid import travel_params, travel_values
 
 P_FIXED = 42
 """Parameter vector: 42 scalars (see `mfaflc_step`), then the GL weights (2 L)."""
 S_FIXED = 74
-"""State vector: 74 scalars (see `mfaflc_step`), then the GL ring buffer (2 L x 2)."""
+"""State vector: 74 scalars (see `mfaflc_step`), then the GL ring buffer (2 L x 2), then the
+work area (`S_WORK`)."""
+S_WORK = 45
+"""Per-step work arrays of `mfaflc_step`, kept in the state so that a step allocates nothing."""
 
 
 @kernel
@@ -65,13 +68,15 @@ def adaptive_law(theta, psi, gain, decay, theta_max):
 
 @kernel
 def mfaflc_step(p, s, m, dt, u):
-    """One MFAFLC update (module docstring) for one vehicle.
+    """One MFAFLC update (module docstring) for one vehicle; allocates nothing.
 
     p = [1/alpha, force_limit, travel on, start, rate, k, a, eta1, eta2, 1/phi, theta_max,
     nu dt, gamma dt, low-pass gain, washout w, g1, g2, lo1, lo2, hi1, hi2, L, scaled centres
     (10), ESO matrix (10), GL weights (2 L)];
     s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), GL position, s (2),
-    f_hat (2), u_f (2), theta (2 x 25), GL ring buffer (2 L x 2)].
+    f_hat (2), u_f (2), theta (2 x 25), GL ring buffer (2 L x 2), work (S_WORK)]; the work
+    area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5), psi (25)) carries
+    nothing from one step to the next.
     """
     inv_alpha, lim = p[0], p[1]
     k, a, eta1, eta2, inv_phi = p[5], p[6], p[7], p[8], p[9]
@@ -85,17 +90,21 @@ def mfaflc_step(p, s, m, dt, u):
     z = s[5:15]
     # the ESO integrates the applied force without the fuzzy share
     eso_step(p[32:42], z, m[2], m[3], s[1] - s[22], s[2] - s[23], first)
-    ref = np.zeros(4)
-    moved = travel_reference(p[2], p[3], p[4], m, ref)
-    e = np.empty(2)
-    v = np.empty(2)
-    sig = np.empty(2)
+    moved, r0, r1, r2, r3 = travel_values(p[2], p[3], p[4], m)
+    wk = s[S_FIXED + 4 * L:S_FIXED + 4 * L + S_WORK]
+    e = wk[0:2]
+    v = wk[2:4]
+    sig = wk[4:6]
+    d = wk[6:10].reshape(2, 2)
+    m1 = wk[10:15]
+    m2 = wk[15:20]
+    psi = wk[20:45]
     for i in range(2):
         e[i] = -m[2 + i]
         v[i] = -z[2 + i]
         if moved:
-            e[i] = e[i] + ref[i]
-            v[i] += ref[2 + i]
+            e[i] = e[i] + (r0 if i == 0 else r1)
+            v[i] += r2 if i == 0 else r3
         if a == 1.0:
             sig[i] = e[i]
         else:
@@ -112,13 +121,8 @@ def mfaflc_step(p, s, m, dt, u):
         for r in range(2 * L):
             buf[r, 0] = sig[0]
             buf[r, 1] = sig[1]
-    d = np.empty((2, 2))
     s[17] = gl_push(p[P_FIXED:P_FIXED + 2 * L].reshape(2, L), buf, int(s[17]), sig, d)
     g1, g2, lo1, lo2, hi1, hi2 = p[15], p[16], p[17], p[18], p[19], p[20]
-    m1 = np.empty(5)
-    m2 = np.empty(5)
-    xi = np.empty(25)
-    psi = np.empty(25)
     for i in range(2):
         si = e[i] + k * d[0, i]
         # base law (12) - (29): the surface's reaching law through the ESO
@@ -131,14 +135,13 @@ def mfaflc_step(p, s, m, dt, u):
         # psi(x) = xi(x) - xi(-x): the centres are symmetric, so xi(-x) is xi reversed
         normalized_grades(s[3 + i], g1, p[22:27], lo1, hi1, m1)
         normalized_grades(e[i], g2, p[27:32], lo2, hi2, m2)
-        for l1 in range(5):
-            for l2 in range(5):
-                xi[5 * l1 + l2] = m1[l1] * m2[l2]
         theta = s[24 + 25 * i:49 + 25 * i]
         f_hat = 0.0
-        for q in range(25):
-            psi[q] = xi[q] - xi[24 - q]
-            f_hat += theta[q] * psi[q]
+        for l1 in range(5):
+            for l2 in range(5):
+                q = 5 * l1 + l2
+                psi[q] = m1[l1] * m2[l2] - m1[4 - l1] * m2[4 - l2]
+                f_hat += theta[q] * psi[q]
         u_f = f_hat * inv_alpha
         ui = vi * inv_alpha + u_f
         s[3 + i] = s[3 + i] + (e[i] - w * s[3 + i]) * dt
@@ -238,7 +241,7 @@ class MFAFLCController(KernelController):
 
     def state_size(self, dt: float) -> int:
         """Length of the state vector (see `mfaflc_step`)."""
-        return S_FIXED + 4 * self._window(dt)
+        return S_FIXED + 4 * self._window(dt) + S_WORK
 
     def _views(self) -> None:
         S = self._S
