@@ -79,6 +79,11 @@ mfaflc_node:
     fuzzy_washout: 2.0
     # outermost centre of x2 = e [m/s]: the corner velocities of the paper's roads
     fuzzy_err_range: 0.05
+    # rule-base inputs: error (washed-out int e, e); suspension (deflection, its rate) earns
+    # >= 10 % on every road at theta_max 12 but lifts the light car's wheel (docs/controllers.md)
+    fuzzy_inputs: error
+    # low-pass [Hz] on the suspension inputs; 0 = off (3 Hz keeps the tyre, loses the gain)
+    fuzzy_input_hz: 0.0
     # Gaussian width / centre spacing: 0.5, neighbours cross at exp(-1/2) = 0.61
     fuzzy_sigma_ratio: 0.5
     # band limit [Hz] of the fractional differentiator; without it k > 0.5 chatters at 1 kHz

@@ -41,10 +41,10 @@ from .fractional import ShortMemoryGL, gl_push
 from .fuzzy import FuzzyBasis, gaussian_sets, normalized_grades
 from .pid import travel_params, travel_values
 
-P_FIXED = 42
-"""Parameter vector: 42 scalars (see `mfaflc_step`), then the GL weights (2 L)."""
-S_FIXED = 74
-"""State vector: 74 scalars (see `mfaflc_step`), then the GL ring buffer (2 L x 2), then the
+P_FIXED = 44
+"""Parameter vector: 44 scalars (see `mfaflc_step`), then the GL weights (2 L)."""
+S_FIXED = 76
+"""State vector: 76 scalars (see `mfaflc_step`), then the GL ring buffer (2 L x 2), then the
 work area (`S_WORK`)."""
 S_WORK = 45
 """Per-step work arrays of `mfaflc_step`, kept in the state so that a step allocates nothing."""
@@ -72,16 +72,20 @@ def mfaflc_step(p, s, m, dt, u):
 
     p = [1/alpha, force_limit, travel on, start, rate, k, a, eta1, eta2, 1/phi, theta_max,
     nu dt, gamma dt, low-pass gain, washout w, g1, g2, lo1, lo2, hi1, hi2, L, scaled centres
-    (10), ESO matrix (10), GL weights (2 L)];
+    (10), ESO matrix (10), fuzzy inputs (0: washed-out int e and e, 1: deflection and its
+    rate), their low-pass gain, GL weights (2 L)];
     s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), GL position, s (2),
-    f_hat (2), u_f (2), theta (2 x 25), GL ring buffer (2 L x 2), work (S_WORK)]; the work
-    area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5), psi (25)) carries
+    f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), GL ring buffer
+    (2 L x 2), work (S_WORK)]; with suspension inputs x1 holds the filtered deflection.  The
+    work area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5), psi (25)) carries
     nothing from one step to the next.
     """
     inv_alpha, lim = p[0], p[1]
     k, a, eta1, eta2, inv_phi = p[5], p[6], p[7], p[8], p[9]
     theta_max, nudt, gdt, lp, w = p[10], p[11], p[12], p[13], p[14]
     L = int(p[21])
+    suspension_inputs = p[42] != 0.0
+    lpf = p[43]
     first = s[0] == 0.0
     if first:
         s[0] = 1.0
@@ -133,8 +137,18 @@ def mfaflc_step(p, s, m, dt, u):
         vi += eta2 * sat
         # fuzzy compensator (20)-(22) on x = (washed-out int e, e), odd regressor
         # psi(x) = xi(x) - xi(-x): the centres are symmetric, so xi(-x) is xi reversed
-        normalized_grades(s[3 + i], g1, p[22:27], lo1, hi1, m1)
-        normalized_grades(e[i], g2, p[27:32], lo2, hi2, m2)
+        if suspension_inputs:   # x1 holds the filtered deflection, s[74 + i] its rate
+            if first:
+                s[3 + i] = m[6 + i]
+                s[74 + i] = m[8 + i]
+            else:
+                s[3 + i] += lpf * (m[6 + i] - s[3 + i])
+                s[74 + i] += lpf * (m[8 + i] - s[74 + i])
+            normalized_grades(s[3 + i], g1, p[22:27], lo1, hi1, m1)
+            normalized_grades(s[74 + i], g2, p[27:32], lo2, hi2, m2)
+        else:
+            normalized_grades(s[3 + i], g1, p[22:27], lo1, hi1, m1)
+            normalized_grades(e[i], g2, p[27:32], lo2, hi2, m2)
         theta = s[24 + 25 * i:49 + 25 * i]
         f_hat = 0.0
         for l1 in range(5):
@@ -144,7 +158,8 @@ def mfaflc_step(p, s, m, dt, u):
                 f_hat += theta[q] * psi[q]
         u_f = f_hat * inv_alpha
         ui = vi * inv_alpha + u_f
-        s[3 + i] = s[3 + i] + (e[i] - w * s[3 + i]) * dt
+        if not suspension_inputs:
+            s[3 + i] = s[3 + i] + (e[i] - w * s[3 + i]) * dt
         gain = gdt * si
         if abs(ui) > lim:
             if si * ui > 0.0:   # saturated in the direction s asks for: freeze
@@ -196,7 +211,8 @@ class MFAFLCController(KernelController):
 
     def __init__(self, alpha, eso_bandwidth, lam, k, a, eta1, eta2, phi, gamma, theta_max,
                  e_mod, int_range, err_range, sigma_ratio, memory, force_limit=2500.0,
-                 travel_protection=None, fo_filter_hz=0.0, washout=2.0):
+                 travel_protection=None, fo_filter_hz=0.0, washout=2.0, fuzzy_inputs=0,
+                 fuzzy_input_hz=0.0):
         if not 1.0 < lam < 2.0:
             raise ValueError(f'lambda = {lam!r}: expected 1 < lambda < 2 (eq. 19)')
         self.alpha = float(alpha)
@@ -204,6 +220,8 @@ class MFAFLCController(KernelController):
         self.eta1, self.eta2, self.phi = float(eta1), float(eta2), float(phi)
         self.gamma, self.theta_max, self.e_mod = float(gamma), float(theta_max), float(e_mod)
         self.washout = float(washout)
+        self.fuzzy_inputs = int(fuzzy_inputs)
+        self.fuzzy_input_hz = float(fuzzy_input_hz)
         self.force_limit = float(force_limit)
         self.travel = travel_protection
         self.eso_bandwidth, self.memory = float(eso_bandwidth), float(memory)
@@ -228,6 +246,8 @@ class MFAFLCController(KernelController):
         self.gl = ShortMemoryGL((self.lam - 1.0, self.lam), dt, L, prefill=True)
         lp = (1.0 - np.exp(-2.0 * np.pi * self.fo_filter_hz * dt)
               if self.fo_filter_hz > 0.0 else 1.0)
+        lpf = (1.0 - np.exp(-2.0 * np.pi * self.fuzzy_input_hz * dt)
+               if self.fuzzy_input_hz > 0.0 else 1.0)
         fz = self.fuzzy
         lo1, hi1, lo2, hi2 = fz.bounds
         head = [self._inv_alpha, self.force_limit, *travel_params(self.travel),
@@ -235,7 +255,7 @@ class MFAFLCController(KernelController):
                 self.e_mod * dt, self.gamma * dt, lp, self.washout, fz._g1, fz._g2,
                 lo1, lo2, hi1, hi2, float(L)]
         p = np.concatenate([head, fz._cg1, fz._cg2, self.eso._c.reshape(-1),
-                            self.gl._wrev.reshape(-1)])
+                            [float(self.fuzzy_inputs), lpf], self.gl._wrev.reshape(-1)])
         assert p.size == P_FIXED + 2 * L
         return p
 

@@ -91,6 +91,12 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
               high=1.0e3),
     ParamSpec('fuzzy_err_range', 0.05, 'outermost membership centre of x2 = e [m/s]',
               low=1.0e-6, high=100.0),
+    ParamSpec('fuzzy_inputs', 'error', 'inputs of the fuzzy rule base: error = (washed-out '
+              'int(e) [m], e [m/s]); suspension = (deflection d [m], its rate [m/s]); the two '
+              'ranges above are the outermost centres of x1 and x2', kind='string',
+              choices=('error', 'suspension')),
+    ParamSpec('fuzzy_input_hz', 0.0, 'corner frequency [Hz] of a first-order low-pass on the '
+              'suspension inputs of the rule base; 0 = off', low=0.0, high=500.0),
     ParamSpec('fuzzy_sigma_ratio', 0.5, 'Gaussian width / centre spacing [no unit]',
               low=0.05, high=10.0),
     ParamSpec('fo_filter_hz', 50.0, 'corner frequency [Hz] of a first-order low-pass on sig(e)^a '
@@ -147,7 +153,8 @@ def _mfaflc(values):
         v['eta1'], v['eta2'], v['boundary_layer'], v['gamma'], v['theta_max'],
         v['e_modification'], v['fuzzy_int_range'], v['fuzzy_err_range'],
         v['fuzzy_sigma_ratio'], v['gl_memory'], v['force_limit'], _travel(v),
-        v['fo_filter_hz'], v['fuzzy_washout'])
+        v['fo_filter_hz'], v['fuzzy_washout'], int(v['fuzzy_inputs'] == 'suspension'),
+        v['fuzzy_input_hz'])
 
 
 CONTROLLERS: dict[str, ControllerEntry] = {
