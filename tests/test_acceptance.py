@@ -223,17 +223,43 @@ def test_fuzzy_part_earns_its_name_on_the_sine(runs):
 
 def test_fuzzy_part_helps_on_the_bump_and_the_random_road(runs):
     """The fuzzy part lowers the bump's RMS heave acceleration and settling time, and the
-    random road's RMS heave and pitch in every seed (issue 10 asked >= 10 % on RMS heave:
-    not reached, see docs/controllers.md section 5.5)."""
+    random road's RMS heave and pitch in every seed.  Issue 10 asked >= 10 % on RMS heave; the
+    default reaches +1.9 % on the bump and +1.0 ... +2.5 % on the random road (asserted: 1.5 %
+    and 0.8 %); docs/controllers.md section 5.5.1 shows what binds (the light car's tyre)."""
     on, off = _nominal(runs.get('bump', 'mfaflc')), _nominal(runs.get('bump', 'mfaflc',
                                                                        **FUZZY_OFF))
-    assert off['heave_acc_rms_mps2'] > on['heave_acc_rms_mps2']
+    assert off['heave_acc_rms_mps2'] >= 1.015 * on['heave_acc_rms_mps2']
     assert off['settling_time_s'] > on['settling_time_s']
     n = len(SEEDS)
-    for key in ('heave_acc_rms_mps2', 'pitch_acc_rms_radps2'):
+    for key, share in (('heave_acc_rms_mps2', 1.008), ('pitch_acc_rms_radps2', 1.0)):
         on_r = _values(runs.get('random', 'mfaflc')[:n], key)
         off_r = _values(runs.get('random', 'mfaflc', **FUZZY_OFF)[:n], key)
-        assert np.all(off_r > on_r), (key, np.round(off_r / on_r, 3))
+        assert np.all(off_r > share * on_r), (key, np.round(off_r / on_r, 3))
+
+
+SUSPENSION = {'fuzzy_inputs': 'suspension', 'theta_max': 12.0, 'fuzzy_int_range': 0.05,
+              'fuzzy_err_range': 1.0}
+"""The rule base over suspension states (docs/controllers.md section 5.5.1)."""
+
+
+def test_suspension_rule_base_earns_ten_percent_on_every_road_and_lifts_the_light_wheel(runs):
+    """With the rule base over (d, d'), gamma = 0 (theta(0) = 0) is >= 10 % worse on the sine's
+    steady-state peak pitch rate, the bump's RMS heave and the random road's RMS heave of
+    every seed (nominal car), with sine <= 0.30 deg/s and bump settling <= 0.87 s; and the
+    reason it is not the default: a wheel lifts on the random road (tyre load > static)."""
+    off = {**SUSPENSION, 'gamma': 0.0}
+    n = len(SEEDS)
+    for road, key in (('sine', 'ss_pitch_rate_peak_degps'), ('bump', 'heave_acc_rms_mps2'),
+                      ('random', 'heave_acc_rms_mps2')):
+        k = n if road == 'random' else 1
+        on_v = _values(runs.get(road, 'mfaflc', **SUSPENSION)[:k], key)
+        off_v = _values(runs.get(road, 'mfaflc', **off)[:k], key)
+        assert np.all(off_v >= 1.10 * on_v), (road, np.round(off_v / on_v, 3))
+    assert _nominal(runs.get('sine', 'mfaflc', **SUSPENSION))['ss_pitch_rate_peak_degps'] <= 0.30
+    assert _nominal(runs.get('bump', 'mfaflc', **SUSPENSION))['settling_time_s'] <= 0.87
+    tyre = [max(m['tyre_load_ratio_front'], m['tyre_load_ratio_rear'])
+            for m in runs.get('random', 'mfaflc', **SUSPENSION)]
+    assert max(tyre) > 1.0, max(tyre)
 
 
 @pytest.mark.parametrize('road, key', [('sine', 'ss_pitch_rate_peak_degps'),
