@@ -405,3 +405,28 @@ def test_mfaflc_step_allocates_nothing():
     allocs = json.loads(res.stdout.splitlines()[-1])
     assert allocs['passive'] < 100, allocs
     assert allocs['mfaflc'] <= allocs['passive'], allocs
+
+
+def test_mfaflc_suspension_inputs_learn_on_deflection_not_error():
+    """fuzzy_inputs = 1: the rule base reads (d, d') through the input low-pass, not (x1, e).
+    At d = d' = 0 the odd regressor is 0, so nothing is learned whatever the error; with a
+    deflection the consequents move, and x1 follows d with the first-order filter's lag."""
+    dt, hz = 1e-3, 5.0
+    y = np.array([0.02, -0.01])
+    still = _mfaflc(gamma=1.0e4, fuzzy_inputs=1, fuzzy_input_hz=hz)
+    for k in range(200):
+        still.update(k * dt, meas(y), dt)
+    assert np.abs(still.theta).max() < 1e-12 and np.abs(still.f_hat).max() < 1e-12  # rounding
+    error_inputs = _mfaflc(gamma=1.0e4)
+    for k in range(200):
+        error_inputs.update(k * dt, meas(y), dt)
+    assert np.abs(error_inputs.theta).max() > 1e-3
+    moved = _mfaflc(gamma=1.0e4, fuzzy_inputs=1, fuzzy_input_hz=hz)
+    moved.update(0.0, meas(y), dt)
+    d = np.array([0.01, -0.02])
+    n = 100
+    for k in range(1, n + 1):
+        moved.update(k * dt, meas(y, defl=d, defl_rate=0.5 * d), dt)
+    lag = (1.0 - (1.0 - np.exp(-2.0 * np.pi * hz * dt))) ** n
+    np.testing.assert_allclose(moved.x1, d * (1.0 - lag), rtol=1e-12)
+    assert np.abs(moved.theta).max() > 1e-3
