@@ -41,10 +41,10 @@ from .fractional import ShortMemoryGL, gl_push
 from .fuzzy import FuzzyBasis, gaussian_sets, normalized_grades
 from .pid import travel_params, travel_values
 
-P_FIXED = 48
-"""Parameter vector: 48 scalars (see `mfaflc_step`), then the GL weights (2 L)."""
-S_FIXED = 82
-"""State vector: 82 scalars (see `mfaflc_step`), then the GL ring buffer (2 L x 2), then the
+P_FIXED = 44
+"""Parameter vector: 44 scalars (see `mfaflc_step`), then the GL weights (2 L)."""
+S_FIXED = 76
+"""State vector: 76 scalars (see `mfaflc_step`), then the GL ring buffer (2 L x 2), then the
 work area (`S_WORK`)."""
 S_WORK = 45
 """Per-step work arrays of `mfaflc_step`, kept in the state so that a step allocates nothing."""
@@ -73,11 +73,9 @@ def mfaflc_step(p, s, m, dt, u):
     p = [1/alpha, force_limit, travel on, start, rate, k, a, eta1, eta2, 1/phi, theta_max,
     nu dt, gamma dt, low-pass gain, washout w, g1, g2, lo1, lo2, hi1, hi2, L, scaled centres
     (10), ESO matrix (10), fuzzy inputs (0: washed-out int e and e, 1: deflection and its
-    rate), their low-pass gain, lift-off guard (low-pass gain, 1 / h0, envelope decay), c_g,
-    GL weights (2 L)];
+    rate), their low-pass gain, GL weights (2 L)];
     s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), GL position, s (2),
-    f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), guard low-pass of the
-    deflection rate (2), guard envelope (2), low-pass of the wheel rate (2), GL ring buffer
+    f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), GL ring buffer
     (2 L x 2), work (S_WORK)]; with suspension inputs x1 holds the filtered deflection.  The
     work area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5), psi (25)) carries
     nothing from one step to the next.
@@ -88,7 +86,6 @@ def mfaflc_step(p, s, m, dt, u):
     L = int(p[21])
     suspension_inputs = p[42] != 0.0
     lpf = p[43]
-    glp, inv_h0, gdecay, c_g = p[44], p[45], p[46], p[47]
     first = s[0] == 0.0
     if first:
         s[0] = 1.0
@@ -159,22 +156,8 @@ def mfaflc_step(p, s, m, dt, u):
                 q = 5 * l1 + l2
                 psi[q] = m1[l1] * m2[l2] - m1[4 - l1] * m2[4 - l2]
                 f_hat += theta[q] * psi[q]
-        if inv_h0 != 0.0:   # lift-off guard: shrink u_f while the wheel-hop band is active
-            if first:
-                s[76 + i] = m[8 + i]
-            else:
-                s[76 + i] += glp * (m[8 + i] - s[76 + i])
-            s[78 + i] = max(abs(m[8 + i] - s[76 + i]) * inv_h0, s[78 + i] * gdecay)
-            f_hat /= 1.0 + s[78 + i] * s[78 + i]
         u_f = f_hat * inv_alpha
         ui = vi * inv_alpha + u_f
-        if c_g != 0.0:   # groundhook on the high-passed wheel rate y - d', known to the ESO
-            wr = m[2 + i] - m[8 + i]
-            if first:
-                s[80 + i] = wr
-            else:
-                s[80 + i] += glp * (wr - s[80 + i])
-            ui += c_g * (wr - s[80 + i])
         if not suspension_inputs:
             s[3 + i] = s[3 + i] + (e[i] - w * s[3 + i]) * dt
         gain = gdt * si
@@ -229,8 +212,7 @@ class MFAFLCController(KernelController):
     def __init__(self, alpha, eso_bandwidth, lam, k, a, eta1, eta2, phi, gamma, theta_max,
                  e_mod, int_range, err_range, sigma_ratio, memory, force_limit=2500.0,
                  travel_protection=None, fo_filter_hz=0.0, washout=2.0, fuzzy_inputs=0,
-                 fuzzy_input_hz=0.0, guard_hz=0.0, guard_rate=0.0, guard_release=10.0,
-                 groundhook=0.0):
+                 fuzzy_input_hz=0.0):
         if not 1.0 < lam < 2.0:
             raise ValueError(f'lambda = {lam!r}: expected 1 < lambda < 2 (eq. 19)')
         self.alpha = float(alpha)
@@ -240,9 +222,6 @@ class MFAFLCController(KernelController):
         self.washout = float(washout)
         self.fuzzy_inputs = int(fuzzy_inputs)
         self.fuzzy_input_hz = float(fuzzy_input_hz)
-        self.guard_hz, self.guard_rate = float(guard_hz), float(guard_rate)
-        self.guard_release = float(guard_release)
-        self.groundhook = float(groundhook)
         self.force_limit = float(force_limit)
         self.travel = travel_protection
         self.eso_bandwidth, self.memory = float(eso_bandwidth), float(memory)
@@ -269,10 +248,6 @@ class MFAFLCController(KernelController):
               if self.fo_filter_hz > 0.0 else 1.0)
         lpf = (1.0 - np.exp(-2.0 * np.pi * self.fuzzy_input_hz * dt)
                if self.fuzzy_input_hz > 0.0 else 1.0)
-        glp = (1.0 - np.exp(-2.0 * np.pi * self.guard_hz * dt)
-               if self.guard_hz > 0.0 else 1.0)
-        guard = [glp, 1.0 / self.guard_rate if self.guard_rate > 0.0 else 0.0,
-                 float(np.exp(-self.guard_release * dt)), self.groundhook]
         fz = self.fuzzy
         lo1, hi1, lo2, hi2 = fz.bounds
         head = [self._inv_alpha, self.force_limit, *travel_params(self.travel),
@@ -280,7 +255,7 @@ class MFAFLCController(KernelController):
                 self.e_mod * dt, self.gamma * dt, lp, self.washout, fz._g1, fz._g2,
                 lo1, lo2, hi1, hi2, float(L)]
         p = np.concatenate([head, fz._cg1, fz._cg2, self.eso._c.reshape(-1),
-                            [float(self.fuzzy_inputs), lpf], guard, self.gl._wrev.reshape(-1)])
+                            [float(self.fuzzy_inputs), lpf], self.gl._wrev.reshape(-1)])
         assert p.size == P_FIXED + 2 * L
         return p
 

@@ -97,15 +97,6 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
               choices=('error', 'suspension')),
     ParamSpec('fuzzy_input_hz', 0.0, 'corner frequency [Hz] of a first-order low-pass on the '
               'suspension inputs of the rule base; 0 = off', low=0.0, high=500.0),
-    ParamSpec('liftoff_guard_rate', 0.0, 'lift-off guard h0 [m/s]: the fuzzy force is divided '
-              'by 1 + (E / h0)^2, E the envelope of the deflection rate above '
-              'liftoff_guard_hz (the wheel-hop band); 0 = off', low=0.0, high=100.0),
-    ParamSpec('liftoff_guard_hz', 5.0, 'corner frequency [Hz] of the high-pass on the '
-              'deflection rate that the lift-off guard watches', low=0.01, high=500.0),
-    ParamSpec('liftoff_guard_release', 10.0, 'decay rate [1/s] of the lift-off guard\'s '
-              'envelope', low=0.0, high=1.0e4),
-    ParamSpec('groundhook', 0.0, 'groundhook gain c_g [N s/m]: u += c_g (y - d\'), the wheel '
-              'rate, damping wheel hop; the ESO is told of it; 0 = off', low=-1.0e5, high=1.0e5),
     ParamSpec('fuzzy_sigma_ratio', 0.5, 'Gaussian width / centre spacing [no unit]',
               low=0.05, high=10.0),
     ParamSpec('fo_filter_hz', 50.0, 'corner frequency [Hz] of a first-order low-pass on sig(e)^a '
@@ -163,8 +154,7 @@ def _mfaflc(values):
         v['e_modification'], v['fuzzy_int_range'], v['fuzzy_err_range'],
         v['fuzzy_sigma_ratio'], v['gl_memory'], v['force_limit'], _travel(v),
         v['fo_filter_hz'], v['fuzzy_washout'], int(v['fuzzy_inputs'] == 'suspension'),
-        v['fuzzy_input_hz'], v['liftoff_guard_hz'], v['liftoff_guard_rate'],
-        v['liftoff_guard_release'], v['groundhook'])
+        v['fuzzy_input_hz'])
 
 
 CONTROLLERS: dict[str, ControllerEntry] = {
