@@ -370,3 +370,63 @@ def test_gains_are_runtime_settable_and_the_force_limit_is_not():
     for entry in registry.CONTROLLERS.values():
         for spec in entry.parameters:
             assert spec.read_only == (spec.name == 'force_limit'), (entry.name, spec.name)
+
+
+_ALLOCS = '''
+import json
+from numba.core.runtime import rtsys
+from halfcar_bringup.graph import run_graph
+from halfcar_bringup.scenarios import RunSpec, build
+out = {}
+for c in ('passive', 'mfaflc'):
+    run_graph(*build(RunSpec(c, 'random', 1.0))[:3], 0.1, None)
+    road, plant, ctrl, _, _ = build(RunSpec(c, 'random', 3.0))
+    before = rtsys.get_allocation_stats().alloc
+    run_graph(road, plant, ctrl, 2.0, None)
+    out[c] = rtsys.get_allocation_stats().alloc - before
+print(json.dumps(out))
+'''
+
+
+def test_mfaflc_step_allocates_nothing():
+    """The compiled MFAFLC step keeps its work arrays in the state: over 2000 steps of the
+    compiled graph it makes no more NRT allocations than the passive car (nine a step before)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from halfcar_plant import jit
+
+    if not jit.COMPILED:
+        pytest.skip('kernels not compiled')
+    res = subprocess.run([sys.executable, '-c', _ALLOCS], capture_output=True, text=True,
+                         env=dict(os.environ, NUMBA_NRT_STATS='1'), check=True)
+    allocs = json.loads(res.stdout.splitlines()[-1])
+    assert allocs['passive'] < 100, allocs
+    assert allocs['mfaflc'] <= allocs['passive'], allocs
+
+
+def test_mfaflc_suspension_inputs_learn_on_deflection_not_error():
+    """fuzzy_inputs = 1: the rule base reads (d, d') through the input low-pass, not (x1, e).
+    At d = d' = 0 the odd regressor is 0, so nothing is learned whatever the error; with a
+    deflection the consequents move, and x1 follows d with the first-order filter's lag."""
+    dt, hz = 1e-3, 5.0
+    y = np.array([0.02, -0.01])
+    still = _mfaflc(gamma=1.0e4, fuzzy_inputs=1, fuzzy_input_hz=hz)
+    for k in range(200):
+        still.update(k * dt, meas(y), dt)
+    assert np.abs(still.theta).max() < 1e-12 and np.abs(still.f_hat).max() < 1e-12  # rounding
+    error_inputs = _mfaflc(gamma=1.0e4)
+    for k in range(200):
+        error_inputs.update(k * dt, meas(y), dt)
+    assert np.abs(error_inputs.theta).max() > 1e-3
+    moved = _mfaflc(gamma=1.0e4, fuzzy_inputs=1, fuzzy_input_hz=hz)
+    moved.update(0.0, meas(y), dt)
+    d = np.array([0.01, -0.02])
+    n = 100
+    for k in range(1, n + 1):
+        moved.update(k * dt, meas(y, defl=d, defl_rate=0.5 * d), dt)
+    lag = (1.0 - (1.0 - np.exp(-2.0 * np.pi * hz * dt))) ** n
+    np.testing.assert_allclose(moved.x1, d * (1.0 - lag), rtol=1e-12)
+    assert np.abs(moved.theta).max() > 1e-3
