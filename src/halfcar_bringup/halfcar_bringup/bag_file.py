@@ -131,11 +131,28 @@ class BagFile:
     def add_block(self, data: bytes, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
                   start: int, end: int) -> None:
         """Message records `data` with their per-channel (log times, offsets in `data`)."""
+        self._count(index, start, end)
+        self.writer.add_block(data, index, start, end)
+        self._chunk_written()
+
+    def reserve(self, nbytes: int) -> np.ndarray:
+        """`nbytes` (uint8) of the chunk being filled, for message records; then `add_reserved`."""
+        return self.writer.reserve(nbytes)
+
+    def add_reserved(self, nbytes: int, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
+                     start: int, end: int) -> None:
+        """The records filled after `reserve`, with their per-channel (log times, offsets)."""
+        self._count(index, start, end)
+        self.writer.add_reserved(nbytes, index, start, end)
+        self._chunk_written()
+
+    def _count(self, index, start: int, end: int) -> None:
         for cid, (t, _) in index.items():
             self.topics[cid]['message_count'] += len(t)
         self._start = start if self._start is None else min(self._start, start)
         self._end = end if self._end is None else max(self._end, end)
-        self.writer.add_block(data, index, start, end)
+
+    def _chunk_written(self) -> None:
         chunks = self.writer.chunk_count
         if chunks != self._chunks:  # a finished chunk reaches the OS (a hard kill keeps it)
             self._chunks = chunks

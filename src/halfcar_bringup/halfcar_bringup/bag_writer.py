@@ -6,8 +6,10 @@ payloads byte-identical to rosbags' ``serialize_cdr``, zstd chunks with
 CRCs, message and chunk indexes, a summary, the ``rosbag2`` metadata record,
 QoS and ``topic_type_hash`` in the channel metadata, log time = publish time
 = header stamp. The MCAP structure is written by `mcap.writer.Writer`
-(`bag_file`); the messages of a block of steps are laid out by numpy in one
-structured array (`_StepLayout`), with no Python per message. Where the bag
+(`bag_file`); the messages of a block of steps are serialised by numpy
+straight into the chunk buffer, viewed as an array of `bag_layout.StepLayout`'s
+structured dtype (one template copy per step, then one strided assignment per
+field), with no Python per message. Where the bag
 goes and when it replaces an old one is `bag_dir.BagTarget`'s business.
 """
 
@@ -180,17 +182,40 @@ class BagRecorder:
 
     def _write_steps(self, bag: BagFile, block: RunData) -> None:
         lay = self._layout
-        arr, ns = lay.fill(block)
-        b = len(arr)
+        ns, values = _columns(lay, block)
+        sec, nsec = np.divmod(ns, 1_000_000_000)
+        b = len(ns)
         i = 0
         while i < b:
             room = max(1, (self._chunk_size - bag.pending) // lay.size + 1)
             j = min(b, i + room)
+            out = bag.reserve((j - i) * lay.size)
+            out.reshape(j - i, lay.size)[:] = lay.template
+            arr = out.view(lay.dtype)
+            for k in range(lay.n_topics):
+                arr[f'log{k}'] = ns[i:j]
+                arr[f'pub{k}'] = ns[i:j]
+                arr[f'sec{k}'] = sec[i:j]
+                arr[f'nsec{k}'] = nsec[i:j]
+            for name, v in values:
+                arr[name] = v[i:j]
             steps = np.arange(j - i, dtype=np.uint64) * np.uint64(lay.size)
             t = ns[i:j].astype(np.uint64)
             index = {cid: (t, steps + np.uint64(off)) for cid, off in lay.record_offsets}
-            bag.add_block(arr[i:j].view(np.uint8), index, int(ns[i:j].min()), int(ns[i:j].max()))
+            bag.add_reserved(len(out), index, int(ns[i:j].min()), int(ns[i:j].max()))
             i = j
         self.steps += b
 
 
+def _columns(lay: StepLayout, block: RunData) -> tuple[np.ndarray, list]:
+    """Stamps [ns] of `block` and its (dtype field, values) pairs, shapes checked."""
+    t = np.asarray(block.t, dtype=float)
+    b = t.shape[0] if t.ndim == 1 else -1
+    values = []
+    for name, src, width in lay.values:
+        v = getattr(block, src)
+        if np.shape(v) != ((b,) if width == 1 else (b, width)):
+            raise ValueError(f'BagRecorder records one vehicle: block.{src} must have shape '
+                             f'{(b,) if width == 1 else (b, width)}, not {np.shape(v)}')
+        values.append((name, v))
+    return np.round(t * 1e9).astype(np.int64), values

@@ -4,9 +4,11 @@
 channels, metadata records, zstd chunks with their CRCs, message indexes,
 chunk indexes, statistics, summary offsets and the footer CRC. Its public
 `add_message` costs several microseconds per message in Python, so
-`BlockWriter` adds one more entry point, `add_block`: message records
-already serialised (by numpy, in the recorder) plus their message index as
-arrays. It reaches into the writer's chunk builder and statistics (private
+`BlockWriter` adds entry points for blocks: `add_block` takes message
+records already serialised plus their message index as arrays; `reserve` +
+`add_reserved` let the recorder serialise straight into the chunk buffer
+(no intermediate copy, no join). Each chunk is built in one of two reused byte buffers
+(the other is being compressed). It reaches into the writer's chunk builder and statistics (private
 in mcap 1.x); when those are not there (another mcap version), it falls
 back to `add_message` record by record: slower, the same messages.
 Schemas and channels are written before the first chunk, outside it, so a
@@ -54,9 +56,16 @@ class _ArrayIndex:
 
 
 class _BlockChunkBuilder(ChunkBuilder):
-    """The writer's chunk builder, holding records as byte pieces and indexes as arrays."""
+    """The writer's chunk builder: records in a reused byte buffer, indexes as arrays.
 
-    def __init__(self) -> None:  # noqa: D107 - the parent's attributes, kept in arrays
+    Two buffers alternate: `end` hands out a view of the current one and
+    `reset` switches to the other, whose chunk the writer has written by then
+    (`BlockWriter` drains the chunk in flight before it finalises the next).
+    """
+
+    def __init__(self, capacity: int = 0) -> None:  # noqa: D107 - see the class
+        self._buffers = [np.empty(capacity, np.uint8), np.empty(capacity, np.uint8)]
+        self._current = 0
         self.reset()
 
     @property
@@ -69,15 +78,23 @@ class _BlockChunkBuilder(ChunkBuilder):
                                  np.concatenate([o for _, o in parts]))
                 for cid, parts in sorted(self._index.items())}
 
-    def end(self) -> bytes:
-        return b''.join(self._pieces)
+    def end(self) -> memoryview:
+        return memoryview(self._buffers[self._current])[:self._size]
+
+    def reserve(self, nbytes: int) -> np.ndarray:
+        """The next `nbytes` of the buffer (uint8), to be filled, then `add_reserved`."""
+        need = self._size + nbytes
+        buf = self._buffers[self._current]
+        if need > len(buf):
+            grown = np.empty(max(need, 2 * len(buf)), np.uint8)
+            grown[:self._size] = buf[:self._size]
+            self._buffers[self._current] = buf = grown
+        return buf[self._size:need]
 
     def _append_record(self, record) -> None:
         rb = RecordBuilder()
         record.write(rb)
-        data = rb.end()
-        self._pieces.append(data)
-        self._size += len(data)
+        self.add_block(rb.end(), {}, 0, 0, 0)
 
     def add_channel(self, channel) -> None:
         self._append_record(channel)
@@ -94,11 +111,18 @@ class _BlockChunkBuilder(ChunkBuilder):
 
     def add_block(self, data, index, start: int, end: int, n: int) -> None:
         """Append records `data` (bytes-like); `index` maps channel -> (log times, offsets)."""
+        view = memoryview(data).cast('B')
+        self.reserve(view.nbytes)[:] = np.frombuffer(view, np.uint8)
+        self.add_reserved(view.nbytes, index, start, end, n)
+
+    def add_reserved(self, nbytes: int, index, start: int, end: int, n: int) -> None:
+        """Take the `nbytes` filled after `reserve` as records, with their `index`."""
         base = np.uint64(self._size)
-        self._pieces.append(data)
-        self._size += memoryview(data).nbytes
+        self._size += nbytes
         for cid, (t, off) in index.items():
             self._index.setdefault(cid, []).append((t, off.astype(np.uint64) + base))
+        if n == 0:
+            return
         if self.num_messages == 0:
             self.message_start_time, self.message_end_time = start, end
         else:
@@ -107,7 +131,7 @@ class _BlockChunkBuilder(ChunkBuilder):
         self.num_messages += n
 
     def reset(self) -> None:
-        self._pieces: list = []
+        self._current = 1 - getattr(self, '_current', 1)
         self._size = 0
         self._index: dict[int, list] = {}
         self.message_start_time = 0
@@ -127,7 +151,7 @@ class BlockWriter(Writer):
         self._pool = None
         self.written_chunks = 0
         if self.bulk:
-            self._Writer__chunk_builder = _BlockChunkBuilder()
+            self._Writer__chunk_builder = _BlockChunkBuilder(chunk_size + (64 << 10))
             self._zstd = (zstandard.ZstdCompressor(level=level)
                           if compression == CompressionType.ZSTD else None)
             if pipeline:
@@ -243,10 +267,27 @@ class BlockWriter(Writer):
     def add_block(self, data: bytes, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
                   start: int, end: int) -> None:
         """Add the message records `data` with their `index` (log times, offsets in `data`)."""
-        n = sum(len(t) for t, _ in index.values())
         if not self.bulk:
             self._add_one_by_one(data)
             return
+        view = memoryview(data).cast('B')
+        self.reserve(view.nbytes)[:] = np.frombuffer(view, np.uint8)
+        self.add_reserved(view.nbytes, index, start, end)
+
+    def reserve(self, nbytes: int) -> np.ndarray:
+        """`nbytes` (uint8) to fill with message records, then pass to `add_reserved`."""
+        if not self.bulk:
+            self._reserved = np.empty(nbytes, np.uint8)
+            return self._reserved
+        return self._Writer__chunk_builder.reserve(nbytes)
+
+    def add_reserved(self, nbytes: int, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
+                     start: int, end: int) -> None:
+        """Add the `nbytes` of records filled after `reserve`, with their `index`."""
+        if not self.bulk:
+            self._add_one_by_one(self._reserved[:nbytes].tobytes())
+            return
+        n = sum(len(t) for t, _ in index.values())
         st = self._Writer__statistics
         st.message_start_time = start if st.message_count == 0 else min(
             st.message_start_time, start)
@@ -254,7 +295,7 @@ class BlockWriter(Writer):
         for cid, (t, _) in index.items():
             st.channel_message_counts[cid] += len(t)
         st.message_count += n
-        self._Writer__chunk_builder.add_block(data, index, start, end, n)
+        self._Writer__chunk_builder.add_reserved(nbytes, index, start, end, n)
         self._Writer__maybe_finalize_chunk()
 
     def _add_one_by_one(self, data: bytes) -> None:
