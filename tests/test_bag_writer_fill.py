@@ -50,3 +50,13 @@ def test_payloads_of_random_values_equal_the_serializer_across_chunks(tmp_path):
             assert message.data == bagio.serialize(rel, int(ns[k]), rows[rel][k]), (rel, k)
             seen[rel] += 1
     assert set(seen.values()) == {len(ns)}
+
+
+def test_the_fast_crc_is_zlibs_crc32():
+    import zlib
+
+    from halfcar_bringup.mcap_blocks import crc32
+
+    data = np.random.default_rng(2).integers(0, 256, 100_003, dtype=np.uint8).tobytes()
+    assert crc32(data) == zlib.crc32(data)
+    assert crc32(data[5000:], crc32(data[:5000])) == zlib.crc32(data)
