@@ -31,6 +31,7 @@ import json
 import os
 import shlex
 import tempfile
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -497,6 +498,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = old_show
 
 
+QUICK_EXIT_COMMANDS = ('run', 'metrics', 'replay', 'recover')
+"""Commands after which the console script leaves by ``os._exit`` (`entry`)."""
+
+
+def entry() -> None:
+    """The ``halfcar`` console script: `main`, then the exit.
+
+    Tearing the interpreter down after a run (numba's and LLVM's objects, the
+    modules) costs 0.3-0.6 s of a 2 s command.  After the commands of
+    `QUICK_EXIT_COMMANDS`, which have closed their bags and files and stopped
+    their threads by the time `main` returns, the process flushes its output
+    and leaves with ``os._exit``; with any other thread alive, or under
+    coverage, it exits normally.
+    """
+    status = main()
+    try:
+        command = next((a for a in sys.argv[1:] if not a.startswith('-')), None)
+        if (command in QUICK_EXIT_COMMANDS and threading.active_count() == 1
+                and 'coverage' not in sys.modules):
+            for stream in (sys.stdout, sys.stderr):
+                try:
+                    stream.flush()
+                except (OSError, ValueError):
+                    pass
+            os._exit(status)
+    except KeyboardInterrupt:  # Ctrl-C after the command's own handling: its status stands
+        pass
+    sys.exit(status)
+
+
 def _end_of_loading() -> None:
     """Give SIGINT back its handler; one that came while loading ends the program now."""
     if _previous_sigint is not None:
@@ -509,4 +540,4 @@ def _end_of_loading() -> None:
 _end_of_loading()
 
 if __name__ == '__main__':
-    sys.exit(main())
+    entry()
