@@ -1,7 +1,13 @@
 """Speed and memory of the embedded graph, each as a ratio against a baseline of the same run.
 
-    python benchmarks/bench_graph.py [--seconds S]
+    python benchmarks/bench_graph.py [--seconds S] [--long S] [--repeat R] [--commands-only]
 
+- whole commands (issue 8's targets), warm kernel cache, median of --repeat processes:
+  ``halfcar run --controller mfaflc --road random --duration 600 --no-bag``, the same recorded,
+  and ``halfcar run --controller passive --road random --duration 600`` recorded: wall time,
+  x real time, CPU (user + sys, both threads) and peak RSS of the process; baseline: the same
+  controller's loop uncompiled (NUMBA_DISABLE_JIT=1, a subprocess, 1 s), measured in the same
+  run.
 - real-time factor: simulated seconds per wall second, per controller, recording to a bag;
   baseline: the plant alone stepping the same number of steps (what no controller and no
   recording would cost).
@@ -13,6 +19,10 @@
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import tracemalloc
@@ -65,10 +75,62 @@ def peak_memory(seconds: float) -> int:
     return peak
 
 
+COMMANDS = (('mfaflc', False), ('mfaflc', True), ('passive', True))
+"""(controller, recorded) of the whole commands timed."""
+
+
+def whole_command(controller: str, duration: float, bag: bool, out: str) -> tuple:
+    """One ``halfcar run`` process: (wall [s], CPU user + sys [s], peak RSS [MB])."""
+    exe = os.path.join(os.path.dirname(sys.executable), 'halfcar')
+    cmd = [exe, 'run', '--controller', controller, '--road', 'random', '--duration',
+           str(duration), '--out', out, '--quiet', '--force'] + ([] if bag else ['--no-bag'])
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(f'{" ".join(cmd)} failed with status {proc.returncode}')
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024
+
+
+def whole_commands(duration: float, repeat: int) -> None:
+    """Print issue 8's whole-command figures and the uncompiled reference of the same run."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_kernels import uncompiled_rtf
+
+    with tempfile.TemporaryDirectory() as out:
+        whole_command('mfaflc', 1.0, True, out)   # a warm kernel cache, as the target says
+        slow = {c: statistics.median(uncompiled_rtf(c, 1.0) for _ in range(repeat))
+                for c in sorted({c for c, _ in COMMANDS})}
+        for c, rtf in slow.items():
+            print(f'baseline: the {c} graph uncompiled (NUMBA_DISABLE_JIT=1, 1 s, no sink): '
+                  f'{rtf:.2f}x real time')
+        for controller, bag in COMMANDS:
+            runs = [whole_command(controller, duration, bag, out) for _ in range(repeat)]
+            wall, cpu, rss = (statistics.median(r[i] for r in runs) for i in range(3))
+            what = f'halfcar run --controller {controller} --road random --duration {duration:g}'
+            rtf = duration / wall
+            print(f'{what + ("" if bag else " --no-bag"):78s} {wall:6.2f} s wall = '
+                  f'{rtf:6.1f}x real time ({rtf / slow[controller]:6.1f}x the uncompiled loop)'
+                  f'; CPU {cpu:5.2f} s; peak RSS {rss:5.0f} MB')
+    load = os.getloadavg()
+    print(f'load average during the run: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} '
+          f'({os.cpu_count()} cores)')
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=5.0, help='simulated seconds per run')
+    ap.add_argument('--long', type=float, default=600.0,
+                    help='simulated seconds of the whole commands')
+    ap.add_argument('--repeat', type=int, default=3, help='processes per whole command')
+    ap.add_argument('--commands-only', action='store_true',
+                    help='only the whole commands (not the in-process figures below)')
     args = ap.parse_args()
+    whole_commands(args.long, args.repeat)
+    if args.commands_only:
+        return
     s = args.seconds
 
     base = plant_only(s)
