@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from rosbags.typesys import Stores, get_typestore
 
+from . import bag_wire
 from .rundata import RunData
 from .topics import JOINT_NAMES, STATE_NAMES, TOPICS
 
@@ -68,7 +68,6 @@ def qos_profiles() -> list[dict]:
 QOS_TEXT = yaml.safe_dump(qos_profiles(), default_flow_style=False).strip()
 """The same QoS as the YAML string stored in channel metadata ``offered_qos_profiles``."""
 
-_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _REC = struct.Struct('<BQHIQQ')  # message record head: opcode, length, channel, sequence, times
 
 
@@ -80,16 +79,30 @@ class BagWarning(UserWarning):
     """A bag was read only in part (damage, truncation, incomplete stamps)."""
 
 
+@lru_cache(maxsize=None)
 def typestore():
-    """Return the rosbags typestore used for (de)serialisation (``ROS2_JAZZY``)."""
-    return _TYPESTORE
+    """Return the rosbags typestore used for (de)serialisation (``ROS2_JAZZY``).
+
+    Built on first use (0.1-0.3 s): writing a bag of the seven topics does not need it
+    (`bag_wire`).
+    """
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 @lru_cache(maxsize=None)
 def definition(msgtype: str) -> tuple[str, str]:
     """(full ros2msg definition with its dependencies, RIHS01 type hash) of `msgtype`."""
-    msgdef, _ = _TYPESTORE.generate_msgdef(msgtype, ros_version=2)
-    return msgdef, _TYPESTORE.hash_rihs01(msgtype)
+    if msgtype in bag_wire.DEFINITIONS:
+        return bag_wire.DEFINITIONS[msgtype]
+    return reference_definition(msgtype)
+
+
+def reference_definition(msgtype: str) -> tuple[str, str]:
+    """`definition` computed by rosbags (the reference of `bag_wire.DEFINITIONS`)."""
+    ts = typestore()
+    return ts.generate_msgdef(msgtype, ros_version=2)[0], ts.hash_rihs01(msgtype)
 
 
 def bag_file_name(path: str | Path) -> str:
@@ -106,7 +119,7 @@ def n_values(topic: str) -> int:
 
 
 def _message(topic: str, sec: int, nsec: int, values: list[float]):
-    ts = _TYPESTORE.types
+    ts = typestore().types
     header = ts['std_msgs/msg/Header'](
         stamp=ts['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec),
         frame_id=ACCEL_FRAME_ID if topic == 'body/accel' else JOINT_FRAME_ID)
@@ -131,7 +144,17 @@ def serialize(topic: str, stamp_ns: int, values) -> bytes:
     """
     sec, nsec = divmod(int(stamp_ns), 10**9)
     msg = _message(topic, sec, nsec, [float(v) for v in values])
-    return bytes(_TYPESTORE.serialize_cdr(msg, TOPICS[topic]))
+    return bytes(typestore().serialize_cdr(msg, TOPICS[topic]))
+
+
+SENTINEL_STAMP = (0x5AA5A55A, 0x3A5A5A5A)
+"""(sec, nanosec) of the payload `TopicLayout` searches (nanosec < 1e9)."""
+
+
+def sentinel_payload(topic: str) -> bytes:
+    """`topic`'s payload for `SENTINEL_STAMP` and the sentinel values, through rosbags."""
+    sec, nsec = SENTINEL_STAMP
+    return serialize(topic, sec * 10**9 + nsec, _sentinels(n_values(topic), 1))
 
 
 def _sentinels(n: int, start: int) -> list[float]:
@@ -160,9 +183,9 @@ class TopicLayout:
     """
 
     def __init__(self, topic: str):
-        sec, nsec = 0x5AA5A55A, 0x3A5A5A5A  # nanosec < 1e9
+        sec, nsec = SENTINEL_STAMP
         vals = _sentinels(n_values(topic), 1)
-        payload = serialize(topic, sec * 10**9 + nsec, vals)
+        payload = bag_wire.SENTINEL_PAYLOADS.get(topic) or sentinel_payload(topic)
         self.size = len(payload)
         self.stamp = payload.index(struct.pack('<iI', sec, nsec))
         offsets = []
