@@ -103,6 +103,8 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     run_graph.sh writes) gives the vehicle, the road preset and so its window.
     """
     try:
+        import rosbags  # noqa: F401 - decoding other writers' bags needs its typestore
+
         from .bag_reader import iter_blocks, read_metadata
     except ImportError as err:
         missing = (err.name or '?').split('.')[0]
