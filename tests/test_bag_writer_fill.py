@@ -60,3 +60,15 @@ def test_the_fast_crc_is_zlibs_crc32():
     data = np.random.default_rng(2).integers(0, 256, 100_003, dtype=np.uint8).tobytes()
     assert crc32(data) == zlib.crc32(data)
     assert crc32(data[5000:], crc32(data[:5000])) == zlib.crc32(data)
+
+
+def test_writeback_is_started_for_a_written_range(tmp_path):
+    import sys
+
+    from halfcar_bringup.bag_file import start_writeback
+
+    with (tmp_path / 'f').open('wb') as f:
+        f.write(b'x' * 10000)
+        f.flush()
+        assert start_writeback(f.fileno(), 0, 0) is False  # nothing to write
+        assert start_writeback(f.fileno(), 0, 10000) is sys.platform.startswith('linux')
