@@ -4,21 +4,24 @@
 channels, metadata records, zstd chunks with their CRCs, message indexes,
 chunk indexes, statistics, summary offsets and the footer CRC. Its public
 `add_message` costs several microseconds per message in Python, so
-`BlockWriter` adds one more entry point, `add_block`: message records
-already serialised (by numpy, in the recorder) plus their message index as
-arrays. It reaches into the writer's chunk builder and statistics (private
+`BlockWriter` adds entry points for blocks: `add_block` takes message
+records already serialised plus their message index as arrays; `reserve` +
+`add_reserved` let the recorder serialise straight into the chunk buffer
+(no intermediate copy, no join). Each chunk is built in one of two reused byte buffers
+(the other is being compressed). It reaches into the writer's chunk builder and statistics (private
 in mcap 1.x); when those are not there (another mcap version), it falls
 back to `add_message` record by record: slower, the same messages.
 Schemas and channels are written before the first chunk, outside it, so a
 file cut short by a crash still names its topics. Chunks are compressed in
 one worker thread while the run goes on (written in order, one chunk later),
 so a hard kill loses the chunk being filled and at most one in flight.
+CRC-32 (chunks and data section) is zlib-ng's when it is installed (the same
+polynomial, about 15x faster than zlib's here), else zlib's.
 """
 
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 
@@ -30,11 +33,16 @@ from mcap.opcode import Opcode
 from mcap.records import Chunk, ChunkIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
-__all__ = ['BlockWriter']
+try:
+    from zlib_ng.zlib_ng import crc32
+except ImportError:  # an optional speed-up: the same checksum
+    from zlib import crc32
+
+__all__ = ['BlockWriter', 'crc32']
 
 _REC = struct.Struct('<BQHIQQ')  # message record head: opcode, length, channel, sequence, times
-_PRIVATE = ('statistics', 'maybe_finalize_chunk', 'flush', 'record_builder', 'stream',
-            'enable_crcs', 'index_types', 'chunk_indices')
+_PRIVATE = ('statistics', 'maybe_finalize_chunk', 'record_builder', 'stream', 'enable_crcs',
+            'index_types', 'chunk_indices', 'enable_data_crcs', 'data_section_crc')
 
 
 class _ArrayIndex:
@@ -54,9 +62,16 @@ class _ArrayIndex:
 
 
 class _BlockChunkBuilder(ChunkBuilder):
-    """The writer's chunk builder, holding records as byte pieces and indexes as arrays."""
+    """The writer's chunk builder: records in a reused byte buffer, indexes as arrays.
 
-    def __init__(self) -> None:  # noqa: D107 - the parent's attributes, kept in arrays
+    Two buffers alternate: `end` hands out a view of the current one and
+    `reset` switches to the other, whose chunk the writer has written by then
+    (`BlockWriter` drains the chunk in flight before it finalises the next).
+    """
+
+    def __init__(self, capacity: int = 0) -> None:  # noqa: D107 - see the class
+        self._buffers = [np.empty(capacity, np.uint8), np.empty(capacity, np.uint8)]
+        self._current = 0
         self.reset()
 
     @property
@@ -69,15 +84,23 @@ class _BlockChunkBuilder(ChunkBuilder):
                                  np.concatenate([o for _, o in parts]))
                 for cid, parts in sorted(self._index.items())}
 
-    def end(self) -> bytes:
-        return b''.join(self._pieces)
+    def end(self) -> memoryview:
+        return memoryview(self._buffers[self._current])[:self._size]
+
+    def reserve(self, nbytes: int) -> np.ndarray:
+        """The next `nbytes` of the buffer (uint8), to be filled, then `add_reserved`."""
+        need = self._size + nbytes
+        buf = self._buffers[self._current]
+        if need > len(buf):
+            grown = np.empty(max(need, 2 * len(buf)), np.uint8)
+            grown[:self._size] = buf[:self._size]
+            self._buffers[self._current] = buf = grown
+        return buf[self._size:need]
 
     def _append_record(self, record) -> None:
         rb = RecordBuilder()
         record.write(rb)
-        data = rb.end()
-        self._pieces.append(data)
-        self._size += len(data)
+        self.add_block(rb.end(), {}, 0, 0, 0)
 
     def add_channel(self, channel) -> None:
         self._append_record(channel)
@@ -94,11 +117,18 @@ class _BlockChunkBuilder(ChunkBuilder):
 
     def add_block(self, data, index, start: int, end: int, n: int) -> None:
         """Append records `data` (bytes-like); `index` maps channel -> (log times, offsets)."""
+        view = memoryview(data).cast('B')
+        self.reserve(view.nbytes)[:] = np.frombuffer(view, np.uint8)
+        self.add_reserved(view.nbytes, index, start, end, n)
+
+    def add_reserved(self, nbytes: int, index, start: int, end: int, n: int) -> None:
+        """Take the `nbytes` filled after `reserve` as records, with their `index`."""
         base = np.uint64(self._size)
-        self._pieces.append(data)
-        self._size += memoryview(data).nbytes
+        self._size += nbytes
         for cid, (t, off) in index.items():
             self._index.setdefault(cid, []).append((t, off.astype(np.uint64) + base))
+        if n == 0:
+            return
         if self.num_messages == 0:
             self.message_start_time, self.message_end_time = start, end
         else:
@@ -107,7 +137,7 @@ class _BlockChunkBuilder(ChunkBuilder):
         self.num_messages += n
 
     def reset(self) -> None:
-        self._pieces: list = []
+        self._current = 1 - getattr(self, '_current', 1)
         self._size = 0
         self._index: dict[int, list] = {}
         self.message_start_time = 0
@@ -122,12 +152,13 @@ class BlockWriter(Writer):
                  pipeline: bool = True):
         super().__init__(stream, chunk_size=chunk_size, compression=compression)
         self.bulk = (isinstance(getattr(self, '_Writer__chunk_builder', None), ChunkBuilder)
-                     and all(hasattr(self, '_Writer__' + a) for a in _PRIVATE))
+                     and all(hasattr(self, '_Writer__' + a) for a in _PRIVATE)
+                     and hasattr(Writer, '_Writer__flush'))
         self._inflight = None
         self._pool = None
         self.written_chunks = 0
         if self.bulk:
-            self._Writer__chunk_builder = _BlockChunkBuilder()
+            self._Writer__chunk_builder = _BlockChunkBuilder(chunk_size + (64 << 10))
             self._zstd = (zstandard.ZstdCompressor(level=level)
                           if compression == CompressionType.ZSTD else None)
             if pipeline:
@@ -161,7 +192,7 @@ class BlockWriter(Writer):
 
     def _pack(self, data: bytes):
         packed = self._zstd.compress(data) if self._zstd is not None else data
-        crc = zlib.crc32(data) if self._Writer__enable_crcs else 0
+        crc = crc32(data) if self._Writer__enable_crcs else 0
         return len(data), packed, crc
 
     def _drain(self) -> None:
@@ -192,6 +223,15 @@ class BlockWriter(Writer):
         self._Writer__flush()
         self._Writer__chunk_indices.append(index)
         self.written_chunks += 1
+
+    def _Writer__flush(self):
+        """The library's flush of its record builder, with `crc32` for the data section CRC."""
+        if not getattr(self, 'bulk', False):
+            return Writer._Writer__flush(self)
+        data = self._Writer__record_builder.end()
+        if self._Writer__enable_data_crcs:
+            self._Writer__data_section_crc = crc32(data, self._Writer__data_section_crc)
+        self._Writer__stream.write(data)
 
     def flush(self):
         """Finish the chunk in progress, write it and flush the stream."""
@@ -243,10 +283,27 @@ class BlockWriter(Writer):
     def add_block(self, data: bytes, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
                   start: int, end: int) -> None:
         """Add the message records `data` with their `index` (log times, offsets in `data`)."""
-        n = sum(len(t) for t, _ in index.values())
         if not self.bulk:
             self._add_one_by_one(data)
             return
+        view = memoryview(data).cast('B')
+        self.reserve(view.nbytes)[:] = np.frombuffer(view, np.uint8)
+        self.add_reserved(view.nbytes, index, start, end)
+
+    def reserve(self, nbytes: int) -> np.ndarray:
+        """`nbytes` (uint8) to fill with message records, then pass to `add_reserved`."""
+        if not self.bulk:
+            self._reserved = np.empty(nbytes, np.uint8)
+            return self._reserved
+        return self._Writer__chunk_builder.reserve(nbytes)
+
+    def add_reserved(self, nbytes: int, index: Mapping[int, tuple[np.ndarray, np.ndarray]],
+                     start: int, end: int) -> None:
+        """Add the `nbytes` of records filled after `reserve`, with their `index`."""
+        if not self.bulk:
+            self._add_one_by_one(self._reserved[:nbytes].tobytes())
+            return
+        n = sum(len(t) for t, _ in index.values())
         st = self._Writer__statistics
         st.message_start_time = start if st.message_count == 0 else min(
             st.message_start_time, start)
@@ -254,7 +311,7 @@ class BlockWriter(Writer):
         for cid, (t, _) in index.items():
             st.channel_message_counts[cid] += len(t)
         st.message_count += n
-        self._Writer__chunk_builder.add_block(data, index, start, end, n)
+        self._Writer__chunk_builder.add_reserved(nbytes, index, start, end, n)
         self._Writer__maybe_finalize_chunk()
 
     def _add_one_by_one(self, data: bytes) -> None:
