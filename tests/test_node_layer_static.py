@@ -48,6 +48,7 @@ LAUNCH = SRC / 'halfcar_bringup' / 'launch'
 
 NODE_MODULES = {
     'halfcar_plant.plant_node', 'halfcar_plant.ros_parameters', 'halfcar_plant.lean_loop',
+    'halfcar_plant.ros_wire',
     'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',

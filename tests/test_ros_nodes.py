@@ -259,10 +259,17 @@ def graph_env(tmp_path):
     tag = uuid.uuid4().hex
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), HALFCAR_TEST_TAG=tag)
     yield env
-    left = tagged_processes(tag)
+    left = {pid: command_line(pid) for pid in tagged_processes(tag)}
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert not left, f'processes left behind: {left}'
+
+
+def command_line(pid: int) -> str:
+    try:
+        return (Path('/proc') / str(pid) / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return '?'
 
 
 def tagged_processes(tag: str) -> list[int]:

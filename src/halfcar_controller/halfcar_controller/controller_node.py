@@ -32,7 +32,8 @@ Parameters come from the registry entry's spec table; ``sample_time`` is
 read-only.  ``ros2 param set`` of a gain is validated by its spec and by the
 controller factory; a new value is applied between two samples by building a
 fresh core (its state starts again from zero); a value set to itself changes
-nothing.  Runs on `LeanLoop`.
+nothing.  Runs on `LeanLoop`; messages come in and go out as serialized CDR
+(`halfcar_plant.ros_wire`): the same bytes, without rclpy's message conversion.
 """
 
 from __future__ import annotations
@@ -47,12 +48,13 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from halfcar_plant import ros_wire
 from halfcar_plant.lean_loop import StopRequest, serve, topic_qos
 from halfcar_plant.parameters import ParameterError
 from halfcar_plant.plant import ns_step, step_ns
 from halfcar_plant.qos import QUEUE_DEPTH
 from halfcar_plant.ros_parameters import SpecParameters
-from halfcar_plant.stamps import PAIR, finite_pair, pair_names_ok, stamp_ns
+from halfcar_plant.stamps import finite_pair, pair_names_ok, stamp_ns
 
 from . import registry
 from .base import CONTROLLER_NODE_PARAMETERS, Measurement
@@ -86,10 +88,12 @@ class ControllerNode(Node):
         qos = topic_qos()
         self.pub = self.create_publisher(JointState, 'actuator/force', qos)
         self.sub_corners = self.create_subscription(
-            JointState, 'body/corners', self.corners_callback, qos)
+            JointState, 'body/corners', self.corners_callback, qos, raw=True)
         self.sub_deflection = self.create_subscription(
-            JointState, 'suspension/deflection', self.deflection_callback, qos)
-        self.msg = JointState(name=list(PAIR))
+            JointState, 'suspension/deflection', self.deflection_callback, qos, raw=True)
+        self.wire_corners = ros_wire.layout('body/corners')
+        self.wire_deflection = ros_wire.layout('suspension/deflection')
+        self.wire_force = ros_wire.layout('actuator/force')
         self.corners: dict[int, tuple] = {}
         self.deflection: dict[int, tuple] = {}
         self.last_ns = None
@@ -114,23 +118,43 @@ class ControllerNode(Node):
                                'its state starts from zero')
 
     # -- inputs ---------------------------------------------------------------------------
-    def corners_callback(self, msg: JointState) -> None:
+    def corners_callback(self, data: bytes) -> None:
         """Buffer a body/corners sample and answer when its deflection sample is there."""
-        if not (finite_pair(msg.position) and finite_pair(msg.velocity)
-                and finite_pair(msg.effort) and pair_names_ok(msg.name)):
+        got = self.wire_corners.decode(data)
+        if got is None:                   # another writer's layout: the full deserialiser
+            msg = ros_wire.deserialize_message(data, JointState)
+            if not (finite_pair(msg.position) and finite_pair(msg.velocity)
+                    and finite_pair(msg.effort) and pair_names_ok(msg.name)):
+                self.rejected += 1
+                return
+            self._take(self.corners, stamp_ns(msg.header.stamp),
+                       (msg.position, msg.velocity, msg.effort))
+            return
+        ns, v = got
+        if not all(map(math.isfinite, v)):
             self.rejected += 1
             return
-        self._take(self.corners, stamp_ns(msg.header.stamp), msg)
+        self._take(self.corners, ns, (v[0:2], v[2:4], v[4:6]))
 
-    def deflection_callback(self, msg: JointState) -> None:
+    def deflection_callback(self, data: bytes) -> None:
         """Buffer a suspension/deflection sample and answer when its corners sample is there."""
-        if not (finite_pair(msg.position) and finite_pair(msg.velocity)
-                and pair_names_ok(msg.name)):
+        got = self.wire_deflection.decode(data)
+        if got is None:
+            msg = ros_wire.deserialize_message(data, JointState)
+            if not (finite_pair(msg.position) and finite_pair(msg.velocity)
+                    and pair_names_ok(msg.name)):
+                self.rejected += 1
+                return
+            self._take(self.deflection, stamp_ns(msg.header.stamp),
+                       (msg.position, msg.velocity, ()))
+            return
+        ns, v = got
+        if not all(map(math.isfinite, v)):
             self.rejected += 1
             return
-        self._take(self.deflection, stamp_ns(msg.header.stamp), msg)
+        self._take(self.deflection, ns, (v[0:2], v[2:4], ()))
 
-    def _take(self, buf: dict, ns: int, msg: JointState) -> None:
+    def _take(self, buf: dict, ns: int, arrays: tuple) -> None:
         if self.last_ns is not None and ns < self.last_ns:
             # Time went backwards: the plant was restarted.  Start from scratch.
             self.get_logger().warning(f'sample at {ns * 1e-9:.3f} s is older than the last '
@@ -143,7 +167,7 @@ class ControllerNode(Node):
         if (self.last_ns is not None and ns == self.last_ns) or ns in buf:
             self.repeated += 1
             return
-        buf[ns] = (msg.position, msg.velocity, msg.effort)
+        buf[ns] = arrays
         self._answer(ns)
 
     def _answer(self, ns: int) -> None:
@@ -171,10 +195,7 @@ class ControllerNode(Node):
                                         'finite numbers: not published (the plant waits '
                                         'in lockstep, fails safe in realtime)')
             return
-        out = self.msg
-        out.header.stamp.sec, out.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-        out.effort = u.tolist()
-        self.pub.publish(out)
+        self.pub.publish(self.wire_force.encode(ns, u.tolist()))
 
 
 def main(args=None, controller: str = 'passive'):

@@ -19,6 +19,8 @@ A thin adapter: the protocol is `lockstep.Lockstep` (default) or
 ``road/profile`` and ``actuator/force`` messages into their calls and their
 `Port` calls into ``/clock`` and the five output topics.  It runs on
 `LeanLoop` (subscriptions and parameter services, no executor tasks).
+Messages go out and come in as serialized CDR (`ros_wire`): the same bytes,
+without rclpy's message conversion.
 
 Stepping starts when a road source and a controller are connected (and, with
 ``wait_for_recorder``, a recorder on every topic) and have stayed so for
@@ -31,6 +33,7 @@ import sys
 import time
 
 from geometry_msgs.msg import AccelStamped
+import numpy as np
 import rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -38,6 +41,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from . import ros_wire
 from .lean_loop import LeanLoop, StopRequest, flush_publishers, settle_memory, topic_qos
 from .lockstep import Lockstep
 from .model import VehicleParams
@@ -45,7 +49,7 @@ from .parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
 from .plant import CommandGate, Plant
 from .realtime import Realtime
 from .ros_parameters import SpecParameters
-from .stamps import PAIR, STATE_NAMES, set_stamp, stamp_ns
+from .stamps import stamp_ns
 
 START_SETTLE = 0.5
 """Wall time [s] the start conditions must hold before step 0."""
@@ -79,16 +83,12 @@ class PlantNode(Node):
         self.pub_tyre = self.create_publisher(JointState, 'tyre/load', qos)
         self.pub_state = self.create_publisher(JointState, 'state', qos)
         self.sub_road = self.create_subscription(JointState, 'road/profile',
-                                                 self.road_callback, qos)
+                                                 self.road_callback, qos, raw=True)
         self.sub_command = self.create_subscription(JointState, 'actuator/force',
-                                                    self.command_callback, qos)
-        self.msg_clock = ClockMsg()
-        self.msg_accel = AccelStamped()
-        self.msg_accel.header.frame_id = 'body'
-        self.msg_corners = JointState(name=list(PAIR))
-        self.msg_deflection = JointState(name=list(PAIR))
-        self.msg_tyre = JointState(name=list(PAIR))
-        self.msg_state = JointState(name=list(STATE_NAMES))
+                                                    self.command_callback, qos, raw=True)
+        self.wire = {t: ros_wire.layout(t) for t in (
+            '/clock', 'body/accel', 'body/corners', 'suspension/deflection', 'tyre/load',
+            'state', 'road/profile', 'actuator/force')}
         self.started = False
         self.primed = False
         self.wall_start = None
@@ -102,37 +102,20 @@ class PlantNode(Node):
 
     # -- Port: what the protocol sends ------------------------------------------------------
     def clock(self, ns: int) -> None:
-        set_stamp(self.msg_clock.clock, ns)
-        self.pub_clock.publish(self.msg_clock)
+        self.pub_clock.publish(self.wire['/clock'].encode(ns, ()))
 
     def outputs(self, ns: int, out, x) -> None:
         # The two controller inputs go first: the answer is computed while the rest go out.
-        m = self.msg_corners
-        set_stamp(m.header.stamp, ns)
-        m.position = out.corner_pos.tolist()
-        m.velocity = out.corner_vel.tolist()
-        m.effort = out.corner_acc.tolist()
-        self.pub_corners.publish(m)
-        m = self.msg_deflection
-        set_stamp(m.header.stamp, ns)
-        m.position = out.deflection.tolist()
-        m.velocity = out.deflection_rate.tolist()
-        self.pub_deflection.publish(m)
-        m = self.msg_accel
-        set_stamp(m.header.stamp, ns)
-        m.accel.linear.z = float(out.heave_acc)
-        m.accel.angular.y = float(out.pitch_acc)
-        self.pub_accel.publish(m)
-        m = self.msg_tyre
-        set_stamp(m.header.stamp, ns)
-        m.position = out.tyre_deflection.tolist()
-        m.effort = out.tyre_load.tolist()
-        self.pub_tyre.publish(m)
-        m = self.msg_state
-        set_stamp(m.header.stamp, ns)
-        m.position = x[:4].tolist()
-        m.velocity = x[4:].tolist()
-        self.pub_state.publish(m)
+        w = self.wire
+        self.pub_corners.publish(w['body/corners'].encode(ns, np.concatenate(
+            (out.corner_pos, out.corner_vel, out.corner_acc)).tolist()))
+        self.pub_deflection.publish(w['suspension/deflection'].encode(ns, np.concatenate(
+            (out.deflection, out.deflection_rate)).tolist()))
+        self.pub_accel.publish(w['body/accel'].encode(
+            ns, (float(out.heave_acc), float(out.pitch_acc))))
+        self.pub_tyre.publish(w['tyre/load'].encode(ns, np.concatenate(
+            (out.tyre_deflection, out.tyre_load)).tolist()))
+        self.pub_state.publish(w['state'].encode(ns, x.tolist()))
 
     def log(self, level: str, text: str) -> None:
         # One call site per severity: rclpy refuses a second severity from the same line.
@@ -144,13 +127,24 @@ class PlantNode(Node):
             self.get_logger().error(text)
 
     # -- messages ---------------------------------------------------------------------------
-    def road_callback(self, msg: JointState) -> None:
-        self.protocol.road(stamp_ns(msg.header.stamp), msg.position, msg.velocity, msg.name,
-                           time.monotonic())
+    def road_callback(self, data: bytes) -> None:
+        got = self.wire['road/profile'].decode(data)
+        if got is None:                   # another writer's layout (e.g. a bag from elsewhere)
+            msg = ros_wire.deserialize_message(data, JointState)
+            self.protocol.road(stamp_ns(msg.header.stamp), msg.position, msg.velocity,
+                               msg.name, time.monotonic())
+        else:
+            ns, v = got
+            self.protocol.road(ns, v[:2], v[2:], (), time.monotonic())
 
-    def command_callback(self, msg: JointState) -> None:
-        self.protocol.command(stamp_ns(msg.header.stamp), msg.effort, msg.name,
-                              time.monotonic())
+    def command_callback(self, data: bytes) -> None:
+        got = self.wire['actuator/force'].decode(data)
+        if got is None:
+            msg = ros_wire.deserialize_message(data, JointState)
+            self.protocol.command(stamp_ns(msg.header.stamp), msg.effort, msg.name,
+                                  time.monotonic())
+        else:
+            self.protocol.command(got[0], got[1], (), time.monotonic())
 
     # -- wall clock -------------------------------------------------------------------------
     @property

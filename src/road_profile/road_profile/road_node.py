@@ -19,7 +19,8 @@ The plant is the clock of the graph in both modes.  The node subscribes to
 sample up to t_k + ``ROAD_AHEAD_STEPS`` / rate_hz not yet published
 (`lockstep.RoadAhead`), each stamped on the plant's grid: the plant finds the
 sample of a step already waiting, one message per step and no round trip.
-Runs on `LeanLoop`.
+Runs on `LeanLoop`; ``/clock`` comes in and the samples go out as serialized
+CDR (`halfcar_plant.ros_wire`).
 """
 
 from __future__ import annotations
@@ -33,11 +34,12 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
+from halfcar_plant import ros_wire
 from halfcar_plant.lean_loop import StopRequest, serve, topic_qos
 from halfcar_plant.lockstep import RoadAhead
 from halfcar_plant.parameters import ParameterError
 from halfcar_plant.ros_parameters import SpecParameters
-from halfcar_plant.stamps import PAIR, set_stamp, stamp_ns
+from halfcar_plant.stamps import stamp_ns
 
 from .profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, make_road
 
@@ -56,8 +58,10 @@ class RoadNode(Node):
                                n_steps=self.n_steps)
         qos = topic_qos()
         self.pub = self.create_publisher(JointState, 'road/profile', qos)
-        self.sub = self.create_subscription(ClockMsg, '/clock', self.clock_callback, qos)
-        self.msg = JointState(name=list(PAIR))
+        self.sub = self.create_subscription(ClockMsg, '/clock', self.clock_callback, qos,
+                                            raw=True)
+        self.wire_clock = ros_wire.layout('/clock')
+        self.wire_road = ros_wire.layout('road/profile')
         self.get_logger().info(f'{v["profile"]} road at {v["speed"]:g} m/s, '
                                f'{self.ahead.window} samples ahead of /clock')
 
@@ -73,17 +77,17 @@ class RoadNode(Node):
                                self.rate_hz, n_steps=self.n_steps)
         self.get_logger().info(f'road rebuilt ({", ".join(sorted(changed))} changed)')
 
-    def clock_callback(self, msg: ClockMsg) -> None:
+    def clock_callback(self, data: bytes) -> None:
         """Publish the samples the plant's clock time asks for."""
+        got = self.wire_clock.decode(data)
+        now_ns = (stamp_ns(ros_wire.deserialize_message(data, ClockMsg).clock) if got is None
+                  else got[0])
         off_grid, bad = self.ahead.off_grid, self.ahead.bad_samples
-        m = self.msg
-        for ns, z, z_rate in self.ahead.clock(stamp_ns(msg.clock)):
-            set_stamp(m.header.stamp, ns)
-            m.position = z
-            m.velocity = z_rate
-            self.pub.publish(m)
+        encode, publish = self.wire_road.encode, self.pub.publish
+        for ns, z, z_rate in self.ahead.clock(now_ns):
+            publish(encode(ns, (*z, *z_rate)))
         if self.ahead.off_grid and not off_grid:
-            self.get_logger().warning(f'/clock {stamp_ns(msg.clock)} ns is not on the '
+            self.get_logger().warning(f'/clock {now_ns} ns is not on the '
                                       f'{self.rate_hz} Hz grid: road_node.rate_hz must equal '
                                       'plant_node.rate_hz')
         if self.ahead.bad_samples and not bad:
