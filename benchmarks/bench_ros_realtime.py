@@ -37,6 +37,12 @@ def stamps(bag: Path) -> dict[str, list[int]]:
     return out
 
 
+def steal_s() -> float:
+    """CPU time [s] the hypervisor took from this machine's CPUs so far (/proc/stat)."""
+    fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+    return int(fields[8]) / os.sysconf('SC_CLK_TCK') if len(fields) > 8 else 0.0
+
+
 def count(text: str, name: str) -> int:
     found = re.findall(rf'{name} ([0-9]+)', text.split('stopped (')[-1])
     return int(found[0]) if found else 0
@@ -50,6 +56,8 @@ def main(argv=None) -> int:
     opts = p.parse_args(argv)
     n = int(round(opts.seconds * 1000))
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(150, 200)))
+    load_before = Path('/proc/loadavg').read_text().split()[0]
+    steal_before = steal_s()
     with tempfile.TemporaryDirectory() as tmp:
         user = Path(tmp) / 'realtime.yaml'
         user.write_text('/**:\n  ros__parameters:\n    mode: realtime\n')
@@ -63,7 +71,12 @@ def main(argv=None) -> int:
     late, stale = count(text, 'late ticks'), count(text, 'stale after start')
     missing, trips = count(text, 'missing road'), text.count('WATCHDOG at')
     print(f'realtime {opts.controller} on {opts.road}, {opts.seconds:g} s, recorder on; exit '
-          f'{proc.returncode}')
+          f'{proc.returncode}; load {load_before} before, '
+          f'{Path("/proc/loadavg").read_text().split()[0]} after; CPU time stolen by the '
+          f'hypervisor during the run {steal_s() - steal_before:.2f} s (both cores)')
+    lateness = re.findall(r'tick lateness: [^\n]*', text)
+    if lateness:
+        print(lateness[-1])
     print(f'late ticks        {late:>6} = {100 * late / n:6.2f} % of {n}  (target <= 1 %: '
           f'ratio {late / n / 0.01:5.2f})')
     print(f'stale after 20 ms {stale:>6}  (target 0); all stale {count(text, "stale commands")}')

@@ -43,13 +43,17 @@ def _truthy(text: str) -> bool:
     return text.strip().lower() == 'true'   # the arguments' choices are 'true' and 'false'
 
 
-def _realtime_prefix():
-    """``chrt -f 20`` (SCHED_FIFO) for realtime nodes where permitted, as run_graph.sh does."""
+REALTIME_PRIORITY = {'plant': 30, 'controller': 25, 'road': 20, 'recorder': 10}
+"""SCHED_FIFO priorities of a realtime run, as run_graph.sh sets them (docs/ros2.md)."""
+
+
+def _realtime_prefixes():
+    """``chrt -f P`` (SCHED_FIFO) per process of a realtime run where permitted, else None."""
     try:
         ok = subprocess.run(['chrt', '-f', '20', 'true'], capture_output=True).returncode == 0
     except OSError:
         ok = False
-    return 'chrt -f 20' if ok else None
+    return {k: (f'chrt -f {p}' if ok else None) for k, p in REALTIME_PRIORITY.items()}
 
 
 def _setup(context):
@@ -68,20 +72,22 @@ def _setup(context):
     os.close(fd)
     write_parameters_file(path, params, namespace)
     actions = [LogInfo(msg=f'halfcar: {controller} on the {road} road, parameters in {path}')]
-    prefix = _realtime_prefix() if params['plant_node']['mode'] == 'realtime' else None
+    prefix = (_realtime_prefixes() if params['plant_node']['mode'] == 'realtime'
+              else dict.fromkeys(REALTIME_PRIORITY))
     if composed:
         actions.append(Node(
             package='halfcar_bringup', executable='halfcar_composed', namespace=namespace,
             arguments=['--controller', controller], parameters=[path], output='screen',
-            prefix=prefix, on_exit=Shutdown(reason='halfcar_composed stopped')))
+            prefix=prefix['plant'], on_exit=Shutdown(reason='halfcar_composed stopped')))
     else:
         actions += [
             Node(package='road_profile', executable='road_node', namespace=namespace,
-                 parameters=[path], output='screen', prefix=prefix),
+                 parameters=[path], output='screen', prefix=prefix['road']),
             Node(package='halfcar_controller', executable=f'{controller}_node',
-                 namespace=namespace, parameters=[path], output='screen', prefix=prefix),
+                 namespace=namespace, parameters=[path], output='screen',
+                 prefix=prefix['controller']),
             Node(package='halfcar_plant', executable='plant_node', namespace=namespace,
-                 parameters=[path], output='screen', prefix=prefix,
+                 parameters=[path], output='screen', prefix=prefix['plant'],
                  on_exit=Shutdown(reason='plant_node stopped')),
         ]
     if not bag:
@@ -91,7 +97,7 @@ def _setup(context):
         actions.append(Node(
             package='halfcar_bringup', executable='halfcar_record',
             arguments=['--out', bag, '--namespace', namespace], output='screen',
-            sigterm_timeout='40', sigkill_timeout='10'))
+            prefix=prefix['recorder'], sigterm_timeout='40', sigkill_timeout='10'))
     return actions
 
 

@@ -72,12 +72,20 @@ gen=(ros2 run halfcar_bringup halfcar_composed --write-params "$params_file"
 "${gen[@]}" >/dev/null || exit 2
 
 ros_args=(--ros-args -r "__ns:=$NAMESPACE" --params-file "$params_file")
-# Realtime: the three nodes at SCHED_FIFO priority 20 where the system allows it (1 kHz held while
-# other processes compete for the cores); lockstep needs none.
-rt=()
+# Realtime: the three nodes under SCHED_FIFO where the system allows it (1 kHz held while other
+# processes compete for the cores); lockstep needs none.  The plant, the clock of the graph, above
+# the controller, whose answer is due within the tick, above the road, which runs 200 samples ahead:
+# a node never waits for a core held by a less urgent one (docs/ros2.md, "Realtime").
+rt_plant=()
+rt_controller=()
+rt_road=()
+rt_recorder=()
 if grep -q '^ *mode: realtime' "$params_file"; then
     if chrt -f 20 true 2>/dev/null; then
-        rt=(chrt -f 20)
+        rt_plant=(chrt -f 30)
+        rt_controller=(chrt -f 25)
+        rt_road=(chrt -f 20)
+        rt_recorder=(chrt -f 10)
     else
         echo "run_graph.sh: realtime without SCHED_FIFO (not permitted here): normal priority" >&2
     fi
@@ -141,11 +149,11 @@ shutdown_all() {  # plant first (it ends at a step boundary), then controller an
 trap 'interrupted=1' INT TERM
 trap 'shutdown_all' EXIT
 
-start 'ros2 bag record' ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
+start 'ros2 bag record' "${rt_recorder[@]}" ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
     --topics "${record_topics[@]}"
-start road_node "${rt[@]}" ros2 run road_profile road_node "${ros_args[@]}"
-start "${controller}_node" "${rt[@]}" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
-start plant_node "${rt[@]}" ros2 run halfcar_plant plant_node "${ros_args[@]}"
+start road_node "${rt_road[@]}" ros2 run road_profile road_node "${ros_args[@]}"
+start "${controller}_node" "${rt_controller[@]}" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
+start plant_node "${rt_plant[@]}" ros2 run halfcar_plant plant_node "${ros_args[@]}"
 
 failed=''
 while [ "$interrupted" -eq 0 ]; do

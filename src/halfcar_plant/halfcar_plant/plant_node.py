@@ -252,10 +252,20 @@ class PlantNode(Node):
         if not getattr(self, '_said_stop', False):
             self._said_stop = True
             self.get_logger().info(f'stopped ({self.protocol.reason}): {self.summary()}')
+            if not self.lockstep and self.protocol.lateness:
+                self.get_logger().info(lateness_line(self.protocol.lateness))
 
     def flush(self, timeout: float = 2.0) -> None:
         """Wait (bounded) until subscribers acknowledged every message already published."""
         flush_publishers(self.publishers, timeout)
+
+
+def lateness_line(lateness) -> str:
+    """Tick start after its due time [s] as median, p99 and max, and the ticks over 1 / 5 ms."""
+    late = np.asarray(lateness) * 1e6
+    return (f'tick lateness: median {np.median(late):.0f} us, p99 {np.percentile(late, 99):.0f} '
+            f'us, max {late.max():.0f} us; over 1 ms {int((late > 1e3).sum())}, over 5 ms '
+            f'{int((late > 5e3).sum())} of {late.size}')
 
 
 def spin_plant(loop: LeanLoop, plant: PlantNode, stop: StopRequest) -> str:
