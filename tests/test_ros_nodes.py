@@ -9,6 +9,8 @@ ROS leg).  Every check is on counts, stamps and bytes, never on timing:
   equals the embedded graph bit for bit; a realtime run stamps road and plant alike;
   a gain set to its current value keeps the controller, a new one rebuilds it, an
   out-of-range one is refused with its range (also through ``ros2 param set``);
+* the payloads the nodes publish raw (`ros_wire`) are rclpy's serialisation and the
+  bag's bytes; a message in another layout goes through the full deserialiser;
 * run_graph.sh (road, controller, plant, ros2 bag record): every payload of the bag
   is byte-identical to ``halfcar run``'s, with two busy loops competing for the cores;
   ``halfcar metrics`` of it equals the embedded run's;
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import random
 import re
@@ -43,12 +46,16 @@ rclpy = pytest.importorskip(
 from geometry_msgs.msg import AccelStamped  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from halfcar_bringup import bag_layout  # noqa: E402
 from halfcar_bringup.run_config import RECORDED_TOPICS, run_parameters  # noqa: E402
 from halfcar_bringup.run_config import write_parameters_file  # noqa: E402
 from halfcar_bringup.scenarios import RunSpec, simulate  # noqa: E402
 from halfcar_controller.controller_node import ControllerNode  # noqa: E402
+from halfcar_plant import ros_wire  # noqa: E402
 from halfcar_plant.lean_loop import LeanLoop, topic_qos  # noqa: E402
 from halfcar_plant.parameters import ParameterError  # noqa: E402
 from halfcar_plant.plant import step_ns  # noqa: E402
@@ -176,6 +183,50 @@ def test_realtime_in_one_process_stamps_road_and_plant_alike(ros):
         assert sorted(rec.messages[topic]) == stamps, topic
     assert rec.duplicates == 0
     assert 'steps/s wall' in plant.summary()
+
+
+@pytest.mark.parametrize('topic', RECORDED_TOPICS)
+def test_raw_payloads_are_the_rmw_and_the_bag_bytes(topic):
+    """What the nodes publish raw: rclpy's serialisation of the message, and the bag's bytes."""
+    lay = ros_wire.layout(topic)
+    rng = random.Random(topic)
+    for ns in (0, 999_999_999, 1_000_000_000, rng.randrange(10**13)):
+        values = [rng.gauss(0.0, 100.0) for _ in range(lay.n_values)]
+        data = lay.encode(ns, values)
+        assert data == bag_layout.serialize(topic, ns, values)
+        msg = deserialize_message(data, TYPES[topic])
+        assert stamp_ns(msg.header.stamp) == ns
+        assert serialize_message(msg) == data
+    clock = ros_wire.layout('/clock')
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = 12, 345
+    assert clock.encode(12_000_000_345, ()) == serialize_message(msg)
+
+
+def test_messages_in_another_layout_take_the_full_deserialiser(ros):
+    """A road with a frame id and no names (a bag from elsewhere) is taken; bad names refused."""
+    ros(run_parameters('pid', 'bump'))
+    plant, ctrl = PlantNode(), ControllerNode('pid')
+    try:
+        msg = JointState(position=[0.01, 0.02], velocity=[0.1, 0.2])
+        msg.header.frame_id = 'map'
+        plant.road_callback(serialize_message(msg))
+        z, z_rate = plant.protocol.road_buffer.samples[0]
+        assert z.tolist() == [0.01, 0.02] and z_rate.tolist() == [0.1, 0.2]
+        msg.name = ['rear', 'front']
+        msg.header.stamp.nanosec = 1_000_000
+        plant.road_callback(serialize_message(msg))
+        assert plant.protocol.road_buffer.counts['rejected_road'] == 1
+        corners = JointState(position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])
+        corners.header.frame_id = 'body'
+        ctrl.corners_callback(serialize_message(corners))
+        assert 0 in ctrl.corners and ctrl.rejected == 0
+        bad = ros_wire.layout('suspension/deflection').encode(0, [0.0, math.nan, 0.0, 0.0])
+        ctrl.deflection_callback(bad)
+        assert ctrl.rejected == 1 and 0 not in ctrl.deflection
+    finally:
+        plant.destroy_node()
+        ctrl.destroy_node()
 
 
 def test_a_bad_parameter_refuses_to_start(ros):
