@@ -84,6 +84,7 @@ class ControllerNode(Node):
         self.dt = float(self.params.values['sample_time'])
         self.core = self.entry.create(self._core_values(self.params.values))
         self._pending_core = None
+        self._warm_up()
         self.rate_hz = int(round(1.0 / self.dt))
         qos = topic_qos()
         self.pub = self.create_publisher(JointState, 'actuator/force', qos)
@@ -116,6 +117,13 @@ class ControllerNode(Node):
         self._pending_core = None
         self.get_logger().info(f'{", ".join(sorted(changed))} changed: controller rebuilt, '
                                'its state starts from zero')
+
+    def _warm_up(self) -> None:
+        """One update of a throwaway core: numba compiles or loads each kernel at its first
+        call (tens to hundreds of ms), which must not happen inside the first answer."""
+        zero = np.zeros(2)
+        self.entry.create(self._core_values(self.params.values)).update(
+            0.0, Measurement(zero, zero, zero, zero, zero), self.dt)
 
     # -- inputs ---------------------------------------------------------------------------
     def corners_callback(self, data: bytes) -> None:

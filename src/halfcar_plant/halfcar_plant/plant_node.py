@@ -73,6 +73,7 @@ class PlantNode(Node):
                                      v['lockstep_wait'], v['lockstep_timeout'])
         else:
             self.protocol = Realtime(self.plant, self.gate, n_steps, self)
+        warm_up(self.plant, self.gate)
         self.wait_for_recorder = bool(v['wait_for_recorder'])
         self.report_period = float(v['report_period'])
         qos = topic_qos()
@@ -258,6 +259,22 @@ class PlantNode(Node):
     def flush(self, timeout: float = 2.0) -> None:
         """Wait (bounded) until subscribers acknowledged every message already published."""
         flush_publishers(self.publishers, timeout)
+
+
+def warm_up(plant: Plant, gate: CommandGate) -> None:
+    """Run every kernel of a step once on throwaway copies, before stepping.
+
+    numba compiles (or loads from its disk cache) a kernel at its first call, which
+    takes from tens to hundreds of milliseconds: inside step 1 that is a stall of
+    the realtime schedule (missed ticks, a watchdog trip).  The node's own plant
+    and gate are untouched.
+    """
+    spare = Plant(plant.params, dt=plant.dt)
+    spare_gate = CommandGate(gate.force_limit, gate.timeout)
+    spare_gate.accept([0.0, 0.0], 0.0)
+    u, _ = spare_gate.command(0.0)
+    spare.outputs(np.zeros(2))
+    spare.step(u, np.zeros(2))
 
 
 def lateness_line(lateness) -> str:

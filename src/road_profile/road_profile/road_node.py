@@ -56,6 +56,8 @@ class RoadNode(Node):
         self.n_steps = int(round(v['duration'] * self.rate_hz))
         self.ahead = RoadAhead(make_road(self._road_values(v), 1.0 / self.rate_hz), self.rate_hz,
                                n_steps=self.n_steps)
+        # numba compiles or loads the road's kernels at their first call: here, not in a tick.
+        make_road(self._road_values(v), 1.0 / self.rate_hz).sample(0.0)
         qos = topic_qos()
         self.pub = self.create_publisher(JointState, 'road/profile', qos)
         self.sub = self.create_subscription(ClockMsg, '/clock', self.clock_callback, qos,
