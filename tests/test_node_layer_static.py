@@ -460,6 +460,7 @@ def test_run_graph_script_shellcheck():
 STAND_IN = r'''#!/usr/bin/env bash
 # stand-in for the ros2 command: records how each process was started and stopped
 log=$STUB_LOG
+if [ "$2" = --prefix ]; then set -- "$1" "${@:4}"; fi   # ros2 run --prefix PYTHON pkg exe
 what="$2 $3"
 case "$*" in
   *--write-params*)

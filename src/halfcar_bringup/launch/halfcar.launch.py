@@ -26,6 +26,7 @@ plant stops (its duration) or on Ctrl-C.
 """
 
 import os
+import shutil
 import subprocess
 import tempfile
 import time
@@ -56,6 +57,30 @@ def _realtime_prefixes():
     return {k: (f'chrt -f {p}' if ok else None) for k, p in REALTIME_PRIORITY.items()}
 
 
+def _node_python():
+    """The python3 first on PATH when it has numba and rclpy, else None (as run_graph.sh does).
+
+    A node executable's #! names the interpreter colcon ran under; on these machines that is
+    the shared Jazzy's venv, without numba (the kernels would run as plain Python).
+    """
+    exe = shutil.which('python3')
+    if exe is None:
+        return None
+    ok = subprocess.run([exe, '-c', 'import numba, rclpy'], capture_output=True).returncode == 0
+    return exe if ok else None
+
+
+def _prefixes(realtime: bool) -> dict:
+    """The launch prefix of each process: SCHED_FIFO (realtime) and the nodes' interpreter."""
+    fifo = _realtime_prefixes() if realtime else dict.fromkeys(REALTIME_PRIORITY)
+    python = _node_python()
+    out = {}
+    for key, chrt in fifo.items():
+        parts = [chrt, python if key != 'recorder' else None]
+        out[key] = ' '.join(p for p in parts if p) or None
+    return out
+
+
 def _setup(context):
     controller = LaunchConfiguration('controller').perform(context)
     road = LaunchConfiguration('road').perform(context)
@@ -72,8 +97,7 @@ def _setup(context):
     os.close(fd)
     write_parameters_file(path, params, namespace)
     actions = [LogInfo(msg=f'halfcar: {controller} on the {road} road, parameters in {path}')]
-    prefix = (_realtime_prefixes() if params['plant_node']['mode'] == 'realtime'
-              else dict.fromkeys(REALTIME_PRIORITY))
+    prefix = _prefixes(params['plant_node']['mode'] == 'realtime')
     if composed:
         actions.append(Node(
             package='halfcar_bringup', executable='halfcar_composed', namespace=namespace,

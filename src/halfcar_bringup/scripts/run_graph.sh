@@ -90,6 +90,13 @@ if grep -q '^ *mode: realtime' "$params_file"; then
         echo "run_graph.sh: realtime without SCHED_FIFO (not permitted here): normal priority" >&2
     fi
 fi
+# A node executable's #! names the interpreter colcon ran under (on these machines the shared Jazzy's
+# venv, which has no numba: the kernels would run as plain Python, ~100x slower). The nodes run on
+# the python3 first on PATH instead when it has numba and rclpy (the README's .venv-ros).
+node_python=()
+if python3 -c 'import numba, rclpy' >/dev/null 2>&1; then
+    node_python=(--prefix "$(command -v python3)")
+fi
 # The recorder's readers get the graph's QoS (halfcar_plant.qos: reliable, keep-last QUEUE_DEPTH),
 # so that it never drops a sample while it falls behind for a moment.
 qos_file="$out/$name.recorder_qos.yaml"
@@ -151,9 +158,9 @@ trap 'shutdown_all' EXIT
 
 start 'ros2 bag record' "${rt_recorder[@]}" ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
     --topics "${record_topics[@]}"
-start road_node "${rt_road[@]}" ros2 run road_profile road_node "${ros_args[@]}"
-start "${controller}_node" "${rt_controller[@]}" ros2 run halfcar_controller "${controller}_node" "${ros_args[@]}"
-start plant_node "${rt_plant[@]}" ros2 run halfcar_plant plant_node "${ros_args[@]}"
+start road_node "${rt_road[@]}" ros2 run "${node_python[@]}" road_profile road_node "${ros_args[@]}"
+start "${controller}_node" "${rt_controller[@]}" ros2 run "${node_python[@]}" halfcar_controller "${controller}_node" "${ros_args[@]}"
+start plant_node "${rt_plant[@]}" ros2 run "${node_python[@]}" halfcar_plant plant_node "${ros_args[@]}"
 
 failed=''
 while [ "$interrupted" -eq 0 ]; do
