@@ -253,6 +253,38 @@ class StepLayout:
             off, size = offsets[names.index(name)], self.dtype[name].itemsize
             variable[off:off + size] = True
         self.const = ~variable
+        self._stamps = np.dtype({'names': [f's{k}' for k in range(len(TOPICS))],
+                                 'formats': ['<u8'] * len(TOPICS),
+                                 'offsets': [offsets[names.index(f'sec{k}')]
+                                             for k in range(len(TOPICS))],
+                                 'itemsize': self.size})   # sec and nanosec as one word
+        self._words: tuple | None = None
+
+    def _const_words(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Template, constant-byte mask and scratch of m steps as 64-bit words (cached for
+        one m): a chunk checked word by word, xor then and, costs a fifth of a byte-wise
+        comparison. The bytes past the last whole word are padded with zeros."""
+        if self._words is None or self._words[0] != m:
+            pad = -(m * self.size) % 8
+            tmpl = np.concatenate((np.tile(self.template, m), np.zeros(pad, np.uint8)))
+            mask = np.concatenate((np.tile(self.const, m).view(np.uint8) * np.uint8(0xFF),
+                                   np.zeros(pad, np.uint8)))
+            self._words = (m, tmpl.view('<u8'), mask.view('<u8'), np.empty(len(tmpl) // 8,
+                                                                           '<u8'))
+        return self._words[1:]
+
+    def _constant_bytes_hold(self, data: np.ndarray, m: int) -> bool:
+        tmpl, mask, diff = self._const_words(m)
+        whole = len(data) - len(data) % 8
+        n = whole // 8
+        np.bitwise_xor(data[:whole].view('<u8'), tmpl[:n], out=diff[:n])
+        np.bitwise_and(diff[:n], mask[:n], out=diff[:n])
+        if n and diff[:n].max():
+            return False
+        if whole < len(data):
+            rest = data[whole:] ^ tmpl.view(np.uint8)[whole:len(data)]
+            return not (rest & mask.view(np.uint8)[whole:len(data)]).any()
+        return True
 
     def fill(self, block: RunData) -> tuple[np.ndarray, np.ndarray]:
         """The steps of `block` as a structured array (B,), and their stamps [ns]."""
@@ -279,14 +311,15 @@ class StepLayout:
         if len(data) == 0 or len(data) % self.size:
             return None
         m = len(data) // self.size
-        if ((data.reshape(m, self.size) != self.template) & self.const).any():
+        if not self._constant_bytes_hold(data, m):
             return None
-        arr = data.view(self.dtype)
-        sec, nsec = arr['sec0'], arr['nsec0']
+        stamps = data.view(self._stamps)
+        first = stamps['s0']
         for k in range(1, self.n_topics):
-            if not (np.array_equal(arr[f'sec{k}'], sec) and np.array_equal(arr[f'nsec{k}'], nsec)):
+            if (stamps[f's{k}'] != first).any():
                 return None
-        ns = sec.astype(np.int64) * 1_000_000_000 + nsec
+        arr = data.view(self.dtype)
+        ns = arr['sec0'].astype(np.int64) * 1_000_000_000 + arr['nsec0']
         return ns, RunData(t=ns / 1e9, **{src: arr[name].copy() for name, src, _ in self.values})
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -142,23 +144,27 @@ class McapScan:
         self.summary_ok = True
 
     # -- chunks
-    def _open_chunk(self, body, offset: int):
-        """Decompressed, CRC-checked records of a chunk record, or None (damage noted)."""
+    @staticmethod
+    def _inflate(body, offset: int, state: dict):
+        """(decompressed and CRC-checked records of a chunk record, None) or (None, what
+        went wrong). Runs in the scan's worker thread: touches no scan state."""
         try:
             t0, t1, usize, crc = struct.unpack_from('<QQQI', body, 0)
             comp, p = _string(body, 28)
             (csize,) = struct.unpack_from('<Q', body, p)
-            payload = bytes(body[p + 8:p + 8 + csize])
+            payload = memoryview(body)[p + 8:p + 8 + csize]
             if len(payload) != csize or usize > _MAX_CHUNK:
                 raise ValueError('size fields out of range')
             if comp == 'zstd':
-                import zstandard
-                raw = zstandard.ZstdDecompressor().decompress(payload, max_output_size=usize)
+                if 'zstd' not in state:
+                    import zstandard
+                    state['zstd'] = zstandard.ZstdDecompressor()
+                raw = state['zstd'].decompress(payload, max_output_size=usize)
             elif comp == 'lz4':
                 import lz4.frame
                 raw = lz4.frame.decompress(payload)
             elif comp == '':
-                raw = payload
+                raw = bytes(payload)
             else:
                 raise ValueError(f'compression {comp!r}')
             if len(raw) != usize:
@@ -174,16 +180,17 @@ class McapScan:
             text = (str(exc).splitlines() or [''])[0]
             if type(exc) is not ValueError:
                 text = f'{type(exc).__name__}: {text}'
-            self.damage.append((offset, f'chunk lost ({text}{span})'))
-            return None
-        return raw
+            return None, f'chunk lost ({text}{span})'
+        return raw, None
 
     @staticmethod
     def _periodic(buf: np.ndarray, index: dict[int, np.ndarray]):
         """Offsets and lengths when the chunk repeats one layout of one message per channel.
 
         That is how this project writes a chunk (whole steps); checked on every
-        record with strided views, no gather. None when it does not hold.
+        record: each index against its arithmetic progression, and the eleven
+        header bytes of every record (opcode, length, channel id) in one gather.
+        None when it does not hold.
         """
         first = sorted((int(o[0]), cid) for cid, o in index.items() if len(o))
         if not first or first[0][0] != 0 or len(first) != len(index):
@@ -192,19 +199,21 @@ class McapScan:
         period = int(index[first[0][1]][1] - index[first[0][1]][0]) if m > 1 else len(buf)
         if period <= 0 or m * period != len(buf):
             return None
-        rows = buf.reshape(m, period)
         starts = [o for o, _ in first] + [period]
-        out, lens = {}, {}
-        for k, (o, cid) in enumerate(first):
-            rec = index[cid]
-            n = starts[k + 1] - o - 9
-            if (len(rec) != m or n < 22 or np.any(rec != o + period * np.arange(m))
-                    or np.any(rows[:, o] != _MESSAGE)
-                    or np.any(rows[:, o + 1:o + 9].copy().view('<u8')[:, 0] != n)
-                    or np.any(rows[:, o + 9:o + 11].copy().view('<u2')[:, 0] != cid)):
-                return None
-            out[cid] = rec.astype(np.int64)
-            lens[cid] = np.full(m, n, np.int64)
+        lengths = [starts[k + 1] - o - 9 for k, (o, _) in enumerate(first)]
+        if min(lengths) < 22 or any(len(index[cid]) != m for _, cid in first):
+            return None
+        expected = np.stack([index[cid] - o for o, cid in first])
+        if np.any(expected != period * np.arange(m)):
+            return None
+        head = b''.join(struct.pack('<BQH', _MESSAGE, n, cid)
+                        for (_, cid), n in zip(first, lengths))
+        cols = np.concatenate([np.arange(o, o + 11) for o, _ in first])
+        if not np.array_equal(buf.reshape(m, period)[:, cols],
+                              np.broadcast_to(np.frombuffer(head, np.uint8), (m, cols.size))):
+            return None
+        out = {cid: index[cid].astype(np.int64) for _, cid in first}
+        lens = {cid: np.full(m, n, np.int64) for (_, cid), n in zip(first, lengths)}
         return out, lens
 
     def _messages(self, raw: bytes, index: dict[int, np.ndarray], offset: int):
@@ -254,73 +263,111 @@ class McapScan:
     def chunks(self, decode: bool = True):
         """Yield every good `Chunk` in file order (see the module docstring).
 
-        With `decode` False, chunk bodies are skipped unread and nothing is
-        yielded: a quick pass for the schemas, channels and metadata records.
+        Chunks are decompressed and CRC-checked up to `LOOKAHEAD` chunks ahead in
+        a worker thread (zstd and zlib release the GIL) while the caller works on
+        the current one; everything else, damage notes included, happens in file
+        order as without it. With `decode` False, chunk bodies are skipped unread
+        and nothing is yielded: a quick pass for the schemas, channels and
+        metadata records.
         """
         try:
             f = self.path.open('rb')
         except OSError as exc:
             raise BagError(f'{self.path}: cannot open: {exc.strerror}') from None
-        with f:
-            f.seek(0, 2)
-            size = f.tell()
-            f.seek(0)
-            if f.read(8) != MAGIC:
-                raise BagError(f'{self.path}: not an MCAP file (bad magic at byte 0)')
-            self._read_summary(f, size)
-            resume = sorted(self._chunk_offsets)
-            pos, pending = 8, None
-            while True:
-                f.seek(pos)
-                head = f.read(9)
-                op = length = None
-                if len(head) == 9:
-                    op, length = struct.unpack('<BQ', head)
-                if op is not None and op == _MSG_INDEX and pending is not None and \
-                        pos + 9 + length <= size and length >= 6:
-                    body = f.read(length)
-                    (cid, n) = struct.unpack_from('<HI', body, 0)
-                    if n % 16 == 0 and 6 + n <= len(body):
-                        pairs = np.frombuffer(body, '<u8', n // 8, 6).reshape(-1, 2)
-                        pending[2][cid] = pairs[:, 1].astype(np.int64)
-                    pos += 9 + length
-                    continue
-                if pending is not None:
-                    raw, off, index = pending
-                    pending = None
-                    yield Chunk(off, *self._messages(raw, index, off))
-                if op is None:
-                    if len(head):
-                        self.damage.append((pos, f'file cut short inside a record header '
-                                                 f'({size - pos} bytes left)'))
-                    break
-                if op == 0 or op > _MAX_OP or pos + 9 + length > size:
-                    nxt = [o for o in resume if o > pos]
-                    what = ('file ends inside a record (cut short)' if op and op <= _MAX_OP
-                            else f'unreadable record (opcode {op:#04x})')
-                    if nxt:
-                        self.damage.append((pos, f'{what}; resumed at byte {nxt[0]} from the '
-                                                 'summary'))
-                        pos = nxt[0]
-                        continue
-                    self.damage.append((pos, f'{what}: the rest of the file '
-                                             f'({size - pos} bytes) is lost'))
-                    break
-                if op in (_DATA_END, _FOOTER):
-                    self.closed = True
-                    if not self.summary_ok and not any(o >= pos for o, _ in self.damage):
-                        self.damage.append((pos, 'no readable summary or footer after the data '
-                                                 '(other readers fail: `halfcar recover` '
-                                                 'rewrites the bag)'))
-                    break
-                if op in (_CHUNK, _MSG_INDEX) and not decode:
-                    pos += 9 + length
-                    continue
+        queue: deque = deque()   # ('chunk', future, offset, index) | ('record', op, body, pos)
+        worker: list = []        # the thread pool, made at the first chunk
+        try:
+            with f:
+                yield from self._scan(f, decode, queue, worker)
+        finally:
+            if worker:
+                worker[0].shutdown(wait=True, cancel_futures=True)
+
+    LOOKAHEAD = 4
+    """Chunks decompressed ahead of the one being yielded (memory: that many chunks)."""
+
+    def _drain(self, queue: deque, keep: int):
+        """Act on the queued events, oldest first, until `keep` are left; yield the chunks."""
+        while len(queue) > keep:
+            item = queue.popleft()
+            if item[0] == 'record':
+                self._record(*item[1:])
+                continue
+            if item[0] == 'damage':
+                self.damage.append(item[1])
+                continue
+            _, fut, off, index = item
+            raw, lost = fut.result()
+            if lost:
+                self.damage.append((off, lost))
+            else:
+                yield Chunk(off, *self._messages(raw, index, off))
+
+    def _scan(self, f, decode: bool, queue: deque, worker: list):
+        f.seek(0, 2)
+        size = f.tell()
+        f.seek(0)
+        if f.read(8) != MAGIC:
+            raise BagError(f'{self.path}: not an MCAP file (bad magic at byte 0)')
+        self._read_summary(f, size)
+        resume = sorted(self._chunk_offsets)
+        state: dict = {}
+        pos, pending = 8, None
+
+        def damage(at: int, what: str) -> None:
+            queue.append(('damage', (at, what)))
+
+        while True:
+            f.seek(pos)
+            head = f.read(9)
+            op = length = None
+            if len(head) == 9:
+                op, length = struct.unpack('<BQ', head)
+            if op is not None and op == _MSG_INDEX and pending is not None and \
+                    pos + 9 + length <= size and length >= 6:
                 body = f.read(length)
-                if op == _CHUNK:
-                    raw = self._open_chunk(body, pos)
-                    if raw is not None:
-                        pending = (raw, pos, {})
-                else:
-                    self._record(op, body, pos)
+                (cid, n) = struct.unpack_from('<HI', body, 0)
+                if n % 16 == 0 and 6 + n <= len(body):
+                    pairs = np.frombuffer(body, '<u8', n // 8, 6).reshape(-1, 2)
+                    pending[3][cid] = pairs[:, 1].astype(np.int64)
                 pos += 9 + length
+                continue
+            if pending is not None:
+                queue.append(pending)
+                pending = None
+                yield from self._drain(queue, self.LOOKAHEAD)
+            if op is None:
+                if len(head):
+                    damage(pos, f'file cut short inside a record header ({size - pos} bytes '
+                                'left)')
+                break
+            if op == 0 or op > _MAX_OP or pos + 9 + length > size:
+                nxt = [o for o in resume if o > pos]
+                what = ('file ends inside a record (cut short)' if op and op <= _MAX_OP
+                        else f'unreadable record (opcode {op:#04x})')
+                if nxt:
+                    damage(pos, f'{what}; resumed at byte {nxt[0]} from the summary')
+                    pos = nxt[0]
+                    continue
+                damage(pos, f'{what}: the rest of the file ({size - pos} bytes) is lost')
+                break
+            if op in (_DATA_END, _FOOTER):
+                yield from self._drain(queue, 0)
+                self.closed = True
+                if not self.summary_ok and not any(o >= pos for o, _ in self.damage):
+                    self.damage.append((pos, 'no readable summary or footer after the data '
+                                             '(other readers fail: `halfcar recover` '
+                                             'rewrites the bag)'))
+                break
+            if op in (_CHUNK, _MSG_INDEX) and not decode:
+                pos += 9 + length
+                continue
+            body = f.read(length)
+            if op == _CHUNK:
+                if not worker:
+                    worker.append(ThreadPoolExecutor(1, thread_name_prefix='mcap-inflate'))
+                pending = ('chunk', worker[0].submit(self._inflate, body, pos, state), pos, {})
+            else:
+                queue.append(('record', op, body, pos))
+            pos += 9 + length
+        yield from self._drain(queue, 0)
