@@ -27,6 +27,7 @@ except ValueError:  # not the main thread: nothing to guard
     _previous_sigint = None
 
 import argparse
+import contextlib
 import json
 import os
 import shlex
@@ -260,7 +261,7 @@ def cmd_sweep(args) -> int:
     from . import sweep
     from .progress import Counter
     from .report import sweep_report
-    from .sweep_report import read_results, summary_markdown, write_figures
+    from .sweep_report import FigureProcess, read_results, summary_markdown
 
     cpus = usable_jobs()
     if args.workers is not None and not 1 <= args.workers <= cpus:
@@ -272,19 +273,21 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     command = command_line()
     start = time.monotonic()
-    try:
-        results = sweep.run_study(study, out, workers=args.workers or cpus,
-                                  scheduler=args.scheduler, resume=args.resume, bags=args.bags,
-                                  progress=None if args.quiet else Counter('sweep'))
-    except KeyboardInterrupt:
-        print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
-              'run the same command with --resume to complete the study', file=sys.stderr)
-        return 130
-    wall = time.monotonic() - start
-    rows = read_results(results.path)
-    title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
-    (out / 'summary.md').write_text(summary_markdown(rows, title, command))
-    figures = [] if args.no_figures else write_figures(rows, out / 'figures')
+    with contextlib.nullcontext() if args.no_figures else FigureProcess() as drawer:
+        try:
+            results = sweep.run_study(study, out, workers=args.workers or cpus,
+                                      scheduler=args.scheduler, resume=args.resume,
+                                      bags=args.bags,
+                                      progress=None if args.quiet else Counter('sweep'))
+        except KeyboardInterrupt:
+            print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
+                  'run the same command with --resume to complete the study', file=sys.stderr)
+            return 130
+        wall = time.monotonic() - start
+        rows = read_results(results.path)
+        title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
+        (out / 'summary.md').write_text(summary_markdown(rows, title, command))
+        figures = [] if drawer is None else drawer.write(results.path, out / 'figures', rows)
     sweep_report(out, rows, figures, title, command)
     steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
     print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '

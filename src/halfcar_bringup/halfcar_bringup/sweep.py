@@ -330,7 +330,13 @@ def _cell(v: Any) -> str:
 # -- the scheduler -----------------------------------------------------------------------------
 
 def _client(workers: int, scheduler: str | None):
-    """A Dask client: to `scheduler`, or to a new local cluster of `workers` processes."""
+    """A Dask client: to `scheduler`, or to a new local cluster of `workers` threads.
+
+    The local cluster is one worker in this process with a thread per core: the
+    compiled loop releases the GIL (`halfcar_plant.jit.kernel`), so the threads run on
+    every core, and no worker process has to start, import the project and load the
+    compiled kernels again (about a second of each core, docs/sweep.md).
+    """
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -338,8 +344,8 @@ def _client(workers: int, scheduler: str | None):
             return Client(scheduler, timeout='10s'), None
         except (OSError, TimeoutError) as err:
             raise SweepError(f'--scheduler {scheduler}: cannot connect ({err})') from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host='127.0.0.1', dashboard_address=None, silence_logs=50)
+    cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False,
+                           dashboard_address=None, silence_logs=50)
     return Client(cluster), cluster
 
 
@@ -366,7 +372,7 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
     if todo:
         client, cluster = _client(workers, scheduler)
         try:
-            n_workers = max(1, len(client.scheduler_info().get('workers', {})) or workers)
+            n_workers = max(1, sum(client.nthreads().values()) or workers)
             tasks = chunks(todo, task_size(len(todo), n_workers))
             futures = client.map(run_points, [study] * len(tasks), tasks, [bag_dir] * len(tasks),
                                  pure=False, retries=2)

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -109,7 +112,8 @@ def write_figures(rows: Sequence[Mapping[str, str]], out: Path) -> list[Path]:
             ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
             ax.set_title(key, fontsize=10)
             ax.grid(True, alpha=0.3)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.05, right=0.99, bottom=0.06, top=0.95, wspace=0.22,
+                            hspace=0.3)   # fixed margins: tight_layout draws the figure twice
         path = out / f'distributions_{name}.png'
         fig.savefig(path, dpi=100)
         plt.close(fig)
@@ -146,8 +150,66 @@ def _tyre_map(rows, ctrls, m_col, mt_col, out: Path, plt) -> Path:
             if np.isfinite(v):
                 ax.text(j, i, f'{v:.2f}', ha='center', va='center', color='w', fontsize=8)
         fig.colorbar(im, ax=ax, shrink=0.8)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.16, top=0.9, wspace=0.35)
     path = out / 'worst_tyre_load_mass_grid.png'
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+_CHILD = """
+import json, signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
+from pathlib import Path
+from halfcar_bringup.sweep_report import _pyplot, read_results, write_figures
+_pyplot()
+line = sys.stdin.readline()
+if line:
+    ask = json.loads(line)
+    paths = write_figures(read_results(Path(ask['results'])), Path(ask['out']))
+    print(json.dumps([str(p) for p in paths]))
+"""
+
+
+class FigureProcess:
+    """`write_figures` in a child process started before the study runs.
+
+    The child imports matplotlib (half a second) while this process starts the
+    study, and draws the figures when asked; if it fails, they are drawn here.
+    A context manager: leaving it ends the child.
+    """
+
+    def __init__(self):
+        try:
+            self._proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
+                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                          text=True)
+        except OSError:
+            self._proc = None
+
+    def write(self, results: Path, out: Path,
+              rows: Sequence[Mapping[str, str]]) -> list[Path]:
+        """The figures of `results` (its `rows`) in `out`, as `write_figures`."""
+        if self._proc is not None:
+            ask = json.dumps({'results': str(results), 'out': str(out)}) + '\n'
+            try:
+                text, _ = self._proc.communicate(ask, timeout=600)
+                if self._proc.returncode == 0:
+                    return [Path(p) for p in json.loads(text.splitlines()[-1])]
+            except (OSError, ValueError, IndexError, subprocess.TimeoutExpired):
+                pass
+            finally:
+                self.close()
+        return write_figures(rows, out)
+
+    def close(self) -> None:
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.kill()
+            self._proc.wait()
+        self._proc = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -74,7 +74,10 @@ def _warn_once(key: str, message: str) -> None:
 
 
 def kernel(func):
-    """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
+    """Compile `func` with ``numba.njit(cache=True, nogil=True)``; fall back without losing it.
+
+    ``nogil``: a compiled call releases the GIL, so threads (the local cluster of
+    ``halfcar sweep``) run kernels on every core at once; the numerics are the same.
 
     No numba: `func` itself (pure Python, one warning for the process).  No
     writable cache location: compiled without the disk cache (one warning).
@@ -84,11 +87,11 @@ def kernel(func):
                             'Python (correct, but about 100x slower)')
         return func
     try:
-        return numba.njit(cache=True)(func)
+        return numba.njit(cache=True, nogil=True)(func)
     except RuntimeError as err:   # numba: "cannot cache function ...: no locator available"
         _warn_once('cache', f'halfcar: the compiled kernels cannot be cached on disk ({err}); '
                             'they are compiled again in every process')
-        return numba.njit(cache=False)(func)
+        return numba.njit(cache=False, nogil=True)(func)
 
 
 def status() -> str:
