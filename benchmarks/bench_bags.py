@@ -13,12 +13,18 @@ run on the random road (10 s, tiled with shifted stamps to `--seconds`).
   `iter_blocks` with per-block statistics (what a metrics accumulator does).
 - memory: peak RSS (VmHWM) of a fresh process that iterates the blocks of a 10 s bag
   and of a `--long` s bag (flat = 1.00), and of the old reader on the 10 s bag.
+- command (`--command S`, 0 to skip): wall time of ``halfcar metrics BAG`` of a real
+  ``halfcar run --controller mfaflc --road random --duration S`` bag, start-up included,
+  against the pre-issue command on the same bag: a fresh process that reads it with the
+  old `read_bag` and computes `metrics.compute_metrics` (what ``halfcar metrics`` did);
+  peak RSS of both, and of ``halfcar metrics`` of a 10 s bag.
 Median of `--repeat` runs; numbers on a shared machine are noisy.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import subprocess
 import sys
@@ -133,6 +139,60 @@ def peak_rss_kb(path: Path, use_old: bool = False) -> int:
     return int(out.stdout.split()[-1])
 
 
+_OLD_METRICS = '''
+import sys, json
+sys.path.insert(0, {bench!r})
+import baseline_bagio as old
+from halfcar_bringup.bag_reader import read_metadata
+from halfcar_bringup.metrics import compute_metrics
+from halfcar_plant.model import VehicleParams
+from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
+meta = read_metadata({path!r})
+values = resolve(PLANT_PARAMETERS, json.loads(meta.get('halfcar.plant_parameters', '{{}}')),
+                 node='plant_node')
+m = compute_metrics(old.read_bag({path!r}), VehicleParams.from_parameters(values),
+                    json.loads(meta.get('halfcar.steady_state_from', 'null')),
+                    bump=meta.get('halfcar.road') == 'bump')
+print(json.dumps(m))
+'''
+
+
+def _timed_process(argv) -> tuple[float, int, str]:
+    """(wall [s], peak RSS [kB], stdout) of a fresh process."""
+    t0 = time.perf_counter()
+    out = subprocess.run(['/usr/bin/time', '-f', '%M', *argv], capture_output=True, text=True,
+                         check=True)
+    wall = time.perf_counter() - t0
+    return wall, int(out.stderr.split()[-1]), out.stdout
+
+
+def metrics_command(tmp: Path, seconds: float, repeat: int) -> None:
+    """``halfcar metrics`` of an MFAFLC random-road bag against the pre-issue command."""
+    cli = [sys.executable, '-m', 'halfcar_bringup.cli']
+    bags = {}
+    for s in (10.0, seconds):
+        subprocess.run(cli + ['run', '--controller', 'mfaflc', '--road', 'random', '--duration',
+                              repr(s), '--out', str(tmp / f'cmd{s:g}'), '--quiet'],
+                       check=True, stdout=subprocess.DEVNULL)
+        bags[s] = tmp / f'cmd{s:g}' / 'mfaflc_random'
+    new = [_timed_process(cli + ['metrics', str(bags[seconds]), '--json'])
+           for _ in range(repeat)]
+    short = _timed_process(cli + ['metrics', str(bags[10.0]), '--json'])
+    code = _OLD_METRICS.format(bench=str(Path(__file__).resolve().parent), path=str(bags[seconds]))
+    old_wall, old_rss, old_out = _timed_process([sys.executable, '-c', code])
+    mine, theirs = json.loads(new[0][2]), json.loads(old_out)
+    same = max(abs(mine[k] - theirs[k]) / max(abs(theirs[k]), 1e-300)
+               for k in theirs if isinstance(theirs[k], float) and 'wk' not in k
+               and theirs[k] == theirs[k])
+    wall = statistics.median(w for w, _, _ in new)
+    print(f'command halfcar metrics of a {seconds:g} s bag: {wall:.2f} s (median of {repeat}: '
+          f'{", ".join(f"{w:.2f}" for w, _, _ in new)}), peak RSS {new[0][1] / 1e3:.0f} MB '
+          f'(10 s bag: {short[1] / 1e3:.0f} MB, ratio {new[0][1] / short[1]:.2f}); old read_bag + '
+          f'compute_metrics {old_wall:.1f} s, {old_rss / 1e3:.0f} MB: {old_wall / wall:.1f}x '
+          f'faster (target 10x); largest relative difference of the metrics but Wk RMS '
+          f'{same:.1e}')
+
+
 def median(fn, *args, repeat: int) -> float:
     return statistics.median(fn(*args) for _ in range(repeat))
 
@@ -142,6 +202,8 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=30.0, help='simulated seconds per bag')
     ap.add_argument('--long', type=float, default=600.0, help='length of the memory bag [s]')
     ap.add_argument('--repeat', type=int, default=3)
+    ap.add_argument('--command', type=float, default=600.0,
+                    help='length of the bag for the `halfcar metrics` command [s] (0: skip)')
     args = ap.parse_args()
     run = signals(args.seconds)
     steps = _steps(run)
@@ -177,6 +239,8 @@ def main() -> None:
         print(f'memory iter_blocks peak RSS {m_short / 1e3:.0f} MB (10 s bag), '
               f'{m_long / 1e3:.0f} MB ({args.long:g} s bag): ratio {m_long / m_short:.2f} '
               f'(flat = 1.00); old read_bag on the 10 s bag {m_old / 1e3:.0f} MB')
+        if args.command:
+            metrics_command(tmp, args.command, args.repeat)
 
 
 if __name__ == '__main__':
