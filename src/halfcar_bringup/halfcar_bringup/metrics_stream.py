@@ -198,6 +198,18 @@ def _chirp_plan(n: int, K: int, B: int):
     return plan
 
 
+@functools.lru_cache(maxsize=256)
+def _window_chunk(n: int, j0: int, B: int) -> tuple[np.ndarray, float]:
+    """Samples j0 .. j0 + B - 1 of the n-sample Hann window and their sum.
+
+    A pure function of its arguments (cached: the runs of a sweep share their length,
+    so their chunks share these).
+    """
+    w = hann(np.arange(j0, j0 + B), n)
+    w.setflags(write=False)
+    return w, float(w.sum())
+
+
 def _chirp(v, n: int) -> np.ndarray:
     return np.exp(-1j * np.pi * ((v * v) % (2 * n)) / n)
 
@@ -209,22 +221,26 @@ def band_dft_add(S, x, w, anchor, step):
     ``p_q(m) = anchor[q] step[q]^m`` by repeated multiplication from the exact
     phase of the chunk's first sample (`anchor`), so the phase error stays
     below a chunk's length times the rounding of one product.  `x` (C, B), `w` (B,).
+    The bins are the inner loop: their recurrences are independent, so they
+    overlap in the processor, and each bin's sums are the same operations in the
+    same order as one bin at a time (the same bits).
     """
     C = x.shape[0]
-    acc = np.zeros(C + 1, dtype=np.complex128)
-    for q in range(anchor.shape[0]):
-        p = anchor[q]
-        r = step[q]
-        for c in range(C + 1):
-            acc[c] = 0.0
-        for m in range(w.shape[0]):
-            wm = w[m]
-            for c in range(C):
-                acc[c] += (x[c, m] * wm) * p
-            acc[C] += wm * p
-            p = p * r
-        for c in range(C + 1):
-            S[c, q] += acc[c]
+    K = anchor.shape[0]
+    acc = np.zeros((C + 1, K), dtype=np.complex128)
+    p = anchor.copy()
+    for m in range(w.shape[0]):
+        wm = w[m]
+        for c in range(C):
+            xw = x[c, m] * wm
+            for q in range(K):
+                acc[c, q] += xw * p[q]
+        for q in range(K):
+            acc[C, q] += wm * p[q]
+            p[q] = p[q] * step[q]
+    for c in range(C + 1):
+        for q in range(K):
+            S[c, q] += acc[c, q]
 
 
 class BandDFT:
@@ -288,8 +304,8 @@ class BandDFT:
         self.j = start + x.shape[1]
 
     def _transform(self, x, j0: int) -> None:
-        w = hann(np.arange(j0, j0 + x.shape[1]), self.n)
-        self.wsum += float(w.sum())
+        w, wsum = _window_chunk(self.n, j0, x.shape[1])
+        self.wsum += wsum
         self.xsum += x.sum(axis=1)
         if self.K > self.DIRECT_BINS:
             self.S += self._zoom(np.vstack([x * w, w]), j0)
