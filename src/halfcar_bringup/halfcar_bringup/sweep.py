@@ -259,10 +259,10 @@ def chunks(points: Sequence[Point], size: int) -> list[list[Point]]:
 
 
 def task_size(n_points: int, workers: int) -> int:
-    """Points per task: about sixteen tasks per worker and at most 32 points (a second or so
-    of 10 s runs), so a lost worker costs little and the last tasks leave no worker idle
-    for long."""
-    return max(1, min(32, math.ceil(n_points / (16 * max(1, workers)))))
+    """Points per task: about 48 tasks per worker thread and at most 32 points (under a
+    second of 10 s runs), so a lost worker costs little and the last tasks leave no thread
+    idle for long (a task costs the scheduler about a millisecond)."""
+    return max(1, min(32, math.ceil(n_points / (48 * max(1, workers)))))
 
 
 # -- results.csv -------------------------------------------------------------------------------

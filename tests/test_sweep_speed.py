@@ -1,0 +1,148 @@
+"""What the sweep's speed rests on (issue 9) must not change a number or lose a figure.
+
+The band DFT kernel with the bins innermost gives the bits of one bin at a
+time; the kernels release the GIL (threads of the local cluster run at once);
+the figure child process draws what `write_figures` draws, and falls back to
+drawing here when it cannot.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from halfcar_bringup import sweep_report
+from halfcar_bringup.metrics_stream import _phase, _window_chunk, band_dft_add, hann
+from halfcar_plant import jit
+
+
+def _one_bin_at_a_time(S, x, w, anchor, step):
+    """The kernel's sums as first written: bins outermost (the reference order)."""
+    C = x.shape[0]
+    for q in range(anchor.shape[0]):
+        p, r = anchor[q], step[q]
+        acc = [0j] * (C + 1)
+        for m in range(w.shape[0]):
+            wm = w[m]
+            for c in range(C):
+                acc[c] += (x[c, m] * wm) * p
+            acc[C] += wm * p
+            p = p * r
+        for c in range(C + 1):
+            S[c, q] += acc[c]
+
+
+@pytest.mark.parametrize('K,B', [(1, 1), (3, 17), (16, 1024), (64, 300)])
+def test_band_dft_kernel_gives_the_bits_of_one_bin_at_a_time(K, B):
+    rng = np.random.default_rng(K * 1000 + B)
+    n = 10_000
+    x = rng.normal(size=(2, B))
+    w = rng.random(B)
+    bins = np.arange(5, 5 + K)
+    anchor, step = _phase(bins * 2048, n), _phase(bins, n)
+    S0 = rng.normal(size=(3, K)) + 1j * rng.normal(size=(3, K))
+    got, ref = S0.copy(), S0.copy()
+    band_dft_add(got, x, w, anchor, step)
+    _one_bin_at_a_time(ref, x, w, anchor, step)
+    np.testing.assert_array_equal(got.view(float), ref.view(float))
+
+
+def test_cached_window_chunk_is_the_window_and_cannot_be_written():
+    w, total = _window_chunk(5000, 1024, 1024)
+    np.testing.assert_array_equal(w, hann(np.arange(1024, 2048), 5000))
+    np.testing.assert_array_equal(w, np.hanning(5000)[1024:2048])
+    assert total == float(w.sum())
+    with pytest.raises(ValueError):
+        w[0] = 1.0
+
+
+@pytest.mark.skipif(not jit.COMPILED, reason='only compiled kernels release the GIL')
+def test_compiled_kernels_release_the_gil():
+    """A Python thread counts while this one is inside a kernel.
+
+    With a switch interval far longer than the call, a kernel that held the GIL
+    would let no tick happen during it (checked: 0 with ``nogil=False``).
+    """
+    import sys
+
+    from halfcar_bringup.metrics import WK_PARAMS
+    from halfcar_bringup.metrics_stream import sos_filter_into, wk_sos
+
+    sos = wk_sos(1e-3, WK_PARAMS)
+    x = np.random.default_rng(0).normal(size=3_000_000)
+    out = np.empty_like(x)
+    sos_filter_into(sos, np.zeros((4, 2)), x[:10], out[:10])   # compiled (or loaded) first
+    ticks = [0]
+    done = threading.Event()
+
+    def count():
+        while not done.is_set():
+            ticks[0] += 1
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(0.5)
+    try:
+        t = threading.Thread(target=count)
+        t.start()
+        while ticks[0] == 0:
+            time.sleep(0.001)
+        before = ticks[0]
+        sos_filter_into(sos, np.zeros((4, 2)), x, out)
+        during = ticks[0] - before
+        done.set()
+        t.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert during > 1000, during
+
+
+def _rows():
+    rows = []
+    for c in ('pid', 'mfaflc'):
+        for m in ('450.0', '550.0'):
+            for seed in range(3):
+                row = {'controller': c, 'road': 'random', 'seed': str(seed),
+                       'plant_node.sprung_mass': m, 'plant_node.unsprung_mass': '30.0',
+                       'status': 'ok'}
+                for k in sweep_report.COMFORT + sweep_report.SAFETY:
+                    row[k] = repr(0.1 + 0.01 * seed + (c == 'pid') * 0.05)
+                rows.append(row)
+    return rows
+
+
+def _write_csv(path, rows):
+    import csv
+    with path.open('w', newline='') as f:
+        w = csv.DictWriter(f, list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def test_figure_process_draws_the_figures_of_write_figures(tmp_path):
+    rows = _rows()
+    _write_csv(tmp_path / 'results.csv', rows)
+    with sweep_report.FigureProcess() as drawer:
+        got = drawer.write(tmp_path / 'results.csv', tmp_path / 'child', rows)
+    here = sweep_report.write_figures(rows, tmp_path / 'here')
+    assert [p.name for p in got] == [p.name for p in here] and len(got) == 3
+    for p in got:
+        assert p.parent == tmp_path / 'child' and p.stat().st_size > 5000
+        assert p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_figure_process_that_fails_draws_here_instead(tmp_path, monkeypatch):
+    rows = _rows()
+    monkeypatch.setattr(sweep_report, '_CHILD', 'import sys; sys.exit(3)')
+    with sweep_report.FigureProcess() as drawer:
+        got = drawer.write(tmp_path / 'missing.csv', tmp_path / 'figs', rows)
+    assert len(got) == 3 and all(p.is_file() for p in got)
+
+
+def test_leaving_the_figure_process_unused_ends_it():
+    with sweep_report.FigureProcess() as drawer:
+        proc = drawer._proc
+        assert proc.poll() is None
+    assert proc.poll() is not None
