@@ -143,6 +143,17 @@ def test_figure_process_that_fails_draws_here_instead(tmp_path, monkeypatch):
 
 def test_leaving_the_figure_process_unused_ends_it():
     with sweep_report.FigureProcess() as drawer:
-        proc = drawer._proc
-        assert proc.poll() is None
-    assert proc.poll() is not None
+        procs = [p for _, p in drawer._procs]
+        assert len(procs) == 2 and all(p.poll() is None for p in procs)
+    assert all(p.poll() is not None for p in procs)
+
+
+def test_one_failing_child_is_redrawn_here(tmp_path):
+    rows = _rows()
+    _write_csv(tmp_path / 'results.csv', rows)
+    with sweep_report.FigureProcess() as drawer:
+        drawer._procs[0][1].kill()
+        got = drawer.write(tmp_path / 'results.csv', tmp_path / 'figs', rows)
+    assert [p.name for p in got] == ['distributions_comfort.png', 'distributions_safety.png',
+                                     'worst_tyre_load_mass_grid.png']
+    assert all(p.is_file() for p in got)

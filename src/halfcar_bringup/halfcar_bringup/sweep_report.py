@@ -95,16 +95,23 @@ def _pyplot():
     return plt
 
 
-def write_figures(rows: Sequence[Mapping[str, str]], out: Path) -> list[Path]:
+FIGURES = ('comfort', 'safety', 'tyre_map')
+"""The figures of a study, in the order `write_figures` returns them."""
+
+
+def write_figures(rows: Sequence[Mapping[str, str]], out: Path,
+                  parts: Sequence[str] = FIGURES) -> list[Path]:
     """The distribution of every metric per controller (a box per controller, one panel per
     metric: one figure for comfort, one for safety); the worst tyre load over M x m_t per
-    controller when both masses are gridded."""
+    controller when both masses are gridded. `parts`: which of `FIGURES` to draw."""
     plt = _pyplot()
     out.mkdir(parents=True, exist_ok=True)
     ctrls = list(dict.fromkeys(r['controller'] for r in rows))
     by_ctrl = {c: [r for r in rows if r['controller'] == c] for c in ctrls}
     written = []
     for name, keys in (('comfort', COMFORT), ('safety', SAFETY)):
+        if name not in parts:
+            continue
         fig, axes = plt.subplots(2, 3, figsize=(13, 6.4), squeeze=False)
         for ax, key in zip(axes.flat, keys):
             data = [_values(by_ctrl[c], key) for c in ctrls]
@@ -119,7 +126,7 @@ def write_figures(rows: Sequence[Mapping[str, str]], out: Path) -> list[Path]:
         plt.close(fig)
         written.append(path)
     m_col, mt_col = 'plant_node.sprung_mass', 'plant_node.unsprung_mass'
-    if rows and m_col in rows[0] and mt_col in rows[0]:
+    if 'tyre_map' in parts and rows and m_col in rows[0] and mt_col in rows[0]:
         written.append(_tyre_map(rows, ctrls, m_col, mt_col, out, plt))
     return written
 
@@ -166,47 +173,76 @@ _pyplot()
 line = sys.stdin.readline()
 if line:
     ask = json.loads(line)
-    paths = write_figures(read_results(Path(ask['results'])), Path(ask['out']))
+    paths = write_figures(read_results(Path(ask['results'])), Path(ask['out']), ask['parts'])
     print(json.dumps([str(p) for p in paths]))
 """
 
+SPLIT = (('comfort',), ('safety', 'tyre_map'))
+"""The figures each child process draws: two children, two cores."""
+
 
 class FigureProcess:
-    """`write_figures` in a child process started before the study runs.
+    """`write_figures` in child processes started before the study runs.
 
-    The child imports matplotlib (half a second) while this process starts the
-    study, and draws the figures when asked; if it fails, they are drawn here.
-    A context manager: leaving it ends the child.
+    Each child (one per entry of `SPLIT`) imports matplotlib, about half a
+    second, while this process starts the study, and draws its figures when
+    asked, all children at once; the figures of a child that fails are drawn
+    here. A context manager: leaving it ends the children.
     """
 
-    def __init__(self):
-        try:
-            self._proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
-                                          stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                          text=True)
-        except OSError:
-            self._proc = None
+    def __init__(self, split: Sequence[Sequence[str]] = SPLIT):
+        self._procs: list = []
+        for parts in split:
+            try:
+                proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                        text=True)   # a failure is redrawn here, loudly
+            except OSError:
+                proc = None
+            self._procs.append((tuple(parts), proc))
 
     def write(self, results: Path, out: Path,
               rows: Sequence[Mapping[str, str]]) -> list[Path]:
         """The figures of `results` (its `rows`) in `out`, as `write_figures`."""
-        if self._proc is not None:
-            ask = json.dumps({'results': str(results), 'out': str(out)}) + '\n'
-            try:
-                text, _ = self._proc.communicate(ask, timeout=600)
-                if self._proc.returncode == 0:
-                    return [Path(p) for p in json.loads(text.splitlines()[-1])]
-            except (OSError, ValueError, IndexError, subprocess.TimeoutExpired):
-                pass
-            finally:
-                self.close()
-        return write_figures(rows, out)
+        out.mkdir(parents=True, exist_ok=True)
+        for parts, proc in self._procs:
+            if proc is not None:
+                ask = {'results': str(results), 'out': str(out), 'parts': list(parts)}
+                try:
+                    proc.stdin.write(json.dumps(ask) + '\n')
+                    proc.stdin.close()
+                except OSError:
+                    pass
+        drawn: dict[str, Path] = {}
+        try:
+            for parts, proc in self._procs:
+                got = None
+                if proc is not None:
+                    try:
+                        text = proc.stdout.read()
+                        proc.wait(timeout=600)
+                        if proc.returncode == 0:
+                            got = [Path(p) for p in json.loads(text.splitlines()[-1])]
+                    except (OSError, ValueError, IndexError, subprocess.TimeoutExpired):
+                        got = None
+                if got is None:
+                    got = write_figures(rows, out, parts)
+                for part, path in zip([p for p in FIGURES if p in parts], got):
+                    drawn[part] = path
+        finally:
+            self.close()
+        return [drawn[p] for p in FIGURES if p in drawn]
 
     def close(self) -> None:
-        if self._proc is not None and self._proc.poll() is None:
-            self._proc.kill()
-            self._proc.wait()
-        self._proc = None
+        for _, proc in self._procs:
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            if proc is not None:
+                for f in (proc.stdin, proc.stdout):
+                    if not f.closed:
+                        f.close()
+        self._procs = []
 
     def __enter__(self):
         return self
