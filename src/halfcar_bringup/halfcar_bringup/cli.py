@@ -418,7 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='road seeds A to B, both included (default 1)')
     q.add_argument('--duration', type=float, help='simulated seconds per run (default: preset)')
     q.add_argument('--out', required=True, help='directory for results.csv, summary.md, figures')
-    q.add_argument('--workers', type=int, help='local worker processes (default: the cores)')
+    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
     q.add_argument('--scheduler', metavar='ADDRESS',
                    help='an existing Dask scheduler, e.g. tcp://10.0.0.5:8786')
     q.add_argument('--resume', action='store_true', help='complete an interrupted study in --out')
