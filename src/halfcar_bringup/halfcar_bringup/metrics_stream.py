@@ -198,13 +198,23 @@ def _chirp_plan(n: int, K: int, B: int):
     return plan
 
 
-@functools.lru_cache(maxsize=256)
-def _window_chunk(n: int, j0: int, B: int) -> tuple[np.ndarray, float]:
-    """Samples j0 .. j0 + B - 1 of the n-sample Hann window and their sum.
+_CACHED_RECORD = 32_768
+"""Records up to this many samples have their window chunks cached (64 chunks, 0.5 MB at
+most): the runs of a sweep share their length, so their chunks share the window; a long
+record's chunks are used once and are not kept (memory stays flat with the run)."""
 
-    A pure function of its arguments (cached: the runs of a sweep share their length,
-    so their chunks share these).
-    """
+
+def _window_chunk(n: int, j0: int, B: int) -> tuple[np.ndarray, float]:
+    """Samples j0 .. j0 + B - 1 of the n-sample Hann window and their sum."""
+    if n <= _CACHED_RECORD:
+        return _window_chunk_cached(n, j0, B)
+    w = hann(np.arange(j0, j0 + B), n)
+    return w, float(w.sum())
+
+
+@functools.lru_cache(maxsize=64)
+def _window_chunk_cached(n: int, j0: int, B: int) -> tuple[np.ndarray, float]:
+    """`_window_chunk`, read-only: a pure function of its arguments."""
     w = hann(np.arange(j0, j0 + B), n)
     w.setflags(write=False)
     return w, float(w.sum())
