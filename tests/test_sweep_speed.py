@@ -60,28 +60,43 @@ def test_cached_window_chunk_is_the_window_and_cannot_be_written():
 
 
 @pytest.mark.skipif(not jit.COMPILED, reason='only compiled kernels release the GIL')
-def test_compiled_kernels_release_the_gil():
-    """A Python thread counts while this one is inside a kernel.
+def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch):
+    """A Python thread counts while this one is inside `graph.run_block`, not inside a
+    short kernel.
 
-    With a switch interval far longer than the call, a kernel that held the GIL
-    would let no tick happen during it (checked: 0 with ``nogil=False``).
+    With a switch interval far longer than the call, a kernel that holds the GIL lets
+    no tick happen during it.
     """
     import sys
 
+    from halfcar_bringup import graph
     from halfcar_bringup.metrics import WK_PARAMS
     from halfcar_bringup.metrics_stream import sos_filter_into, wk_sos
+    from halfcar_bringup.runner import record_run
+    from halfcar_bringup.run_config import embedded_spec, run_parameters
 
+    spec = embedded_spec('mfaflc', 'random', run_parameters('mfaflc', 'random', 2.0))
+    record_run(spec, None, quiet=True)   # compiled (or loaded) first
     sos = wk_sos(1e-3, WK_PARAMS)
-    x = np.random.default_rng(0).normal(size=3_000_000)
+    x = np.random.default_rng(0).normal(size=2_000_000)
     out = np.empty_like(x)
-    sos_filter_into(sos, np.zeros((4, 2)), x[:10], out[:10])   # compiled (or loaded) first
+    sos_filter_into(sos, np.zeros((4, 2)), x[:10], out[:10])
     ticks = [0]
     done = threading.Event()
+    seen = {}
+    inner = graph.run_block
+
+    def timed(*args):
+        before = ticks[0]
+        got = inner(*args)
+        seen.setdefault('loop', []).append(ticks[0] - before)
+        return got
 
     def count():
         while not done.is_set():
             ticks[0] += 1
 
+    monkeypatch.setattr(graph, 'run_block', timed)
     old = sys.getswitchinterval()
     sys.setswitchinterval(0.5)
     try:
@@ -91,12 +106,15 @@ def test_compiled_kernels_release_the_gil():
             time.sleep(0.001)
         before = ticks[0]
         sos_filter_into(sos, np.zeros((4, 2)), x, out)
-        during = ticks[0] - before
+        seen['short'] = ticks[0] - before
+        time.sleep(0.01)
+        record_run(spec, None, quiet=True)
         done.set()
         t.join()
     finally:
         sys.setswitchinterval(old)
-    assert during > 1000, during
+    assert seen['short'] == 0, seen
+    assert max(seen['loop']) > 1000, seen
 
 
 def _rows():

@@ -72,7 +72,7 @@ def controller_step(kind, p, s, m, dt, u):
         u[1] = 0.0
 
 
-@kernel
+@kernel(nogil=True)
 def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_limit, rec, events):
     """Closed loop over the rows of `road` (n, 4); returns ``(steps done, non-finite code)``.
 

@@ -73,25 +73,30 @@ def _warn_once(key: str, message: str) -> None:
         warnings.warn(message, RuntimeWarning, stacklevel=3)
 
 
-def kernel(func):
-    """Compile `func` with ``numba.njit(cache=True, nogil=True)``; fall back without losing it.
+def kernel(func=None, *, nogil: bool = False):
+    """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
 
-    ``nogil``: a compiled call releases the GIL, so threads (the local cluster of
-    ``halfcar sweep``) run kernels on every core at once; the numerics are the same.
+    ``@kernel(nogil=True)`` for a kernel that runs long (the closed loop, `graph.run_block`):
+    its calls release the GIL, so the threads of ``halfcar sweep``'s local cluster run it
+    on every core at once. Short kernels keep the GIL: releasing it around a call of
+    microseconds makes the thread wait for the GIL again, up to the interpreter's switch
+    interval (5 ms), whenever another thread runs Python. The numerics are the same.
 
     No numba: `func` itself (pure Python, one warning for the process).  No
     writable cache location: compiled without the disk cache (one warning).
     """
+    if func is None:
+        return lambda f: kernel(f, nogil=nogil)
     if numba is None:
         _warn_once('numba', 'halfcar: numba is not importable; the kernels run as plain '
                             'Python (correct, but about 100x slower)')
         return func
     try:
-        return numba.njit(cache=True, nogil=True)(func)
+        return numba.njit(cache=True, nogil=nogil)(func)
     except RuntimeError as err:   # numba: "cannot cache function ...: no locator available"
         _warn_once('cache', f'halfcar: the compiled kernels cannot be cached on disk ({err}); '
                             'they are compiled again in every process')
-        return numba.njit(cache=False, nogil=True)(func)
+        return numba.njit(cache=False, nogil=nogil)(func)
 
 
 def status() -> str:
