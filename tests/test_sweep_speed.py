@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from halfcar_bringup import sweep_report
-from halfcar_bringup.metrics_stream import _phase, _window_chunk, band_dft_add, hann
+from halfcar_bringup.metrics_stream import _phase, band_dft_add
 from halfcar_plant import jit
 
 
@@ -48,15 +48,6 @@ def test_band_dft_kernel_gives_the_bits_of_one_bin_at_a_time(K, B):
     band_dft_add(got, x, w, anchor, step)
     _one_bin_at_a_time(ref, x, w, anchor, step)
     np.testing.assert_array_equal(got.view(float), ref.view(float))
-
-
-def test_cached_window_chunk_is_the_window_and_cannot_be_written():
-    w, total = _window_chunk(5000, 1024, 1024)
-    np.testing.assert_array_equal(w, hann(np.arange(1024, 2048), 5000))
-    np.testing.assert_array_equal(w, np.hanning(5000)[1024:2048])
-    assert total == float(w.sum())
-    with pytest.raises(ValueError):
-        w[0] = 1.0
 
 
 @pytest.mark.skipif(not jit.COMPILED, reason='only compiled kernels release the GIL')

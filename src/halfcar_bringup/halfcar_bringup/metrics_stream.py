@@ -198,28 +198,6 @@ def _chirp_plan(n: int, K: int, B: int):
     return plan
 
 
-_CACHED_RECORD = 32_768
-"""Records up to this many samples have their window chunks cached (64 chunks, 0.5 MB at
-most): the runs of a sweep share their length, so their chunks share the window; a long
-record's chunks are used once and are not kept (memory stays flat with the run)."""
-
-
-def _window_chunk(n: int, j0: int, B: int) -> tuple[np.ndarray, float]:
-    """Samples j0 .. j0 + B - 1 of the n-sample Hann window and their sum."""
-    if n <= _CACHED_RECORD:
-        return _window_chunk_cached(n, j0, B)
-    w = hann(np.arange(j0, j0 + B), n)
-    return w, float(w.sum())
-
-
-@functools.lru_cache(maxsize=64)
-def _window_chunk_cached(n: int, j0: int, B: int) -> tuple[np.ndarray, float]:
-    """`_window_chunk`, read-only: a pure function of its arguments."""
-    w = hann(np.arange(j0, j0 + B), n)
-    w.setflags(write=False)
-    return w, float(w.sum())
-
-
 def _chirp(v, n: int) -> np.ndarray:
     return np.exp(-1j * np.pi * ((v * v) % (2 * n)) / n)
 
@@ -314,8 +292,8 @@ class BandDFT:
         self.j = start + x.shape[1]
 
     def _transform(self, x, j0: int) -> None:
-        w, wsum = _window_chunk(self.n, j0, x.shape[1])
-        self.wsum += wsum
+        w = hann(np.arange(j0, j0 + x.shape[1]), self.n)
+        self.wsum += float(w.sum())
         self.xsum += x.sum(axis=1)
         if self.K > self.DIRECT_BINS:
             self.S += self._zoom(np.vstack([x * w, w]), j0)
