@@ -209,22 +209,26 @@ def band_dft_add(S, x, w, anchor, step):
     ``p_q(m) = anchor[q] step[q]^m`` by repeated multiplication from the exact
     phase of the chunk's first sample (`anchor`), so the phase error stays
     below a chunk's length times the rounding of one product.  `x` (C, B), `w` (B,).
+    The bins are the inner loop: their recurrences are independent, so they
+    overlap in the processor, and each bin's sums are the same operations in the
+    same order as one bin at a time (the same bits).
     """
     C = x.shape[0]
-    acc = np.zeros(C + 1, dtype=np.complex128)
-    for q in range(anchor.shape[0]):
-        p = anchor[q]
-        r = step[q]
-        for c in range(C + 1):
-            acc[c] = 0.0
-        for m in range(w.shape[0]):
-            wm = w[m]
-            for c in range(C):
-                acc[c] += (x[c, m] * wm) * p
-            acc[C] += wm * p
-            p = p * r
-        for c in range(C + 1):
-            S[c, q] += acc[c]
+    K = anchor.shape[0]
+    acc = np.zeros((C + 1, K), dtype=np.complex128)
+    p = anchor.copy()
+    for m in range(w.shape[0]):
+        wm = w[m]
+        for c in range(C):
+            xw = x[c, m] * wm
+            for q in range(K):
+                acc[c, q] += xw * p[q]
+        for q in range(K):
+            acc[C, q] += wm * p[q]
+            p[q] = p[q] * step[q]
+    for c in range(C + 1):
+        for q in range(K):
+            S[c, q] += acc[c, q]
 
 
 class BandDFT:

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -92,16 +95,23 @@ def _pyplot():
     return plt
 
 
-def write_figures(rows: Sequence[Mapping[str, str]], out: Path) -> list[Path]:
+FIGURES = ('comfort', 'safety', 'tyre_map')
+"""The figures of a study, in the order `write_figures` returns them."""
+
+
+def write_figures(rows: Sequence[Mapping[str, str]], out: Path,
+                  parts: Sequence[str] = FIGURES) -> list[Path]:
     """The distribution of every metric per controller (a box per controller, one panel per
     metric: one figure for comfort, one for safety); the worst tyre load over M x m_t per
-    controller when both masses are gridded."""
+    controller when both masses are gridded. `parts`: which of `FIGURES` to draw."""
     plt = _pyplot()
     out.mkdir(parents=True, exist_ok=True)
     ctrls = list(dict.fromkeys(r['controller'] for r in rows))
     by_ctrl = {c: [r for r in rows if r['controller'] == c] for c in ctrls}
     written = []
     for name, keys in (('comfort', COMFORT), ('safety', SAFETY)):
+        if name not in parts:
+            continue
         fig, axes = plt.subplots(2, 3, figsize=(13, 6.4), squeeze=False)
         for ax, key in zip(axes.flat, keys):
             data = [_values(by_ctrl[c], key) for c in ctrls]
@@ -109,13 +119,14 @@ def write_figures(rows: Sequence[Mapping[str, str]], out: Path) -> list[Path]:
             ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
             ax.set_title(key, fontsize=10)
             ax.grid(True, alpha=0.3)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.05, right=0.99, bottom=0.06, top=0.95, wspace=0.22,
+                            hspace=0.3)   # fixed margins: tight_layout draws the figure twice
         path = out / f'distributions_{name}.png'
         fig.savefig(path, dpi=100)
         plt.close(fig)
         written.append(path)
     m_col, mt_col = 'plant_node.sprung_mass', 'plant_node.unsprung_mass'
-    if rows and m_col in rows[0] and mt_col in rows[0]:
+    if 'tyre_map' in parts and rows and m_col in rows[0] and mt_col in rows[0]:
         written.append(_tyre_map(rows, ctrls, m_col, mt_col, out, plt))
     return written
 
@@ -146,8 +157,95 @@ def _tyre_map(rows, ctrls, m_col, mt_col, out: Path, plt) -> Path:
             if np.isfinite(v):
                 ax.text(j, i, f'{v:.2f}', ha='center', va='center', color='w', fontsize=8)
         fig.colorbar(im, ax=ax, shrink=0.8)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.16, top=0.9, wspace=0.35)
     path = out / 'worst_tyre_load_mass_grid.png'
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+_CHILD = """
+import json, signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
+from pathlib import Path
+from halfcar_bringup.sweep_report import _pyplot, read_results, write_figures
+_pyplot()
+line = sys.stdin.readline()
+if line:
+    ask = json.loads(line)
+    paths = write_figures(read_results(Path(ask['results'])), Path(ask['out']), ask['parts'])
+    print(json.dumps([str(p) for p in paths]))
+"""
+
+SPLIT = (('comfort',), ('safety', 'tyre_map'))
+"""The figures each child process draws: two children, two cores."""
+
+
+class FigureProcess:
+    """`write_figures` in child processes started before the study runs.
+
+    Each child (one per entry of `SPLIT`) imports matplotlib, about half a
+    second, while this process starts the study, and draws its figures when
+    asked, all children at once; the figures of a child that fails are drawn
+    here. A context manager: leaving it ends the children.
+    """
+
+    def __init__(self, split: Sequence[Sequence[str]] = SPLIT):
+        self._procs: list = []
+        for parts in split:
+            try:
+                proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                        text=True)   # a failure is redrawn here, loudly
+            except OSError:
+                proc = None
+            self._procs.append((tuple(parts), proc))
+
+    def write(self, results: Path, out: Path,
+              rows: Sequence[Mapping[str, str]]) -> list[Path]:
+        """The figures of `results` (its `rows`) in `out`, as `write_figures`."""
+        out.mkdir(parents=True, exist_ok=True)
+        for parts, proc in self._procs:
+            if proc is not None:
+                ask = {'results': str(results), 'out': str(out), 'parts': list(parts)}
+                try:
+                    proc.stdin.write(json.dumps(ask) + '\n')
+                    proc.stdin.close()
+                except OSError:
+                    pass
+        drawn: dict[str, Path] = {}
+        try:
+            for parts, proc in self._procs:
+                got = None
+                if proc is not None:
+                    try:
+                        text = proc.stdout.read()
+                        proc.wait(timeout=600)
+                        if proc.returncode == 0:
+                            got = [Path(p) for p in json.loads(text.splitlines()[-1])]
+                    except (OSError, ValueError, IndexError, subprocess.TimeoutExpired):
+                        got = None
+                if got is None:
+                    got = write_figures(rows, out, parts)
+                for part, path in zip([p for p in FIGURES if p in parts], got):
+                    drawn[part] = path
+        finally:
+            self.close()
+        return [drawn[p] for p in FIGURES if p in drawn]
+
+    def close(self) -> None:
+        for _, proc in self._procs:
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            if proc is not None:
+                for f in (proc.stdin, proc.stdout):
+                    if not f.closed:
+                        f.close()
+        self._procs = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,168 @@
+"""What the sweep's speed rests on (issue 9) must not change a number or lose a figure.
+
+The band DFT kernel with the bins innermost gives the bits of one bin at a
+time; the kernels release the GIL (threads of the local cluster run at once);
+the figure child process draws what `write_figures` draws, and falls back to
+drawing here when it cannot.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from halfcar_bringup import sweep_report
+from halfcar_bringup.metrics_stream import _phase, band_dft_add
+from halfcar_plant import jit
+
+
+def _one_bin_at_a_time(S, x, w, anchor, step):
+    """The kernel's sums as first written: bins outermost (the reference order)."""
+    C = x.shape[0]
+    for q in range(anchor.shape[0]):
+        p, r = anchor[q], step[q]
+        acc = [0j] * (C + 1)
+        for m in range(w.shape[0]):
+            wm = w[m]
+            for c in range(C):
+                acc[c] += (x[c, m] * wm) * p
+            acc[C] += wm * p
+            p = p * r
+        for c in range(C + 1):
+            S[c, q] += acc[c]
+
+
+@pytest.mark.parametrize('K,B', [(1, 1), (3, 17), (16, 1024), (64, 300)])
+def test_band_dft_kernel_gives_the_bits_of_one_bin_at_a_time(K, B):
+    rng = np.random.default_rng(K * 1000 + B)
+    n = 10_000
+    x = rng.normal(size=(2, B))
+    w = rng.random(B)
+    bins = np.arange(5, 5 + K)
+    anchor, step = _phase(bins * 2048, n), _phase(bins, n)
+    S0 = rng.normal(size=(3, K)) + 1j * rng.normal(size=(3, K))
+    got, ref = S0.copy(), S0.copy()
+    band_dft_add(got, x, w, anchor, step)
+    _one_bin_at_a_time(ref, x, w, anchor, step)
+    np.testing.assert_array_equal(got.view(float), ref.view(float))
+
+
+@pytest.mark.skipif(not jit.COMPILED, reason='only compiled kernels release the GIL')
+def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch):
+    """A Python thread counts while this one is inside `graph.run_block`, not inside a
+    short kernel.
+
+    With a switch interval far longer than the call, a kernel that holds the GIL lets
+    no tick happen during it.
+    """
+    import sys
+
+    from halfcar_bringup import graph
+    from halfcar_bringup.metrics import WK_PARAMS
+    from halfcar_bringup.metrics_stream import sos_filter_into, wk_sos
+    from halfcar_bringup.runner import record_run
+    from halfcar_bringup.run_config import embedded_spec, run_parameters
+
+    spec = embedded_spec('mfaflc', 'random', run_parameters('mfaflc', 'random', 2.0))
+    record_run(spec, None, quiet=True)   # compiled (or loaded) first
+    sos = wk_sos(1e-3, WK_PARAMS)
+    x = np.random.default_rng(0).normal(size=2_000_000)
+    out = np.empty_like(x)
+    sos_filter_into(sos, np.zeros((4, 2)), x[:10], out[:10])
+    ticks = [0]
+    done = threading.Event()
+    seen = {}
+    inner = graph.run_block
+
+    def timed(*args):
+        before = ticks[0]
+        got = inner(*args)
+        seen.setdefault('loop', []).append(ticks[0] - before)
+        return got
+
+    def count():
+        while not done.is_set():
+            ticks[0] += 1
+
+    monkeypatch.setattr(graph, 'run_block', timed)
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(0.5)
+    try:
+        t = threading.Thread(target=count)
+        t.start()
+        while ticks[0] == 0:
+            time.sleep(0.001)
+        before = ticks[0]
+        sos_filter_into(sos, np.zeros((4, 2)), x, out)
+        seen['short'] = ticks[0] - before
+        time.sleep(0.01)
+        record_run(spec, None, quiet=True)
+        done.set()
+        t.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert seen['short'] == 0, seen
+    assert max(seen['loop']) > 1000, seen
+
+
+def _rows():
+    rows = []
+    for c in ('pid', 'mfaflc'):
+        for m in ('450.0', '550.0'):
+            for seed in range(3):
+                row = {'controller': c, 'road': 'random', 'seed': str(seed),
+                       'plant_node.sprung_mass': m, 'plant_node.unsprung_mass': '30.0',
+                       'status': 'ok'}
+                for k in sweep_report.COMFORT + sweep_report.SAFETY:
+                    row[k] = repr(0.1 + 0.01 * seed + (c == 'pid') * 0.05)
+                rows.append(row)
+    return rows
+
+
+def _write_csv(path, rows):
+    import csv
+    with path.open('w', newline='') as f:
+        w = csv.DictWriter(f, list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def test_figure_process_draws_the_figures_of_write_figures(tmp_path):
+    rows = _rows()
+    _write_csv(tmp_path / 'results.csv', rows)
+    with sweep_report.FigureProcess() as drawer:
+        got = drawer.write(tmp_path / 'results.csv', tmp_path / 'child', rows)
+    here = sweep_report.write_figures(rows, tmp_path / 'here')
+    assert [p.name for p in got] == [p.name for p in here] and len(got) == 3
+    for p in got:
+        assert p.parent == tmp_path / 'child' and p.stat().st_size > 5000
+        assert p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_figure_process_that_fails_draws_here_instead(tmp_path, monkeypatch):
+    rows = _rows()
+    monkeypatch.setattr(sweep_report, '_CHILD', 'import sys; sys.exit(3)')
+    with sweep_report.FigureProcess() as drawer:
+        got = drawer.write(tmp_path / 'missing.csv', tmp_path / 'figs', rows)
+    assert len(got) == 3 and all(p.is_file() for p in got)
+
+
+def test_leaving_the_figure_process_unused_ends_it():
+    with sweep_report.FigureProcess() as drawer:
+        procs = [p for _, p in drawer._procs]
+        assert len(procs) == 2 and all(p.poll() is None for p in procs)
+    assert all(p.poll() is not None for p in procs)
+
+
+def test_one_failing_child_is_redrawn_here(tmp_path):
+    rows = _rows()
+    _write_csv(tmp_path / 'results.csv', rows)
+    with sweep_report.FigureProcess() as drawer:
+        drawer._procs[0][1].kill()
+        got = drawer.write(tmp_path / 'results.csv', tmp_path / 'figs', rows)
+    assert [p.name for p in got] == ['distributions_comfort.png', 'distributions_safety.png',
+                                     'worst_tyre_load_mass_grid.png']
+    assert all(p.is_file() for p in got)
