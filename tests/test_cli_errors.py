@@ -308,7 +308,8 @@ def test_ctrl_c_during_imports_gives_no_traceback():
     subprocess.run([sys.executable, '-c', 'import halfcar_bringup.cli'], check=True)  # .pyc
     for delay in (0.02, 0.05, 0.08, 0.1, 0.15, 0.2, 0.3, 0.4):
         proc = subprocess.Popen([sys.executable, '-c', start], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+                                stderr=subprocess.PIPE, text=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         assert proc.stderr.readline() == 'up\n'
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)

@@ -166,9 +166,11 @@ def test_ctrl_c_keeps_finished_rows_and_resume_completes_the_same_study(tmp_path
     clean = halfcar('sweep', *BIG, '--out', tmp_path / 'clean', '--workers', 1, '--no-figures')
     assert clean.returncode == 0, clean.stderr
     out = tmp_path / 'cut'
+    # as a non-interactive shell's `cmd &` starts it (CI's may): SIGINT inherited as ignored
     proc = subprocess.Popen(CLI + ['sweep', *BIG, '--out', str(out), '--workers', '1',
                                    '--no-figures'], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     have = _wait_for_rows(out / 'results.csv', 1, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
@@ -182,6 +184,21 @@ def test_ctrl_c_keeps_finished_rows_and_resume_completes_the_same_study(tmp_path
     resumed = halfcar('sweep', *BIG, '--out', out, '--workers', 1, '--no-figures', '--resume')
     assert resumed.returncode == 0, resumed.stderr
     assert (out / 'results.csv').read_text() == (tmp_path / 'clean' / 'results.csv').read_text()
+
+
+def test_sigterm_mid_study_exits_143_and_keeps_the_finished_rows(tmp_path):
+    out = tmp_path / 'term'
+    proc = subprocess.Popen(CLI + ['sweep', *BIG, '--out', str(out), '--workers', '1',
+                                   '--no-figures'], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    have = _wait_for_rows(out / 'results.csv', 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert have >= 1, err
+    assert proc.returncode == 143, err
+    assert 'interrupted' in err and 'Traceback' not in err
+    rows = (out / 'results.csv').read_text().splitlines()[1:]
+    assert have <= len(rows) < 120
 
 
 def _dask(*args):

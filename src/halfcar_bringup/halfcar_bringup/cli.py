@@ -42,8 +42,8 @@ from halfcar_controller import registry
 from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve, shown
 
 from . import config
-from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, StopFlag, finish,  # noqa: F401
-                      format_metrics, print_metrics, report_stats, run_failure,
+from .outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, SignalInterrupt,  # noqa: F401
+                      StopFlag, finish, format_metrics, print_metrics, report_stats, run_failure,
                       usable_jobs)
 from .run_config import embedded_spec, run_parameters
 from .runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401
@@ -276,14 +276,15 @@ def cmd_sweep(args) -> int:
     start = time.monotonic()
     with contextlib.nullcontext() if args.no_figures else FigureProcess() as drawer:
         try:
-            results = sweep.run_study(study, out, workers=args.workers or cpus,
-                                      scheduler=args.scheduler, resume=args.resume,
-                                      bags=args.bags,
-                                      progress=None if args.quiet else Counter('sweep'))
+            with SignalInterrupt() as stop:
+                results = sweep.run_study(study, out, workers=args.workers or cpus,
+                                          scheduler=args.scheduler, resume=args.resume,
+                                          bags=args.bags,
+                                          progress=None if args.quiet else Counter('sweep'))
         except KeyboardInterrupt:
             print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
                   'run the same command with --resume to complete the study', file=sys.stderr)
-            return 130
+            return stop.status or 130
         wall = time.monotonic() - start
         rows = read_results(results.path)
         title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
