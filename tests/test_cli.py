@@ -83,20 +83,20 @@ def test_out_of_range_message_names_the_allowed_range(tmp_path):
 
 def test_sigint_leaves_a_readable_bag(tmp_path):
     proc = subprocess.Popen(CLI + ['run', '--controller', 'passive', '--road', 'random',
-                                   '--duration', '600', '--out', str(tmp_path)],
+                                   '--duration', '3600', '--out', str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     bag = tmp_path / 'passive_random'
     deadline = time.monotonic() + 60
     while not list(tmp_path.glob('.passive_random.partial-*/*.mcap')) and \
             time.monotonic() < deadline:  # written beside the target until finalised
         time.sleep(0.1)
-    time.sleep(1.5)
+    time.sleep(0.5)  # a 3600 s run takes ~12 s on this machine's compiled core
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert 'interrupted' in err
     data = read_bag(bag)
-    assert 100 < len(data) < 600_000
+    assert 100 < len(data) < 3_600_000
     assert np.all(np.diff(data.t) > 0)
 
 

@@ -274,7 +274,7 @@ def wait_for_bag(bag: Path, proc, timeout=60.0):
 
 def test_sigterm_exits_143_with_a_finalised_bag(tmp_path):
     proc = subprocess.Popen(CLI + ['run', '--controller', 'passive', '--road', 'random',
-                                   '--duration', '600', '--out', str(tmp_path)],
+                                   '--duration', '3600', '--out', str(tmp_path)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     bag = tmp_path / 'passive_random'
     wait_for_bag(bag, proc)
@@ -287,7 +287,7 @@ def test_sigterm_exits_143_with_a_finalised_bag(tmp_path):
 
 def test_sigint_of_replay_says_interrupted_and_exits_130(tmp_path):
     assert subprocess.run(CLI + ['run', '--controller', 'passive', '--road', 'sine', '--duration',
-                                 '60', '--out', str(tmp_path), '--quiet'],
+                                 '300', '--out', str(tmp_path), '--quiet'],
                           capture_output=True).returncode == 0
     long_bag = tmp_path / 'passive_sine'
     proc = subprocess.Popen(CLI + ['replay', str(long_bag), '--controller', 'mfaflc', '--out',
