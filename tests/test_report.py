@@ -8,6 +8,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -176,7 +177,8 @@ def browser():
         proc = subprocess.Popen([exe, *CHROMIUM_FLAGS, f'--user-data-dir={profile}',
                                  '--remote-debugging-address=127.0.0.1',
                                  '--remote-debugging-port=0', 'about:blank'],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
         try:
             url = None
             deadline = time.monotonic() + 60
@@ -191,11 +193,25 @@ def browser():
             yield tools
             tools.ws.close()
         finally:
-            proc.terminate()
+            _stop_group(proc)
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """End chromium and every helper process it started, before its profile is removed (a
+    renderer left running writes into the profile while it is being deleted)."""
+    for sig, wait in ((signal.SIGTERM, 20.0), (signal.SIGKILL, 10.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline:
+            proc.poll()
             try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.05)
 
 
 def render(tools: DevTools, url: str, width=1280, height=1400):
