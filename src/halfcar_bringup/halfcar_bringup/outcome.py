@@ -89,32 +89,17 @@ class StopFlag:
         return False
 
 
-class SignalInterrupt:
-    """SIGINT/SIGTERM raise KeyboardInterrupt in the main thread, for waits that cannot poll a
-    `StopFlag` (a Dask study); `status` is the exit status the signal calls for (130, 143).
+class SignalInterrupt(StopFlag):
+    """A `StopFlag` whose signals also raise KeyboardInterrupt in the main thread, for waits
+    that cannot poll a flag (a Dask study).
 
-    The handlers are installed even where the parent left SIGINT ignored (a job started
-    with ``&`` by a non-interactive shell), as `StopFlag` does for run, replay and compare.
+    Like `StopFlag`, it installs its handlers even where the parent left SIGINT ignored (a
+    job started with ``&`` by a non-interactive shell).
     """
 
-    def __init__(self):
-        self.status = 0
-        self._old = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
     def _handle(self, signum, frame):
-        if not self.status:
-            self.status = signal_status(signum)
+        super()._handle(signum, frame)
         raise KeyboardInterrupt
-
-    def __exit__(self, *exc):
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
-        return False
 
 
 def format_metrics(metrics: dict[str, Any]) -> str:
