@@ -78,7 +78,8 @@ def main(argv=None) -> int:
     if lateness:
         print(lateness[-1])
     print(f'late ticks        {late:>6} = {100 * late / n:6.2f} % of {n}  (target <= 1 %: '
-          f'ratio {late / n / 0.01:5.2f})')
+          f'ratio {late / n / 0.01:5.2f}); of them held for their answer '
+          f'{count(text, "held ticks")}')
     print(f'stale after 20 ms {stale:>6}  (target 0); all stale {count(text, "stale commands")}')
     print(f'missing road      {missing:>6}  (target 0); watchdog trips {trips} (target 0)')
     plant = set(got.get('/halfcar/state', []))

@@ -33,7 +33,8 @@ class Graph:
     predicate on a topic: True keeps its queue from being delivered this turn.
     """
 
-    def __init__(self, spec: RunSpec, mode='lockstep', seed=None, drop=(), timeout=30.0):
+    def __init__(self, spec: RunSpec, mode='lockstep', seed=None, drop=(), timeout=30.0,
+                 hold=0.1):
         road, plant, controller, duration, values = build(spec)
         self.rate = int(values['rate_hz'])
         self.dt = 1.0 / self.rate
@@ -50,7 +51,7 @@ class Graph:
         if mode == 'lockstep':
             self.protocol = Lockstep(plant, gate, self.n, self, warn_every=1.0, timeout=timeout)
         else:
-            self.protocol = Realtime(plant, gate, self.n, self)
+            self.protocol = Realtime(plant, gate, self.n, self, hold=hold)
 
     # Port
     def clock(self, ns):
@@ -258,7 +259,8 @@ def test_realtime_with_every_answer_in_time_is_the_lockstep_run(controller):
     spec = RunSpec(controller, 'bump', 0.4)
     graph = run_realtime(Graph(spec, mode='realtime'))
     c = graph.protocol.counts
-    assert c == dict(late_ticks=0, stale_commands=0, stale_after_start=0, missing_road=0,
+    assert c == dict(late_ticks=0, held_ticks=0, stale_commands=0, stale_after_start=0,
+                     missing_road=0,
                      late_commands=0, rejected_commands=0)
     assert not any('WATCHDOG' in t for _, t in graph.logs), 'quiet at start'
     # the last outputs (t = duration) are not part of the embedded run
@@ -274,3 +276,98 @@ def test_realtime_late_answers_are_stale_then_trip_the_watchdog():
     assert c['stale_after_start'] == n - 20
     assert any('WATCHDOG at t = 0.021 s' in t for _, t in graph.logs)
     assert np.array_equal(graph.plant.u, [0.0, 0.0])
+
+
+def run_realtime_polled(graph, delay):
+    """Drive `Realtime.poll` on a simulated wall clock, the controller answering tick k
+    `delay(k)` seconds after its outputs were sent (None: never); returns the end time."""
+    p = graph.protocol
+    p.prime()
+    while graph.queues['clock'] or graph.queues['road']:
+        graph.deliver('clock' if graph.queues['clock'] else 'road')
+    now = 0.0
+    p.start(now)
+    answers = []                                        # (arrival time, ns, u)
+    while not p.done:
+        while graph.queues['clock'] or graph.queues['road']:
+            graph.deliver('clock' if graph.queues['clock'] else 'road')
+        while graph.queues['outputs']:
+            ns = graph.queues['outputs'][0][0]
+            graph.deliver('outputs')
+            d = delay(ns_step(ns, graph.rate))
+            ns, u = graph.queues['command'].pop()
+            if d is not None:
+                answers.append((now + d, ns, u))
+        answers.sort()
+        wake = p.poll(now)
+        if graph.queues['outputs']:                     # a tick: its outputs go out now
+            continue
+        if answers and answers[0][0] <= now:
+            _, ns, u = answers.pop(0)
+            p.command(ns, u, ['front', 'rear'], now)
+            continue
+        if not p.done:
+            now = max(now, min(wake, answers[0][0]) if answers else wake)
+    return now
+
+
+def test_realtime_holds_a_tick_for_a_late_answer_and_stays_the_lockstep_run():
+    spec = RunSpec('mfaflc', 'bump', 0.4)
+    graph = Graph(spec, mode='realtime')
+    slow = set(range(100, 350, 37))                     # answers 4-15 ms late, then on time
+    end = run_realtime_polled(graph, lambda k: 0.004 + 0.001 * (k % 12) if k in slow else 2e-4)
+    c = graph.protocol.counts
+    assert c['stale_commands'] == 0 and c['missing_road'] == 0
+    assert c['late_ticks'] >= len(slow), 'a held tick is a late tick'
+    assert end == pytest.approx(0.4, abs=0.001), 'the ticks after a hold catch up'
+    assert not any('WATCHDOG' in t for _, t in graph.logs)
+    assert_equal_to_embedded(graph, spec)
+
+
+def test_realtime_holds_at_most_hold_then_the_watchdog_takes_over():
+    spec = RunSpec('pid', 'sine', 0.3)
+    graph = Graph(spec, mode='realtime', hold=0.05)
+    end = run_realtime_polled(graph, lambda k: 2e-4 if k < 100 else None)  # the controller dies
+    c = graph.protocol.counts
+    n = graph.n
+    assert c['stale_commands'] == n - 100, 'every tick after the last answer steps stale'
+    assert any('WATCHDOG at t = 0.120 s' in t for _, t in graph.logs)
+    assert np.array_equal(graph.plant.u, [0.0, 0.0])
+    # Ticks 101-120 are each held 50 ms past their due time, until the watchdog trips after
+    # command_timeout (20 ms) of sim time; then no tick waits, and the ticks overdue by then
+    # (50 + 20) catch up at once: 70 late ticks, and the run ends on schedule.
+    assert c['late_ticks'] == 70
+    assert end == pytest.approx(0.3)
+
+
+def test_realtime_with_no_hold_keeps_the_schedule_and_late_answers_are_stale():
+    spec = RunSpec('pid', 'sine', 0.2)
+    graph = Graph(spec, mode='realtime', hold=0.0)
+    end = run_realtime_polled(graph, lambda k: 0.0015 if k % 50 == 7 else 2e-4)
+    c = graph.protocol.counts
+    assert c['late_ticks'] == 0 and c['stale_commands'] == 4   # k = 7, 57, 107, 157
+    assert end == pytest.approx(0.2)
+
+
+def test_lateness_histogram_quantiles_and_counts_in_bounded_memory():
+    from halfcar_plant.realtime import LatenessHistogram
+    rng = np.random.default_rng(3)
+    late = np.concatenate([rng.exponential(80e-6, 59_000), rng.uniform(1e-3, 0.3, 1_000)])
+    h = LatenessHistogram()
+    size = h.bins.nbytes
+    for v in late:
+        h.add(float(v))
+    assert len(h) == late.size and h.bins.nbytes == size
+    for q in (0.5, 0.9, 0.99):
+        assert 0.0 <= h.quantile(q) - np.quantile(late, q, method='inverted_cdf') <= h.BIN
+    assert h.max == late.max()
+    assert h.over(1e-3) == int((late >= 1e-3).sum()) and h.over(5e-3) == int((late >= 5e-3).sum())
+
+
+def test_realtime_counts_held_ticks_apart_from_the_plants_own_lateness():
+    graph = Graph(RunSpec('pid', 'sine', 0.2), mode='realtime')
+    run_realtime_polled(graph, lambda k: 0.003 if k == 50 else 2e-4)
+    c = graph.protocol.counts
+    # tick 51 waits 2 ms for its answer, tick 52 (catching up) 0.2 ms; tick 53 starts 0.4 ms
+    # after its due time: not late
+    assert c['late_ticks'] == c['held_ticks'] == 2 and c['stale_commands'] == 0

@@ -316,6 +316,9 @@ PLANT_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('lockstep_timeout', 30.0, 'wall time [s] after which a step still waiting for its '
               'road sample or command ends the run with exit status 1; 0 waits forever',
               low=0.0, high=86400.0),
+    ParamSpec('realtime_hold', 0.1, 'realtime: the longest wall time [s] a due tick waits for '
+              'the answer to the previous outputs before it steps with the held command (a '
+              'stale command); 0 keeps the schedule and never waits', low=0.0, high=10.0),
     ParamSpec('wait_for_recorder', False, 'before step 0, also wait until a recorder '
               'subscribes to every recorded topic', BOOL),
     ParamSpec('report_period', 5.0, 'wall time between progress reports [s]',

@@ -72,7 +72,8 @@ class PlantNode(Node):
             self.protocol = Lockstep(self.plant, self.gate, n_steps, self,
                                      v['lockstep_wait'], v['lockstep_timeout'])
         else:
-            self.protocol = Realtime(self.plant, self.gate, n_steps, self)
+            self.protocol = Realtime(self.plant, self.gate, n_steps, self,
+                                     hold=v['realtime_hold'])
         warm_up(self.plant, self.gate)
         self.wait_for_recorder = bool(v['wait_for_recorder'])
         self.report_period = float(v['report_period'])
@@ -168,11 +169,7 @@ class PlantNode(Node):
         if self.lockstep:
             self.protocol.poll(now)
             return 0.1
-        if now >= self.protocol.next_due():
-            self.protocol.tick(now)
-            if self.done:
-                return 0.0
-        return max(0.0, self.protocol.next_due() - time.monotonic())
+        return max(0.0, self.protocol.poll(now) - time.monotonic())
 
     def _poll_start(self, now: float) -> float:
         if self.primed:                      # realtime: the road ahead of t_0 is coming
@@ -278,11 +275,10 @@ def warm_up(plant: Plant, gate: CommandGate) -> None:
 
 
 def lateness_line(lateness) -> str:
-    """Tick start after its due time [s] as median, p99 and max, and the ticks over 1 / 5 ms."""
-    late = np.asarray(lateness) * 1e6
-    return (f'tick lateness: median {np.median(late):.0f} us, p99 {np.percentile(late, 99):.0f} '
-            f'us, max {late.max():.0f} us; over 1 ms {int((late > 1e3).sum())}, over 5 ms '
-            f'{int((late > 5e3).sum())} of {late.size}')
+    """Tick start after its due time as median, p99 and max, and the ticks over 1 / 5 ms."""
+    return (f'tick lateness: median {lateness.quantile(0.5) * 1e6:.0f} us, p99 '
+            f'{lateness.quantile(0.99) * 1e6:.0f} us, max {lateness.max * 1e6:.0f} us; over 1 ms '
+            f'{lateness.over(1e-3)}, over 5 ms {lateness.over(5e-3)} of {len(lateness)}')
 
 
 def spin_plant(loop: LeanLoop, plant: PlantNode, stop: StopRequest) -> str:
