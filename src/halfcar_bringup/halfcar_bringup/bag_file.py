@@ -121,15 +121,14 @@ class BagFile:
         self.directory = Path(directory)
         self.file_name = f'{name}_0.mcap'
         self._stream = (self.directory / self.file_name).open('xb')
+        self._written = 0
         self.writer = BlockWriter(self._stream, chunk_size,
                                    CompressionType.ZSTD if compress else CompressionType.NONE,
-                                   level)
+                                   level, on_chunk=self._chunk_written)
         self.writer.start(profile='ros2', library=LIBRARY)
         self._schemas: dict[str, int] = {}
         self.topics: dict[int, dict] = {}
         self._start, self._end = None, None
-        self._chunks = 0
-        self._written = 0
 
     def add_topic(self, topic: str, msgtype: str, *, msgdef: str | None = None,
                   schema_encoding: str = 'ros2msg', qos_text: str = '',
@@ -163,7 +162,6 @@ class BagFile:
         """Message records `data` with their per-channel (log times, offsets in `data`)."""
         self._count(index, start, end)
         self.writer.add_block(data, index, start, end)
-        self._chunk_written()
 
     def reserve(self, nbytes: int) -> np.ndarray:
         """`nbytes` (uint8) of the chunk being filled, for message records; then `add_reserved`."""
@@ -174,7 +172,6 @@ class BagFile:
         """The records filled after `reserve`, with their per-channel (log times, offsets)."""
         self._count(index, start, end)
         self.writer.add_reserved(nbytes, index, start, end)
-        self._chunk_written()
 
     def _count(self, index, start: int, end: int) -> None:
         for cid, (t, _) in index.items():
@@ -182,14 +179,10 @@ class BagFile:
         self._start = start if self._start is None else min(self._start, start)
         self._end = end if self._end is None else max(self._end, end)
 
-    def _chunk_written(self) -> None:
-        chunks = self.writer.chunk_count
-        if chunks != self._chunks:  # a finished chunk reaches the OS (a hard kill keeps it)
-            self._chunks = chunks
-            self._stream.flush()
-            end = self._stream.tell()
-            start_writeback(self._stream.fileno(), self._written, end)
-            self._written = end
+    def _chunk_written(self, end: int) -> None:
+        """A finished chunk is on the OS (a hard kill keeps it): start writing it to disk."""
+        start_writeback(self._stream.fileno(), self._written, end)
+        self._written = end
 
     @property
     def pending(self) -> int:

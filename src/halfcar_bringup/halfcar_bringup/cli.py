@@ -7,8 +7,18 @@ Every error is one line on stderr; exit statuses are those of `outcome`
 
 from __future__ import annotations
 
+import gc
+import os
 import signal
 import sys
+
+# One BLAS thread: the core's arrays are small, and OpenBLAS's idle worker threads spin
+# on the other core after each call (numpy's and scipy's each: 0.3 s of CPU in a 2 s run,
+# taken from the bag compressor's core).  Set before numpy loads; a user's value wins.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+# No collections while the modules load (~15 % of the loading time); `_end_of_loading`
+# freezes what loaded out of the collector's sight.
+gc.disable()
 
 
 def _sigint_while_loading(signum, frame):
@@ -29,7 +39,6 @@ except ValueError:  # not the main thread: nothing to guard
 import argparse
 import contextlib
 import json
-import os
 import shlex
 import tempfile
 import threading
@@ -533,7 +542,13 @@ def entry() -> None:
 
 
 def _end_of_loading() -> None:
-    """Give SIGINT back its handler; one that came while loading ends the program now."""
+    """Give SIGINT back its handler; one that came while loading ends the program now.
+
+    The collector comes back on, with the loaded modules' objects frozen (``gc.freeze``):
+    later collections do not walk them again.
+    """
+    gc.freeze()
+    gc.enable()
     if _previous_sigint is not None:
         signal.signal(signal.SIGINT, _previous_sigint)
     if _sigint_while_loading.seen:

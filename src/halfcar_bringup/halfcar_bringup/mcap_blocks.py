@@ -12,9 +12,9 @@ records already serialised plus their message index as arrays; `reserve` +
 in mcap 1.x); when those are not there (another mcap version), it falls
 back to `add_message` record by record: slower, the same messages.
 Schemas and channels are written before the first chunk, outside it, so a
-file cut short by a crash still names its topics. Chunks are compressed in
-one worker thread while the run goes on (written in order, one chunk later),
-so a hard kill loses the chunk being filled and at most one in flight.
+file cut short by a crash still names its topics. Chunks are compressed and
+written by one worker thread while the run goes on (in order), so a hard kill
+loses the chunk being filled and at most one in flight.
 CRC-32 (chunks and data section) is zlib-ng's when it is installed (the same
 polynomial, about 15x faster than zlib's here), else zlib's.
 """
@@ -30,7 +30,7 @@ import zstandard
 from mcap._chunk_builder import ChunkBuilder
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import Chunk, ChunkIndex
+from mcap.records import ChunkIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
 try:
@@ -41,16 +41,23 @@ except ImportError:  # an optional speed-up: the same checksum
 __all__ = ['BlockWriter', 'crc32']
 
 _REC = struct.Struct('<BQHIQQ')  # message record head: opcode, length, channel, sequence, times
+_CHUNK_HEAD = struct.Struct('<BQQQQII')  # chunk record head up to the compression name
 _PRIVATE = ('statistics', 'maybe_finalize_chunk', 'record_builder', 'stream', 'enable_crcs',
             'index_types', 'chunk_indices', 'enable_data_crcs', 'data_section_crc')
 
 
 class _ArrayIndex:
-    """A message index record from arrays of log times and chunk offsets."""
+    """A message index record from parts of log times and chunk offsets (arrays)."""
 
-    def __init__(self, channel_id: int, times: np.ndarray, offsets: np.ndarray):
+    def __init__(self, channel_id: int, parts):
         self.channel_id = channel_id
-        self.records = np.column_stack((times, offsets)).astype('<u8')
+        n = sum(len(t) for t, _ in parts)
+        self.records = np.empty((n, 2), '<u8')
+        i = 0
+        for t, off in parts:
+            self.records[i:i + len(t), 0] = t
+            self.records[i:i + len(t), 1] = off
+            i += len(t)
 
     def write(self, stream: RecordBuilder) -> None:
         pairs = self.records.tobytes()
@@ -80,9 +87,7 @@ class _BlockChunkBuilder(ChunkBuilder):
 
     @property
     def message_indices(self) -> dict[int, _ArrayIndex]:
-        return {cid: _ArrayIndex(cid, np.concatenate([t for t, _ in parts]),
-                                 np.concatenate([o for _, o in parts]))
-                for cid, parts in sorted(self._index.items())}
+        return {cid: _ArrayIndex(cid, parts) for cid, parts in sorted(self._index.items())}
 
     def end(self) -> memoryview:
         return memoryview(self._buffers[self._current])[:self._size]
@@ -126,7 +131,7 @@ class _BlockChunkBuilder(ChunkBuilder):
         base = np.uint64(self._size)
         self._size += nbytes
         for cid, (t, off) in index.items():
-            self._index.setdefault(cid, []).append((t, off.astype(np.uint64) + base))
+            self._index.setdefault(cid, []).append((t, np.asarray(off, np.uint64) + base))
         if n == 0:
             return
         if self.num_messages == 0:
@@ -146,16 +151,21 @@ class _BlockChunkBuilder(ChunkBuilder):
 
 
 class BlockWriter(Writer):
-    """`mcap.writer.Writer` with `add_block` (see the module docstring)."""
+    """`mcap.writer.Writer` with `add_block` (see the module docstring).
+
+    `on_chunk(end)`, when given, is called (in the worker thread) after each chunk and its
+    message indexes reached the stream, with the stream offset they end at.
+    """
 
     def __init__(self, stream, chunk_size: int, compression: CompressionType, level: int = -3,
-                 pipeline: bool = True):
+                 pipeline: bool = True, on_chunk=None):
         super().__init__(stream, chunk_size=chunk_size, compression=compression)
         self.bulk = (isinstance(getattr(self, '_Writer__chunk_builder', None), ChunkBuilder)
                      and all(hasattr(self, '_Writer__' + a) for a in _PRIVATE)
                      and hasattr(Writer, '_Writer__flush'))
         self._inflight = None
         self._pool = None
+        self._on_chunk = on_chunk
         self.written_chunks = 0
         if self.bulk:
             self._Writer__chunk_builder = _BlockChunkBuilder(chunk_size + (64 << 10))
@@ -165,14 +175,15 @@ class BlockWriter(Writer):
                 self._pool = ThreadPoolExecutor(1, thread_name_prefix='bag-zstd')
 
     def _Writer__finalize_chunk(self):
-        """The library's chunk finalisation, with our zstd level, compressing in a thread.
+        """The library's chunk finalisation, with our zstd level, in a worker thread.
 
         mcap 1.x compresses every chunk at zstd level 3 with a new compressor;
         level -3 (zstd's fast mode) is about three times as fast on a run's chunks
-        for a file about 5 % larger (docs/bags.md). The chunk is compressed (and
-        its CRC taken) by one worker thread while the run goes on, and written
-        when the next chunk is finished, or on `flush`/`finish`, so chunks stay
-        in order. Only used when `bulk`; else the library's own.
+        for a file about 5 % larger (docs/bags.md). One worker thread compresses
+        the chunk, takes its CRC and writes it with its message indexes while the
+        run goes on; chunks are taken in order, so they reach the file in order.
+        The next chunk is finished only after the one in flight was written (its
+        buffer is then free again). Only used when `bulk`; else the library's own.
         """
         if not self.bulk:
             return Writer._Writer__finalize_chunk(self)
@@ -185,35 +196,38 @@ class BlockWriter(Writer):
         meta = (builder.message_start_time, builder.message_end_time, builder.message_indices)
         builder.reset()
         if self._pool is not None:
-            self._inflight = (self._pool.submit(self._pack, data), meta)
+            self._inflight = self._pool.submit(self._write_chunk, data, meta)
         else:
-            self._inflight = (self._pack(data), meta)
-            self._drain()
-
-    def _pack(self, data: bytes):
-        packed = self._zstd.compress(data) if self._zstd is not None else data
-        crc = crc32(data) if self._Writer__enable_crcs else 0
-        return len(data), packed, crc
+            self._write_chunk(data, meta)
 
     def _drain(self) -> None:
-        """Write the chunk in flight, its message indexes and its chunk index entry."""
-        if self._inflight is None:
-            return
-        job, (t0, t1, indices) = self._inflight
-        self._inflight = None
-        usize, packed, crc = job.result() if hasattr(job, 'result') else job
-        chunk = Chunk(compression='zstd' if self._zstd is not None else '', data=packed,
-                      message_start_time=t0, message_end_time=t1, uncompressed_crc=crc,
-                      uncompressed_size=usize)
+        """Wait until the chunk in flight is on the stream (its error, if any, raised here)."""
+        if self._inflight is not None:
+            job, self._inflight = self._inflight, None
+            job.result()
+
+    def _write_chunk(self, data, meta) -> None:
+        """Compress `data`, then write the chunk, its message indexes and chunk index entry."""
+        t0, t1, indices = meta
+        packed = self._zstd.compress(data) if self._zstd is not None else data
+        crc = crc32(data) if self._Writer__enable_crcs else 0
+        compression = 'zstd' if self._zstd is not None else ''
         rb, stream = self._Writer__record_builder, self._Writer__stream
         self._Writer__flush()
         start = stream.tell()
-        chunk.write(rb)
+        # The bytes of `Chunk.write`, without copying the data through the record builder.
+        name = compression.encode()
+        head = _CHUNK_HEAD.pack(Opcode.CHUNK, _CHUNK_HEAD.size - 9 + len(name) + 8 + len(packed),
+                                t0, t1, len(data), crc, len(name)) + name + struct.pack(
+                                    '<Q', len(packed))
+        for part in (head, packed):
+            if self._Writer__enable_data_crcs:
+                self._Writer__data_section_crc = crc32(part, self._Writer__data_section_crc)
+            stream.write(part)
         index = ChunkIndex(message_start_time=t0, message_end_time=t1, chunk_start_offset=start,
-                           chunk_length=rb.count, message_index_offsets={},
-                           message_index_length=0, compression=chunk.compression,
-                           compressed_size=len(packed), uncompressed_size=usize)
-        self._Writer__flush()
+                           chunk_length=len(head) + len(packed), message_index_offsets={},
+                           message_index_length=0, compression=compression,
+                           compressed_size=len(packed), uncompressed_size=len(data))
         index_start = stream.tell()
         if self._Writer__index_types & IndexType.MESSAGE:
             for cid, mi in indices.items():
@@ -223,6 +237,9 @@ class BlockWriter(Writer):
         self._Writer__flush()
         self._Writer__chunk_indices.append(index)
         self.written_chunks += 1
+        if self._on_chunk is not None:
+            stream.flush()
+            self._on_chunk(stream.tell())
 
     def _Writer__flush(self):
         """The library's flush of its record builder, with `crc32` for the data section CRC."""
