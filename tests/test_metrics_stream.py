@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from halfcar_bringup import metrics as mx
-from halfcar_bringup.metrics_stream import BandDFT, SettlingTracker, wk_filtered, wk_sos
+from halfcar_bringup.metrics_stream import (BandDFT, SettlingTracker, hann_dft, wk_filtered,
+                                            wk_sos)
 from halfcar_bringup.rundata import RunData
 from halfcar_plant.model import VehicleParams
 
@@ -38,6 +39,14 @@ def test_band_dft_equals_fft_peak(n):
         assert all(math.isnan(v) for v in got)
     else:
         assert got[0] == ref[0] and got[1] == pytest.approx(ref[1], rel=1e-11)
+
+
+@pytest.mark.parametrize('n', [1, 2, 3, 64, 999, 10_000, 600_000])
+def test_the_closed_form_dft_of_the_hann_window_is_numpys(n):
+    k = np.arange(n // 2 + 1)
+    ref = np.fft.rfft(np.hanning(n))
+    got = hann_dft(k, n)
+    assert np.max(np.abs(got - ref)) <= 1e-14 * max(1.0, np.max(np.abs(ref)))
 
 
 def test_band_dft_of_a_short_record_is_nan():

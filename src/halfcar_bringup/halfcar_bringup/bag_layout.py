@@ -282,6 +282,51 @@ class StepLayout:
                                              for k in range(len(TOPICS))],
                                  'itemsize': self.size})   # sec and nanosec as one word
         self._words: tuple | None = None
+        self._write_plan(names, offsets)
+
+    def _write_plan(self, names: list[str], offsets: list[int]) -> None:
+        """`write`'s view of a step: few, wide fields.
+
+        Per topic the log and publish times (adjacent u64) as one field of 2, and sec and
+        nanosec (adjacent 32-bit) as one u64 word; the values as runs that are contiguous
+        both in the payload and in the record row (e.g. corner pos, vel, acc: 6 doubles).
+        """
+        from .rundata import _RECORD_COLUMNS
+
+        column = {name: i for name, i, _ in _RECORD_COLUMNS}
+        at = dict(zip(names, offsets))
+        fields: list[tuple[str, object, int]] = []
+        for k in range(self.n_topics):
+            fields += [(f'lp{k}', ('<u8', (2,)), at[f'log{k}']), (f'st{k}', '<u8', at[f'sec{k}'])]
+        runs: list[list[int]] = []           # [payload offset, first column, width]
+        for name, src, width in self.values:
+            off, col = at[name], column[src]
+            last = runs[-1] if runs else None
+            if last and last[0] + 8 * last[2] == off and last[1] + last[2] == col:
+                last[2] += width
+            else:
+                runs.append([off, col, width])
+        self.runs = [(f'run{i}', col, width) for i, (_, col, width) in enumerate(runs)]
+        fields += [(f'run{i}', ('<f8', (width,)), off) for i, (off, _, width) in enumerate(runs)]
+        self.write_dtype = np.dtype({'names': [f[0] for f in fields],
+                                     'formats': [f[1] for f in fields],
+                                     'offsets': [f[2] for f in fields], 'itemsize': self.size})
+
+    def write(self, out: np.ndarray, rows: np.ndarray, ns: np.ndarray) -> None:
+        """Serialise the steps `rows` (m, RECORD_WIDTH) stamped `ns` [ns] into `out` (uint8,
+        m * size): the bytes of `fill`."""
+        m = len(ns)
+        out.reshape(m, self.size)[:] = self.template
+        arr = out.view(self.write_dtype)
+        lp = ns.astype(np.uint64)[:, None]
+        sec, nsec = np.divmod(ns, 1_000_000_000)
+        st = (sec.astype(np.uint32).astype(np.uint64)
+              | (nsec.astype(np.uint64) << np.uint64(32)))
+        for k in range(self.n_topics):
+            arr[f'lp{k}'] = lp
+            arr[f'st{k}'] = st
+        for name, col, width in self.runs:
+            arr[name] = rows[:, col:col + width]
 
     def _const_words(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Template, constant-byte mask and scratch of m steps as 64-bit words (cached for

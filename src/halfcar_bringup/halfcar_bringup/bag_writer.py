@@ -7,9 +7,9 @@ CRCs, message and chunk indexes, a summary, the ``rosbag2`` metadata record,
 QoS and ``topic_type_hash`` in the channel metadata, log time = publish time
 = header stamp. The MCAP structure is written by `mcap.writer.Writer`
 (`bag_file`); the messages of a block of steps are serialised by numpy
-straight into the chunk buffer, viewed as an array of `bag_layout.StepLayout`'s
-structured dtype (one template copy per step, then one strided assignment per
-field), with no Python per message. Where the bag
+straight into the chunk buffer, from the record rows of the compiled loop
+(`StepLayout.write`: one template copy per step, then one strided assignment
+per run of contiguous fields), with no Python per message. Where the bag
 goes and when it replaces an old one is `bag_dir.BagTarget`'s business.
 """
 
@@ -23,11 +23,11 @@ import numpy as np
 from .bag_dir import BagTarget
 from .bag_file import BagFile
 from .bag_layout import QOS_TEXT, TOPICS, BagError, StepLayout
-from .rundata import RunData
+from .rundata import RECORD_WIDTH, RunData, record_rows
 
 __all__ = ['BagRecorder']
 
-_ROW = 31  # t + the 30 values of one step, in `record`'s order
+_ROW = RECORD_WIDTH  # t + the 30 values of one step, in `record`'s order
 
 
 class BagRecorder:
@@ -139,7 +139,7 @@ class BagRecorder:
         bag = self._require_open()
         if self._n:
             self._flush_rows(bag)
-        self._write(bag, block)
+        self._write(bag, record_rows(block))
 
     def record(self, t: float, road, road_rate, out, x, u) -> None:
         """Buffer one step (arguments as `RunBuffer.record`); written a chunk at a time."""
@@ -165,57 +165,29 @@ class BagRecorder:
 
     def _flush_rows(self, bag: BagFile) -> None:
         if self._n:
-            r = self._rows[:self._n]
+            rows = self._rows[:self._n]
             self._n = 0
-            self._write(bag, RunData(
-                t=r[:, 0], road=r[:, 1:3], road_rate=r[:, 3:5], heave_acc=r[:, 5],
-                pitch_acc=r[:, 6], corner_pos=r[:, 7:9], corner_vel=r[:, 9:11],
-                corner_acc=r[:, 11:13], deflection=r[:, 13:15], deflection_rate=r[:, 15:17],
-                tyre_deflection=r[:, 17:19], tyre_load=r[:, 19:21], position=r[:, 21:25],
-                velocity=r[:, 25:29], force=r[:, 29:31]))
+            self._write(bag, rows)
 
-    def _write(self, bag: BagFile, block: RunData) -> None:
+    def _write(self, bag: BagFile, rows: np.ndarray) -> None:
         try:
-            self._write_steps(bag, block)
+            self._write_steps(bag, rows)
         except OSError as exc:  # a full disk, a vanished directory: one line, not a traceback
             raise BagError(f'{self.path}: cannot write the bag: {exc.strerror or exc}') from None
 
-    def _write_steps(self, bag: BagFile, block: RunData) -> None:
+    def _write_steps(self, bag: BagFile, rows: np.ndarray) -> None:
         lay = self._layout
-        ns, values = _columns(lay, block)
-        sec, nsec = np.divmod(ns, 1_000_000_000)
+        ns = np.round(rows[:, 0] * 1e9).astype(np.int64)
         b = len(ns)
         i = 0
         while i < b:
             room = max(1, (self._chunk_size - bag.pending) // lay.size + 1)
             j = min(b, i + room)
             out = bag.reserve((j - i) * lay.size)
-            out.reshape(j - i, lay.size)[:] = lay.template
-            arr = out.view(lay.dtype)
-            for k in range(lay.n_topics):
-                arr[f'log{k}'] = ns[i:j]
-                arr[f'pub{k}'] = ns[i:j]
-                arr[f'sec{k}'] = sec[i:j]
-                arr[f'nsec{k}'] = nsec[i:j]
-            for name, v in values:
-                arr[name] = v[i:j]
+            lay.write(out, rows[i:j], ns[i:j])
             steps = np.arange(j - i, dtype=np.uint64) * np.uint64(lay.size)
             t = ns[i:j].astype(np.uint64)
             index = {cid: (t, steps + np.uint64(off)) for cid, off in lay.record_offsets}
             bag.add_reserved(len(out), index, int(ns[i:j].min()), int(ns[i:j].max()))
             i = j
         self.steps += b
-
-
-def _columns(lay: StepLayout, block: RunData) -> tuple[np.ndarray, list]:
-    """Stamps [ns] of `block` and its (dtype field, values) pairs, shapes checked."""
-    t = np.asarray(block.t, dtype=float)
-    b = t.shape[0] if t.ndim == 1 else -1
-    values = []
-    for name, src, width in lay.values:
-        v = getattr(block, src)
-        if np.shape(v) != ((b,) if width == 1 else (b, width)):
-            raise ValueError(f'BagRecorder records one vehicle: block.{src} must have shape '
-                             f'{(b,) if width == 1 else (b, width)}, not {np.shape(v)}')
-        values.append((name, v))
-    return np.round(t * 1e9).astype(np.int64), values

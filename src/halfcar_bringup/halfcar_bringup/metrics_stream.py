@@ -160,6 +160,29 @@ def hann(j, n: int) -> np.ndarray:
     return 0.5 + 0.5 * np.cos(np.pi * k / (n - 1))
 
 
+def hann_dft(k, n: int) -> np.ndarray:
+    """Sum over j < n of ``numpy.hanning(n)[j] exp(-2 pi i k j / n)`` for integer bins `k`.
+
+    With ``w_j = 1/2 - cos(phi j)/2``, ``phi = 2 pi / (n - 1)``, the sum is three geometric
+    series ``G(a) = sum_j exp(-i a j)`` at ``a = theta, theta -+ phi``, ``theta = 2 pi k / n``.
+    ``G(theta) = 0`` unless n divides k (then n); with ``1 - exp(-i a) = 2 i sin(a/2)
+    exp(-i a/2)`` and ``exp(-i (theta -+ phi) n) = exp(+-i phi)`` the other two give
+    ``W = G(theta)/2 + sin(phi/2) exp(i theta/2) (1/sin(a/2) - 1/sin(b/2)) / 4`` with
+    ``a, b = theta -+ phi``.  The half-angles are formed from exact integers
+    (``a/2 = pi (k (n-1) - n) / (n (n-1))``), so nothing cancels near k = 1.
+    """
+    k = np.asarray(k, dtype=np.int64)
+    if n <= 2:   # numpy.hanning: [1.0] and [0.0, 0.0]
+        return np.full(k.shape, 1.0 if n == 1 else 0.0, complex)
+    m = n * (n - 1)
+    half_a = np.pi * (k * (n - 1) - n) / m
+    half_b = np.pi * (k * (n - 1) + n) / m
+    g0 = np.where(k % n == 0, float(n), 0.0)
+    turn = np.exp(1j * np.pi * (k % (2 * n)) / n)
+    return 0.5 * g0 + 0.25 * np.sin(np.pi / (n - 1)) * turn * (1 / np.sin(half_a)
+                                                               - 1 / np.sin(half_b))
+
+
 def band_bins(n: int, dt: float, f_lo: float, f_hi: float) -> np.ndarray:
     """Indices of the rfft bins of an n-sample record inside ``[f_lo, f_hi]`` (as `fft_peak`).
 
@@ -256,6 +279,8 @@ class BandDFT:
         self.k0 = int(self.bins[0]) if self.bins.size else 0
         self.K = int(self.bins.size)
         self.S = np.zeros((self.count + 1, self.K), complex)   # X of each signal, then W
+        if self.K > self.DIRECT_BINS:   # the chirp path: W in closed form, not summed
+            self.S[-1] = hann_dft(self.bins, self.n)
         self._step = _phase(self.bins, self.n)
         self.wsum = 0.0
         self.xsum = np.zeros(self.count)
@@ -296,7 +321,7 @@ class BandDFT:
         self.wsum += float(w.sum())
         self.xsum += x.sum(axis=1)
         if self.K > self.DIRECT_BINS:
-            self.S += self._zoom(np.vstack([x * w, w]), j0)
+            self.S[:-1] += self._zoom(x * w, j0)
         elif self.K:
             band_dft_add(self.S, np.ascontiguousarray(x), w, _phase(self.bins * j0, self.n),
                          self._step)

@@ -48,6 +48,10 @@ class RunData:
     force: np.ndarray
     """applied actuator forces u1, u2 [N], (n, 2)"""
 
+    rows = None
+    """The record rows (n, RECORD_WIDTH) the fields are views of, when made by
+    ``from_record(rows, copy=False)`` (its fields must then not be reassigned); else None."""
+
     @property
     def pitch_rate(self) -> np.ndarray:
         """Pitch rate [rad/s], (n,)."""
@@ -86,8 +90,31 @@ def _from_record(rec: np.ndarray, copy: bool = True) -> RunData:
     """A `RunData` from record rows (B, RECORD_WIDTH): compact copies, or with `copy` False
     views of `rec` (which the caller then must not reuse)."""
     take = np.ascontiguousarray if copy else (lambda a: a)
-    return RunData(**{name: take(rec[:, i] if j is None else rec[:, i:j])
+    data = RunData(**{name: take(rec[:, i] if j is None else rec[:, i:j])
                       for name, i, j in _RECORD_COLUMNS})
+    if not copy:
+        data.rows = rec
+    return data
+
+
+def record_rows(block: RunData) -> np.ndarray:
+    """`block` as record rows (n, RECORD_WIDTH): its own `rows`, else a new array.
+
+    Raises ValueError when a field has the wrong shape for one vehicle.
+    """
+    if block.rows is not None:
+        return block.rows
+    t = np.asarray(block.t, dtype=float)
+    n = t.shape[0] if t.ndim == 1 else -1
+    rows = np.empty((max(n, 0), RECORD_WIDTH))
+    for name, i, j in _RECORD_COLUMNS:
+        v = np.asarray(getattr(block, name), dtype=float)
+        want = (n,) if j is None else (n, j - i)
+        if v.shape != want:
+            raise ValueError(f'BagRecorder records one vehicle: block.{name} must have shape '
+                             f'{want}, not {v.shape}')
+        rows[:, i if j is None else slice(i, j)] = v
+    return rows
 
 
 RunData.from_record = staticmethod(_from_record)
