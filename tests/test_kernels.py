@@ -105,10 +105,14 @@ def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):
 
 @pytest.mark.parametrize('road', ROADS)
 @pytest.mark.parametrize('controller', ['passive', 'ipid', 'mfaflc'])
-@pytest.mark.parametrize('known_length', [True, False])
-def test_accumulator_equals_compute_metrics(controller, road, known_length):
+@pytest.mark.parametrize('known_length', [True, False, 'streamed'])
+def test_accumulator_equals_compute_metrics(controller, road, known_length, monkeypatch):
     """Every key to 1e-9 relative, except the Wk RMS (causal IIR against the periodic
-    spectrum weighting of compute_metrics): within 1 % (docs/metrics.md)."""
+    spectrum weighting of compute_metrics): within 1 % (docs/metrics.md).  'streamed': the
+    FFT peaks through the band DFT that records longer than RECORD_FFT_SAMPLES take."""
+    if known_length == 'streamed':
+        from halfcar_bringup import accumulator
+        monkeypatch.setattr(accumulator, 'RECORD_FFT_SAMPLES', 0)
     spec = RunSpec(controller, road, None if road != 'random' else 6.0)
     r, plant, ctrl, duration, _ = build(spec)
     sc = PRESETS[road]

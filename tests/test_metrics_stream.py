@@ -115,6 +115,7 @@ def _peak_traced(seconds):
 
 
 def test_accumulator_memory_does_not_grow_with_the_run():
-    short, long = _peak_traced(20.0), _peak_traced(600.0)
+    # both longer than RECORD_FFT_SAMPLES: the spectra stream (a shorter record keeps copies)
+    short, long = _peak_traced(200.0), _peak_traced(600.0)
     assert long < 1.5 * short + 200_000, (short, long)
     assert long < 4_000_000   # the 600 s signals alone would be 9.6 MB

@@ -37,14 +37,22 @@ class _Growing:
         return self.data[:self.n]
 
 
+RECORD_FFT_SAMPLES = 1 << 17
+"""Records up to this long (131 s at 1 kHz, 2 MiB for both signals) are kept and transformed
+once at the end with `metrics.fft_peak` (the reference itself, a tenth of the band DFT's cost
+on a 10 s run); longer ones stream through `BandDFT` (memory flat, docs/metrics.md)."""
+
+
 class _Spectra:
-    """FFT peaks of heave and pitch acceleration: a band DFT when the record length is
-    known, else copies of both signals."""
+    """FFT peaks of heave and pitch acceleration: copies of both signals for a record of
+    unknown length or up to `RECORD_FFT_SAMPLES`, else a band DFT."""
 
     def __init__(self, samples: int | None, dt: float, band):
         self.dt, self.band = dt, band
-        self.dft = BandDFT(samples, dt, band, count=2) if samples is not None else None
-        self.copies = None if samples is not None else (_Growing(), _Growing())
+        stream = samples is not None and samples > RECORD_FFT_SAMPLES
+        self.dft = BandDFT(samples, dt, band, count=2) if stream else None
+        size = samples or 4096
+        self.copies = None if stream else (_Growing(size), _Growing(size))
 
     def add(self, heave, pitch) -> None:
         if self.dft is not None:

@@ -48,70 +48,31 @@ def short_memory_bound(order: float, bound: float, memory: float) -> float:
     return bound * memory ** (-order) / abs(gamma(1.0 - order))
 
 
-@kernel
+@kernel(reassociate=True)
 def gl_push(wrev, buf, pos, f, out):
-    """Write sample `f` (C,) into the doubled ring `buf` (2L, C) at `pos`; derivatives into `out`.
+    """Write sample `f` (C,) into the doubled rings `buf` (C, 2L) at `pos`; derivatives into `out`.
 
     `wrev` (m, L) holds the scaled weights oldest first; ``out[o, c]`` is
-    order o of column c.  Returns the next write position.  The sums run over
-    the window in index order, except for the MFAFLC surface (two orders, two
-    columns), where each is the sum of four interleaved partial sums.
+    order o of column c, the dot product of ``wrev[o]`` with the last L samples
+    of column c (contiguous in its ring).  Returns the next write position.
+    Compiled, each dot product is vectorised (its additions reassociated into
+    SIMD partial sums: about 3x faster at L = 1000; docs/kernels.md), so it
+    differs from the sequential sum of the uncompiled reference in the last
+    bits.
     """
     L = wrev.shape[1]
     C = f.shape[0]
     for c in range(C):
-        buf[pos, c] = f[c]
-        buf[pos + L, c] = f[c]
-    if wrev.shape[0] == 2 and C == 2:
-        # the four sums of the MFAFLC surface, each split by j mod 4 into four partial sums
-        # added at the end as (p0 + p1) + (p2 + p3): sixteen independent additions per four
-        # samples instead of four chains; no reassociation is left to the compiler
-        w0 = wrev[0]
-        w1 = wrev[1]
-        seg = buf[pos + 1:pos + 1 + L].reshape(2 * L)
-        a0 = a1 = a2 = a3 = 0.0
-        b0 = b1 = b2 = b3 = 0.0
-        c0 = c1 = c2 = c3 = 0.0
-        d0 = d1 = d2 = d3 = 0.0
-        q = L - L % 4
-        for j in range(0, q, 4):
-            k = 2 * j
-            x0, y0, x1, y1 = seg[k], seg[k + 1], seg[k + 2], seg[k + 3]
-            x2, y2, x3, y3 = seg[k + 4], seg[k + 5], seg[k + 6], seg[k + 7]
-            v0, v1, v2, v3 = w0[j], w0[j + 1], w0[j + 2], w0[j + 3]
-            u0, u1, u2, u3 = w1[j], w1[j + 1], w1[j + 2], w1[j + 3]
-            a0 += v0 * x0
-            a1 += v1 * x1
-            a2 += v2 * x2
-            a3 += v3 * x3
-            b0 += v0 * y0
-            b1 += v1 * y1
-            b2 += v2 * y2
-            b3 += v3 * y3
-            c0 += u0 * x0
-            c1 += u1 * x1
-            c2 += u2 * x2
-            c3 += u3 * x3
-            d0 += u0 * y0
-            d1 += u1 * y1
-            d2 += u2 * y2
-            d3 += u3 * y3
-        for j in range(q, L):
-            a0 += w0[j] * seg[2 * j]
-            b0 += w0[j] * seg[2 * j + 1]
-            c0 += w1[j] * seg[2 * j]
-            d0 += w1[j] * seg[2 * j + 1]
-        out[0, 0] = (a0 + a1) + (a2 + a3)
-        out[0, 1] = (b0 + b1) + (b2 + b3)
-        out[1, 0] = (c0 + c1) + (c2 + c3)
-        out[1, 1] = (d0 + d1) + (d2 + d3)
-    else:
-        for o in range(wrev.shape[0]):
-            for c in range(C):
-                acc = 0.0
-                for j in range(L):
-                    acc += wrev[o, j] * buf[pos + 1 + j, c]
-                out[o, c] = acc
+        buf[c, pos] = f[c]
+        buf[c, pos + L] = f[c]
+    for o in range(wrev.shape[0]):
+        w = wrev[o]
+        for c in range(C):
+            x = buf[c, pos + 1:pos + 1 + L]
+            acc = 0.0
+            for j in range(L):
+                acc += w[j] * x[j]
+            out[o, c] = acc
     return pos + 1 if pos + 1 < L else 0
 
 
@@ -135,10 +96,10 @@ class ShortMemoryGL:
 
     Notes
     -----
-    The history is a doubled ring buffer of shape (2 L,) + signal shape: each
-    sample is written at ``p`` and ``p + L`` so that the last L samples are
-    always the contiguous slice ``[p + 1, p + L]`` (oldest first) and one
-    matrix product with the reversed weights gives every order at once, with
+    The history is a doubled ring buffer per signal component, shape (C, 2 L)
+    for C components: each sample is written at ``p`` and ``p + L`` so that the
+    last L samples are always the contiguous slice ``[p + 1, p + L]`` (oldest
+    first) and a dot product with the reversed weights gives each order, with
     no allocation that grows with time.
     """
 
@@ -172,12 +133,11 @@ class ShortMemoryGL:
         f = np.asarray(f, dtype=float)
         L = self.window
         if self._buf is None:
-            self._buf = np.zeros((2 * L,) + f.shape)
+            self._buf = np.zeros((f.size, 2 * L))
             if self.prefill:
-                self._buf[:] = f
-            self._flat = self._buf.reshape(2 * L, -1)
+                self._buf[:] = f.reshape(-1, 1)
             self._shape = (len(self.orders),) + f.shape
-        out = np.empty((len(self.orders), self._flat.shape[1]))
-        self._pos = gl_push(self._wrev, self._flat, self._pos,
+        out = np.empty((len(self.orders), f.size))
+        self._pos = gl_push(self._wrev, self._buf, self._pos,
                             np.ascontiguousarray(f.reshape(-1)), out)
         return out.reshape(self._shape)

@@ -75,10 +75,10 @@ def mfaflc_step(p, s, m, dt, u):
     (10), ESO matrix (10), fuzzy inputs (0: washed-out int e and e, 1: deflection and its
     rate), their low-pass gain, GL weights (2 L)];
     s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), GL position, s (2),
-    f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), GL ring buffer
-    (2 L x 2), work (S_WORK)]; with suspension inputs x1 holds the filtered deflection.  The
-    work area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5), psi (25)) carries
-    nothing from one step to the next.
+    f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), GL ring buffers
+    (2 x 2 L: front, rear), work (S_WORK)]; with suspension inputs x1 holds the filtered
+    deflection.  The work area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5),
+    psi (25)) carries nothing from one step to the next.
     """
     inv_alpha, lim = p[0], p[1]
     k, a, eta1, eta2, inv_phi = p[5], p[6], p[7], p[8], p[9]
@@ -120,11 +120,11 @@ def mfaflc_step(p, s, m, dt, u):
             else:
                 s[15 + i] += lp * (sig[i] - s[15 + i])
             sig[i] = s[15 + i]
-    buf = s[S_FIXED:S_FIXED + 4 * L].reshape(2 * L, 2)
+    buf = s[S_FIXED:S_FIXED + 4 * L].reshape(2, 2 * L)
     if first:   # the history starts filled with the first sample
         for r in range(2 * L):
-            buf[r, 0] = sig[0]
-            buf[r, 1] = sig[1]
+            buf[0, r] = sig[0]
+            buf[1, r] = sig[1]
     s[17] = gl_push(p[P_FIXED:P_FIXED + 2 * L].reshape(2, L), buf, int(s[17]), sig, d)
     g1, g2, lo1, lo2, hi1, hi2 = p[15], p[16], p[17], p[18], p[19], p[20]
     for i in range(2):

@@ -73,7 +73,7 @@ def _warn_once(key: str, message: str) -> None:
         warnings.warn(message, RuntimeWarning, stacklevel=3)
 
 
-def kernel(func=None, *, nogil: bool = False):
+def kernel(func=None, *, nogil: bool = False, reassociate: bool = False):
     """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
 
     ``@kernel(nogil=True)`` for a kernel that runs long (the closed loop, `graph.run_block`):
@@ -82,21 +82,27 @@ def kernel(func=None, *, nogil: bool = False):
     microseconds makes the thread wait for the GIL again, up to the interpreter's switch
     interval (5 ms), whenever another thread runs Python. The numerics are the same.
 
+    ``@kernel(reassociate=True)`` lets the compiler reorder floating-point additions
+    (LLVM's ``reassoc`` flag only: no FMA contraction, NaN and infinity kept): long sums
+    become SIMD partial sums.  Only for a kernel whose result is a long sum (the GL
+    derivative); it then differs from the uncompiled reference in the last bits.
+
     No numba: `func` itself (pure Python, one warning for the process).  No
     writable cache location: compiled without the disk cache (one warning).
     """
     if func is None:
-        return lambda f: kernel(f, nogil=nogil)
+        return lambda f: kernel(f, nogil=nogil, reassociate=reassociate)
     if numba is None:
         _warn_once('numba', 'halfcar: numba is not importable; the kernels run as plain '
                             'Python (correct, but about 100x slower)')
         return func
+    options = dict(nogil=nogil, fastmath={'reassoc'} if reassociate else False)
     try:
-        return numba.njit(cache=True, nogil=nogil)(func)
+        return numba.njit(cache=True, **options)(func)
     except RuntimeError as err:   # numba: "cannot cache function ...: no locator available"
         _warn_once('cache', f'halfcar: the compiled kernels cannot be cached on disk ({err}); '
                             'they are compiled again in every process')
-        return numba.njit(cache=False, nogil=nogil)(func)
+        return numba.njit(cache=False, **options)(func)
 
 
 def status() -> str:
