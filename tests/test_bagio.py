@@ -21,7 +21,7 @@ from halfcar_bringup import bag_layout as bagio
 from halfcar_bringup.bag_reader import iter_blocks, iter_messages, read_bag, read_metadata
 from halfcar_bringup.bag_layout import StepLayout
 from halfcar_bringup.bag_writer import BagRecorder
-from halfcar_bringup.rundata import RunBuffer, RunData, record_rows
+from halfcar_bringup.rundata import RunBuffer, RunData
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import Plant
 
@@ -363,10 +363,6 @@ def test_step_layout_matches_serializer_for_random_values():
             expected += struct.pack('<BQHIQQ', 5, 22 + len(payload), i + 1, 0, stamp,
                                     stamp) + payload
         assert arr[k].tobytes() == expected
-    # the writer's path (record rows, wide fields) gives the same bytes
-    out = np.empty(len(ns) * lay.size, np.uint8)
-    lay.write(out, record_rows(block), ns)
-    assert out.tobytes() == arr.tobytes()
 
 
 def test_a_block_of_two_vehicles_is_refused_naming_the_field(tmp_path):

@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from . import bag_wire
-from .rundata import RunData
+from .rundata import _RECORD_COLUMNS, RunData, record_rows
 from .topics import JOINT_NAMES, STATE_NAMES, TOPICS
 
 __all__ = ['TOPICS', 'JOINT_NAMES', 'STATE_NAMES', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID',
@@ -291,8 +291,6 @@ class StepLayout:
         nanosec (adjacent 32-bit) as one u64 word; the values as runs that are contiguous
         both in the payload and in the record row (e.g. corner pos, vel, acc: 6 doubles).
         """
-        from .rundata import _RECORD_COLUMNS
-
         column = {name: i for name, i, _ in _RECORD_COLUMNS}
         at = dict(zip(names, offsets))
         fields: list[tuple[str, object, int]] = []
@@ -355,24 +353,12 @@ class StepLayout:
         return True
 
     def fill(self, block: RunData) -> tuple[np.ndarray, np.ndarray]:
-        """The steps of `block` as a structured array (B,), and their stamps [ns]."""
-        t = np.asarray(block.t, dtype=float)
-        b = t.shape[0] if t.ndim == 1 else -1
-        ns = np.round(t * 1e9).astype(np.int64)
-        sec, nsec = np.divmod(ns, 1_000_000_000)
-        arr = np.tile(self.template, b).view(self.dtype)
-        for k in range(self.n_topics):
-            arr[f'log{k}'] = ns
-            arr[f'pub{k}'] = ns
-            arr[f'sec{k}'] = sec
-            arr[f'nsec{k}'] = nsec
-        for name, src, width in self.values:
-            v = getattr(block, src)
-            if np.shape(v) != ((b,) if width == 1 else (b, width)):
-                raise ValueError(f'BagRecorder records one vehicle: block.{src} must have shape '
-                                 f'{(b,) if width == 1 else (b, width)}, not {np.shape(v)}')
-            arr[name] = v
-        return arr, ns
+        """The steps of `block` as a structured array (B,), and their stamps [ns] (`write`)."""
+        rows = record_rows(block)
+        ns = np.round(rows[:, 0] * 1e9).astype(np.int64)
+        out = np.empty(len(ns) * self.size, np.uint8)
+        self.write(out, rows, ns)
+        return out.view(self.dtype), ns
 
     def read(self, data: np.ndarray) -> tuple[np.ndarray, RunData] | None:
         """Stamps [ns] and signals of a chunk of whole steps in this layout, else None."""
