@@ -9,9 +9,30 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
 import pytest
 
 REQUIRE_ROS = os.environ.get('HALFCAR_REQUIRE_ROS') == '1'
+
+
+def _topic_rows(run) -> dict:
+    """Per topic, the flat values of each step of `run` (a RunData), written out by hand
+    from SPEC section 2 (not from bag_layout) as the bag tests' independent reference."""
+    return {
+        'road/profile': np.hstack([run.road, run.road_rate]),
+        'body/accel': np.column_stack([run.heave_acc, run.pitch_acc]),
+        'body/corners': np.hstack([run.corner_pos, run.corner_vel, run.corner_acc]),
+        'suspension/deflection': np.hstack([run.deflection, run.deflection_rate]),
+        'tyre/load': np.hstack([run.tyre_deflection, run.tyre_load]),
+        'state': np.hstack([run.position, run.velocity]),
+        'actuator/force': run.force,
+    }
+
+
+@pytest.fixture
+def topic_rows():
+    """`_topic_rows`: RunData -> {topic: (n, values) array}."""
+    return _topic_rows
 
 
 def _fail_skip(report, item=None) -> None:

@@ -22,7 +22,7 @@ def _random_block(rng, ns):
     return block
 
 
-def test_payloads_of_random_values_equal_the_serializer_across_chunks(tmp_path):
+def test_payloads_of_random_values_equal_the_serializer_across_chunks(tmp_path, topic_rows):
     """Random values and awkward stamps, chunks small enough that both buffers are reused."""
     rng = np.random.default_rng(11)
     ns = np.concatenate([[0, 999_999_999, 1_000_000_000, 12_345_678_901],
@@ -30,15 +30,7 @@ def test_payloads_of_random_values_equal_the_serializer_across_chunks(tmp_path):
     block = _random_block(rng, ns)
     with BagRecorder(tmp_path / 'b', chunk_size=8 * 1024) as rec:
         rec.write_block(block)
-    rows = {
-        'road/profile': np.hstack([block.road, block.road_rate]),
-        'body/accel': np.column_stack([block.heave_acc, block.pitch_acc]),
-        'body/corners': np.hstack([block.corner_pos, block.corner_vel, block.corner_acc]),
-        'suspension/deflection': np.hstack([block.deflection, block.deflection_rate]),
-        'tyre/load': np.hstack([block.tyre_deflection, block.tyre_load]),
-        'state': np.hstack([block.position, block.velocity]),
-        'actuator/force': block.force,
-    }
+    rows = topic_rows(block)
     seen = {rel: 0 for rel in bagio.TOPICS}
     with (tmp_path / 'b' / 'b_0.mcap').open('rb') as f:
         reader = make_reader(f, validate_crcs=True)

@@ -84,19 +84,6 @@ def recorded(tmp_path_factory):
     return path, ref
 
 
-def _reference_rows(ref: RunData):
-    """Per topic, the expected flat values of each step (layout of bag_layout)."""
-    return {
-        'road/profile': np.hstack([ref.road, ref.road_rate]),
-        'body/accel': np.column_stack([ref.heave_acc, ref.pitch_acc]),
-        'body/corners': np.hstack([ref.corner_pos, ref.corner_vel, ref.corner_acc]),
-        'suspension/deflection': np.hstack([ref.deflection, ref.deflection_rate]),
-        'tyre/load': np.hstack([ref.tyre_deflection, ref.tyre_load]),
-        'state': np.hstack([ref.position, ref.velocity]),
-        'actuator/force': ref.force,
-    }
-
-
 def test_layout_is_ros2_bag_record_naming(recorded):
     path, _ = recorded
     assert sorted(p.name for p in path.iterdir()) == ['metadata.yaml', 'run_0.mcap']
@@ -107,10 +94,10 @@ def test_roundtrip_through_read_bag(recorded):
     _assert_same(read_bag(path), ref)
 
 
-def test_bytes_equal_rosbags_serializer(recorded):
+def test_bytes_equal_rosbags_serializer(recorded, topic_rows):
     """Every recorded payload is what rosbags' serialize_cdr makes of the same message."""
     path, ref = recorded
-    rows = _reference_rows(ref)
+    rows = topic_rows(ref)
     ts = bagio.typestore()
     seen = {rel: 0 for rel in bagio.TOPICS}
     with Reader(path) as reader:
@@ -144,9 +131,9 @@ def test_message_fields_follow_spec(recorded):
             assert len(getattr(m, field)) == (len(names) if letter in filled else 0), (rel, field)
 
 
-def test_mcap_ros2_decoder_reads_values(recorded):
+def test_mcap_ros2_decoder_reads_values(recorded, topic_rows):
     path, ref = recorded
-    rows = _reference_rows(ref)
+    rows = topic_rows(ref)
     got = {rel: [] for rel in bagio.TOPICS}
     stamps = {rel: [] for rel in bagio.TOPICS}
     with (path / 'run_0.mcap').open('rb') as f:
@@ -281,12 +268,12 @@ def test_truncated_file_reads_complete_chunks(tmp_path, keep_metadata):
     assert [_complete_steps(mcap_file, c)[0] < len(ref) for c in cuts] == [True, True, False]
 
 
-def test_bag_from_other_writer_any_namespace(tmp_path):
+def test_bag_from_other_writer_any_namespace(tmp_path, topic_rows):
     """A bag as `ros2 bag record` leaves it: other namespace, extra topics, a gap."""
     ref = RunBuffer()
     _drive(ref, n=50)
     ref = ref.data()
-    rows = _reference_rows(ref)
+    rows = topic_rows(ref)
     path = tmp_path / 'recorded'
     ts = bagio.typestore()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
@@ -341,7 +328,7 @@ def test_wrong_shapes_are_refused(tmp_path):
     assert len(read_bag(tmp_path / 'b')) == 1
 
 
-def test_step_layout_matches_serializer_for_random_values():
+def test_step_layout_matches_serializer_for_random_values(topic_rows):
     rng = np.random.default_rng(3)
     lay = StepLayout({rel: i + 1 for i, rel in enumerate(bagio.TOPICS)})
     ns = np.array([0, 999_999_999, 1_000_000_000, 12_345_678_901])
@@ -355,7 +342,7 @@ def test_step_layout_matches_serializer_for_random_values():
     block.t = ns / 1e9
     arr, got_ns = lay.fill(block)
     np.testing.assert_array_equal(got_ns, ns)
-    rows = _reference_rows(block)
+    rows = topic_rows(block)
     for k, stamp in enumerate(ns):
         expected = b''
         for i, rel in enumerate(bagio.TOPICS):

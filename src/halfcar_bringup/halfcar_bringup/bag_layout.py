@@ -276,11 +276,6 @@ class StepLayout:
             off, size = offsets[names.index(name)], self.dtype[name].itemsize
             variable[off:off + size] = True
         self.const = ~variable
-        self._stamps = np.dtype({'names': [f's{k}' for k in range(len(TOPICS))],
-                                 'formats': ['<u8'] * len(TOPICS),
-                                 'offsets': [offsets[names.index(f'sec{k}')]
-                                             for k in range(len(TOPICS))],
-                                 'itemsize': self.size})   # sec and nanosec as one word
         self._words: tuple | None = None
         self._write_plan(names, offsets)
 
@@ -310,9 +305,10 @@ class StepLayout:
                                      'formats': [f[1] for f in fields],
                                      'offsets': [f[2] for f in fields], 'itemsize': self.size})
 
-    def write(self, out: np.ndarray, rows: np.ndarray, ns: np.ndarray) -> None:
-        """Serialise the steps `rows` (m, RECORD_WIDTH) stamped `ns` [ns] into `out` (uint8,
-        m * size): the bytes of `fill`."""
+    def write(self, out: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Serialise the steps `rows` (m, RECORD_WIDTH) into `out` (uint8, m * size);
+        returns their stamps [ns]."""
+        ns = np.round(rows[:, 0] * 1e9).astype(np.int64)
         m = len(ns)
         out.reshape(m, self.size)[:] = self.template
         arr = out.view(self.write_dtype)
@@ -325,6 +321,7 @@ class StepLayout:
             arr[f'st{k}'] = st
         for name, col, width in self.runs:
             arr[name] = rows[:, col:col + width]
+        return ns
 
     def _const_words(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Template, constant-byte mask and scratch of m steps as 64-bit words (cached for
@@ -355,9 +352,8 @@ class StepLayout:
     def fill(self, block: RunData) -> tuple[np.ndarray, np.ndarray]:
         """The steps of `block` as a structured array (B,), and their stamps [ns] (`write`)."""
         rows = record_rows(block)
-        ns = np.round(rows[:, 0] * 1e9).astype(np.int64)
-        out = np.empty(len(ns) * self.size, np.uint8)
-        self.write(out, rows, ns)
+        out = np.empty(len(rows) * self.size, np.uint8)
+        ns = self.write(out, rows)
         return out.view(self.dtype), ns
 
     def read(self, data: np.ndarray) -> tuple[np.ndarray, RunData] | None:
@@ -367,10 +363,10 @@ class StepLayout:
         m = len(data) // self.size
         if not self._constant_bytes_hold(data, m):
             return None
-        stamps = data.view(self._stamps)
-        first = stamps['s0']
+        stamps = data.view(self.write_dtype)   # sec and nanosec of each topic as one word
+        first = stamps['st0']
         for k in range(1, self.n_topics):
-            if (stamps[f's{k}'] != first).any():
+            if (stamps[f'st{k}'] != first).any():
                 return None
         arr = data.view(self.dtype)
         ns = arr['sec0'].astype(np.int64) * 1_000_000_000 + arr['nsec0']

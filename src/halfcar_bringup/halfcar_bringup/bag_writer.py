@@ -177,17 +177,16 @@ class BagRecorder:
 
     def _write_steps(self, bag: BagFile, rows: np.ndarray) -> None:
         lay = self._layout
-        ns = np.round(rows[:, 0] * 1e9).astype(np.int64)
-        b = len(ns)
+        b = len(rows)
         i = 0
         while i < b:
             room = max(1, (self._chunk_size - bag.pending) // lay.size + 1)
             j = min(b, i + room)
             out = bag.reserve((j - i) * lay.size)
-            lay.write(out, rows[i:j], ns[i:j])
+            ns = lay.write(out, rows[i:j])
             steps = np.arange(j - i, dtype=np.uint64) * np.uint64(lay.size)
-            t = ns[i:j].astype(np.uint64)
+            t = ns.astype(np.uint64)
             index = {cid: (t, steps + np.uint64(off)) for cid, off in lay.record_offsets}
-            bag.add_reserved(len(out), index, int(ns[i:j].min()), int(ns[i:j].max()))
+            bag.add_reserved(len(out), index, int(ns.min()), int(ns.max()))
             i = j
         self.steps += b

@@ -133,7 +133,7 @@ class Realtime:
                 self.counts['held_ticks'] += 1
         self._held = False
         t = self.plant.t
-        if self.command_k != self.plant.k:
+        if not self.answered():
             self.counts['stale_commands'] += 1
             if t >= self.gate.timeout:
                 self.counts['stale_after_start'] += 1
