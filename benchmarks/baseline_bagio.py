@@ -30,8 +30,8 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from halfcar_bringup.rundata import RunData
-from halfcar_bringup.topics import JOINT_NAMES, STATE_NAMES, TOPICS
+from halfcar_plant.rundata import RunData
+from halfcar_plant.topics import JOINT_NAMES, STATE_JOINTS, TOPICS
 
 if sys.version_info >= (3, 14):  # the zstd module rosbags itself uses
     from compression import zstd
@@ -39,7 +39,7 @@ else:  # pragma: no cover
     from backports import zstd
 
 __all__ = [
-    'TOPICS', 'JOINT_NAMES', 'STATE_NAMES', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID', 'QOS',
+    'TOPICS', 'JOINT_NAMES', 'STATE_JOINTS', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID', 'QOS',
     'BagRecorder', 'BagWarning', 'McapStorage', 'read_bag', 'read_metadata', 'iter_messages',
     'bag_file_name', 'typestore',
 ]
@@ -55,7 +55,7 @@ _JS_FIELDS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     'body/corners': (JOINT_NAMES, ('position', 'velocity', 'effort')),
     'suspension/deflection': (JOINT_NAMES, ('position', 'velocity')),
     'tyre/load': (JOINT_NAMES, ('position', 'effort')),
-    'state': (STATE_NAMES, ('position', 'velocity')),
+    'state': (STATE_JOINTS, ('position', 'velocity')),
     'actuator/force': (JOINT_NAMES, ('effort',)),
 }
 

@@ -39,10 +39,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import baseline_bagio as old  # noqa: E402
 
-from halfcar_bringup.bag_reader import iter_blocks, read_bag  # noqa: E402
-from halfcar_bringup.bag_writer import BagRecorder  # noqa: E402
-from halfcar_bringup.rundata import RunData  # noqa: E402
-from halfcar_bringup.scenarios import RunSpec, simulate  # noqa: E402
+from halfcar_bags.reader import iter_blocks, read_bag  # noqa: E402
+from halfcar_bags.writer import BagRecorder  # noqa: E402
+from halfcar_plant.rundata import RunData  # noqa: E402
+from halfcar_bringup.run.spec import RunSpec, simulate  # noqa: E402
 
 
 class _Out:
@@ -124,7 +124,7 @@ if {old!r}:
     import baseline_bagio as m
     run = m.read_bag({path!r})
 else:
-    from halfcar_bringup.bag_reader import iter_blocks
+    from halfcar_bags.reader import iter_blocks
     import numpy as np
     peak = 0.0
     for b in iter_blocks({path!r}):
@@ -143,8 +143,8 @@ _OLD_METRICS = '''
 import sys, json
 sys.path.insert(0, {bench!r})
 import baseline_bagio as old
-from halfcar_bringup.bag_reader import read_metadata
-from halfcar_bringup.metrics import compute_metrics
+from halfcar_bags.reader import read_metadata
+from halfcar_bringup.metrics.compute import compute_metrics
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 meta = read_metadata({path!r})
@@ -168,7 +168,7 @@ def _timed_process(argv) -> tuple[float, int, str]:
 
 def metrics_command(tmp: Path, seconds: float, repeat: int) -> None:
     """``halfcar metrics`` of an MFAFLC random-road bag against the pre-issue command."""
-    cli = [sys.executable, '-m', 'halfcar_bringup.cli']
+    cli = [sys.executable, '-m', 'halfcar_bringup.cli.main']
     bags = {}
     for s in (10.0, seconds):
         subprocess.run(cli + ['run', '--controller', 'mfaflc', '--road', 'random', '--duration',

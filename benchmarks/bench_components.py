@@ -12,7 +12,7 @@ import timeit
 
 import numpy as np
 
-from halfcar_bringup.graph import measurement
+from halfcar_bringup.run.graph import measurement
 from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import CommandGate, Plant

@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from halfcar_bringup.bag_writer import BagRecorder
-from halfcar_bringup.scenarios import VEHICLE_GRID, RunSpec, build, simulate_batch
-from halfcar_bringup.graph import run_graph
+from halfcar_bags.writer import BagRecorder
+from halfcar_bringup.run.spec import VEHICLE_GRID, RunSpec, build, simulate_batch
+from halfcar_bringup.run.graph import run_graph
 from halfcar_controller import registry
 
 

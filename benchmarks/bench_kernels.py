@@ -27,8 +27,8 @@ import time
 
 import numpy as np
 
-from halfcar_bringup.graph import measurement, run_graph
-from halfcar_bringup.scenarios import RunSpec, build
+from halfcar_bringup.run.graph import measurement, run_graph
+from halfcar_bringup.run.spec import RunSpec, build
 from halfcar_plant import jit
 from halfcar_plant.model import derivatives
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 
-from halfcar_bringup.run_config import run_parameters, write_parameters_file
+from halfcar_bringup.run.ros_params import run_parameters, write_parameters_file
 from halfcar_controller.controller_node import ControllerNode
 from halfcar_plant.lean_loop import LeanLoop
 from halfcar_plant.plant_node import PlantNode

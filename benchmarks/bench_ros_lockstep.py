@@ -27,7 +27,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from halfcar_bringup.scenarios import RunSpec, simulate
+from halfcar_bringup.run.spec import RunSpec, simulate
 
 TARGET = 1500.0
 
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 simulate(RunSpec(ctrl, road, opts.seconds))
                 emb_rate = opts.seconds * 1000 / (time.perf_counter() - t0)
-                subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli', 'run',
+                subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli.main', 'run',
                                 '--controller', ctrl, '--road', road, '--duration',
                                 str(opts.seconds), '--out', str(out / 'emb'), '--quiet'],
                                check=True, capture_output=True)

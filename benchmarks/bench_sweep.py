@@ -47,8 +47,8 @@ def timed_sweep(seeds: str, duration: float) -> float:
 
 def serial_rate(seeds: str, duration: float, count: int) -> float:
     """Vehicle-steps per second of `count` study points run one by one in this process."""
-    from halfcar_bringup import sweep
-    from halfcar_bringup.runner import record_run
+    from halfcar_bringup.studies import sweep
+    from halfcar_bringup.run.runner import record_run
 
     study = sweep.Study(CONTROLLERS, 'random', sweep.parse_grid(GRID), sweep.parse_seeds(seeds),
                         duration)

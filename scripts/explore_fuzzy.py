@@ -17,9 +17,9 @@ from dataclasses import fields
 
 import numpy as np
 
-from halfcar_bringup.metrics import compute_metrics
-from halfcar_bringup.rundata import RunData
-from halfcar_bringup.scenarios import PRESETS, VEHICLE_GRID, simulate_batch
+from halfcar_bringup.metrics.compute import compute_metrics
+from halfcar_plant.rundata import RunData
+from halfcar_bringup.run.spec import PRESETS, VEHICLE_GRID, simulate_batch
 from halfcar_plant.model import VehicleParams
 
 SEEDS = (1, 2, 3, 4, 5)

@@ -13,9 +13,9 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from halfcar_bringup.metrics import compute_metrics
-from halfcar_bringup.rundata import RunData
-from halfcar_bringup.scenarios import PRESETS, VEHICLE_GRID, simulate_batch
+from halfcar_bringup.metrics.compute import compute_metrics
+from halfcar_plant.rundata import RunData
+from halfcar_bringup.run.spec import PRESETS, VEHICLE_GRID, simulate_batch
 from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 
@@ -275,7 +275,7 @@ def test_ipid_with_the_same_eso_still_loses(runs, road, key):
 
 def test_compare_ablation_table_rows():
     """`halfcar compare` (all roads, mfaflc and ipid) appends this table to metrics.md."""
-    from halfcar_bringup.compare import ABLATION, ablation_table
+    from halfcar_bringup.studies.compare import ABLATION, ablation_table
 
     md = ablation_table()
     rows = [line for line in md.splitlines() if line.startswith('| ') and 'variant' not in line]

@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from halfcar_bringup.bag_layout import BagError, BagWarning
-from halfcar_bringup.bag_reader import read_bag, read_metadata
-from halfcar_bringup.bag_writer import BagRecorder
-from halfcar_bringup.graph import run_graph
-from halfcar_bringup.rundata import RunBuffer, RunData
+from halfcar_bags.messages import BagError, BagWarning
+from halfcar_bags.reader import read_bag, read_metadata
+from halfcar_bags.writer import BagRecorder
+from halfcar_bringup.run.graph import run_graph
+from halfcar_plant.rundata import RunBuffer, RunData
 from halfcar_controller.base import PassiveController
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import Plant

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from halfcar_bringup import bag_reader
-from halfcar_bringup.bag_layout import TOPICS, BagWarning, StepLayout
-from halfcar_bringup.bag_writer import BagRecorder
-from halfcar_bringup.mcap_scan import McapScan
-from halfcar_bringup.rundata import RunData
+from halfcar_bags import reader as bag_reader
+from halfcar_bags.messages import TOPICS, BagWarning, StepLayout
+from halfcar_bags.writer import BagRecorder
+from halfcar_bags.scan import McapScan
+from halfcar_plant.rundata import RunData
 
 
 def _block(n: int, seed: int = 0) -> RunData:

@@ -19,13 +19,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader
 
-from halfcar_bringup.bag_layout import BagError, BagWarning, TOPICS
-from halfcar_bringup.bag_reader import read_bag, read_metadata
-from halfcar_bringup.bag_recover import recover
-from halfcar_bringup.bag_writer import BagRecorder
-from halfcar_bringup.rundata import RunData
+from halfcar_bags.messages import BagError, BagWarning, TOPICS
+from halfcar_bags.reader import read_bag, read_metadata
+from halfcar_bags.recover import recover
+from halfcar_bags.writer import BagRecorder
+from halfcar_plant.rundata import RunData
 
-CLI = [sys.executable, '-m', 'halfcar_bringup.cli']
+CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 
 
 def halfcar(*args, **kw):
@@ -242,7 +242,7 @@ def test_stamps_that_do_not_advance_are_refused(tmp_path, stamps, needle):
 
 
 def test_wrong_type_on_a_spec_topic_is_named(tmp_path):
-    from halfcar_bringup.bag_file import BagFile
+    from halfcar_bags.bagfile import BagFile
     d = tmp_path / 'w'
     d.mkdir()
     bag = BagFile(d, 'w')

@@ -5,7 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from halfcar_bringup import bag_layout, bag_wire
+from halfcar_bags import messages as bag_layout
+from halfcar_bags import frozen as bag_wire
 
 
 def test_tables_equal_rosbags():
@@ -19,12 +20,12 @@ def test_tables_equal_rosbags():
 
 def test_the_module_is_what_render_writes():
     source = open(bag_wire.__file__).read()
-    assert bag_wire.render() == source, 'run: python -m halfcar_bringup.bag_wire'
+    assert bag_wire.render() == source, 'run: python -m halfcar_bags.frozen'
 
 
 def test_recording_a_bag_does_not_import_rosbags(tmp_path):
-    code = ('import sys; from halfcar_bringup.runner import record_run; '
-            'from halfcar_bringup.scenarios import RunSpec; from pathlib import Path; '
+    code = ('import sys; from halfcar_bringup.run.runner import record_run; '
+            'from halfcar_bringup.run.spec import RunSpec; from pathlib import Path; '
             f'record_run(RunSpec("pid", "bump", 0.2), Path({str(tmp_path / "b")!r}), quiet=True); '
             'print(sorted(m for m in sys.modules if m.startswith("rosbags")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

@@ -7,9 +7,9 @@ from dataclasses import fields
 import numpy as np
 from mcap.reader import make_reader
 
-from halfcar_bringup import bag_layout as bagio
-from halfcar_bringup.bag_writer import BagRecorder
-from halfcar_bringup.rundata import RunData
+from halfcar_bags import messages as bagio
+from halfcar_bags.writer import BagRecorder
+from halfcar_plant.rundata import RunData
 
 
 def _random_block(rng, ns):
@@ -47,7 +47,7 @@ def test_payloads_of_random_values_equal_the_serializer_across_chunks(tmp_path, 
 def test_the_fast_crc_is_zlibs_crc32():
     import zlib
 
-    from halfcar_bringup.mcap_blocks import crc32
+    from halfcar_bags.chunks import crc32
 
     data = np.random.default_rng(2).integers(0, 256, 100_003, dtype=np.uint8).tobytes()
     assert crc32(data) == zlib.crc32(data)
@@ -57,7 +57,7 @@ def test_the_fast_crc_is_zlibs_crc32():
 def test_writeback_is_started_for_a_written_range(tmp_path):
     import sys
 
-    from halfcar_bringup.bag_file import start_writeback
+    from halfcar_bags.bagfile import start_writeback
 
     with (tmp_path / 'f').open('wb') as f:
         f.write(b'x' * 10000)

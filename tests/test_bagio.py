@@ -17,11 +17,11 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
                                 QosTime)
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from halfcar_bringup import bag_layout as bagio
-from halfcar_bringup.bag_reader import iter_blocks, iter_messages, read_bag, read_metadata
-from halfcar_bringup.bag_layout import StepLayout
-from halfcar_bringup.bag_writer import BagRecorder
-from halfcar_bringup.rundata import RunBuffer, RunData
+from halfcar_bags import messages as bagio
+from halfcar_bags.reader import iter_blocks, iter_messages, read_bag, read_metadata
+from halfcar_bags.messages import StepLayout
+from halfcar_bags.writer import BagRecorder
+from halfcar_plant.rundata import RunBuffer, RunData
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import Plant
 
@@ -124,7 +124,7 @@ def test_message_fields_follow_spec(recorded):
               'tyre/load': 'pe', 'state': 'pv', 'actuator/force': 'e'}
     for rel, filled in expect.items():
         m = msgs['/halfcar/' + rel]
-        names = list(bagio.STATE_NAMES if rel == 'state' else bagio.JOINT_NAMES)
+        names = list(bagio.STATE_JOINTS if rel == 'state' else bagio.JOINT_NAMES)
         assert list(m.name) == names
         assert m.header.frame_id == ''
         for letter, field in zip('pve', ('position', 'velocity', 'effort')):
@@ -386,7 +386,7 @@ def test_any_split_into_blocks_gives_the_same_file(tmp_path):
 
 def test_without_the_bulk_path_the_payloads_are_the_same(tmp_path, monkeypatch):
     """Another mcap version without the private names: add_message, same messages."""
-    from halfcar_bringup import mcap_blocks
+    from halfcar_bags import chunks as mcap_blocks
     monkeypatch.setattr(mcap_blocks, '_PRIVATE', mcap_blocks._PRIVATE + ('no_such_name',))
     ref = _record(tmp_path / 'slow', n=300, chunk_size=16 * 1024)
     monkeypatch.undo()
@@ -436,7 +436,7 @@ def test_hard_kill_leaves_complete_chunks(tmp_path):
     import sys
     script = (
         'import os, signal, numpy as np\n'
-        'from halfcar_bringup.bag_writer import BagRecorder\n'
+        'from halfcar_bags.writer import BagRecorder\n'
         'from halfcar_plant.model import VehicleParams\n'
         'from halfcar_plant.plant import Plant\n'
         'p = Plant(VehicleParams()); z = np.zeros(2); out = p.outputs(z)\n'
@@ -459,7 +459,7 @@ def test_hard_kill_leaves_complete_chunks(tmp_path):
 
 
 def test_whole_step_fast_path_equals_message_by_topic_decoding(tmp_path, monkeypatch):
-    from halfcar_bringup import bag_layout
+    from halfcar_bags import messages as bag_layout
     ref = _record(tmp_path / 'b', n=1200, chunk_size=16 * 1024)
     fast = read_bag(tmp_path / 'b')
     monkeypatch.setattr(bag_layout.StepLayout, 'read', lambda self, data: None)

@@ -12,9 +12,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from halfcar_bringup.bag_reader import read_bag
+from halfcar_bags.reader import read_bag
 
-CLI = [sys.executable, '-m', 'halfcar_bringup.cli']
+CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 
 
 def halfcar(*args, **kw):
@@ -122,7 +122,7 @@ def test_replay_closed_loop_reproduces_the_recorded_run(tmp_path):
 
 
 def test_replay_rejects_and_counts_a_non_finite_road_sample(tmp_path):
-    from halfcar_bringup.bag_writer import BagRecorder
+    from halfcar_bags.writer import BagRecorder
     from halfcar_plant.model import VehicleParams
     from halfcar_plant.plant import Plant
 

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from halfcar_bringup import cli
+from halfcar_bringup.cli import main as cli
 
-CLI = [sys.executable, '-m', 'halfcar_bringup.cli']
+CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 RUN = ['run', '--controller', 'pid', '--road', 'bump', '--duration', '0.05', '--quiet']
 
 
@@ -100,7 +100,7 @@ def test_params_namespaces_follow_rcl(tmp_path, capsys):
     status, out, err = halfcar(capsys, *RUN, '--out', tmp_path / 'o', '--params', path, '--json')
     assert status == 0, err
     assert "'/other_ns/plant_node' is not in namespace /halfcar: not applied" in err
-    from halfcar_bringup.bag_reader import read_metadata
+    from halfcar_bags.reader import read_metadata
 
     meta = read_metadata(tmp_path / 'o' / 'pid_bump')
     plant = json.loads(meta['halfcar.plant_parameters'])
@@ -178,7 +178,7 @@ def test_force_limit_zero_runs_and_replays_without_dividing_by_zero(tmp_path, ca
 
 
 def make_bag(path: Path, road_at) -> Path:
-    from halfcar_bringup.bag_writer import BagRecorder
+    from halfcar_bags.writer import BagRecorder
     from halfcar_plant.model import VehicleParams
     from halfcar_plant.plant import Plant
 
@@ -215,7 +215,7 @@ def test_a_run_that_goes_non_finite_exits_1_with_one_line_and_keeps_its_bag(tmp_
 
 
 def test_metrics_of_a_bag_with_nan_samples_is_not_silent(tmp_path, capsys):
-    from halfcar_bringup.bag_writer import BagRecorder
+    from halfcar_bags.writer import BagRecorder
     from halfcar_plant.model import VehicleParams
     from halfcar_plant.plant import Plant
 
@@ -304,8 +304,8 @@ def test_ctrl_c_during_imports_gives_no_traceback():
     """SIGINT at several moments after the interpreter is up (its own start is not ours)."""
     start = ('import sys, runpy; sys.stderr.write("up\\n"); sys.stderr.flush(); '
              'sys.argv = ["halfcar", "metrics", "/nonexistent"]; '
-             'runpy.run_module("halfcar_bringup.cli", run_name="__main__")')
-    subprocess.run([sys.executable, '-c', 'import halfcar_bringup.cli'], check=True)  # .pyc
+             'runpy.run_module("halfcar_bringup.cli.main", run_name="__main__")')
+    subprocess.run([sys.executable, '-c', 'import halfcar_bringup.cli.main'], check=True)  # .pyc
     for delay in (0.02, 0.05, 0.08, 0.1, 0.15, 0.2, 0.3, 0.4):
         proc = subprocess.Popen([sys.executable, '-c', start], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True,
@@ -367,7 +367,8 @@ def test_compare_workers_die_with_their_parent(tmp_path):
 
 
 def test_the_parameter_files_namespace_is_the_graphs():
-    from halfcar_bringup import config, run_config
+    from halfcar_bringup.run import param_files as config
+    from halfcar_bringup.run import ros_params as run_config
 
     assert config.NAMESPACE == run_config.DEFAULT_NAMESPACE
     assert config.node_of('/halfcar/plant_node') == 'plant_node'

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli']
+HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 
 
 def test_version_is_the_installed_one():
@@ -20,7 +20,7 @@ def test_version_is_the_installed_one():
 def subcommands(prefix: str) -> list[str]:
     import argparse
 
-    from halfcar_bringup.cli import build_parser
+    from halfcar_bringup.cli.main import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
     return sorted(c for c in sub.choices if c.startswith(prefix))

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from halfcar_controller import registry
-from halfcar_controller.base import Measurement
+from halfcar_plant.rundata import Measurement
 from halfcar_controller.eso import LinearESO, expm_small
 from halfcar_controller.fractional import ShortMemoryGL, gl_weights, short_memory_bound
 from halfcar_controller.fuzzy import FuzzyBasis, fuzzy_output, gaussian_sets
@@ -375,8 +375,8 @@ def test_gains_are_runtime_settable_and_the_force_limit_is_not():
 _ALLOCS = '''
 import json
 from numba.core.runtime import rtsys
-from halfcar_bringup.graph import run_graph
-from halfcar_bringup.scenarios import RunSpec, build
+from halfcar_bringup.run.graph import run_graph
+from halfcar_bringup.run.spec import RunSpec, build
 out = {}
 for c in ('passive', 'mfaflc'):
     run_graph(*build(RunSpec(c, 'random', 1.0))[:3], 0.1, None)

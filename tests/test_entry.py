@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-CLI = [sys.executable, '-m', 'halfcar_bringup.cli']
+CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 
 
 def test_quick_exit_flushes_the_whole_output_and_keeps_the_status(tmp_path):
@@ -22,7 +22,7 @@ def test_quick_exit_flushes_the_whole_output_and_keeps_the_status(tmp_path):
 
 
 def test_quick_exit_only_for_commands_that_leave_nothing_running():
-    from halfcar_bringup import cli
+    from halfcar_bringup.cli import main as cli
 
     assert 'sweep' not in cli.QUICK_EXIT_COMMANDS and 'compare' not in cli.QUICK_EXIT_COMMANDS
     assert 'run' in cli.QUICK_EXIT_COMMANDS

@@ -12,10 +12,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from halfcar_bringup.graph import run_graph
-from halfcar_bringup.metrics import MetricsAccumulator, compute_metrics
-from halfcar_bringup.rundata import RunBuffer
-from halfcar_bringup.scenarios import PRESETS, RunSpec, build, simulate, simulate_metrics
+from halfcar_bringup.run.graph import run_graph
+from halfcar_bringup.metrics.compute import MetricsAccumulator, compute_metrics
+from halfcar_plant.rundata import RunBuffer
+from halfcar_bringup.run.spec import PRESETS, RunSpec, build, simulate, simulate_metrics
 from halfcar_plant import jit
 
 ROADS = ('bump', 'sine', 'random')
@@ -24,7 +24,7 @@ CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
 _DUMP = textwrap.dedent('''
     import json, sys
     import numpy as np
-    from halfcar_bringup.scenarios import RunSpec, simulate
+    from halfcar_bringup.run.spec import RunSpec, simulate
     from halfcar_plant import jit
     out = {'status': jit.status()}
     for c in %r:
@@ -70,7 +70,7 @@ def test_unusable_cache_warns_once_and_still_runs(tmp_path):
     code = textwrap.dedent('''
         import warnings
         warnings.simplefilter('always')
-        from halfcar_bringup.scenarios import RunSpec, simulate
+        from halfcar_bringup.run.spec import RunSpec, simulate
         run, stats = simulate(RunSpec('mfaflc', 'sine', 0.05))
         print(stats.steps)
     ''')
@@ -91,7 +91,7 @@ def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):
         import warnings
         warnings.simplefilter('always')
         from halfcar_plant import jit
-        from halfcar_bringup.scenarios import RunSpec, simulate
+        from halfcar_bringup.run.spec import RunSpec, simulate
         run, stats = simulate(RunSpec('pid', 'bump', 0.02))
         print(jit.status(), stats.steps)
     ''')
@@ -111,7 +111,7 @@ def test_accumulator_equals_compute_metrics(controller, road, known_length, monk
     spectrum weighting of compute_metrics): within 1 % (docs/metrics.md).  'streamed': the
     FFT peaks through the band DFT that records longer than RECORD_FFT_SAMPLES take."""
     if known_length == 'streamed':
-        from halfcar_bringup import accumulator
+        from halfcar_bringup.metrics import accumulator
         monkeypatch.setattr(accumulator, 'RECORD_FFT_SAMPLES', 0)
     spec = RunSpec(controller, road, None if road != 'random' else 6.0)
     r, plant, ctrl, duration, _ = build(spec)
@@ -179,7 +179,7 @@ def test_simulate_metrics_gives_one_dict_per_vehicle():
 
 def test_per_step_api_matches_the_compiled_loop():
     """The nodes' path (Plant.step/outputs, CommandGate, update, road.sample) equals the loop."""
-    from halfcar_bringup.graph import _python_block
+    from halfcar_bringup.run.graph import _python_block
 
     spec = RunSpec('mfaflc', 'random', 0.5)
     r1, p1, c1, d, _ = build(spec)
@@ -187,7 +187,7 @@ def test_per_step_api_matches_the_compiled_loop():
     run_graph(r1, p1, c1, d, buf)
     r2, p2, c2, _, _ = build(spec)
     from halfcar_plant.plant import CommandGate
-    from halfcar_bringup.graph import GraphStats
+    from halfcar_bringup.run.graph import GraphStats
     block, steps, code = _python_block(r2, p2, c2, CommandGate(2500.0, 0.02), 500, GraphStats())
     assert steps == 500 and code == -1
     np.testing.assert_array_equal(block.position, buf.data().position)

@@ -7,12 +7,12 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.typesys import Stores, get_typestore
 
-from halfcar_bringup import layout
+from halfcar_bringup.report import foxglove as layout
 
 
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
-    from halfcar_bringup.cli import main
+    from halfcar_bringup.cli.main import main
 
     out = tmp_path_factory.mktemp('layout')
     assert main(['run', '--controller', 'mfaflc', '--road', 'bump', '--duration', '0.2',

@@ -16,7 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 
 websockets_sync = pytest.importorskip('websockets.sync.client')
 
-HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli']
+HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 TOPIC = '/halfcar/body/accel'
 SUBPROTOCOL = 'foxglove.sdk.v1'
 
@@ -138,7 +138,7 @@ def test_ctrl_c_while_waiting_for_a_client_stops_run_and_server(tmp_path):
     (['--rate', '2'], '--rate paces the live view: give --live too'),
 ])
 def test_bad_live_arguments_are_one_line(tmp_path, capsys, args, expected):
-    from halfcar_bringup.cli import main
+    from halfcar_bringup.cli.main import main
 
     try:
         rc = main(['run', '--controller', 'passive', '--road', 'sine', '--out', str(tmp_path),
@@ -152,10 +152,10 @@ def test_bad_live_arguments_are_one_line(tmp_path, capsys, args, expected):
 
 
 def test_every_topic_encodes_to_the_bags_bytes(tmp_path):
-    from halfcar_bringup.bag_reader import read_bag
-    from halfcar_bringup.cli import main
-    from halfcar_bringup.live import _Encoder
-    from halfcar_bringup.topics import TOPICS
+    from halfcar_bags.reader import read_bag
+    from halfcar_bringup.cli.main import main
+    from halfcar_bringup.report.live import _Encoder
+    from halfcar_plant.topics import TOPICS
 
     assert main(['run', '--controller', 'pid', '--road', 'bump', '--duration', '0.3', '--out',
                  str(tmp_path), '--quiet']) == 0
@@ -230,11 +230,11 @@ class FakeServer:
 
 def test_blocks_and_steps_publish_the_same_messages():
     """The block interface of the merged graph (write_block) and the per-step one agree."""
-    from halfcar_bringup.live import LiveView
-    from halfcar_bringup.rundata import RunBuffer
-    from halfcar_bringup.scenarios import simulate
-    from halfcar_bringup.cli import make_spec
-    from halfcar_bringup.topics import TOPICS
+    from halfcar_bringup.report.live import LiveView
+    from halfcar_plant.rundata import RunBuffer
+    from halfcar_bringup.run.spec import simulate
+    from halfcar_bringup.cli.main import make_spec
+    from halfcar_plant.topics import TOPICS
 
     spec = make_spec('ipid', 'bump', 0.05, [{}])
     views = []

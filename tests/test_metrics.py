@@ -1,4 +1,4 @@
-"""Metrics of SPEC section 7 (halfcar_bringup.metrics) against known answers."""
+"""Metrics of SPEC section 7 (halfcar_bringup.metrics.compute) against known answers."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from halfcar_bringup import metrics as mx
-from halfcar_bringup.rundata import RunData
+from halfcar_bringup.metrics import compute as mx
+from halfcar_plant.rundata import RunData
 from halfcar_plant.model import VehicleParams
 
 DT = 1e-3

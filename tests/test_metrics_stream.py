@@ -8,10 +8,10 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from halfcar_bringup import metrics as mx
-from halfcar_bringup.metrics_stream import (BandDFT, SettlingTracker, hann_dft, wk_filtered,
+from halfcar_bringup.metrics import compute as mx
+from halfcar_bringup.metrics.stream import (BandDFT, SettlingTracker, hann_dft, wk_filtered,
                                             wk_sos)
-from halfcar_bringup.rundata import RunData
+from halfcar_plant.rundata import RunData
 from halfcar_plant.model import VehicleParams
 
 DT = 1e-3

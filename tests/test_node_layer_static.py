@@ -42,7 +42,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
-PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bringup')
+PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags',
+            'halfcar_bringup')
 SCRIPT = SRC / 'halfcar_bringup' / 'scripts' / 'run_graph.sh'
 LAUNCH = SRC / 'halfcar_bringup' / 'launch'
 
@@ -62,7 +63,8 @@ ROS_MODULES = ('rclpy', 'rcl_interfaces', 'sensor_msgs', 'geometry_msgs', 'rosgr
 
 def module_file(module: str) -> Path:
     pkg, _, rest = module.partition('.')
-    return SRC / pkg / pkg / (rest.replace('.', '/') + '.py')
+    path = SRC / pkg / pkg / rest.replace('.', '/')
+    return path / '__init__.py' if path.is_dir() else path.with_suffix('.py')
 
 
 def parse(path: Path) -> ast.Module:
@@ -86,7 +88,7 @@ def core_modules() -> list[str]:
 
 def test_run_parameter_builder_needs_no_bag_library():
     """The launch file and --write-params import run_config: no rosbags or mcap behind it."""
-    code = ('import sys, halfcar_bringup.run_config; '
+    code = ('import sys, halfcar_bringup.run.ros_params; '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in ("rosbags", "mcap", '
             '"mcap_ros2", "matplotlib")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
@@ -96,7 +98,7 @@ def test_run_parameter_builder_needs_no_bag_library():
 
 def test_cores_do_not_import_rclpy():
     mods = core_modules()
-    assert 'halfcar_plant.parameters' in mods and 'halfcar_bringup.graph' in mods
+    assert 'halfcar_plant.parameters' in mods and 'halfcar_bringup.run.graph' in mods
     assert {'halfcar_plant.lockstep', 'halfcar_plant.realtime', 'halfcar_plant.stamps',
             'halfcar_plant.qos'} <= set(mods), 'the protocols are ROS-free cores'
     code = textwrap.dedent(f'''
@@ -157,10 +159,10 @@ def _arg_names(call: ast.Call) -> list[str]:
 def test_plant_node_declares_the_embedded_graph_table():
     tree = parse(module_file('halfcar_plant.plant_node'))
     imp = _imports(tree)
-    assert imp['PLANT_PARAMETERS'] == '.parameters'
-    assert imp['PLANT_NODE_PARAMETERS'] == '.parameters'
-    assert imp['SpecParameters'] == '.ros_parameters'
-    assert imp['Plant'] == '.plant' and imp['CommandGate'] == '.plant'
+    assert imp['PLANT_PARAMETERS'] == 'halfcar_plant.parameters'
+    assert imp['PLANT_NODE_PARAMETERS'] == 'halfcar_plant.parameters'
+    assert imp['SpecParameters'] == 'halfcar_plant.ros_parameters'
+    assert imp['Plant'] == 'halfcar_plant.plant' and imp['CommandGate'] == 'halfcar_plant.plant'
     (call,) = _calls(tree, 'SpecParameters')
     assert _arg_names(call) == ['self', 'PLANT_PARAMETERS', 'PLANT_NODE_PARAMETERS']
     assert _calls(tree, 'from_parameters'), 'VehicleParams.from_parameters builds the plant'
@@ -169,8 +171,9 @@ def test_plant_node_declares_the_embedded_graph_table():
 def test_road_node_declares_the_embedded_graph_table():
     tree = parse(module_file('road_profile.road_node'))
     imp = _imports(tree)
-    assert imp['ROAD_PARAMETERS'] == '.profiles' and imp['make_road'] == '.profiles'
-    assert imp['ROAD_NODE_PARAMETERS'] == '.profiles'
+    assert imp['ROAD_PARAMETERS'] == 'road_profile.profiles'
+    assert imp['make_road'] == 'road_profile.profiles'
+    assert imp['ROAD_NODE_PARAMETERS'] == 'road_profile.profiles'
     (call,) = _calls(tree, 'SpecParameters')
     assert _arg_names(call) == ['self', 'ROAD_PARAMETERS', 'ROAD_NODE_PARAMETERS']
     assert _calls(tree, 'make_road')
@@ -226,7 +229,7 @@ def test_node_only_tables_are_valid_and_disjoint(node_tables):
 @pytest.fixture(scope='module')
 def composed():
     """`run_parameters`, `write_parameters_file`, RECORDED_TOPICS (ROS-free, run_config.py)."""
-    from halfcar_bringup import run_config
+    from halfcar_bringup.run import ros_params as run_config
 
     return vars(run_config)
 
@@ -234,7 +237,7 @@ def composed():
 @pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc'])
 @pytest.mark.parametrize('road', ['bump', 'sine', 'random'])
 def test_run_parameters_match_the_embedded_graph(composed, controller, road):
-    from halfcar_bringup.scenarios import PRESETS, RunSpec, build
+    from halfcar_bringup.run.spec import PRESETS, RunSpec, build
     from halfcar_controller import registry
 
     params = composed['run_parameters'](controller, road)
@@ -260,7 +263,7 @@ def test_run_parameters_match_the_embedded_graph(composed, controller, road):
 
 
 def test_run_parameters_take_a_params_file(composed, tmp_path):
-    from halfcar_bringup import config
+    from halfcar_bringup.run import param_files as config
     from halfcar_plant.parameters import ParameterError
 
     user = tmp_path / 'user.yaml'
@@ -316,7 +319,7 @@ def test_run_parameters_take_a_params_file(composed, tmp_path):
 
 
 def test_recorded_topics_are_the_bag_topics(composed):
-    from halfcar_bringup.bag_layout import TOPICS
+    from halfcar_bags.messages import TOPICS
 
     assert tuple(composed['RECORDED_TOPICS']) == tuple(TOPICS)
     m = re.search(r'^TOPICS=\(([^)]*)\)', SCRIPT.read_text(), re.M)
@@ -338,6 +341,7 @@ def _console_scripts(setup_py: Path) -> list[str]:
 EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
     'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node'},
+    'halfcar_bags': set(),
     'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
 }
 
@@ -526,7 +530,7 @@ def test_run_graph_script_stops_in_order_at_the_end(tmp_path):
     # the recorder's QoS: the graph's profile on every recorded topic
     import yaml
 
-    from halfcar_bringup.run_config import RECORDED_TOPICS
+    from halfcar_bringup.run.ros_params import RECORDED_TOPICS
     from halfcar_plant.qos import recorder_overrides
     (qos,) = (tmp_path / 'out').glob('*.recorder_qos.yaml')
     assert yaml.safe_load(qos.read_text()) == recorder_overrides(
@@ -621,7 +625,7 @@ def test_metrics_without_the_bag_libraries_is_one_line(tmp_path):
     """run_graph.sh ends with ``halfcar metrics``: without rosbags it says so, no traceback."""
     (tmp_path / 'bag').mkdir()
     code = ('import sys; sys.modules["rosbags"] = None; '
-            'from halfcar_bringup.cli import main; '
+            'from halfcar_bringup.cli.main import main; '
             f'sys.exit(main(["metrics", {str(tmp_path / "bag")!r}]))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=120)

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from halfcar_bringup import cli
-from halfcar_bringup.scenarios import simulate
+from halfcar_bringup.cli import main as cli
+from halfcar_bringup.run.spec import simulate
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError

@@ -12,10 +12,10 @@ import time
 
 import numpy as np
 
-from halfcar_bringup.progress import Counter, Progress, RunProgress, is_terminal
-from halfcar_bringup.rundata import RunData
+from halfcar_bringup.run.progress import Counter, Progress, RunProgress, is_terminal
+from halfcar_plant.rundata import RunData
 
-HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli']
+HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 CONTROL = re.compile(r'[\r\x1b\x08]')
 
 

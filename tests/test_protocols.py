@@ -16,8 +16,8 @@ from collections import defaultdict, deque
 import numpy as np
 import pytest
 
-from halfcar_bringup.scenarios import RunSpec, build, simulate
-from halfcar_controller.base import Measurement
+from halfcar_bringup.run.spec import RunSpec, build, simulate
+from halfcar_plant.rundata import Measurement
 from halfcar_plant.lockstep import (CLOCK_EVERY, ROAD_AHEAD_STEPS, Lockstep, RoadAhead,
                                     RoadBuffer)
 from halfcar_plant.plant import CommandGate, ns_step, step_ns

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from halfcar_bringup import cli
+from halfcar_bringup.cli import main as cli
 from halfcar_controller import registry
 
 REFERENCE = Path(__file__).resolve().parents[1] / 'bags' / 'reference'

@@ -15,9 +15,9 @@ import time
 
 import pytest
 
-from halfcar_bringup import report
-from halfcar_bringup.cli import make_spec
-from halfcar_bringup.compare import run_comparison
+from halfcar_bringup.report import html as report
+from halfcar_bringup.cli.main import make_spec
+from halfcar_bringup.studies.compare import run_comparison
 
 CHROMIUM_FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
                   '--no-first-run', '--disable-background-networking',
@@ -35,7 +35,7 @@ def comparison(tmp_path_factory):
 
 @pytest.fixture(scope='module')
 def sweep(tmp_path_factory):
-    from halfcar_bringup.sweep_report import write_figures
+    from halfcar_bringup.report.sweep_figures import write_figures
 
     out = tmp_path_factory.mktemp('sweep')
     rows = []

@@ -50,10 +50,10 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from halfcar_bringup import bag_layout  # noqa: E402
-from halfcar_bringup.run_config import RECORDED_TOPICS, run_parameters  # noqa: E402
-from halfcar_bringup.run_config import write_parameters_file  # noqa: E402
-from halfcar_bringup.scenarios import RunSpec, simulate  # noqa: E402
+from halfcar_bags import messages as bag_layout  # noqa: E402
+from halfcar_bringup.run.ros_params import RECORDED_TOPICS, run_parameters  # noqa: E402
+from halfcar_bringup.run.ros_params import write_parameters_file  # noqa: E402
+from halfcar_bringup.run.spec import RunSpec, simulate  # noqa: E402
 from halfcar_controller.controller_node import ControllerNode  # noqa: E402
 from halfcar_plant import ros_wire  # noqa: E402
 from halfcar_plant.lean_loop import LeanLoop, topic_qos  # noqa: E402
@@ -362,7 +362,7 @@ def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, con
             p.kill()
     assert proc.returncode == 0, proc.stderr[-3000:]
     bag = only_bag(tmp_path / 'ros')
-    subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli', 'run', '--controller',
+    subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli.main', 'run', '--controller',
                     controller, '--road', road, '--duration', '1', '--out',
                     str(tmp_path / 'emb'), '--quiet'], check=True, capture_output=True)
     ros_bag, emb_bag = bag_payloads(bag), bag_payloads(tmp_path / 'emb' / f'{controller}_{road}')
@@ -375,7 +375,7 @@ def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, con
     # halfcar metrics of the ROS bag, with the script's parameter file, equals the embedded run's
     params = next((tmp_path / 'ros').glob('*.params.yaml'))
     metrics = [json.loads(subprocess.run(
-        [sys.executable, '-m', 'halfcar_bringup.cli', 'metrics', str(b), '--json', *extra],
+        [sys.executable, '-m', 'halfcar_bringup.cli.main', 'metrics', str(b), '--json', *extra],
         check=True, capture_output=True, text=True).stdout)
         for b, extra in ((bag, ['--params', str(params)]),
                          (tmp_path / 'emb' / f'{controller}_{road}', []))]
@@ -476,7 +476,7 @@ def test_realtime_controller_swap_trips_the_watchdog_and_hands_over(graph_env, t
         return subprocess.Popen(cmd, env=graph_env, stdout=logs[name], stderr=subprocess.STDOUT,
                                 start_new_session=True)
 
-    from halfcar_bringup.run_config import write_recorder_qos
+    from halfcar_bringup.run.ros_params import write_recorder_qos
     qos = write_recorder_qos(tmp_path / 'qos.yaml')
     bag = out / 'swap'
     procs = [start('rec', ['ros2', 'bag', 'record', '-s', 'mcap', '-o', str(bag),

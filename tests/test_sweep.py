@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from halfcar_bringup import sweep
-from halfcar_bringup.cli import main
+from halfcar_bringup.studies import sweep
+from halfcar_bringup.cli.main import main
 
-CLI = [sys.executable, '-m', 'halfcar_bringup.cli']
+CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 METRICS_FLOAT_TOL = 1e-12
 
 

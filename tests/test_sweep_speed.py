@@ -14,8 +14,8 @@ import time
 import numpy as np
 import pytest
 
-from halfcar_bringup import sweep_report
-from halfcar_bringup.metrics_stream import _phase, band_dft_add
+from halfcar_bringup.report import sweep_figures as sweep_report
+from halfcar_bringup.metrics.stream import _phase, band_dft_add
 from halfcar_plant import jit
 
 
@@ -60,11 +60,11 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     """
     import sys
 
-    from halfcar_bringup import graph
-    from halfcar_bringup.metrics import WK_PARAMS
-    from halfcar_bringup.metrics_stream import sos_filter_into, wk_sos
-    from halfcar_bringup.runner import record_run
-    from halfcar_bringup.run_config import embedded_spec, run_parameters
+    from halfcar_bringup.run import graph
+    from halfcar_bringup.metrics.compute import WK_PARAMS
+    from halfcar_bringup.metrics.stream import sos_filter_into, wk_sos
+    from halfcar_bringup.run.runner import record_run
+    from halfcar_bringup.run.ros_params import embedded_spec, run_parameters
 
     spec = embedded_spec('mfaflc', 'random', run_parameters('mfaflc', 'random', 2.0))
     record_run(spec, None, quiet=True)   # compiled (or loaded) first

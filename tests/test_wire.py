@@ -15,8 +15,8 @@ import struct
 
 import pytest
 
-from halfcar_bringup import bag_layout
-from halfcar_bringup.topics import TOPICS
+from halfcar_bags import messages as bag_layout
+from halfcar_plant.topics import TOPICS
 from halfcar_plant.wire import NS_PER_S, WireLayout
 
 

@@ -11,6 +11,7 @@
   <exec_depend>road_profile</exec_depend>
   <exec_depend>halfcar_plant</exec_depend>
   <exec_depend>halfcar_controller</exec_depend>
+  <exec_depend>halfcar_bags</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

@@ -30,7 +30,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'halfcar = halfcar_bringup.cli:entry',
+            'halfcar = halfcar_bringup.cli.main:entry',
             'halfcar_composed = halfcar_bringup.composed:main',
             'halfcar_record = halfcar_bringup.record:main',
         ],

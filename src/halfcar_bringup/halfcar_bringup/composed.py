@@ -52,8 +52,8 @@ from halfcar_plant.parameters import ParameterError
 from halfcar_plant.plant_node import PlantNode, spin_plant
 from road_profile.road_node import RoadNode
 
-from .run_config import DEFAULT_NAMESPACE, run_parameters, write_parameters_file
-from .scenarios import PRESETS
+from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE, run_parameters, write_parameters_file
+from halfcar_bringup.run.spec import PRESETS
 
 RUN_OPTIONS = ('road', 'duration', 'params', 'record', 'namespace')
 """Options that make the process build its own run parameters."""

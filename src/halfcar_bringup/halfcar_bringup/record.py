@@ -27,7 +27,7 @@ from rclpy.utilities import remove_ros_args
 
 from halfcar_plant.lean_loop import StopRequest
 
-from .run_config import DEFAULT_NAMESPACE, RECORDED_TOPICS, write_recorder_qos
+from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE, RECORDED_TOPICS, write_recorder_qos
 
 
 def _parser() -> argparse.ArgumentParser:

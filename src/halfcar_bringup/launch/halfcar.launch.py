@@ -21,7 +21,7 @@
 
 The nodes' parameters come from one generated file (the road preset, the
 duration, then ``params_file``), written by the same code as run_graph.sh
-uses (`halfcar_bringup.run_config.run_parameters`).  The launch ends when the
+uses (`halfcar_bringup.run.ros_params.run_parameters`).  The launch ends when the
 plant stops (its duration) or on Ctrl-C.
 """
 
@@ -37,7 +37,7 @@ from launch.actions import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from halfcar_bringup.run_config import run_parameters, write_parameters_file
+from halfcar_bringup.run.ros_params import run_parameters, write_parameters_file
 
 
 def _truthy(text: str) -> bool:

@@ -8,12 +8,13 @@ trailing batch axis, so N vehicles are controlled in one call.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Protocol
+from typing import Protocol
 
 import numpy as np
 
 from halfcar_plant.jit import kernel
 from halfcar_plant.parameters import ParamSpec
+from halfcar_plant.rundata import Measurement
 
 
 CONTROLLER_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
@@ -21,24 +22,6 @@ CONTROLLER_NODE_PARAMETERS: tuple[ParamSpec, ...] = (
               'must be 1 / plant_node.rate_hz', low=5.0e-5, high=1.0e-2),
 )
 """Node-only parameters of every controller node (the embedded graph passes the plant's dt)."""
-
-
-class Measurement(NamedTuple):
-    """One sample of the plant as the controller sees it (SPEC section 2).
-
-    Each field has shape (2,) or (2, N): ``[front, rear]``.
-    """
-
-    corner_pos: Any
-    """body corner heights z1, z2 [m] (``body/corners`` position)"""
-    corner_vel: Any
-    """body corner velocities [m/s]: the measured output y"""
-    corner_acc: Any
-    """body corner accelerations [m/s^2] (``body/corners`` effort)"""
-    deflection: Any
-    """suspension deflections z1 - zf, z2 - zr [m] (``suspension/deflection``)"""
-    deflection_rate: Any
-    """their rates [m/s]"""
 
 
 def saturate(u, limit):

@@ -56,8 +56,9 @@ from halfcar_plant.qos import QUEUE_DEPTH
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import finite_pair, pair_names_ok, stamp_ns
 
-from . import registry
-from .base import CONTROLLER_NODE_PARAMETERS, Measurement
+from halfcar_controller import registry
+from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
+from halfcar_plant.rundata import Measurement
 
 
 _BUFFERED = QUEUE_DEPTH

@@ -21,9 +21,9 @@ import numpy as np
 
 from halfcar_plant.jit import kernel
 
-from .base import KernelController
-from .eso import LinearESO, eso_step
-from .pid import travel_params, travel_values
+from halfcar_controller.base import KernelController
+from halfcar_controller.eso import LinearESO, eso_step
+from halfcar_controller.pid import travel_params, travel_values
 
 
 @kernel

@@ -35,11 +35,11 @@ import numpy as np
 
 from halfcar_plant.jit import kernel
 
-from .base import KernelController
-from .eso import LinearESO, eso_step
-from .fractional import ShortMemoryGL, gl_push
-from .fuzzy import FuzzyBasis, gaussian_sets, normalized_grades
-from .pid import travel_params, travel_values
+from halfcar_controller.base import KernelController
+from halfcar_controller.eso import LinearESO, eso_step
+from halfcar_controller.fractional import ShortMemoryGL, gl_push
+from halfcar_controller.fuzzy import FuzzyBasis, gaussian_sets, normalized_grades
+from halfcar_controller.pid import travel_params, travel_values
 
 P_FIXED = 44
 """Parameter vector: 44 scalars (see `mfaflc_step`), then the GL weights (2 L)."""

@@ -22,7 +22,8 @@ import numpy as np
 
 from halfcar_plant.jit import kernel
 
-from .base import KernelController, Measurement, pack_measurement
+from halfcar_controller.base import KernelController, pack_measurement
+from halfcar_plant.rundata import Measurement
 
 
 def clamp_integrate(integral, e, dt, u_raw, limit):

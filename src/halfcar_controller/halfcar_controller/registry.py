@@ -12,10 +12,10 @@ from typing import Any, Callable, Mapping
 
 from halfcar_plant.parameters import BOOL, ParamSpec, resolve
 
-from .base import PassiveController
-from .ipid import IPIDController
-from .mfaflc import MFAFLCController
-from .pid import PIDController, TravelReference
+from halfcar_controller.base import PassiveController
+from halfcar_controller.ipid import IPIDController
+from halfcar_controller.mfaflc import MFAFLCController
+from halfcar_controller.pid import PIDController, TravelReference
 
 FORCE_LIMIT = ParamSpec('force_limit', 2500.0,
                         'saturation of the commanded force |u| [N], eq. (10)', low=0.0, high=1.0e6)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
-from .model import derivatives_into
+from halfcar_plant.jit import kernel
+from halfcar_plant.model import derivatives_into
 
 
 def rk4_step(f, t, x, u, dt, params):

@@ -30,7 +30,7 @@ from rclpy.duration import Duration
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .qos import QUEUE_DEPTH
+from halfcar_plant.qos import QUEUE_DEPTH
 
 
 def topic_qos(depth: int = QUEUE_DEPTH):

@@ -25,8 +25,8 @@ from typing import Protocol
 
 import numpy as np
 
-from .plant import CommandGate, Plant, ns_step, step_ns
-from .stamps import finite_pair, pair_names_ok
+from halfcar_plant.plant import CommandGate, Plant, ns_step, step_ns
+from halfcar_plant.stamps import finite_pair, pair_names_ok
 
 ROAD_AHEAD_STEPS = 200
 """Samples the road publishes ahead of the plant's clock (0.2 s at 1 kHz); below QUEUE_DEPTH."""

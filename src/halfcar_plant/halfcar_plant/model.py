@@ -34,8 +34,8 @@ from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
-from .jit import kernel
-from .parameters import PLANT_PARAMETERS, resolve
+from halfcar_plant.jit import kernel
+from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 
 GRAVITY = 9.8
 """m/s^2, the value of eq. (9)."""

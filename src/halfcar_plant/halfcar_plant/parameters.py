@@ -239,7 +239,7 @@ def check_integrable(values: Mapping[str, Any], node: str = 'plant_node') -> Non
     """
     import numpy as np
 
-    from .model import VehicleParams, linearised  # local: model imports this module
+    from halfcar_plant.model import VehicleParams, linearised  # local: model imports this module
 
     v = resolve(PLANT_PARAMETERS, values, node=node)
     Mm, C, K = linearised(VehicleParams.from_parameters(v))

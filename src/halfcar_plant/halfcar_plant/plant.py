@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-from .integrators import rk4_halfcar, rk4_step
-from .jit import kernel
-from .model import (NOUTPUTS, NSTATES, Outputs, VehicleParams, derivatives, outputs,
+from halfcar_plant.integrators import rk4_halfcar, rk4_step
+from halfcar_plant.jit import kernel
+from halfcar_plant.model import (NOUTPUTS, NSTATES, Outputs, VehicleParams, derivatives, outputs,
                     outputs_into, unpack_outputs)
 
 NS_PER_S = 1_000_000_000

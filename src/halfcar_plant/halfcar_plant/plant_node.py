@@ -41,15 +41,16 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
-from . import ros_wire
-from .lean_loop import LeanLoop, StopRequest, flush_publishers, settle_memory, topic_qos
-from .lockstep import Lockstep
-from .model import VehicleParams
-from .parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
-from .plant import CommandGate, Plant
-from .realtime import Realtime
-from .ros_parameters import SpecParameters
-from .stamps import stamp_ns
+from halfcar_plant import ros_wire
+from halfcar_plant.lean_loop import (LeanLoop, StopRequest, flush_publishers, settle_memory,
+                                     topic_qos)
+from halfcar_plant.lockstep import Lockstep
+from halfcar_plant.model import VehicleParams
+from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
+from halfcar_plant.plant import CommandGate, Plant
+from halfcar_plant.realtime import Realtime
+from halfcar_plant.ros_parameters import SpecParameters
+from halfcar_plant.stamps import stamp_ns
 
 START_SETTLE = 0.5
 """Wall time [s] the start conditions must hold before step 0."""

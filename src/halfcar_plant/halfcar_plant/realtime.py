@@ -32,9 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .lockstep import CLOCK_EVERY, Port, RoadBuffer, advance
-from .plant import CommandGate, Plant, ns_step, step_ns
-from .stamps import pair_names_ok
+from halfcar_plant.lockstep import CLOCK_EVERY, Port, RoadBuffer, advance
+from halfcar_plant.plant import CommandGate, Plant, ns_step, step_ns
+from halfcar_plant.stamps import pair_names_ok
 
 
 class Realtime:

@@ -53,8 +53,8 @@ from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
 
-from .parameters import BOOL, DOUBLE, DOUBLE_PAIR, INTEGER, STRING
-from .parameters import ParameterError, ParamSpec
+from halfcar_plant.parameters import BOOL, DOUBLE, DOUBLE_PAIR, INTEGER, STRING
+from halfcar_plant.parameters import ParameterError, ParamSpec
 
 _DOUBLE_MAX = sys.float_info.max
 _INT64_MAX = 2**63 - 1

@@ -16,8 +16,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .stamps import PAIR, STATE_NAMES
-from .wire import WireLayout
+from halfcar_plant.topics import JOINT_NAMES, STATE_JOINTS
+from halfcar_plant.wire import WireLayout
 
 __all__ = ['joint_state', 'accel', 'clock', 'deserialize_message', 'JointState', 'Clock']
 
@@ -67,12 +67,12 @@ def clock() -> WireLayout:
     return WireLayout(serialize, 0)
 
 
-ROAD = ('road/profile', tuple(PAIR), ('position', 'velocity'))
-CORNERS = ('body/corners', tuple(PAIR), ('position', 'velocity', 'effort'))
-DEFLECTION = ('suspension/deflection', tuple(PAIR), ('position', 'velocity'))
-TYRE = ('tyre/load', tuple(PAIR), ('position', 'effort'))
-STATE = ('state', tuple(STATE_NAMES), ('position', 'velocity'))
-FORCE = ('actuator/force', tuple(PAIR), ('effort',))
+ROAD = ('road/profile', JOINT_NAMES, ('position', 'velocity'))
+CORNERS = ('body/corners', JOINT_NAMES, ('position', 'velocity', 'effort'))
+DEFLECTION = ('suspension/deflection', JOINT_NAMES, ('position', 'velocity'))
+TYRE = ('tyre/load', JOINT_NAMES, ('position', 'effort'))
+STATE = ('state', STATE_JOINTS, ('position', 'velocity'))
+FORCE = ('actuator/force', JOINT_NAMES, ('effort',))
 JOINT_TOPICS = (ROAD, CORNERS, DEFLECTION, TYRE, STATE, FORCE)
 """(topic, joint names, filled arrays) of every JointState topic (SPEC section 2)."""
 

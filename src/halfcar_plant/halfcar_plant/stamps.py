@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import math
 
-from .plant import NS_PER_S
-
-PAIR = ['front', 'rear']
-STATE_NAMES = ['heave', 'pitch', 'wheel_front', 'wheel_rear']
+from halfcar_plant.plant import NS_PER_S
+from halfcar_plant.topics import JOINT_NAMES
 
 
 def stamp_ns(stamp) -> int:
@@ -31,4 +29,4 @@ def finite_pair(values) -> bool:
 
 def pair_names_ok(names) -> bool:
     """JointState names are either omitted or exactly [front, rear]."""
-    return len(names) == 0 or list(names) == PAIR
+    return len(names) == 0 or tuple(names) == JOINT_NAMES

@@ -5,7 +5,7 @@ header stamp and its float64 values: names, frame id and sequence lengths are
 fixed per topic (SPEC section 2).  `WireLayout` finds where the stamp and the
 values sit by serialising sentinels through a reference serialiser (the
 RMW's own, ``rclpy.serialization.serialize_message``, in the nodes; see
-`ros_wire`), the technique of ``halfcar_bringup.bag_layout.TopicLayout`` (not
+`ros_wire`), the technique of ``halfcar_bags.messages.TopicLayout`` (not
 imported: halfcar_bringup depends on halfcar_plant, not the other way round, and
 the nodes need no rosbags; tests check both give the same bytes).
 Encoding then is one ``struct.pack`` of the constant pieces and the variable

@@ -41,7 +41,7 @@ from halfcar_plant.parameters import ParameterError
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import stamp_ns
 
-from .profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, make_road
+from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, make_road
 
 
 class RoadNode(Node):

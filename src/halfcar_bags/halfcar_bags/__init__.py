@@ -1,0 +1,1 @@
+"""rosbag2 MCAP bags of the half-car: writing, reading, scanning, recovery, the message layouts."""

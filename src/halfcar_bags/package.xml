@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>halfcar_bags</name>
+  <version>0.1.0</version>
+  <description>rosbag2 MCAP bags of the half-car: writer, reader, scan, recovery, message layouts (ROS-free).</description>
+  <maintainer email="halfcar@example.org">halfcar maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>halfcar_plant</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <!-- pip (no rosdep key; pip install -r requirements.txt): rosbags mcap zstandard zlib_ng -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

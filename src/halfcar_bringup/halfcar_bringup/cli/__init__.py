@@ -1,0 +1,1 @@
+"""The ``halfcar`` command line: parsing and commands only."""

@@ -1,0 +1,1 @@
+"""Metrics of a run (SPEC section 7): definitions and the streaming accumulator."""

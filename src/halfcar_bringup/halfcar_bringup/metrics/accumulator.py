@@ -1,0 +1,228 @@
+"""`MetricsAccumulator`: the metrics of SPEC section 7 from the run itself, block by block.
+
+A sink of the embedded graph (``write_block``) with the keys of
+`metrics.compute_metrics`; the streaming pieces are in `metrics_stream`, the
+choices in docs/metrics.md ("Metrics from the run").
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from halfcar_bringup.metrics.compute import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND,
+                                             WK_PARAMS, fft_peak)
+from halfcar_bringup.metrics.stream import (BandDFT, SettlingTracker, WkFilter, add_squares,
+                                            window_stats)
+from halfcar_plant.rundata import RunData
+
+
+class _Growing:
+    """A float64 array grown by doubling: the fallback copy of a signal for its FFT peak."""
+
+    def __init__(self, capacity: int = 4096):
+        self.data = np.empty(capacity)
+        self.n = 0
+
+    def extend(self, values) -> None:
+        values = np.asarray(values, dtype=float)
+        need = self.n + values.size
+        if need > self.data.size:
+            grown = np.empty(max(2 * self.data.size, need))
+            grown[:self.n] = self.data[:self.n]
+            self.data = grown
+        self.data[self.n:need] = values
+        self.n = need
+
+    def view(self) -> np.ndarray:
+        return self.data[:self.n]
+
+
+RECORD_FFT_SAMPLES = 1 << 17
+"""Records up to this long (131 s at 1 kHz, 2 MiB for both signals) are kept and transformed
+once at the end with `metrics.fft_peak` (the reference itself, a tenth of the band DFT's cost
+on a 10 s run); longer ones stream through `BandDFT` (memory flat, docs/metrics.md)."""
+
+
+class _Spectra:
+    """FFT peaks of heave and pitch acceleration: copies of both signals for a record of
+    unknown length or up to `RECORD_FFT_SAMPLES`, else a band DFT."""
+
+    def __init__(self, samples: int | None, dt: float, band):
+        self.dt, self.band = dt, band
+        stream = samples is not None and samples > RECORD_FFT_SAMPLES
+        self.dft = BandDFT(samples, dt, band, count=2) if stream else None
+        size = samples or 4096
+        self.copies = None if stream else (_Growing(size), _Growing(size))
+
+    def add(self, heave, pitch) -> None:
+        if self.dft is not None:
+            self.dft.add(heave, pitch)
+        else:
+            self.copies[0].extend(heave)
+            self.copies[1].extend(pitch)
+
+    def peak(self, i: int) -> tuple[float, float]:
+        if self.dft is not None:
+            return self.dft.peak(i)
+        return fft_peak(self.copies[i].view(), self.dt, *self.band)
+
+
+class _Window:
+    """Streaming metrics of one window (the run, or its steady state)."""
+
+    def __init__(self, vehicle, dt: float, fft_band, samples: int | None):
+        self.flim = float(vehicle.force_limit)
+        self.dt = dt
+        self.n = 0
+        self.st = np.zeros(14)   # see metrics_stream.window_stats
+        self.wk_sumsq = 0.0
+        self.spectra = _Spectra(samples, dt, fft_band)
+
+    def add(self, b: RunData, wk) -> None:
+        """Take block `b` and the Wk-weighted heave acceleration `wk` of its rows."""
+        if len(b) == 0:
+            return
+        self.n += len(b)
+        self.wk_sumsq = add_squares(self.wk_sumsq, np.ascontiguousarray(wk))
+        heave, pitch = b.heave_acc, b.pitch_acc
+        window_stats(self.st, heave, pitch, b.velocity[:, 1], b.deflection, b.tyre_load,
+                     b.force, self.flim - SATURATION_TOL)
+        self.spectra.add(heave, pitch)
+
+    def metrics(self, vehicle) -> dict:
+        n, nan = self.n, math.nan
+        st = self.st
+        pk = [float(v) if n else nan for v in st[2:5]]
+        m: dict = {'samples': n, 'duration_s': float(n * self.dt),
+                   'heave_acc_peak_mps2': pk[0],
+                   'heave_acc_rms_mps2': math.sqrt(st[0] / n) if n else nan,
+                   'heave_acc_wk_rms_mps2': math.sqrt(self.wk_sumsq / n) if n else nan,
+                   'pitch_acc_peak_radps2': pk[1],
+                   'pitch_acc_rms_radps2': math.sqrt(st[1] / n) if n else nan,
+                   'pitch_rate_peak_degps': math.degrees(pk[2])}
+        static = np.asarray(vehicle.static_tyre_load, dtype=float)
+        limit = float(vehicle.deflection_limit)
+        for i, c in enumerate(_CORNERS):
+            d = float(st[5 + i]) if n else nan
+            m[f'deflection_peak_m_{c}'] = d
+            m[f'deflection_ratio_{c}'] = d / limit
+            m[f'tyre_load_ratio_{c}'] = (float(st[7 + i]) if n else nan) / float(static[i])
+            m[f'force_ratio_{c}'] = (float(st[9 + i]) / self.flim
+                                     if n and self.flim > 0 else nan)   # no actuator
+            m[f'force_saturated_share_{c}'] = float(st[11 + i]) / n if n else nan
+        m['force_ratio'] = max(m['force_ratio_front'], m['force_ratio_rear'])
+        m['force_saturated_share'] = float(st[13]) / n if n else nan
+        for i, (name, unit) in enumerate((('heave_acc', 'mps2'), ('pitch_acc', 'radps2'))):
+            f, a = self.spectra.peak(i)
+            m[f'{name}_fft_peak_hz'] = f
+            m[f'{name}_fft_peak_{unit}'] = a
+        return m
+
+
+class MetricsAccumulator:
+    """The SPEC section 7 metrics from the run itself, block by block (a graph sink).
+
+    Memory does not grow with the run when its length is known (`samples`):
+    peaks, RMS and saturation counts stream; the Wk weighting is a causal IIR
+    filter (`metrics_stream.WkFilter`); the 0.5-2 Hz FFT peak is the Hann
+    DFT of the whole record at the band's bins only, accumulated with a chirp-z
+    transform (`metrics_stream.BandDFT`); settling times keep the suffix maxima
+    above the band (`metrics_stream.SettlingTracker`).  Without `samples`
+    (a bag of unknown length) the two body accelerations are kept for the FFT
+    peak (16 bytes per step).  Keys are those of `compute_metrics`; every value
+    equals it to rounding except ``*_wk_rms_mps2``, the causal filter's RMS
+    where `compute_metrics` weights the periodic record's spectrum (the
+    difference, a start transient and the filter's shape above 30 Hz, is
+    stated and tested in docs/metrics.md and tests/test_metrics_stream.py).  A run that
+    stops before `samples` reports nan FFT peaks.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams
+    dt : float
+        Sample time [s].
+    steady_state_from : float, optional
+        As in `compute_metrics`.
+    bump : bool
+        As in `compute_metrics` (settling times).
+    samples : int, optional
+        Number of samples the run will have.
+    """
+
+    def __init__(self, vehicle, dt: float, steady_state_from: float | None = None,
+                 bump: bool = False, fft_band: tuple[float, float] = FFT_BAND,
+                 samples: int | None = None):
+        self.vehicle = vehicle
+        self.dt = float(dt)
+        self.steady_state_from = steady_state_from
+        self.bump = bool(bump)
+        self.fft_band = fft_band
+        self.samples = None if samples is None else int(samples)
+        self._all = _Window(vehicle, self.dt, fft_band, self.samples)
+        self._wk = WkFilter(self.dt, WK_PARAMS)
+        self._ss = None
+        self._before_ss = 0
+        self._t0 = None       # first time the road leaves zero (bump)
+        self._first_t = None
+        if self.bump:
+            self._settle_all = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
+            self._settle_moved = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
+
+    def write_block(self, block: RunData) -> None:
+        """Take the next consecutive block of the run."""
+        if len(block) == 0:
+            return
+        if self._first_t is None:
+            self._first_t = float(block.t[0])
+        wk = self._wk.filter(block.heave_acc)
+        self._all.add(block, wk)
+        if self.steady_state_from is not None:
+            keep = block.t >= self.steady_state_from - 1e-9   # as RunData.slice
+            ss = block.slice(start=self.steady_state_from)
+            if self._ss is None:
+                self._before_ss += len(block) - len(ss)
+                if len(ss):
+                    left = None if self.samples is None else self.samples - self._before_ss
+                    self._ss = _Window(self.vehicle, self.dt, self.fft_band, left)
+            if self._ss is not None:
+                self._ss.add(ss, wk[keep])
+        if self.bump:
+            self._settle(block)
+
+    def _settle(self, block: RunData) -> None:
+        for tracker, x in zip(self._settle_all, (block.heave_acc, block.pitch_acc)):
+            tracker.add(block.t, x)
+        if self._t0 is None:
+            moved = np.flatnonzero(np.any(np.abs(block.road) > 1e-12, axis=1))
+            if not moved.size:
+                return
+            self._t0 = float(block.t[moved[0]])
+        keep = block.t >= self._t0 - 1e-9   # as RunData.slice
+        for tracker, x in zip(self._settle_moved, (block.heave_acc, block.pitch_acc)):
+            tracker.add(block.t[keep], x[keep])
+
+    @property
+    def complete(self) -> bool:
+        """False when `samples` was given and a different number of samples came."""
+        return self.samples is None or self._all.n == self.samples
+
+    def result(self) -> dict:
+        """The metrics of everything written so far (keys of `compute_metrics`)."""
+        m = self._all.metrics(self.vehicle)
+        if self.bump:
+            if self._t0 is not None:
+                t0, trackers = self._t0, self._settle_moved
+            else:
+                t0, trackers = (self._first_t or 0.0), self._settle_all
+            ts_h, ts_p = (tr.result(t0) for tr in trackers)
+            m['heave_settling_time_s'] = ts_h
+            m['pitch_settling_time_s'] = ts_p
+            m['settling_time_s'] = (math.nan if math.isnan(ts_h) or math.isnan(ts_p)
+                                    else max(ts_h, ts_p))
+        if self.steady_state_from is not None:
+            ss = (self._ss or _Window(self.vehicle, self.dt, self.fft_band, None))
+            m['steady_state_from_s'] = float(self.steady_state_from)
+            m.update({f'ss_{k}': v for k, v in ss.metrics(self.vehicle).items()})
+        return m

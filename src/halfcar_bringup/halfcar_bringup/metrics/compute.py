@@ -1,0 +1,269 @@
+"""Metrics of one run (SPEC section 7), pure numpy; definitions in docs/metrics.md.
+
+Keys are flat, snake_case, with the unit in the name: ``_mps2`` m/s^2,
+``_radps2`` rad/s^2, ``_degps`` deg/s, ``_s`` seconds, ``_m`` metres, ``_hz``;
+``_ratio_`` and ``_share_`` keys are dimensionless (peak / limit, fraction of
+steps). Per-corner keys end in ``_front`` / ``_rear``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from halfcar_plant.rundata import RunData
+
+__all__ = ['compute_metrics', 'improvement', 'fft_peak', 'wk_response', 'wk_weighted',
+           'settling_time', 'rms', 'peak', 'WK_PARAMS', 'SETTLING_BAND', 'FFT_BAND']
+
+WK_PARAMS = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35,
+                 q6=0.91, k=1.0)
+"""Parameters of the Wk weighting, ISO 2631-1:1997 Annex A as restated by ISO 8041 [Hz].
+
+f6 is 3.35 Hz and K is 1 (1.024 is the gain of Wb); docs/metrics.md.
+"""
+
+SETTLING_BAND = 0.02
+"""Settling band, a fraction of the signal's peak (the 2 % criterion)."""
+
+FFT_BAND = (0.5, 2.0)
+"""Band [Hz] searched for the spectral peak of the body accelerations: the body
+modes (heave 0.98 Hz, pitch 1.09 Hz), leaving out wheel hop near 9.5 Hz."""
+
+SATURATION_TOL = 1e-9
+"""|u| >= force_limit - SATURATION_TOL [N] counts as a saturated step."""
+
+_INFO_KEYS = frozenset({'samples', 'duration_s', 'steady_state_from_s'})
+_CORNERS = ('front', 'rear')
+
+
+def rms(x) -> float:
+    """Return the root mean square of `x` (nan for an empty signal)."""
+    x = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+
+
+def peak(x) -> float:
+    """Return max |x| (nan for an empty signal)."""
+    x = np.asarray(x, dtype=float)
+    return float(np.max(np.abs(x))) if x.size else math.nan
+
+
+def wk_response(f, params: dict | None = None) -> np.ndarray:
+    """Complex frequency response of the ISO 2631-1 Wk weighting at `f` [Hz].
+
+    ``H = K Hh Hl Ht Hs`` with ``p = j 2 pi f`` and ``w_i = 2 pi f_i``:
+    band-limiting high pass ``Hh = 1 / (1 + sqrt2 w1/p + (w1/p)^2)``, low pass
+    ``Hl = 1 / (1 + sqrt2 p/w2 + (p/w2)^2)``, a-v transition
+    ``Ht = (1 + p/w3) / (1 + p/(Q4 w4) + (p/w4)^2)``, upward step
+    ``Hs = (1 + p/(Q5 w5) + (p/w5)^2) / (1 + p/(Q6 w6) + (p/w6)^2) (w5/w6)^2``.
+
+    Parameters
+    ----------
+    f : array_like
+        Frequencies [Hz]; 0 gives 0 (the high pass).
+    params : dict, optional
+        Overrides of `WK_PARAMS`.
+
+    Returns
+    -------
+    ndarray of complex, shape of `f`
+    """
+    c = dict(WK_PARAMS, **(params or {}))
+    f = np.asarray(f, dtype=float)
+    w = {k: 2 * np.pi * c[k] for k in ('f1', 'f2', 'f3', 'f4', 'f5', 'f6')}
+    p = 2j * np.pi * f
+    with np.errstate(divide='ignore', invalid='ignore'):
+        hh = np.where(f > 0, 1 / (1 + np.sqrt(2) * w['f1'] / p + (w['f1'] / p) ** 2), 0)
+    hl = 1 / (1 + np.sqrt(2) * p / w['f2'] + (p / w['f2']) ** 2)
+    ht = (1 + p / w['f3']) / (1 + p / (c['q4'] * w['f4']) + (p / w['f4']) ** 2)
+    hs = ((1 + p / (c['q5'] * w['f5']) + (p / w['f5']) ** 2)
+          / (1 + p / (c['q6'] * w['f6']) + (p / w['f6']) ** 2) * (w['f5'] / w['f6']) ** 2)
+    return c['k'] * hh * hl * ht * hs
+
+
+def wk_weighted(x, dt: float) -> np.ndarray:
+    """`x` weighted by |Wk| in the frequency domain (zero phase, periodic extension).
+
+    The rfft of `x` is multiplied by ``|Wk(f_k)|`` and transformed back; by
+    Parseval the RMS of the result is the Wk-weighted RMS of `x`.
+    """
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n == 0:
+        return x.copy()
+    spec = np.fft.rfft(x)
+    f = np.fft.rfftfreq(n, dt)
+    return np.fft.irfft(spec * np.abs(wk_response(f)), n)
+
+
+def fft_peak(signal, dt: float, f_lo: float, f_hi: float) -> tuple[float, float]:
+    """Frequency and amplitude of the largest spectral line in ``[f_lo, f_hi]``.
+
+    Single-sided amplitude spectrum of the mean-removed `signal` with a Hann
+    window, amplitude-corrected (a sine of amplitude A on a bin reads A).
+
+    Parameters
+    ----------
+    signal : array_like, shape (n,)
+    dt : float
+        Sample time [s].
+    f_lo, f_hi : float
+        Band [Hz], inclusive.
+
+    Returns
+    -------
+    (freq_hz, amplitude) : tuple of float
+        nan, nan when the band holds no bin.
+    """
+    x = np.asarray(signal, dtype=float)
+    n = x.size
+    if n < 2:
+        return math.nan, math.nan
+    win = np.hanning(n)
+    amp = 2 * np.abs(np.fft.rfft((x - x.mean()) * win)) / win.sum()
+    f = np.fft.rfftfreq(n, dt)
+    band = np.flatnonzero((f >= f_lo) & (f <= f_hi))
+    if band.size == 0:
+        return math.nan, math.nan
+    k = band[np.argmax(amp[band])]
+    return float(f[k]), float(amp[k])
+
+
+def settling_time(t, x, band: float = SETTLING_BAND, t0: float | None = None) -> float:
+    """Time after `t0` at which ``|x|`` enters ``band * max|x|`` for good [s].
+
+    The last sample outside the band (``|x| > band * peak``) marks the end of
+    the transient; the settling time is the time of the next sample minus
+    `t0` (default ``t[0]``). nan if `x` is still outside the band at the end of
+    the record (not settled); 0 if it never leaves it.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.abs(np.asarray(x, dtype=float))
+    if x.size == 0:
+        return math.nan
+    t0 = float(t[0]) if t0 is None else float(t0)
+    out = np.flatnonzero(x > band * x.max())
+    if out.size == 0:
+        return 0.0
+    last = out[-1]
+    if last == x.size - 1:
+        return math.nan
+    return float(t[last + 1] - t0)
+
+
+def _dt(run: RunData) -> float:
+    return float(np.median(np.diff(run.t))) if len(run.t) > 1 else 1e-3
+
+
+def _window_metrics(run: RunData, vehicle, fft_band) -> dict:
+    m: dict = {}
+    dt = _dt(run)
+    m['samples'] = len(run)
+    m['duration_s'] = float(len(run) * dt)
+    m['heave_acc_peak_mps2'] = peak(run.heave_acc)
+    m['heave_acc_rms_mps2'] = rms(run.heave_acc)
+    m['heave_acc_wk_rms_mps2'] = rms(wk_weighted(run.heave_acc, dt))
+    m['pitch_acc_peak_radps2'] = peak(run.pitch_acc)
+    m['pitch_acc_rms_radps2'] = rms(run.pitch_acc)
+    m['pitch_rate_peak_degps'] = math.degrees(peak(run.pitch_rate))
+    static = np.asarray(vehicle.static_tyre_load, dtype=float)
+    limit = float(vehicle.deflection_limit)
+    flim = float(vehicle.force_limit)
+    for i, c in enumerate(_CORNERS):
+        d = peak(run.deflection[:, i])
+        m[f'deflection_peak_m_{c}'] = d
+        m[f'deflection_ratio_{c}'] = d / limit
+        m[f'tyre_load_ratio_{c}'] = peak(run.tyre_load[:, i]) / float(static[i])
+        u = np.abs(np.asarray(run.force[:, i], dtype=float))
+        m[f'force_ratio_{c}'] = peak(u) / flim if flim > 0 else math.nan  # no actuator
+        m[f'force_saturated_share_{c}'] = (float(np.mean(u >= flim - SATURATION_TOL))
+                                          if u.size else math.nan)
+    u = np.abs(np.asarray(run.force, dtype=float))
+    m['force_ratio'] = max(m['force_ratio_front'], m['force_ratio_rear'])
+    m['force_saturated_share'] = (float(np.mean(np.any(u >= flim - SATURATION_TOL, axis=1)))
+                                  if len(u) else math.nan)
+    for name, sig, unit in (('heave_acc', run.heave_acc, 'mps2'),
+                            ('pitch_acc', run.pitch_acc, 'radps2')):
+        f, a = fft_peak(sig, dt, *fft_band)
+        m[f'{name}_fft_peak_hz'] = f
+        m[f'{name}_fft_peak_{unit}'] = a
+    return m
+
+
+def compute_metrics(run: RunData, vehicle, steady_state_from: float | None = None,
+                    bump: bool = False, fft_band: tuple[float, float] = FFT_BAND) -> dict:
+    """Compute the SPEC section 7 metrics of `run`.
+
+    Parameters
+    ----------
+    run : RunData
+        One unbatched run.
+    vehicle : VehicleParams
+        Limits and static loads (``deflection_limit``, ``force_limit``,
+        ``static_tyre_load``).
+    steady_state_from : float, optional
+        Also report the window ``t >= steady_state_from`` [s] under keys
+        prefixed ``ss_`` (the sine road: 5 s).
+    bump : bool
+        Also report settling times (``heave_settling_time_s``,
+        ``pitch_settling_time_s``, ``settling_time_s`` = the later of the two),
+        measured from the first sample where the road leaves zero.
+    fft_band : (float, float)
+        Band [Hz] of the spectral peaks.
+
+    Returns
+    -------
+    dict of str to float or int
+    """
+    m = _window_metrics(run, vehicle, fft_band)
+    if bump:
+        moved = np.flatnonzero(np.any(np.abs(run.road) > 1e-12, axis=1))
+        t0 = float(run.t[moved[0]]) if moved.size else float(run.t[0]) if len(run) else 0.0
+        after = run.slice(start=t0)
+        ts_h = settling_time(after.t, after.heave_acc, t0=t0)
+        ts_p = settling_time(after.t, after.pitch_acc, t0=t0)
+        m['heave_settling_time_s'] = ts_h
+        m['pitch_settling_time_s'] = ts_p
+        m['settling_time_s'] = (math.nan if math.isnan(ts_h) or math.isnan(ts_p)
+                                else max(ts_h, ts_p))
+    if steady_state_from is not None:
+        ss = _window_metrics(run.slice(start=steady_state_from), vehicle, fft_band)
+        m['steady_state_from_s'] = float(steady_state_from)
+        m.update({f'ss_{k}': v for k, v in ss.items()})
+    return m
+
+
+def _lower_is_better(key: str) -> bool:
+    base = key[3:] if key.startswith('ss_') else key
+    return base not in _INFO_KEYS and not base.endswith('_hz')
+
+
+def improvement(metrics: dict, passive_metrics: dict) -> dict:
+    """Reduction against the passive car [%], for every key where lower is better.
+
+    ``100 (passive - value) / passive``: positive means better than passive,
+    negative worse. Keys that are not better when lower (frequencies, sample
+    counts, durations) and keys whose passive value is 0 or not finite are left
+    out. Keys are those of `metrics`, suffixed ``_improvement_pct``.
+    """
+    out = {}
+    for k, v in metrics.items():
+        if not _lower_is_better(k) or k not in passive_metrics:
+            continue
+        p = passive_metrics[k]
+        if not isinstance(v, (int, float)) or not isinstance(p, (int, float)):
+            continue
+        if not (math.isfinite(p) and math.isfinite(v)) or p == 0:
+            continue
+        out[f'{k}_improvement_pct'] = 100.0 * (p - v) / p
+    return out
+
+
+def __getattr__(name: str):
+    """`MetricsAccumulator` lives in `accumulator` (it builds on this module)."""
+    if name == 'MetricsAccumulator':
+        from halfcar_bringup.metrics.accumulator import MetricsAccumulator
+        return MetricsAccumulator
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -1,0 +1,1 @@
+"""What users look at: figures, report.html, the Foxglove layout and the live view."""

@@ -1,0 +1,251 @@
+"""What a study shows: ``summary.md`` and ``figures/`` from its ``results.csv``."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+COMFORT = ('heave_acc_rms_mps2', 'heave_acc_peak_mps2', 'heave_acc_wk_rms_mps2',
+           'pitch_acc_rms_radps2', 'pitch_acc_peak_radps2', 'pitch_rate_peak_degps')
+"""Ride comfort metrics: lower is better."""
+
+SAFETY = ('deflection_ratio_front', 'deflection_ratio_rear', 'tyre_load_ratio_front',
+          'tyre_load_ratio_rear', 'force_ratio', 'force_saturated_share')
+"""Limit margins (1 = at the limit): lower is better."""
+
+
+def read_results(path: Path) -> list[dict[str, str]]:
+    """The rows of a results.csv."""
+    with path.open(newline='') as f:
+        return list(csv.DictReader(f))
+
+
+def _values(rows: Sequence[Mapping[str, str]], key: str) -> np.ndarray:
+    out = []
+    for r in rows:
+        try:
+            out.append(float(r.get(key, '')))
+        except ValueError:
+            continue
+    v = np.asarray(out, dtype=float)
+    return v[np.isfinite(v)]
+
+
+def summarise(rows: Sequence[Mapping[str, str]]) -> dict[str, dict]:
+    """Per controller: runs, status counts and median / p95 / worst of each metric."""
+    out: dict[str, dict] = {}
+    for ctrl in dict.fromkeys(r['controller'] for r in rows):
+        mine = [r for r in rows if r['controller'] == ctrl]
+        ok = [r for r in mine if not r['status'].startswith(('failed', 'nonfinite'))]
+        stats = {}
+        for key in COMFORT + SAFETY:
+            v = _values(ok, key)
+            stats[key] = ((float(np.median(v)), float(np.percentile(v, 95)), float(v.max()))
+                          if v.size else (math.nan,) * 3)
+        out[ctrl] = {
+            'runs': len(mine),
+            'limit': sum(r['status'].startswith('limit') for r in mine),
+            'nonfinite': sum(r['status'].startswith('nonfinite') for r in mine),
+            'failed': sum(r['status'].startswith('failed') for r in mine),
+            'stats': stats,
+        }
+    return out
+
+
+def _fmt(v: float) -> str:
+    return '–' if not math.isfinite(v) else f'{v:.4g}'
+
+
+def summary_markdown(rows: Sequence[Mapping[str, str]], title: str, command: str = '') -> str:
+    """summary.md: one table of comfort and one of safety, per controller."""
+    s = summarise(rows)
+    lines = [f'# {title}', '']
+    if command:
+        lines += ['```', command, '```', '']
+    lines += ['| controller | runs | breaking a limit | non-finite | failed |',
+              '|---|---|---|---|---|']
+    for c, d in s.items():
+        lines.append(f'| {c} | {d["runs"]} | {d["limit"]} | {d["nonfinite"]} | {d["failed"]} |')
+    lines.append('')
+    for caption, keys in (('Comfort', COMFORT), ('Safety (1 = at the limit)', SAFETY)):
+        lines += [f'## {caption}: median / p95 / worst over the runs', '',
+                  '| metric | ' + ' | '.join(s) + ' |', '|---|' + '---|' * len(s)]
+        for k in keys:
+            cells = [' / '.join(_fmt(x) for x in d['stats'][k]) for d in s.values()]
+            lines.append(f'| {k} | ' + ' | '.join(cells) + ' |')
+        lines.append('')
+    lines.append('"breaking a limit": suspension travel beyond its limit or a tyre lifting off '
+                 '(dynamic load above the static one) somewhere in the run.')
+    return '\n'.join(lines) + '\n'
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+FIGURES = ('comfort', 'safety', 'tyre_map')
+"""The figures of a study, in the order `write_figures` returns them."""
+
+
+def write_figures(rows: Sequence[Mapping[str, str]], out: Path,
+                  parts: Sequence[str] = FIGURES) -> list[Path]:
+    """The distribution of every metric per controller (a box per controller, one panel per
+    metric: one figure for comfort, one for safety); the worst tyre load over M x m_t per
+    controller when both masses are gridded. `parts`: which of `FIGURES` to draw."""
+    plt = _pyplot()
+    out.mkdir(parents=True, exist_ok=True)
+    ctrls = list(dict.fromkeys(r['controller'] for r in rows))
+    by_ctrl = {c: [r for r in rows if r['controller'] == c] for c in ctrls}
+    written = []
+    for name, keys in (('comfort', COMFORT), ('safety', SAFETY)):
+        if name not in parts:
+            continue
+        fig, axes = plt.subplots(2, 3, figsize=(13, 6.4), squeeze=False)
+        for ax, key in zip(axes.flat, keys):
+            data = [_values(by_ctrl[c], key) for c in ctrls]
+            ax.boxplot([d if d.size else [math.nan] for d in data], showfliers=True)
+            ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
+            ax.set_title(key, fontsize=10)
+            ax.grid(True, alpha=0.3)
+        fig.subplots_adjust(left=0.05, right=0.99, bottom=0.06, top=0.95, wspace=0.22,
+                            hspace=0.3)   # fixed margins: tight_layout draws the figure twice
+        path = out / f'distributions_{name}.png'
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        written.append(path)
+    m_col, mt_col = 'plant_node.sprung_mass', 'plant_node.unsprung_mass'
+    if 'tyre_map' in parts and rows and m_col in rows[0] and mt_col in rows[0]:
+        written.append(_tyre_map(rows, ctrls, m_col, mt_col, out, plt))
+    return written
+
+
+def _tyre_map(rows, ctrls, m_col, mt_col, out: Path, plt) -> Path:
+    ms = sorted({float(r[m_col]) for r in rows})
+    mts = sorted({r[mt_col] for r in rows}, key=lambda v: float(v.strip('[]').split(',')[0]))
+    fig, axes = plt.subplots(1, len(ctrls), figsize=(3.2 * len(ctrls) + 1, 3.2), squeeze=False)
+    for ax, c in zip(axes[0], ctrls):
+        grid = np.full((len(mts), len(ms)), np.nan)
+        for r in rows:
+            if r['controller'] != c:
+                continue
+            try:
+                v = max(float(r['tyre_load_ratio_front']), float(r['tyre_load_ratio_rear']))
+            except (KeyError, ValueError):
+                continue
+            i, j = mts.index(r[mt_col]), ms.index(float(r[m_col]))
+            grid[i, j] = v if np.isnan(grid[i, j]) else max(grid[i, j], v)
+        vmax = max(1.0, float(np.nanmax(grid))) if np.isfinite(grid).any() else 1.0
+        im = ax.imshow(grid, origin='lower', aspect='auto', vmin=0.0, vmax=vmax, cmap='viridis')
+        ax.set_xticks(range(len(ms)), [f'{m:g}' for m in ms])
+        ax.set_yticks(range(len(mts)), mts)
+        ax.set_xlabel('M [kg]')
+        ax.set_ylabel('m_t [kg]')
+        ax.set_title(f'{c}: worst Fdyn/Fstat')
+        for (i, j), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                ax.text(j, i, f'{v:.2f}', ha='center', va='center', color='w', fontsize=8)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.16, top=0.9, wspace=0.35)
+    path = out / 'worst_tyre_load_mass_grid.png'
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+_CHILD = """
+import json, signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
+from pathlib import Path
+from halfcar_bringup.report.sweep_figures import _pyplot, read_results, write_figures
+_pyplot()
+line = sys.stdin.readline()
+if line:
+    ask = json.loads(line)
+    paths = write_figures(read_results(Path(ask['results'])), Path(ask['out']), ask['parts'])
+    print(json.dumps([str(p) for p in paths]))
+"""
+
+SPLIT = (('comfort',), ('safety', 'tyre_map'))
+"""The figures each child process draws: two children, two cores."""
+
+
+class FigureProcess:
+    """`write_figures` in child processes started before the study runs.
+
+    Each child (one per entry of `SPLIT`) imports matplotlib, about half a
+    second, while this process starts the study, and draws its figures when
+    asked, all children at once; the figures of a child that fails are drawn
+    here. A context manager: leaving it ends the children.
+    """
+
+    def __init__(self, split: Sequence[Sequence[str]] = SPLIT):
+        self._procs: list = []
+        for parts in split:
+            try:
+                proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
+                                        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                        text=True)   # a failure is redrawn here, loudly
+            except OSError:
+                proc = None
+            self._procs.append((tuple(parts), proc))
+
+    def write(self, results: Path, out: Path,
+              rows: Sequence[Mapping[str, str]]) -> list[Path]:
+        """The figures of `results` (its `rows`) in `out`, as `write_figures`."""
+        out.mkdir(parents=True, exist_ok=True)
+        for parts, proc in self._procs:
+            if proc is not None:
+                ask = {'results': str(results), 'out': str(out), 'parts': list(parts)}
+                try:
+                    proc.stdin.write(json.dumps(ask) + '\n')
+                    proc.stdin.close()
+                except OSError:
+                    pass
+        drawn: dict[str, Path] = {}
+        try:
+            for parts, proc in self._procs:
+                got = None
+                if proc is not None:
+                    try:
+                        text = proc.stdout.read()
+                        proc.wait(timeout=600)
+                        if proc.returncode == 0:
+                            got = [Path(p) for p in json.loads(text.splitlines()[-1])]
+                    except (OSError, ValueError, IndexError, subprocess.TimeoutExpired):
+                        got = None
+                if got is None:
+                    got = write_figures(rows, out, parts)
+                for part, path in zip([p for p in FIGURES if p in parts], got):
+                    drawn[part] = path
+        finally:
+            self.close()
+        return [drawn[p] for p in FIGURES if p in drawn]
+
+    def close(self) -> None:
+        for _, proc in self._procs:
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            if proc is not None:
+                for f in (proc.stdin, proc.stdout):
+                    if not f.closed:
+                        f.close()
+        self._procs = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

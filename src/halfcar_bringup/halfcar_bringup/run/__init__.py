@@ -1,0 +1,1 @@
+"""The run path: RunSpec, the embedded graph loop, run() and its result."""

@@ -1,0 +1,398 @@
+"""``halfcar sweep``: a robustness study over a parameter grid, run on Dask.
+
+A study is the Cartesian product of gridded parameters x road seeds x
+controllers on one road preset. Every point is validated through the same
+builder as ``halfcar run`` before anything runs; points are grouped into
+tasks that a Dask cluster (a `LocalCluster` by default, or an existing one
+with ``--scheduler``) runs; each finished task's rows are appended to
+``results.csv`` at once, so an interrupted study keeps what it finished and
+``--resume`` runs only the rest. When the study completes the file is
+rewritten in study order, so a resumed study and a clean one give the same
+file.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+from halfcar_controller import registry
+from halfcar_plant.parameters import ParameterError, parse_value
+
+from halfcar_bringup.run.graph import BLOCK_STEPS
+from halfcar_bringup.run.ros_params import embedded_spec, run_parameters
+from halfcar_bringup.run.spec import PRESETS, RunSpec
+
+RESULTS = 'results.csv'
+STUDY_BLOCK_STEPS = 10_000
+"""Steps per block of a run without a bag (metrics only): fewer trips through Python."""
+KEY_COLUMNS = ('controller', 'road', 'seed')
+STATUS_OK = 'ok'
+
+
+class SweepError(ValueError):
+    """A study that cannot be run as given (one line for the user)."""
+
+
+# -- the study ---------------------------------------------------------------------------------
+
+def parse_grid(items: Iterable[str]) -> dict[str, tuple[Any, ...]]:
+    """``NODE.PARAM=V1,V2,...`` items as ``{'NODE.PARAM': (V1, V2, ...)}``.
+
+    Values are parsed as YAML scalars; commas inside brackets belong to the value,
+    so ``plant_node.unsprung_mass=[27,30],33`` gives a pair and a scalar.
+    """
+    grid: dict[str, tuple[Any, ...]] = {}
+    for item in items:
+        key, sep, text = item.partition('=')
+        node, dot, param = key.strip().partition('.')
+        if not sep or not dot or not node or not param:
+            raise SweepError(f'--grid {item!r}: expected NODE.PARAM=V1,V2,..., '
+                             'e.g. plant_node.sprung_mass=450,500,550')
+        values = [parse_value(v) for v in _split_values(text)]
+        if not values or any(v is None for v in values):
+            raise SweepError(f'--grid {item!r}: expected one or more comma-separated values')
+        name = f'{node}.{param}'
+        if name in grid:
+            raise SweepError(f'--grid {name} is given twice: give all its values in one --grid')
+        grid[name] = tuple(values)
+    return grid
+
+
+def _split_values(text: str) -> list[str]:
+    parts, depth, start = [], 0, 0
+    for i, ch in enumerate(text):
+        depth += (ch == '[') - (ch == ']')
+        if ch == ',' and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    return [p.strip() for p in parts if p.strip()]
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``A:B`` (both included) or a single ``N`` as a tuple of seeds."""
+    try:
+        if ':' in text:
+            a, b = (int(v) for v in text.split(':', 1))
+        else:
+            a = b = int(text)
+    except ValueError:
+        raise SweepError(f'--seeds {text!r}: expected A:B (both included) or N, '
+                         'whole numbers, e.g. 1:50') from None
+    if a < 0 or b < a or b - a >= 1_000_000:
+        raise SweepError(f'--seeds {text!r}: expected 0 <= A <= B, at most 1000000 seeds')
+    return tuple(range(a, b + 1))
+
+
+@dataclass(frozen=True)
+class Point:
+    """One run of a study: a controller, a seed and one value per gridded parameter."""
+
+    controller: str
+    road: str
+    seed: int
+    values: tuple[tuple[str, Any], ...]
+    """(``NODE.PARAM``, value) in the order of the study's grid"""
+
+    def key(self) -> tuple[str, ...]:
+        """What identifies the point in results.csv (its key columns as text)."""
+        return (self.controller, self.road, str(self.seed),
+                *(format_value(v) for _, v in self.values))
+
+    def sources(self) -> list[dict[str, dict[str, Any]]]:
+        """Per-node overrides of this point (the ``--set`` form), seed included."""
+        per_node: dict[str, dict[str, Any]] = {'road_node': {'seed': self.seed}}
+        for name, value in self.values:
+            node, param = name.split('.', 1)
+            per_node.setdefault(node, {})[param] = value
+        return [per_node]
+
+
+def format_value(v: Any) -> str:
+    """A grid value as written in results.csv (a pair as ``[a, b]``)."""
+    if isinstance(v, (list, tuple)):
+        return '[' + ', '.join(format_value(x) for x in v) + ']'
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A robustness study: what to run, validated once by `validate`."""
+
+    controllers: tuple[str, ...]
+    road: str
+    grid: Mapping[str, tuple[Any, ...]]
+    seeds: tuple[int, ...]
+    duration: float | None = None
+    base: Sequence[Mapping[str, Mapping[str, Any]]] = field(default=())
+    """per-node overrides common to every point (``--params`` / ``--set``)"""
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Key columns of results.csv."""
+        return (*KEY_COLUMNS, *self.grid)
+
+    def points(self) -> Iterator[Point]:
+        """Every point, in study order: controller, then grid (last varies fastest), then seed."""
+        names = list(self.grid)
+        for c in self.controllers:
+            for combo in itertools.product(*(self.grid[n] for n in names)):
+                for s in self.seeds:
+                    yield Point(c, self.road, s, tuple(zip(names, combo)))
+
+    def __len__(self) -> int:
+        return len(self.controllers) * math.prod(len(v) for v in self.grid.values()) * len(
+            self.seeds)
+
+    def spec(self, point: Point) -> RunSpec:
+        """The run of `point`, through the builder of ``halfcar run``."""
+        params = run_parameters(point.controller, point.road, self.duration,
+                                sources=[*self.base, *point.sources()])
+        return embedded_spec(point.controller, point.road, params)
+
+    def validate(self) -> None:
+        """Refuse a bad study before anything runs: names, ranges, combinations.
+
+        Every (controller, grid combination) is built once, with the first and
+        the last seed; the seeds only change the road.
+        """
+        if not self.controllers:
+            raise SweepError('--controllers: expected at least one controller')
+        for c in self.controllers:
+            registry.get(c)
+        if len(set(self.controllers)) != len(self.controllers):
+            raise SweepError('--controllers: each controller once')
+        if self.road not in PRESETS:
+            raise SweepError(f'--road {self.road!r} is not known: expected one of '
+                             f'{", ".join(PRESETS)}')
+        for name in self.grid:
+            if name.split('.', 1)[1] == 'seed':
+                raise SweepError(f'--grid {name}: give road seeds with --seeds')
+            if name.split('.', 1)[0] != 'plant_node' and name.split('.', 1)[0] != 'road_node' \
+                    and not name.split('.', 1)[0].endswith('_node'):
+                raise SweepError(f'--grid {name}: expected NODE.PARAM with NODE one of '
+                                 'plant_node, road_node or a controller node')
+        if len(self) == 0:
+            raise SweepError('the study has no runs')
+        names = list(self.grid)
+        for c in self.controllers:
+            for combo in itertools.product(*(self.grid[n] for n in names)):
+                for s in {self.seeds[0], self.seeds[-1]}:
+                    try:
+                        self.spec(Point(c, self.road, s, tuple(zip(names, combo))))
+                    except ParameterError as err:
+                        raise SweepError(f'{c}, {_describe(names, combo)}: {err}') from None
+
+
+def _describe(names, combo) -> str:
+    return ', '.join(f'{n}={format_value(v)}' for n, v in zip(names, combo)) or 'no grid'
+
+
+# -- running points ----------------------------------------------------------------------------
+
+def run_points(study: Study, points: Sequence[Point], bags: str | None = None) -> list[dict]:
+    """Run `points` (one task) and return one results row per point.
+
+    Points that differ only in their seed share one validated run description.
+    A run that fails, goes non-finite or breaks a limit is a row with its
+    status, never an exception: a study does not stop for one vehicle.
+    """
+    from halfcar_bringup.run.runner import record_run
+
+    rows = []
+    specs: dict[tuple, RunSpec] = {}
+    for p in points:
+        row: dict[str, Any] = dict(zip(study.columns, p.key()))
+        try:
+            group = (p.controller, p.values)
+            if group not in specs:
+                specs[group] = study.spec(p)
+            spec = specs[group].with_seed(p.seed)
+            bag = None if bags is None else Path(bags) / _bag_name(p)
+            metrics, stats = record_run(spec, bag, quiet=True,
+                                        block_steps=BLOCK_STEPS if bag else STUDY_BLOCK_STEPS)
+            row['status'] = status_of(metrics, getattr(stats, 'nonfinite', None))
+            row.update(metrics)
+        except Exception as err:   # noqa: BLE001 - the row carries the reason
+            row['status'] = 'failed: ' + ' '.join(str(err).split())[:200]
+        rows.append(row)
+    return rows
+
+
+def _bag_name(p: Point) -> str:
+    parts = [p.controller, p.road, f'seed{p.seed}']
+    parts += [f'{n.split(".", 1)[1]}{format_value(v)}' for n, v in p.values]
+    return '_'.join(parts).replace(' ', '').replace('[', '').replace(']', '').replace(',', '-')
+
+
+LIMIT_KEYS = {
+    'deflection_ratio_front': 'deflection_front', 'deflection_ratio_rear': 'deflection_rear',
+    'tyre_load_ratio_front': 'tyre_lift_front', 'tyre_load_ratio_rear': 'tyre_lift_rear',
+}
+"""Metrics whose value above 1 breaks a limit of SPEC section 7 (travel; tyre lift-off)."""
+
+
+def status_of(metrics: Mapping[str, Any], nonfinite: str | None = None) -> str:
+    """``ok``, ``nonfinite: ...`` or ``limit: deflection_front tyre_lift_rear ...``.
+
+    A settling time may be NaN (the body never settled): that is a value, not a fault.
+    """
+    if nonfinite:
+        return 'nonfinite: ' + nonfinite
+    bad = [k for k, v in metrics.items() if isinstance(v, float) and not math.isfinite(v)
+           and not k.endswith('settling_time_s')]
+    if bad:
+        return 'nonfinite: ' + bad[0]
+    broken = [name for key, name in LIMIT_KEYS.items() if metrics.get(key, 0.0) > 1.0]
+    return 'limit: ' + ' '.join(broken) if broken else STATUS_OK
+
+
+def chunks(points: Sequence[Point], size: int) -> list[list[Point]]:
+    """`points` in consecutive tasks of `size` (the last may be shorter)."""
+    return [list(points[i:i + size]) for i in range(0, len(points), size)]
+
+
+def task_size(n_points: int, workers: int) -> int:
+    """Points per task: about 48 tasks per worker thread and at most 32 points (under a
+    second of 10 s runs), so a lost worker costs little and the last tasks leave no thread
+    idle for long (a task costs the scheduler about a millisecond)."""
+    return max(1, min(32, math.ceil(n_points / (48 * max(1, workers)))))
+
+
+# -- results.csv -------------------------------------------------------------------------------
+
+class ResultsFile:
+    """results.csv written row by row: header first, each row flushed as it comes."""
+
+    def __init__(self, path: Path, key_columns: Sequence[str]):
+        self.path = path
+        self.key_columns = list(key_columns)
+        self.header: list[str] | None = None
+        self.done: dict[tuple[str, ...], dict[str, str]] = {}
+
+    def load(self) -> None:
+        """Read the finished rows of an earlier, interrupted study (``--resume``)."""
+        if not self.path.exists():
+            return
+        text = self.path.read_text()
+        if text and not text.endswith('\n'):   # a row cut by a kill: drop it
+            text = text[:text.rfind('\n') + 1]
+            self.path.write_text(text)
+        reader = csv.DictReader(text.splitlines())
+        if reader.fieldnames is None:
+            return
+        if list(reader.fieldnames[:len(self.key_columns)]) != self.key_columns:
+            raise SweepError(f'{self.path}: its columns are not those of this study '
+                             f'({", ".join(self.key_columns)}): use another --out')
+        self.header = list(reader.fieldnames)
+        for row in reader:
+            self.done[tuple(row[c] for c in self.key_columns)] = row
+
+    def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Append `rows`, writing the header with the first row of a new file."""
+        if self.header is None:
+            metric_names = [k for k in rows[0] if k not in self.key_columns and k != 'status']
+            self.header = [*self.key_columns, 'status', *metric_names]
+            with self.path.open('w', newline='') as f:
+                csv.writer(f).writerow(self.header)
+        with self.path.open('a', newline='') as f:
+            w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
+            for row in rows:
+                text = {k: _cell(v) for k, v in row.items()}
+                w.writerow(text)
+                self.done[tuple(text[c] for c in self.key_columns)] = text
+            f.flush()
+            os.fsync(f.fileno())
+
+    def rewrite_in_order(self, keys: Sequence[tuple[str, ...]]) -> None:
+        """Rewrite the file with its rows in study order (atomically)."""
+        tmp = self.path.with_suffix('.csv.tmp')
+        with tmp.open('w', newline='') as f:
+            w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
+            w.writeheader()
+            for k in keys:
+                w.writerow(self.done[k])
+        os.replace(tmp, self.path)
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ('nan' if math.isnan(v) else repr(v))
+    return str(v)
+
+
+# -- the scheduler -----------------------------------------------------------------------------
+
+def _client(workers: int, scheduler: str | None):
+    """A Dask client: to `scheduler`, or to a new local cluster of `workers` threads.
+
+    The local cluster is one worker in this process with a thread per core: the
+    compiled loop releases the GIL (`halfcar_plant.jit.kernel`), so the threads run on
+    every core, and no worker process has to start, import the project and load the
+    compiled kernels again (about a second of each core, docs/sweep.md).
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return Client(scheduler, timeout='10s'), None
+        except (OSError, TimeoutError) as err:
+            raise SweepError(f'--scheduler {scheduler}: cannot connect ({err})') from None
+    cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False,
+                           dashboard_address=None, silence_logs=50)
+    return Client(cluster), cluster
+
+
+def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None = None,
+              resume: bool = False, bags: bool = False,
+              progress: Callable[[int, int], None] | None = None) -> ResultsFile:
+    """Run every point of `study` not yet in ``out/results.csv``; returns the results.
+
+    Raises KeyboardInterrupt through (after the finished rows are on disk).
+    """
+    from distributed import as_completed
+
+    out.mkdir(parents=True, exist_ok=True)
+    results = ResultsFile(out / RESULTS, study.columns)
+    if resume:
+        results.load()
+    elif results.path.exists():
+        raise SweepError(f'{results.path} exists: pass --resume to complete that study, '
+                         'or choose another --out')
+    points = list(study.points())
+    todo = [p for p in points if p.key() not in results.done]
+    workers = workers or (os.cpu_count() or 1)
+    bag_dir = str(out / 'bags') if bags else None
+    if todo:
+        client, cluster = _client(workers, scheduler)
+        try:
+            n_workers = max(1, sum(client.nthreads().values()) or workers)
+            tasks = chunks(todo, task_size(len(todo), n_workers))
+            futures = client.map(run_points, [study] * len(tasks), tasks, [bag_dir] * len(tasks),
+                                 pure=False, retries=2)
+            done = len(points) - len(todo)
+            if progress:
+                progress(done, len(points))
+            try:
+                for fut in as_completed(futures):
+                    rows = fut.result()
+                    results.append(rows)
+                    done += len(rows)
+                    if progress:
+                        progress(done, len(points))
+            except BaseException:
+                client.cancel(futures)
+                raise
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    results.rewrite_in_order([p.key() for p in points])
+    return results
+
