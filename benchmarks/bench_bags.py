@@ -42,7 +42,8 @@ import baseline_bagio as old  # noqa: E402
 from halfcar_bags.reader import iter_blocks, read_bag  # noqa: E402
 from halfcar_bags.writer import BagRecorder  # noqa: E402
 from halfcar_plant.rundata import RunData  # noqa: E402
-from halfcar_bringup.run.spec import RunSpec, simulate  # noqa: E402
+from halfcar_bringup.run import runner  # noqa: E402
+from halfcar_bringup.run.spec import RunSpec  # noqa: E402
 
 
 class _Out:
@@ -55,7 +56,8 @@ class _Out:
 
 
 def signals(seconds: float) -> RunData:
-    base, _ = simulate(RunSpec('mfaflc', 'random', 10.0))
+    base = runner.run(RunSpec.from_sources("mfaflc", "random", 10.0),
+                      runner.Sinks(keep_data=True)).data
     reps = int(np.ceil(seconds / 10.0))
     run = RunData(**{f.name: np.concatenate([getattr(base, f.name)] * reps)
                      for f in fields(RunData)})

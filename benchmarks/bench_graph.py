@@ -31,7 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from halfcar_bags.writer import BagRecorder
-from halfcar_bringup.run.spec import VEHICLE_GRID, RunSpec, build, simulate_batch
+from halfcar_bringup.run.presets import VEHICLE_GRID
+from halfcar_bringup.run.runner import run
+from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.run.graph import run_graph
 from halfcar_controller import registry
 
@@ -42,7 +44,7 @@ class Null:
 
 
 def timed_run(controller: str, seconds: float, recorder_factory=None) -> float:
-    road, plant, ctrl, _, values = build(RunSpec(controller, 'sine', seconds))
+    road, plant, ctrl = RunSpec.from_sources(controller, 'sine', seconds).build()
     with tempfile.TemporaryDirectory() as tmp:
         rec = recorder_factory(Path(tmp) / 'bag') if recorder_factory else None
         t0 = time.perf_counter()
@@ -55,7 +57,7 @@ def timed_run(controller: str, seconds: float, recorder_factory=None) -> float:
 
 
 def plant_only(seconds: float) -> float:
-    _, plant, _, _, _ = build(RunSpec('passive', 'sine', seconds))
+    _, plant, _ = RunSpec.from_sources('passive', 'sine', seconds).build()
     u, z = np.zeros(2), np.zeros(2)
     t0 = time.perf_counter()
     for _ in range(int(round(seconds * 1000))):
@@ -66,7 +68,7 @@ def plant_only(seconds: float) -> float:
 
 def peak_memory(seconds: float) -> int:
     with tempfile.TemporaryDirectory() as tmp:
-        road, plant, ctrl, _, _ = build(RunSpec('mfaflc', 'random', seconds))
+        road, plant, ctrl = RunSpec.from_sources('mfaflc', 'random', seconds).build()
         tracemalloc.start()
         with BagRecorder(Path(tmp) / 'bag') as rec:
             run_graph(road, plant, ctrl, seconds, rec)
@@ -148,7 +150,8 @@ def main() -> None:
     for n in (1, len(VEHICLE_GRID) * 50):
         vehicles = [VEHICLE_GRID[i % len(VEHICLE_GRID)] for i in range(n)]
         t0 = time.perf_counter()
-        simulate_batch('mfaflc', 'sine', vehicles, duration=min(s, 2.0))
+        for v in vehicles:
+            run(RunSpec.from_sources('mfaflc', 'sine', min(s, 2.0), plant=v))
         wall = time.perf_counter() - t0
         rate = n * min(s, 2.0) * 1000 / wall
         if n == 1:

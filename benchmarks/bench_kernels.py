@@ -28,7 +28,7 @@ import time
 import numpy as np
 
 from halfcar_bringup.run.graph import measurement, run_graph
-from halfcar_bringup.run.spec import RunSpec, build
+from halfcar_bringup.run.spec import RunSpec
 from halfcar_plant import jit
 from halfcar_plant.model import derivatives
 
@@ -36,7 +36,7 @@ CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
 
 
 def graph_rtf(controller: str, seconds: float) -> float:
-    road, plant, ctrl, _, values = build(RunSpec(controller, 'random', seconds))
+    road, plant, ctrl = RunSpec.from_sources(controller, 'random', seconds).build()
     t0 = time.perf_counter()
     run_graph(road, plant, ctrl, seconds, None)
     return seconds / (time.perf_counter() - t0)
@@ -54,7 +54,7 @@ def uncompiled_rtf(controller: str, seconds: float) -> float:
 def solve_ivp_rtf(controller: str, seconds: float) -> float:
     from scipy.integrate import solve_ivp
 
-    road, plant, ctrl, _, _ = build(RunSpec(controller, 'random', seconds))
+    road, plant, ctrl = RunSpec.from_sources(controller, 'random', seconds).build()
     p, dt = plant.params, plant.dt
     x = np.zeros(8)
     u = np.zeros(2)
@@ -71,7 +71,7 @@ def solve_ivp_rtf(controller: str, seconds: float) -> float:
 
 
 def per_step_us(repeat: int) -> dict:
-    road, plant, ctrl, _, _ = build(RunSpec('mfaflc', 'random', 10.0))
+    road, plant, ctrl = RunSpec.from_sources('mfaflc', 'random', 10.0).build()
     from halfcar_plant.plant import CommandGate
 
     gate = CommandGate(2500.0, 0.02)

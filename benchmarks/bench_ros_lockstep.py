@@ -9,7 +9,7 @@ every payload of the two bags is compared byte for byte (by topic and stamp).  W
 ``--busy N``, N busy-loop processes compete for the cores during the ROS runs.
 Printed per run: identical or not, the plant's steps/s wall (from its last report), and
 the ratios against the 1500 steps/s target and against the embedded graph's steps/s
-(`scenarios.simulate` in this process, no recording, measured in the same run: the baseline).
+(`run.runner.run` in this process, no recording, measured in the same run: the baseline).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from halfcar_bringup.run.spec import RunSpec, simulate
+from halfcar_bringup.run.runner import run
+from halfcar_bringup.run.spec import RunSpec
 
 TARGET = 1500.0
 
@@ -68,7 +69,7 @@ def main(argv=None) -> int:
                     for b in busy:
                         b.kill()
                 t0 = time.perf_counter()
-                simulate(RunSpec(ctrl, road, opts.seconds))
+                run(RunSpec.from_sources(ctrl, road, opts.seconds))
                 emb_rate = opts.seconds * 1000 / (time.perf_counter() - t0)
                 subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli.main', 'run',
                                 '--controller', ctrl, '--road', road, '--duration',

@@ -6,7 +6,7 @@ The study is issue 9's: 2 controllers (pid, mfaflc) x 3 sprung masses x 2 unspru
 x 2 speeds x the seeds, random road, metrics only.  Figure: vehicle-steps per second over
 the whole command (``time halfcar sweep ...``: start-up, Dask cluster, runs, results,
 summary and figures), median of `--repeat` commands.  Baseline, measured in the same run:
-the same points one by one through `runner.record_run` in this process (`--serial` of them,
+the same points one by one through `run.runner.run` in this process (`--serial` of them,
 evenly spread over the study, after one warm-up run of each controller), i.e. what a user's
 plain loop over the study costs per vehicle-step.  Target (issue 9): >= 1e6 vehicle-steps/s
 on a 2-core machine.
@@ -48,18 +48,18 @@ def timed_sweep(seeds: str, duration: float) -> float:
 def serial_rate(seeds: str, duration: float, count: int) -> float:
     """Vehicle-steps per second of `count` study points run one by one in this process."""
     from halfcar_bringup.studies import sweep
-    from halfcar_bringup.run.runner import record_run
+    from halfcar_bringup.run.runner import run
 
     study = sweep.Study(CONTROLLERS, 'random', sweep.parse_grid(GRID), sweep.parse_seeds(seeds),
                         duration)
     points = list(study.points())
     picked = points[::max(1, len(points) // count)][:count]
     for c in CONTROLLERS:   # warm: the kernels' cache loaded once per controller
-        record_run(study.spec(next(p for p in points if p.controller == c)), None, quiet=True)
+        run(study.spec(next(p for p in points if p.controller == c)))
     steps = 0
     t0 = time.perf_counter()
     for p in picked:
-        metrics, _ = record_run(study.spec(p), None, quiet=True)
+        metrics = run(study.spec(p)).metrics
         steps += metrics['samples']
     return steps / (time.perf_counter() - t0)
 
@@ -83,7 +83,7 @@ def main(argv=None) -> int:
     print(f'halfcar sweep, {runs} runs x {args.duration:g} s: {wall:.1f} s wall '
           f'(median of {len(walls)}: {", ".join(f"{w:.1f}" for w in walls)}), '
           f'{rate:.3g} vehicle-steps/s')
-    print(f'serial loop of record_run ({args.serial} points): {serial:.3g} vehicle-steps/s')
+    print(f'serial loop of run ({args.serial} points): {serial:.3g} vehicle-steps/s')
     print(f'ratio sweep / serial: {rate / serial:.2f}; target 1e6 vehicle-steps/s: '
           f'{rate / 1e6:.2f} of it')
     return 0

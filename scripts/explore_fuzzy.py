@@ -13,13 +13,13 @@ section 5.5 keeps what it found.
 from __future__ import annotations
 
 import sys
-from dataclasses import fields
 
 import numpy as np
 
 from halfcar_bringup.metrics.compute import compute_metrics
-from halfcar_plant.rundata import RunData
-from halfcar_bringup.run.spec import PRESETS, VEHICLE_GRID, simulate_batch
+from halfcar_bringup.run.presets import PRESETS, VEHICLE_GRID
+from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.spec import RunSpec
 from halfcar_plant.model import VehicleParams
 
 SEEDS = (1, 2, 3, 4, 5)
@@ -39,13 +39,12 @@ def _parse(arg: str):
 def metrics(controller, road, params, cars=CARS, seeds=None):
     """compute_metrics of every (car, seed) column of one batch."""
     cols = [(c, s) for c in cars for s in (seeds or (None,))]
-    run = simulate_batch(controller, road, [c for c, _ in cols],
-                         seeds=None if seeds is None else [s for _, s in cols],
-                         controller_params=params)
     out = []
-    for j, (car, _) in enumerate(cols):
-        col = RunData(**{f.name: getattr(run, f.name) if f.name == 't'
-                         else getattr(run, f.name)[..., j] for f in fields(RunData)})
+    for car, seed in cols:
+        spec = RunSpec.from_sources(controller, road, plant=car,
+                                    road_params={} if seed is None else {'seed': seed},
+                                    controller_params=params)
+        col = run(spec, Sinks(keep_data=True)).data
         out.append(compute_metrics(col, VehicleParams.from_parameters(car),
                                    steady_state_from=PRESETS[road].steady_state_from,
                                    bump=(road == 'bump')))

@@ -1,21 +1,21 @@
 """The paper's comparison (issue 3): one set of gains, every road, the vehicle grid.
 
 Every simulation runs once per module (a lazy cache behind a module-scoped
-fixture), vehicles and seeds side by side in one `simulate_batch` call.
+fixture), each vehicle and seed a run that keeps its samples (`run.runner.run`).
 Thresholds are the paper's section 4 numbers (SPEC section 8 for reading the
 "angular acceleration" as the pitch rate in deg/s).
 """
 
 from __future__ import annotations
 
-from dataclasses import fields
-
 import numpy as np
 import pytest
 
 from halfcar_bringup.metrics.compute import compute_metrics
 from halfcar_plant.rundata import RunData
-from halfcar_bringup.run.spec import PRESETS, VEHICLE_GRID, simulate_batch
+from halfcar_bringup.run.presets import PRESETS, VEHICLE_GRID
+from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.spec import RunSpec
 from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 
@@ -31,9 +31,12 @@ VARIANTS = ('protected', 'paper_only')
 """Default configuration (travel protection on) and the paper-only law (off)."""
 
 
-def _column(run: RunData, j: int) -> RunData:
-    return RunData(**{f.name: getattr(run, f.name) if f.name == 't'
-                      else getattr(run, f.name)[..., j] for f in fields(RunData)})
+def simulate(controller, road, vehicle, seed=None, controller_params=None) -> RunData:
+    """The samples of one run of `controller` on `road` with plant overrides `vehicle`."""
+    spec = RunSpec.from_sources(controller, road, plant=vehicle,
+                                road_params={} if seed is None else {'seed': seed},
+                                controller_params=controller_params)
+    return run(spec, Sinks(keep_data=True)).data
 
 
 class Runs:
@@ -55,14 +58,12 @@ class Runs:
             cols = self.columns(road)
             params = {'travel_protection': False} if key[2] == 'paper_only' else {}
             params.update(extra)
-            run = simulate_batch(controller, road, [v for v, _ in cols],
-                                 seeds=None if road != 'random' else [s for _, s in cols],
-                                 controller_params=params)
             self._cache[key] = [
-                compute_metrics(_column(run, j), VehicleParams.from_parameters(v),
+                compute_metrics(simulate(controller, road, v, s, params),
+                                VehicleParams.from_parameters(v),
                                 steady_state_from=PRESETS[road].steady_state_from,
                                 bump=(road == 'bump'))
-                for j, (v, _) in enumerate(cols)]
+                for v, s in cols]
         return self._cache[key]
 
 
@@ -189,9 +190,9 @@ def test_travel_protection_keeps_the_limit_when_adaptation_holds_the_body():
     peak = {}
     stress = {'fuzzy_washout': 0.0, 'gamma': 1.0e4, 'theta_max': 100.0, 'e_modification': 0.0}
     for tp in (False, True):
-        run = simulate_batch('mfaflc', 'random', cols, seeds=list(SEEDS),
-                             controller_params={**stress, 'travel_protection': tp})
-        peak[tp] = np.abs(run.deflection).max(axis=(0, 1))
+        peak[tp] = np.array([np.abs(simulate('mfaflc', 'random', v, s, {
+            **stress, 'travel_protection': tp}).deflection).max(axis=0)
+            for v, s in zip(cols, SEEDS)]).max(axis=0)
     assert peak[False].max() > 0.1          # paper-only: past the limit
     assert peak[True].max() < 0.1           # protected: inside
 
@@ -275,7 +276,7 @@ def test_ipid_with_the_same_eso_still_loses(runs, road, key):
 
 def test_compare_ablation_table_rows():
     """`halfcar compare` (all roads, mfaflc and ipid) appends this table to metrics.md."""
-    from halfcar_bringup.studies.compare import ABLATION, ablation_table
+    from halfcar_bringup.studies.ablation import ABLATION, ablation_table
 
     md = ablation_table()
     rows = [line for line in md.splitlines() if line.startswith('| ') and 'variant' not in line]

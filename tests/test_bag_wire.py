@@ -24,9 +24,10 @@ def test_the_module_is_what_render_writes():
 
 
 def test_recording_a_bag_does_not_import_rosbags(tmp_path):
-    code = ('import sys; from halfcar_bringup.run.runner import record_run; '
+    code = ('import sys; from halfcar_bringup.run.runner import Sinks, run; '
             'from halfcar_bringup.run.spec import RunSpec; from pathlib import Path; '
-            f'record_run(RunSpec("pid", "bump", 0.2), Path({str(tmp_path / "b")!r}), quiet=True); '
+            'run(RunSpec.from_sources("pid", "bump", 0.2), '
+            f'Sinks(bag=Path({str(tmp_path / "b")!r}))); '
             'print(sorted(m for m in sys.modules if m.startswith("rosbags")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True, timeout=300).stdout

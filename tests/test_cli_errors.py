@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from halfcar_bringup.cli import main as cli
+from halfcar_bringup.run.outcome import usable_jobs
 
 CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 RUN = ['run', '--controller', 'pid', '--road', 'bump', '--duration', '0.05', '--quiet']
@@ -246,7 +247,7 @@ def test_python_warnings_are_one_line(tmp_path, capsys):
 @pytest.mark.parametrize('jobs', ['0', '-3', '100000'])
 def test_compare_jobs_outside_the_cores_is_refused_with_the_range(tmp_path, capsys, jobs):
     status, _, err = halfcar(capsys, 'compare', '--jobs', jobs, '--out', tmp_path / 'o')
-    cores = cli.usable_jobs()
+    cores = usable_jobs()
     assert status == 2 and f'expected an integer in [1, {cores}]' in one_error(err)
     assert not (tmp_path / 'o').exists()
 
@@ -331,17 +332,9 @@ def children(pid: int) -> list[int]:
     return [int(x) for x in out.split()]
 
 
-def alive(pid: int) -> bool:
-    try:
-        stat = Path(f'/proc/{pid}/stat').read_text()
-    except OSError:
-        return False
-    return stat.rsplit(')', 1)[1].split()[0] != 'Z'
-
-
 @pytest.mark.parametrize('sig, status', [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_a_signal_ends_compare_cleanly_claiming_nothing(tmp_path, sig, status):
-    proc = compare_proc(tmp_path, '--jobs', str(min(2, cli.usable_jobs())))
+    proc = compare_proc(tmp_path, '--jobs', str(min(2, usable_jobs())))
     wait_for_bag(tmp_path / 'passive_random', proc)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
@@ -353,17 +346,15 @@ def test_a_signal_ends_compare_cleanly_claiming_nothing(tmp_path, sig, status):
 
 @pytest.mark.skipif(not sys.platform.startswith('linux') or os.cpu_count() < 2,
                     reason='PR_SET_PDEATHSIG is Linux; two workers need two cores')
-def test_compare_workers_die_with_their_parent(tmp_path):
+def test_compare_runs_on_threads_so_a_kill_leaves_no_process_behind(tmp_path):
+    """compare's runs are threads of its own process (`run.executors.LocalExecutor`; until
+    issue 16 they were forked workers that had to die with their parent): while two run at
+    once it has no child process, so killing it leaves none."""
     proc = compare_proc(tmp_path, '--jobs', '2')
     wait_for_bag(tmp_path / 'passive_random', proc)
-    workers = children(proc.pid)
-    assert workers
+    assert children(proc.pid) == []
     proc.kill()
     proc.wait(timeout=30)
-    deadline = time.monotonic() + 20
-    while any(alive(w) for w in workers) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not any(alive(w) for w in workers)
 
 
 def test_the_parameter_files_namespace_is_the_graphs():

@@ -376,11 +376,11 @@ _ALLOCS = '''
 import json
 from numba.core.runtime import rtsys
 from halfcar_bringup.run.graph import run_graph
-from halfcar_bringup.run.spec import RunSpec, build
+from halfcar_bringup.run.spec import RunSpec
 out = {}
 for c in ('passive', 'mfaflc'):
-    run_graph(*build(RunSpec(c, 'random', 1.0))[:3], 0.1, None)
-    road, plant, ctrl, _, _ = build(RunSpec(c, 'random', 3.0))
+    run_graph(*RunSpec.from_sources(c, 'random', 1.0).build(), 0.1, None)
+    road, plant, ctrl = RunSpec.from_sources(c, 'random', 3.0).build()
     before = rtsys.get_allocation_stats().alloc
     run_graph(road, plant, ctrl, 2.0, None)
     out[c] = rtsys.get_allocation_stats().alloc - before

@@ -13,23 +13,36 @@ import numpy as np
 import pytest
 
 from halfcar_bringup.run.graph import run_graph
-from halfcar_bringup.metrics.compute import MetricsAccumulator, compute_metrics
+from halfcar_bringup.metrics.accumulator import MetricsAccumulator
+from halfcar_bringup.metrics.compute import compute_metrics
 from halfcar_plant.rundata import RunBuffer
-from halfcar_bringup.run.spec import PRESETS, RunSpec, build, simulate, simulate_metrics
+from halfcar_bringup.run import runner
+from halfcar_bringup.run.presets import PRESETS
+from halfcar_bringup.run.runner import Sinks
+from halfcar_bringup.run.spec import RunSpec
+
 from halfcar_plant import jit
 
 ROADS = ('bump', 'sine', 'random')
 CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
 
+
+def simulate(spec):
+    """(data, stats) of a run that keeps its samples."""
+    result = runner.run(spec, Sinks(keep_data=True))
+    return result.data, result.stats
+
+
 _DUMP = textwrap.dedent('''
     import json, sys
     import numpy as np
-    from halfcar_bringup.run.spec import RunSpec, simulate
+    from halfcar_bringup.run.runner import Sinks, run as run_spec
+    from halfcar_bringup.run.spec import RunSpec
     from halfcar_plant import jit
     out = {'status': jit.status()}
     for c in %r:
         for r in %r:
-            run, _ = simulate(RunSpec(c, r, 0.3))
+            run = run_spec(RunSpec.from_sources(c, r, 0.3), Sinks(keep_data=True)).data
             out[c + '_' + r] = np.column_stack(
                 [run.position, run.velocity, run.force, run.heave_acc, run.corner_acc]).tolist()
     print(json.dumps(out))
@@ -53,7 +66,7 @@ def test_compiled_equals_uncompiled_on_every_road_and_controller():
     got = {}
     for c in CONTROLLERS:
         for r in ROADS:
-            run, _ = simulate(RunSpec(c, r, 0.3))
+            run, _ = simulate(RunSpec.from_sources(c, r, 0.3))
             got[f'{c}_{r}'] = np.column_stack(
                 [run.position, run.velocity, run.force, run.heave_acc, run.corner_acc])
     for key, value in ref.items():
@@ -70,8 +83,9 @@ def test_unusable_cache_warns_once_and_still_runs(tmp_path):
     code = textwrap.dedent('''
         import warnings
         warnings.simplefilter('always')
-        from halfcar_bringup.run.spec import RunSpec, simulate
-        run, stats = simulate(RunSpec('mfaflc', 'sine', 0.05))
+        from halfcar_bringup.run.runner import run
+        from halfcar_bringup.run.spec import RunSpec
+        stats = run(RunSpec.from_sources('mfaflc', 'sine', 0.05)).stats
         print(stats.steps)
     ''')
     env = dict(os.environ, NUMBA_CACHE_DIR=str(blocker / 'cache'),
@@ -91,8 +105,9 @@ def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):
         import warnings
         warnings.simplefilter('always')
         from halfcar_plant import jit
-        from halfcar_bringup.run.spec import RunSpec, simulate
-        run, stats = simulate(RunSpec('pid', 'bump', 0.02))
+        from halfcar_bringup.run.runner import run
+        from halfcar_bringup.run.spec import RunSpec
+        stats = run(RunSpec.from_sources('pid', 'bump', 0.02)).stats
         print(jit.status(), stats.steps)
     ''')
     env = dict(os.environ, PYTHONPATH=str(tmp_path) + os.pathsep + os.environ.get('PYTHONPATH', ''))
@@ -113,8 +128,9 @@ def test_accumulator_equals_compute_metrics(controller, road, known_length, monk
     if known_length == 'streamed':
         from halfcar_bringup.metrics import accumulator
         monkeypatch.setattr(accumulator, 'RECORD_FFT_SAMPLES', 0)
-    spec = RunSpec(controller, road, None if road != 'random' else 6.0)
-    r, plant, ctrl, duration, _ = build(spec)
+    spec = RunSpec.from_sources(controller, road, None if road != 'random' else 6.0)
+    r, plant, ctrl = spec.build()
+    duration = spec.duration
     sc = PRESETS[road]
     n = int(round(duration / plant.dt))
     acc = MetricsAccumulator(plant.params, plant.dt, sc.steady_state_from, bump=(road == 'bump'),
@@ -136,7 +152,9 @@ def test_accumulator_equals_compute_metrics(controller, road, known_length, monk
 
 def test_block_size_does_not_change_the_run():
     def run(block):
-        r, plant, ctrl, duration, _ = build(RunSpec('mfaflc', 'random', 2.5))
+        spec = RunSpec.from_sources('mfaflc', 'random', 2.5)
+        r, plant, ctrl = spec.build()
+        duration = spec.duration
         buf = RunBuffer()
         run_graph(r, plant, ctrl, duration, buf, block_steps=block)
         return buf.data()
@@ -146,7 +164,7 @@ def test_block_size_does_not_change_the_run():
 
 
 def test_graph_stops_at_the_first_nonfinite_state():
-    r, plant, ctrl, _, _ = build(RunSpec('passive', 'sine', 1.0))
+    r, plant, ctrl = RunSpec.from_sources('passive', 'sine', 1.0).build()
     buf = RunBuffer()
 
     class Blow:
@@ -166,26 +184,33 @@ def test_graph_stops_at_the_first_nonfinite_state():
     assert np.isfinite(buf.data().position).all()
 
 
-def test_simulate_metrics_gives_one_dict_per_vehicle():
-    vehicles = [{'sprung_mass': 450.0}, {'sprung_mass': 550.0}]
-    ms = simulate_metrics('mfaflc', 'bump', vehicles, duration=1.0)
-    assert len(ms) == 2 and all(m['steps'] == 1000 and m['nonfinite'] is None for m in ms)
-    run, _ = simulate(RunSpec('mfaflc', 'bump', 1.0, plant={'sprung_mass': 550.0}))
-    ref = compute_metrics(run, build(RunSpec('mfaflc', 'bump', 1.0,
-                                             plant={'sprung_mass': 550.0}))[1].params, bump=True)
-    assert ms[1]['heave_acc_peak_mps2'] == pytest.approx(ref['heave_acc_peak_mps2'], rel=1e-12)
-    assert ms[0]['heave_acc_peak_mps2'] != ms[1]['heave_acc_peak_mps2']
+def test_a_plain_runs_metrics_equal_those_of_its_kept_samples():
+    """Without sinks a run goes in 10,000-step blocks, with kept samples in 1,000-step ones:
+    the accumulator gives the same metrics, and they match `compute_metrics` of the samples."""
+    light = RunSpec.from_sources('mfaflc', 'bump', 1.0, plant={'sprung_mass': 450.0})
+    heavy = RunSpec.from_sources('mfaflc', 'bump', 1.0, plant={'sprung_mass': 550.0})
+    plain = runner.run(heavy)
+    kept = runner.run(heavy, Sinks(keep_data=True))
+    assert plain.stats.steps == 1000 and plain.stats.nonfinite is None and plain.data is None
+    assert plain.metrics.keys() == kept.metrics.keys()
+    for k, v in plain.metrics.items():
+        assert v == kept.metrics[k] or (v != v and kept.metrics[k] != kept.metrics[k]), k
+    ref = compute_metrics(kept.data, heavy.build()[1].params, bump=True)
+    assert plain.metrics['heave_acc_peak_mps2'] == pytest.approx(ref['heave_acc_peak_mps2'],
+                                                                 rel=1e-12)
+    assert runner.run(light).metrics['heave_acc_peak_mps2'] != plain.metrics['heave_acc_peak_mps2']
 
 
 def test_per_step_api_matches_the_compiled_loop():
     """The nodes' path (Plant.step/outputs, CommandGate, update, road.sample) equals the loop."""
     from halfcar_bringup.run.graph import _python_block
 
-    spec = RunSpec('mfaflc', 'random', 0.5)
-    r1, p1, c1, d, _ = build(spec)
+    spec = RunSpec.from_sources('mfaflc', 'random', 0.5)
+    r1, p1, c1 = spec.build()
+    d = spec.duration
     buf = RunBuffer()
     run_graph(r1, p1, c1, d, buf)
-    r2, p2, c2, _, _ = build(spec)
+    r2, p2, c2 = spec.build()
     from halfcar_plant.plant import CommandGate
     from halfcar_bringup.run.graph import GraphStats
     block, steps, code = _python_block(r2, p2, c2, CommandGate(2500.0, 0.02), 500, GraphStats())

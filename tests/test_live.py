@@ -232,11 +232,11 @@ def test_blocks_and_steps_publish_the_same_messages():
     """The block interface of the merged graph (write_block) and the per-step one agree."""
     from halfcar_bringup.report.live import LiveView
     from halfcar_plant.rundata import RunBuffer
-    from halfcar_bringup.run.spec import simulate
-    from halfcar_bringup.cli.main import make_spec
+    from halfcar_bringup.run.runner import Sinks, run
+    from halfcar_bringup.run.spec import RunSpec
     from halfcar_plant.topics import TOPICS
 
-    spec = make_spec('ipid', 'bump', 0.05, [{}])
+    spec = RunSpec.from_sources('ipid', 'bump', 0.05)
     views = []
     for _ in range(2):
         v = LiveView(0, rate=1000.0, wait=False)
@@ -249,7 +249,7 @@ def test_blocks_and_steps_publish_the_same_messages():
             buffer.record(*args)
             views[0].record(*args)
 
-    simulate(spec, recorder=Both())
+    run(spec, Sinks(extra=(Both(),)))
     data = buffer.data()
     views[1].write_block(data)
     for rel in TOPICS:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from halfcar_bringup.metrics import compute as mx
+from halfcar_bringup.metrics.accumulator import MetricsAccumulator
 from halfcar_bringup.metrics.stream import (BandDFT, SettlingTracker, hann_dft, wk_filtered,
                                             wk_sos)
 from halfcar_plant.rundata import RunData
@@ -101,7 +102,7 @@ def _block(k0, n, rng):
 def _peak_traced(seconds):
     rng = np.random.default_rng(0)
     n = int(seconds / DT)
-    acc = mx.MetricsAccumulator(VehicleParams(), DT, steady_state_from=seconds / 2, bump=True,
+    acc = MetricsAccumulator(VehicleParams(), DT, steady_state_from=seconds / 2, bump=True,
                                 samples=n)
     blocks = [_block(0, 1000, rng)]
     tracemalloc.start()

@@ -10,9 +10,9 @@ without rclpy).  Covered here:
   modules) does not import rclpy or any ROS message package;
 * the node modules declare their parameters from the spec tables the
   embedded graph uses, and the node-only tables are valid specs;
-* the parameter file written for a run (`run_config.run_parameters`) equals
-  what `scenarios.build` gives the embedded graph, and reads back through
-  `config.load_params_file`;
+* the parameter file written for a run (`run.ros_params.run_parameters`) equals
+  what `RunSpec.build` gives the embedded graph, and reads back through
+  `run.param_files.load_params_file`;
 * every console_script points at an existing module-level ``main``;
 * every package.xml declares what its package imports;
 * run_graph.sh passes ``bash -n`` and ``shellcheck``, lists the recorded
@@ -237,20 +237,23 @@ def composed():
 @pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc'])
 @pytest.mark.parametrize('road', ['bump', 'sine', 'random'])
 def test_run_parameters_match_the_embedded_graph(composed, controller, road):
-    from halfcar_bringup.run.spec import PRESETS, RunSpec, build
+    from halfcar_bringup.run.presets import PRESETS
+    from halfcar_bringup.run.spec import RunSpec
     from halfcar_controller import registry
 
     params = composed['run_parameters'](controller, road)
     entry = registry.get(controller)
     assert set(params) == {'plant_node', 'road_node', entry.node_name}
-    road_obj, plant, ctrl, duration, plant_values = build(RunSpec(controller, road))
+    spec = RunSpec.from_sources(controller, road)
+    road_obj, plant, ctrl = spec.build()
+    duration, plant_values = spec.duration, spec.plant
     p = params['plant_node']
     assert {k: p[k] for k in plant_values} == {
         k: (list(v) if isinstance(v, tuple) else v) for k, v in plant_values.items()}
     assert p['duration'] == duration == PRESETS[road].duration
     assert p['wait_for_recorder'] is False
     r = params['road_node']
-    expected_road = RunSpec(controller, road).road_values()
+    expected_road = spec.road_values
     assert {k: r[k] for k in expected_road} == expected_road
     assert r['wheelbase'] == plant_values['a'] + plant_values['b']
     assert (r['mode'], r['rate_hz'], r['use_sim_time']) == ('lockstep', 1000, True)

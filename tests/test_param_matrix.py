@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from halfcar_bringup.cli import main as cli
-from halfcar_bringup.run.spec import simulate
+from halfcar_bringup.run import runner
+from halfcar_bringup.run.spec import RunSpec
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
@@ -80,13 +81,13 @@ def test_the_ends_of_every_range_are_refused_up_front_or_stay_finite():
     refused, ran, silent = [], 0, []
     for controller, road, node, name, value in cases:
         try:
-            spec = cli.make_spec(controller, road, 0.03, [{node: {name: value}}])
-        except (ParameterError, cli.CliError) as err:
+            spec = RunSpec.from_sources(controller, road, 0.03, [{node: {name: value}}])
+        except ParameterError as err:
             line = str(err)
             assert '\n' not in line and name in line, line
             refused.append(f'{node}.{name}={value}')
             continue
-        run, stats = simulate(spec)
+        run = runner.run(spec, runner.Sinks(keep_data=True)).data
         ran += 1
         signals = (run.position, run.velocity, run.heave_acc, run.pitch_acc, run.force,
                    run.tyre_load, run.deflection)

@@ -16,7 +16,8 @@ from collections import defaultdict, deque
 import numpy as np
 import pytest
 
-from halfcar_bringup.run.spec import RunSpec, build, simulate
+from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.spec import RunSpec
 from halfcar_plant.rundata import Measurement
 from halfcar_plant.lockstep import (CLOCK_EVERY, ROAD_AHEAD_STEPS, Lockstep, RoadAhead,
                                     RoadBuffer)
@@ -35,7 +36,9 @@ class Graph:
 
     def __init__(self, spec: RunSpec, mode='lockstep', seed=None, drop=(), timeout=30.0,
                  hold=0.1):
-        road, plant, controller, duration, values = build(spec)
+        road, plant, controller = spec.build()
+        values = spec.plant
+        duration = spec.duration
         self.rate = int(values['rate_hz'])
         self.dt = 1.0 / self.rate
         self.n = int(round(duration * self.rate))
@@ -122,7 +125,8 @@ class Graph:
 
 
 def assert_equal_to_embedded(graph, spec):
-    ref, stats = simulate(spec)
+    result = run(spec, Sinks(keep_data=True))
+    ref = result.data
     n = len(ref)
     stamps = [step_ns(k, graph.rate) for k in range(n)]
     assert graph.plant.k == n
@@ -141,7 +145,7 @@ CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
 @pytest.mark.parametrize('road', ROADS)
 @pytest.mark.parametrize('controller', CONTROLLERS)
 def test_lockstep_equals_the_embedded_graph_in_any_arrival_order(controller, road):
-    spec = RunSpec(controller, road, 0.6)
+    spec = RunSpec.from_sources(controller, road, 0.6)
     graph = Graph(spec, seed=hash((controller, road)) % 1000).run_lockstep()
     assert graph.protocol.done and not graph.protocol.failed
     assert_equal_to_embedded(graph, spec)
@@ -151,17 +155,17 @@ def test_lockstep_equals_the_embedded_graph_in_any_arrival_order(controller, roa
 
 
 def test_the_road_runs_ahead_and_publishes_each_sample_once_up_to_the_end():
-    graph = Graph(RunSpec('passive', 'sine', 0.5)).run_lockstep()
+    graph = Graph(RunSpec.from_sources('passive', 'sine', 0.5)).run_lockstep()
     assert sorted(graph.rows['road']) == [step_ns(k, graph.rate) for k in range(graph.n)]
     clocks = []
-    graph = Graph(RunSpec('passive', 'sine', 0.05))
+    graph = Graph(RunSpec.from_sources('passive', 'sine', 0.05))
     graph.clock = lambda ns: (clocks.append(ns), Graph.clock(graph, ns))
     graph.run_lockstep()
     assert clocks == [step_ns(k, 1000) for k in range(0, 50, CLOCK_EVERY)]
 
 
 def test_a_missing_answer_is_waited_for_loudly_and_fails_after_the_timeout():
-    spec = RunSpec('pid', 'bump', 0.2)
+    spec = RunSpec.from_sources('pid', 'bump', 0.2)
     lost = step_ns(50, 1000)
     graph = Graph(spec, drop=[lost], timeout=5.0)
     graph.protocol.start(0.0)
@@ -180,7 +184,7 @@ def test_a_missing_answer_is_waited_for_loudly_and_fails_after_the_timeout():
 
 
 def test_a_late_answer_continues_the_run_unchanged():
-    spec = RunSpec('mfaflc', 'bump', 0.3)
+    spec = RunSpec.from_sources('mfaflc', 'bump', 0.3)
     late = step_ns(100, 1000)
     graph = Graph(spec, drop=[late])
     graph.protocol.start(0.0)
@@ -210,7 +214,7 @@ def test_duplicates_and_bad_samples_are_counted_not_used():
 
 
 def test_road_ahead_keeps_its_window_restarts_and_ignores_off_grid_clocks():
-    graph = Graph(RunSpec('passive', 'sine', 0.1))
+    graph = Graph(RunSpec.from_sources('passive', 'sine', 0.1))
     ahead = RoadAhead(graph.ahead.road, 1000)
     first = ahead.clock(0)
     assert [ns for ns, *_ in first] == [step_ns(k, 1000) for k in range(ROAD_AHEAD_STEPS + 1)]
@@ -256,7 +260,7 @@ def run_realtime(graph, answer_within=1, jitter=0.0):
 
 @pytest.mark.parametrize('controller', CONTROLLERS)
 def test_realtime_with_every_answer_in_time_is_the_lockstep_run(controller):
-    spec = RunSpec(controller, 'bump', 0.4)
+    spec = RunSpec.from_sources(controller, 'bump', 0.4)
     graph = run_realtime(Graph(spec, mode='realtime'))
     c = graph.protocol.counts
     assert c == dict(late_ticks=0, held_ticks=0, stale_commands=0, stale_after_start=0,
@@ -268,8 +272,8 @@ def test_realtime_with_every_answer_in_time_is_the_lockstep_run(controller):
 
 
 def test_realtime_late_answers_are_stale_then_trip_the_watchdog():
-    graph = run_realtime(Graph(RunSpec('pid', 'sine', 0.2), mode='realtime'), answer_within=2,
-                         jitter=0.0008)
+    graph = run_realtime(Graph(RunSpec.from_sources('pid', 'sine', 0.2), mode='realtime'),
+                         answer_within=2, jitter=0.0008)
     c = graph.protocol.counts
     n = graph.n
     assert c['late_ticks'] == n and c['stale_commands'] == n
@@ -312,7 +316,7 @@ def run_realtime_polled(graph, delay):
 
 
 def test_realtime_holds_a_tick_for_a_late_answer_and_stays_the_lockstep_run():
-    spec = RunSpec('mfaflc', 'bump', 0.4)
+    spec = RunSpec.from_sources('mfaflc', 'bump', 0.4)
     graph = Graph(spec, mode='realtime')
     slow = set(range(100, 350, 37))                     # answers 4-15 ms late, then on time
     end = run_realtime_polled(graph, lambda k: 0.004 + 0.001 * (k % 12) if k in slow else 2e-4)
@@ -325,7 +329,7 @@ def test_realtime_holds_a_tick_for_a_late_answer_and_stays_the_lockstep_run():
 
 
 def test_realtime_holds_at_most_hold_then_the_watchdog_takes_over():
-    spec = RunSpec('pid', 'sine', 0.3)
+    spec = RunSpec.from_sources('pid', 'sine', 0.3)
     graph = Graph(spec, mode='realtime', hold=0.05)
     end = run_realtime_polled(graph, lambda k: 2e-4 if k < 100 else None)  # the controller dies
     c = graph.protocol.counts
@@ -341,7 +345,7 @@ def test_realtime_holds_at_most_hold_then_the_watchdog_takes_over():
 
 
 def test_realtime_with_no_hold_keeps_the_schedule_and_late_answers_are_stale():
-    spec = RunSpec('pid', 'sine', 0.2)
+    spec = RunSpec.from_sources('pid', 'sine', 0.2)
     graph = Graph(spec, mode='realtime', hold=0.0)
     end = run_realtime_polled(graph, lambda k: 0.0015 if k % 50 == 7 else 2e-4)
     c = graph.protocol.counts
@@ -365,7 +369,7 @@ def test_lateness_histogram_quantiles_and_counts_in_bounded_memory():
 
 
 def test_realtime_counts_held_ticks_apart_from_the_plants_own_lateness():
-    graph = Graph(RunSpec('pid', 'sine', 0.2), mode='realtime')
+    graph = Graph(RunSpec.from_sources('pid', 'sine', 0.2), mode='realtime')
     run_realtime_polled(graph, lambda k: 0.003 if k == 50 else 2e-4)
     c = graph.protocol.counts
     # tick 51 waits 2 ms for its answer, tick 52 (catching up) 0.2 ms; tick 53 starts 0.4 ms

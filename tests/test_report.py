@@ -16,7 +16,7 @@ import time
 import pytest
 
 from halfcar_bringup.report import html as report
-from halfcar_bringup.cli.main import make_spec
+from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies.compare import run_comparison
 
 CHROMIUM_FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
@@ -27,7 +27,7 @@ CHROMIUM_FLAGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic
 @pytest.fixture(scope='module')
 def comparison(tmp_path_factory):
     out = tmp_path_factory.mktemp('compare')
-    specs = [make_spec(c, 'sine', 5.5, [{}]) for c in ('passive', 'mfaflc')]
+    specs = [RunSpec.from_sources(c, 'sine', 5.5) for c in ('passive', 'mfaflc')]
     run_comparison(specs, out, jobs=1, command='halfcar compare --roads sine',
                    progress=lambda *a: None)
     return out

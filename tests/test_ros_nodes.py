@@ -53,7 +53,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from halfcar_bags import messages as bag_layout  # noqa: E402
 from halfcar_bringup.run.ros_params import RECORDED_TOPICS, run_parameters  # noqa: E402
 from halfcar_bringup.run.ros_params import write_parameters_file  # noqa: E402
-from halfcar_bringup.run.spec import RunSpec, simulate  # noqa: E402
+from halfcar_bringup.run.runner import Sinks, run  # noqa: E402
+from halfcar_bringup.run.spec import RunSpec  # noqa: E402
 from halfcar_controller.controller_node import ControllerNode  # noqa: E402
 from halfcar_plant import ros_wire  # noqa: E402
 from halfcar_plant.lean_loop import LeanLoop, topic_qos  # noqa: E402
@@ -162,7 +163,8 @@ def assert_messages_equal_embedded(rec, data):
 def test_lockstep_in_one_process_equals_the_embedded_graph(ros, controller, road):
     ros(run_parameters(controller, road, duration=0.3, record=True))
     plant, rec = run_in_process(None, controller)
-    data, stats = simulate(RunSpec(controller, road, 0.3))
+    result = run(RunSpec.from_sources(controller, road, 0.3), Sinks(keep_data=True))
+    data, stats = result.data, result.stats
     assert plant.plant.k == len(data) == 300 and not plant.failed
     assert_messages_equal_embedded(rec, data)
     c = plant.counts()

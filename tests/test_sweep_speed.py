@@ -63,11 +63,11 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     from halfcar_bringup.run import graph
     from halfcar_bringup.metrics.compute import WK_PARAMS
     from halfcar_bringup.metrics.stream import sos_filter_into, wk_sos
-    from halfcar_bringup.run.runner import record_run
-    from halfcar_bringup.run.ros_params import embedded_spec, run_parameters
+    from halfcar_bringup.run.runner import run
+    from halfcar_bringup.run.spec import RunSpec
 
-    spec = embedded_spec('mfaflc', 'random', run_parameters('mfaflc', 'random', 2.0))
-    record_run(spec, None, quiet=True)   # compiled (or loaded) first
+    spec = RunSpec.from_sources('mfaflc', 'random', 2.0)
+    run(spec)   # compiled (or loaded) first
     sos = wk_sos(1e-3, WK_PARAMS)
     x = np.random.default_rng(0).normal(size=2_000_000)
     out = np.empty_like(x)
@@ -99,7 +99,7 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
         sos_filter_into(sos, np.zeros((4, 2)), x, out)
         seen['short'] = ticks[0] - before
         time.sleep(0.01)
-        record_run(spec, None, quiet=True)
+        run(spec)
         done.set()
         t.join()
     finally:

@@ -104,6 +104,10 @@ _RECORD_COLUMNS = (('t', 0, None), ('road', 1, 3), ('road_rate', 3, 5), ('heave_
                    ('tyre_deflection', 17, 19), ('tyre_load', 19, 21), ('position', 21, 25),
                    ('velocity', 25, 29), ('force', 29, 31))
 
+REC_T, REC_ROAD, REC_OUTPUTS, REC_STATE, REC_FORCE = 0, 1, 5, 21, 29
+"""First columns of the record rows' groups, as the compiled loop writes them: t, the road's
+four values (heights, rates), the 16 outputs, the 8 states (position, velocity), the 2 forces."""
+
 
 def _from_record(rec: np.ndarray, copy: bool = True) -> RunData:
     """A `RunData` from record rows (B, RECORD_WIDTH): compact copies, or with `copy` False

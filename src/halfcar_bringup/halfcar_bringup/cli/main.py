@@ -1,7 +1,8 @@
 # PYTHON_ARGCOMPLETE_OK
 """``halfcar``: run, compare, replay and measure the half-car without ROS (SPEC section 5).
 
-Every error is one line on stderr; exit statuses are those of `outcome`
+The parser and the entry point; the commands are `cli.commands`.  Every
+error is one line on stderr; exit statuses are those of `run.outcome`
 (docs/cli.md).
 """
 
@@ -37,282 +38,21 @@ except ValueError:  # not the main thread: nothing to guard
     _previous_sigint = None
 
 import argparse
-import contextlib
-import json
-import shlex
-import tempfile
 import threading
-import time
 import warnings
-from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 from halfcar_controller import registry
-from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve, shown
+from halfcar_plant.parameters import ParameterError
 
-from halfcar_bringup.run import param_files as config
-from halfcar_bringup.run.outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, SignalInterrupt,  # noqa: F401
-                      StopFlag, finish, format_metrics, print_metrics, report_stats, run_failure,
-                      usable_jobs)
-from halfcar_bringup.run.ros_params import embedded_spec, run_parameters
-from halfcar_bringup.run.runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401
-from halfcar_bringup.run.spec import PRESETS, RunSpec, build
+from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
+                                          cmd_replay, cmd_run, cmd_sweep)
+from halfcar_bringup.report.live import DEFAULT_PORT
+from halfcar_bringup.run import param_files
+from halfcar_bringup.run.outcome import EXIT_BAD_INPUT, EXIT_FAILED, RunFailed
+from halfcar_bringup.run.presets import PRESETS
 
 DEFAULT_OUT = 'bags'
-
-
-class CliError(Exception):
-    """A user error: printed as one line on stderr, exit status 2."""
-
-
-# -- building runs ------------------------------------------------------------------------------
-
-def node_sources(args) -> list[dict[str, dict[str, Any]]]:
-    """Per-node overrides from --params files then --set items (later wins).
-
-    Entries of a file for another namespace are left out, each with a note on stderr.
-    """
-    notes: list[str] = []
-    sources = [config.load_params_file(p, notes=notes) for p in (args.params or [])]
-    sources.append(config.parse_set(args.set or []))
-    for line in notes:
-        print(f'halfcar: note: {line}', file=sys.stderr)
-    return sources
-
-
-def make_spec(controller: str, road: str, duration, sources, seed=None) -> RunSpec:
-    """A `RunSpec` whose every override is checked against its node's table, before any I/O.
-
-    The values come from `run_config.run_parameters`, the builder of the ROS
-    parameter files, so a ROS run and an embedded run of the same inputs agree.
-    """
-    registry.get(controller)
-    if road not in PRESETS:
-        raise CliError(f'--road {road!r} is not known: expected one of {", ".join(PRESETS)}')
-    if seed is not None:
-        sources = [*sources, {'road_node': {'seed': seed}}]
-    if duration is not None:
-        RunSpec(controller, road, duration).resolved_duration()  # its own message
-    params = run_parameters(controller, road, duration, sources=sources)
-    plant = params['plant_node']
-    steps = round(plant['duration'] * plant['rate_hz'])
-    if steps < 1:
-        raise CliError(f'duration = {shown(plant["duration"])} s is less than half a step '
-                       f'(dt = {1.0 / plant["rate_hz"]:g} s): expected at least one step')
-    spec = embedded_spec(controller, road, params)
-    build(spec)  # combinations only the cores can judge
-    return spec
-
-
-def replay_spec(bag: Path, controller: str, sources) -> RunSpec:
-    """Validate replay overrides exactly as `make_spec` does for a run, on the bag's vehicle.
-
-    The plant parameters stored in the bag come first, then `sources`; the
-    road preset is the bag's (or sine, for a bag without halfcar metadata).
-    """
-    from halfcar_bags.reader import read_metadata
-
-    meta = read_metadata(bag) or {}
-    try:
-        recorded = json.loads(meta.get('halfcar.plant_parameters', '{}'))
-        if not isinstance(recorded, dict):
-            raise ValueError('not a mapping')
-        resolve(PLANT_PARAMETERS, recorded, node='plant_node')
-    except (ValueError, TypeError) as err:
-        raise CliError(f'{bag}: the plant parameters in its metadata are not usable '
-                       f'({" ".join(str(err).split())[:120]})') from None
-    road = meta.get('halfcar.road')
-    road = road if road in PRESETS else 'sine'
-    return make_spec(controller, road, None, [{'plant_node': recorded}, *sources])
-
-
-def ensure_out_dir(out: Path) -> None:
-    """Make `out` (and its parents) and prove a file can be written there, or refuse it."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out, prefix='.halfcar-probe-')
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as err:
-        reason = ('not a directory' if isinstance(err, FileExistsError)
-                  else err.strerror or type(err).__name__)
-        raise CliError(f'--out {config.path_text(out)}: cannot write a bag there '
-                       f'({reason})') from None
-
-
-# -- commands -----------------------------------------------------------------------------------
-
-def cmd_run(args) -> int:
-    spec = make_spec(args.controller, args.road, args.duration, node_sources(args), args.seed)
-    bag = None
-    if not args.no_bag:
-        ensure_out_dir(Path(args.out))
-        bag = Path(args.out) / f'{args.controller}_{args.road}'
-    with StopFlag() as stop, live_view(args, stop) as live:
-        metrics, stats = record_run(spec, bag, quiet=args.quiet, should_stop=stop,
-                                    force=args.force, live=live)
-    report_stats(stats, bag.name if bag is not None else 'run')
-    status = finish(stats, metrics, bag, stop)
-    print(f'bag: {bag}' if bag is not None else 'bag: none (--no-bag)',
-          file=sys.stderr if args.json else sys.stdout)
-    print_metrics(metrics, args.json)
-    return status
-
-
-def cmd_metrics(args) -> int:
-    bag = Path(args.bag)
-    if not bag.exists():
-        raise CliError(f'{bag}: no such bag')
-    metrics = bag_metrics(bag, args.params)
-    print_metrics(metrics, args.json)
-    failure = run_failure(None, metrics)
-    if failure:
-        raise RunFailed(f'{bag}: {failure}')
-    return 0
-
-
-def _unique(names: Sequence[str], flag: str) -> None:
-    seen = set()
-    for n in names:
-        if n in seen:
-            raise CliError(f'{flag} names {n!r} twice: expected each once')
-        seen.add(n)
-
-
-def live_view(args, stop):
-    """The `LiveView` of ``--live`` (started), or a do-nothing context without it."""
-    import contextlib
-
-    if getattr(args, 'live', None) is None:
-        if getattr(args, 'rate', None) is not None:
-            raise CliError('--rate paces the live view: give --live too')
-        return contextlib.nullcontext()
-    from halfcar_bringup.report.live import LiveView
-
-    return LiveView(args.live, rate=1.0 if args.rate is None else args.rate, should_stop=stop)
-
-
-def command_line() -> str:
-    """This invocation as a shell command line."""
-    return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
-
-
-def cmd_compare(args) -> int:
-    from halfcar_bringup.studies.compare import StudyFailed, StudyStopped, run_comparison
-
-    cores = usable_jobs()
-    jobs = min(2, cores) if args.jobs is None else args.jobs
-    if not 1 <= jobs <= cores:
-        raise CliError(f'--jobs {args.jobs} is not allowed: expected an integer in [1, {cores}] '
-                       '(the cores this process may use)')
-    for c in args.controllers:
-        registry.get(c)
-    for r in args.roads:
-        if r not in PRESETS:
-            raise CliError(f'--roads {r!r} is not known: expected one of {", ".join(PRESETS)}')
-    _unique(args.controllers, '--controllers')
-    _unique(args.roads, '--roads')
-    sources = node_sources(args)
-    specs = [make_spec(c, r, None, sources) for r in args.roads for c in args.controllers]
-    out = Path(args.out)
-    ensure_out_dir(out)
-    for s in specs:  # refuse before anything runs
-        prepare_bag_dir(out / f'{s.controller}_{s.road}', args.force)
-    with StopFlag() as stop:
-        try:
-            run_comparison(specs, out, jobs=jobs, should_stop=stop,
-                           figures=not args.no_figures, force=args.force,
-                           command=command_line())
-        except StudyStopped as err:
-            print(f'interrupted: {err}', file=sys.stderr)
-            return stop.status or 130
-        except StudyFailed as err:
-            raise RunFailed(str(err)) from None
-    figures = '' if args.no_figures else f' and {out}/figures/'
-    print(f'wrote {out}/metrics.md, {out}/metrics.csv, {out}/report.html{figures}')
-    return 0
-
-
-def cmd_replay(args) -> int:
-    from halfcar_bringup.studies.replay import replay_closed_loop, replay_open_loop
-
-    bag = Path(args.bag)
-    if not bag.exists():
-        raise CliError(f'{bag}: no such bag')
-    registry.get(args.controller)
-    if not (0.0 <= args.tolerance < float('inf')):
-        raise CliError(f'--tolerance {args.tolerance!r} is not allowed: expected a finite '
-                       'number of newtons >= 0')
-    sources = node_sources(args)
-    replay_spec(bag, args.controller, sources)
-    if args.open_loop:
-        report = replay_open_loop(bag, args.controller, sources, tolerance=args.tolerance)
-        print_metrics(report, args.json)
-        return 0
-    out_dir = Path(args.out)
-    ensure_out_dir(out_dir)
-    out = out_dir / f'{bag.name}_replay_{args.controller}'
-    prepare_bag_dir(out, args.force)
-    with StopFlag() as stop, live_view(args, stop) as live:
-        metrics, rejected, stats = replay_closed_loop(bag, args.controller, sources, out,
-                                                      should_stop=stop, force=args.force,
-                                                      sink=live, quiet=args.quiet)
-    if rejected:
-        print(f'rejected {rejected} non-finite road/profile samples of {bag} (held the previous '
-              'one)', file=sys.stderr)
-    report_stats(stats, out.name)
-    status = finish(stats, metrics, out, stop)
-    print(f'bag: {out}', file=sys.stderr if args.json else sys.stdout)
-    print_metrics(metrics, args.json)
-    return status
-
-
-def cmd_sweep(args) -> int:
-    from halfcar_bringup.studies import sweep
-    from halfcar_bringup.run.progress import Counter
-    from halfcar_bringup.report.html import sweep_report
-    from halfcar_bringup.report.sweep_figures import FigureProcess, read_results, summary_markdown
-
-    cpus = usable_jobs()
-    if args.workers is not None and not 1 <= args.workers <= cpus:
-        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
-                       '(the cores of this machine; use --scheduler for more)')
-    study = sweep.Study(tuple(args.controllers), args.road, sweep.parse_grid(args.grid or []),
-                        sweep.parse_seeds(args.seeds), args.duration, tuple(node_sources(args)))
-    study.validate()
-    out = Path(args.out)
-    command = command_line()
-    start = time.monotonic()
-    with contextlib.nullcontext() if args.no_figures else FigureProcess() as drawer:
-        try:
-            with SignalInterrupt() as stop:
-                results = sweep.run_study(study, out, workers=args.workers or cpus,
-                                          scheduler=args.scheduler, resume=args.resume,
-                                          bags=args.bags,
-                                          progress=None if args.quiet else Counter('sweep'))
-        except KeyboardInterrupt:
-            print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
-                  'run the same command with --resume to complete the study', file=sys.stderr)
-            return stop.status or 130
-        wall = time.monotonic() - start
-        rows = read_results(results.path)
-        title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
-        (out / 'summary.md').write_text(summary_markdown(rows, title, command))
-        figures = [] if drawer is None else drawer.write(results.path, out / 'figures', rows)
-    sweep_report(out, rows, figures, title, command)
-    steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
-    print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '
-          f'{results.path}, {out / "summary.md"}, {out / "report.html"}'
-          + ('' if args.no_figures else f', {out / "figures"}/'))
-    return 0
-
-
-def cmd_recover(args) -> int:
-    from halfcar_bags.recover import recover
-
-    report = recover(args.bag, args.out, force=args.force)
-    print(report.summary())
-    return 0
 
 
 class Parser(argparse.ArgumentParser):
@@ -355,8 +95,6 @@ def port_number(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    from halfcar_bringup.report.live import DEFAULT_PORT
-
     controllers = list(registry.CONTROLLERS)
     roads = list(PRESETS)
     p = Parser(prog='halfcar', description='Half-car active suspension: '
@@ -494,7 +232,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         return 0
     except OSError as err:
-        where = f'{config.path_text(err.filename)}: ' if err.filename else ''
+        where = f'{param_files.path_text(err.filename)}: ' if err.filename else ''
         _error(f'{where}{err.strerror or err}')
         return EXIT_FAILED
     except (MemoryError, RecursionError) as err:

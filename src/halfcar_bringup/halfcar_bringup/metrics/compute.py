@@ -259,11 +259,3 @@ def improvement(metrics: dict, passive_metrics: dict) -> dict:
             continue
         out[f'{k}_improvement_pct'] = 100.0 * (p - v) / p
     return out
-
-
-def __getattr__(name: str):
-    """`MetricsAccumulator` lives in `accumulator` (it builds on this module)."""
-    if name == 'MetricsAccumulator':
-        from halfcar_bringup.metrics.accumulator import MetricsAccumulator
-        return MetricsAccumulator
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -3,7 +3,7 @@
 The page has no external reference at all (figures are PNG data URIs, the
 style is inline, there is no script), so it opens offline and survives being
 mailed. It is built from the same data as metrics.md and summary.md (the
-``results`` of `compare.run_comparison`, the rows of a results.csv), not by
+``results`` of `studies.compare.run_comparison`, the rows of a results.csv), not by
 parsing the Markdown; other tables (e.g. an ablation) join as `Table`.
 """
 
@@ -16,6 +16,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
+
+from halfcar_bringup.report.sweep_figures import COMFORT, SAFETY, summarise
+from halfcar_bringup.studies.tables import PAPER_SINE_HEAVE_REDUCTION, PAPER_SINE_PITCH, road_tables
 
 REPORT = 'report.html'
 
@@ -52,9 +55,6 @@ def _difference(ours, paper) -> str:
 
 def comparison_tables(results: Mapping[tuple[str, str], tuple[dict, Any]]) -> list[Table]:
     """The tables of metrics.md from `results` ((road, controller) -> (metrics, run))."""
-    from halfcar_bringup.studies.compare import (PAPER_SINE_HEAVE_REDUCTION, PAPER_SINE_PITCH,
-                                                 road_tables)
-
     tables = []
     sine = {c: m for (r, c), (m, _) in results.items() if r == 'sine'}
     if sine:
@@ -98,8 +98,6 @@ def comparison_tables(results: Mapping[tuple[str, str], tuple[dict, Any]]) -> li
 
 def sweep_tables(rows: Sequence[Mapping[str, str]]) -> list[Table]:
     """The tables of summary.md from the rows of a results.csv."""
-    from halfcar_bringup.report.sweep_figures import COMFORT, SAFETY, summarise
-
     s = summarise(rows)
     tables = [Table('Runs', ['controller', 'runs', 'breaking a limit', 'non-finite', 'failed'],
                     [[c, str(d['runs']), str(d['limit']), str(d['nonfinite']), str(d['failed'])]

@@ -20,16 +20,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from halfcar_plant.rundata import Measurement
 from halfcar_controller.ipid import ipid_step
 from halfcar_controller.mfaflc import mfaflc_step
 from halfcar_controller.pid import pid_step
 from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
-from halfcar_plant.model import NOUTPUTS, NSTATES, OUTPUT_NAMES, STATE_NAMES, outputs_into
+from halfcar_plant.model import (NOUTPUTS, NSTATES, OUTPUT_NAMES, STATE_NAMES, Outputs,
+                                 outputs_into)
 from halfcar_plant.plant import CommandGate, Plant, gate_accept, gate_command
 
-from halfcar_plant.rundata import RECORD_WIDTH, RunBuffer, RunData
+from halfcar_plant.rundata import (REC_FORCE, REC_OUTPUTS, REC_ROAD, REC_STATE, REC_T,
+                                   RECORD_WIDTH, Measurement, RunBuffer, RunData)
 
 BLOCK_STEPS = 1000
 """Steps per block handed to the sinks (1 s of simulated time at 1 kHz)."""
@@ -110,15 +111,15 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_lim
         events[i] = (1 if stale else 2) if changed else 0
         u1 = 0.0 if stale else g[0]
         u2 = 0.0 if stale else g[1]
-        rec[i, 0] = t
+        rec[i, REC_T] = t
         for j in range(4):
-            rec[i, 1 + j] = road[i, j]
+            rec[i, REC_ROAD + j] = road[i, j]
         for j in range(NOUTPUTS):
-            rec[i, 5 + j] = out[j]
+            rec[i, REC_OUTPUTS + j] = out[j]
         for j in range(NSTATES):
-            rec[i, 21 + j] = x[j]
-        rec[i, 29] = u1
-        rec[i, 30] = u2
+            rec[i, REC_STATE + j] = x[j]
+        rec[i, REC_FORCE] = u1
+        rec[i, REC_FORCE + 1] = u2
         u_applied[0] = min(max(u1, -force_limit), force_limit)
         u_applied[1] = min(max(u2, -force_limit), force_limit)
         w[0] = u_applied[0]
@@ -136,8 +137,6 @@ class _RecordSink:
         self.recorder = recorder
 
     def write_block(self, block: RunData) -> None:
-        from halfcar_plant.model import Outputs
-
         record = self.recorder.record
         x = np.concatenate([block.position, block.velocity], axis=1)
         for i in range(len(block)):
@@ -149,12 +148,12 @@ class _RecordSink:
                    block.force[i])
 
 
-def as_sinks(recorder) -> list:
+def as_sinks(sinks) -> list:
     """One sink, a sequence of sinks (None entries skipped) or None, as a list of objects with
     ``write_block``."""
-    if recorder is None:
+    if sinks is None:
         return []
-    items = list(recorder) if isinstance(recorder, (list, tuple)) else [recorder]
+    items = list(sinks) if isinstance(sinks, (list, tuple)) else [sinks]
     items = [s for s in items if s is not None]
     return [s if hasattr(s, 'write_block') else _RecordSink(s) for s in items]
 
@@ -170,7 +169,7 @@ def _nonfinite_line(t: float, code: int) -> str:
     return f't = {t:.6f} s: {what} is not finite; the run stopped there'
 
 
-def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
+def run_graph(road, plant: Plant, controller, duration: float, sinks=None,
               should_stop=None, command_timeout: float = 0.02,
               block_steps: int = BLOCK_STEPS) -> GraphStats:
     """Run the closed loop for `duration` seconds.
@@ -185,7 +184,7 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
         With ``kernel_args(dt)`` (every registry controller) the loop is compiled.
     duration : float
         Simulated time [s]; samples at t = 0, dt, ..., < duration.
-    recorder : sink, sequence of sinks, or None
+    sinks : sink, sequence of sinks, or None
         Each receives consecutive blocks as `RunData` through ``write_block``
         (an object with only the per-step ``record(t, road, road_rate, outputs,
         x, u)`` is fed row by row).
@@ -204,7 +203,7 @@ def run_graph(road, plant: Plant, controller, duration: float, recorder=None,
     """
     dt = plant.dt
     n = int(round(duration / dt))
-    sinks = as_sinks(recorder)
+    sinks = as_sinks(sinks)
     stats = GraphStats()
     compiled = _compiled(road, plant, controller)
     batched = np.ndim(plant.x) > 1
@@ -274,8 +273,3 @@ def _python_block(road, plant, controller, gate, n, stats):
         buf.record(t, z, z_rate, out, plant.x, u)
         plant.step(u, z)
     return buf.data(), n, -1
-
-
-def steady_state_start(duration: float, fraction: float = 0.5) -> float:
-    """Start of the window treated as steady state [s] (the paper's t >= 5 s of 10 s)."""
-    return math.floor(duration * fraction)

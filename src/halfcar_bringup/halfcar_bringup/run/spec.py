@@ -1,205 +1,255 @@
-"""The paper's three cases as presets, and one call that runs any of them.
+"""`RunSpec`: everything that defines one run, resolved once from its sources and frozen.
 
-``simulate`` is what ``halfcar run``, ``halfcar compare`` and the acceptance
-tests call; ``simulate_batch`` runs several vehicles (and road seeds) in one
-vectorised loop for robustness sweeps.
+The sources are what a caller has: a road preset, ROS 2 parameter files and
+``--set`` overrides (per-node mappings, later winning), a sweep point, or a
+recorded bag (`RunSpec.from_bag`, the replay).  `RunSpec.from_sources`
+validates them against every node's ParamSpec table (unknown nodes and
+names, ranges, the rules between nodes, what RK4 at ``rate_hz`` can
+integrate, combinations only a controller's factory can judge) and keeps the
+result: `nodes` is the parameter set a ROS run of the same inputs gets, and
+nothing below looks a parameter up again.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
-from functools import cached_property
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-import numpy as np
-
 from halfcar_controller import registry
+from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
+from halfcar_controller.registry import ControllerEntry
 from halfcar_plant.model import VehicleParams
-from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
+from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError,
+                                      check_integrable, resolve, shown)
 from halfcar_plant.plant import Plant
-from road_profile.profiles import ROAD_PARAMETERS, road_from_values
+from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, road_from_values
 
-from halfcar_bringup.run.graph import GraphStats, run_graph
-from halfcar_plant.rundata import RunBuffer, RunData
+from halfcar_bringup.run.param_files import check_nodes, overrides_for
+from halfcar_bringup.run.presets import PRESETS, Window
+from halfcar_bringup.run.recorded import Recording, recorded_plant
 
+MAX_DURATION = 3600.0
+"""Longest run [s]."""
 
-@dataclass(frozen=True)
-class Scenario:
-    """A road case of the paper: road_node overrides, duration and analysis window."""
-
-    road: Mapping[str, Any]
-    duration: float
-    """simulated time [s]"""
-    steady_state_from: float | None = None
-    """start of the steady-state window [s], for periodic roads"""
+Sources = Sequence[Mapping[str, Mapping[str, Any]]]
+"""Per-node overrides ``{node: {param: value}}``, later sources winning (`param_files`)."""
 
 
-PRESETS: dict[str, Scenario] = {
-    'bump': Scenario({'profile': 'bump', 'speed': 15.0}, 3.0),
-    'sine': Scenario({'profile': 'sine', 'speed': 15.0}, 10.0, steady_state_from=5.0),
-    'random': Scenario({'profile': 'random', 'speed': 5.0, 'iso_class': 'D', 'seed': 1}, 20.0),
-}
-"""SPEC section 4: bump V 15 m/s 3 s; sine 10 s (steady state from 5 s); class D at 5 m/s 20 s."""
+def _plain(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Pairs as lists, as a YAML parameter file holds them."""
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()}
 
-VEHICLE_GRID: tuple[dict[str, Any], ...] = tuple(
-    {'sprung_mass': M, 'unsprung_mass': (mt, mt)}
-    for M in (450.0, 500.0, 550.0) for mt in (27.0, 33.0))
-"""The paper's mass ranges, corners of M in [450, 550] kg and m_t in [27, 33] kg, plus M = 500."""
+
+def _duration(value, default: float) -> float:
+    d = default if value is None else value
+    try:
+        d = float(d)
+    except (TypeError, ValueError):
+        d = math.nan
+    if not math.isfinite(d) or d <= 0.0 or d > MAX_DURATION:
+        raise ParameterError(f'duration = {value!r} is not allowed: expected a number of '
+                             f'seconds in (0, {MAX_DURATION:g}]')
+    return d
+
+
+def _same(node: str, name: str, value, plant_value) -> None:
+    if value != plant_value:
+        raise ParameterError(f'{node}.{name} = {value!r} differs from plant_node.{name} = '
+                             f'{plant_value!r}: expected the same value')
 
 
 @dataclass(frozen=True)
 class RunSpec:
-    """Everything that defines one run: names and the per-node parameter overrides.
+    """One run: the controller, the road, every node's validated parameters, the window.
 
-    Immutable: the resolved values (`plant_values`, `road_node_values`,
-    `controller_values`, `resolved_duration`) are validated once, on first use, and
-    kept; `build` and the runner read them and resolve nothing again.
+    Build it with `from_sources` (a preset road) or `from_bag` (a recorded road);
+    the fields are then final.  Pairs are tuples in `nodes`;
+    `node_parameters` gives the lists a parameter file holds.
     """
 
-    controller: str
+    entry: ControllerEntry
     road: str
-    duration: float | None = None
-    plant: dict[str, Any] = field(default_factory=dict)
-    road_params: dict[str, Any] = field(default_factory=dict)
-    controller_params: dict[str, Any] = field(default_factory=dict)
+    """the road preset's name (a replay: the recorded bag's, or '' when it has none)"""
+    duration: float
+    """simulated time [s]"""
+    nodes: Mapping[str, Mapping[str, Any]]
+    """every node's parameters, resolved: ``{'plant_node': {...}, 'road_node': {...}, 'pid_node':
+    {...}}``"""
+    window: Window
+    recorded: Recording | None = None
+    """a replay: the bag's road and metadata (its road drives the run in place of road_node)"""
 
-    def scenario(self) -> Scenario:
-        """The preset named by `road`, or a `ValueError` naming the known ones."""
-        try:
-            return PRESETS[self.road]
-        except KeyError:
-            raise ValueError(f'road {self.road!r} is not known: expected one of '
-                             f'{", ".join(PRESETS)}') from None
+    # -- building ---------------------------------------------------------------------------
 
-    @cached_property
-    def plant_values(self) -> dict[str, Any]:
-        """Every plant_node core parameter, validated (defaults filled in)."""
-        return resolve(PLANT_PARAMETERS, self.plant, node='plant_node')
+    @classmethod
+    def from_sources(cls, controller: str, road: str, duration: float | None = None,
+                     sources: Sources = (), *, record: bool = False,
+                     plant: Mapping[str, Any] | None = None,
+                     road_params: Mapping[str, Any] | None = None,
+                     controller_params: Mapping[str, Any] | None = None) -> 'RunSpec':
+        """The run of `controller` on preset `road`, validated once.
 
-    def road_values(self) -> dict[str, Any]:
-        """road_node parameters: the preset's, then the overrides; wheelbase follows a + b."""
-        plant = self.plant_values
-        values = {'wheelbase': plant['a'] + plant['b'], **self.scenario().road}
-        values.update(self.road_params)
-        return values
+        `sources` are per-node overrides (``--params`` files, then ``--set``);
+        `plant`, `road_params` and `controller_params` are a last source for the
+        three nodes.  `duration` [s] defaults to ``plant_node.duration`` of the
+        sources, else the preset's.  `record` sets ``wait_for_recorder`` (ROS).
 
-    @cached_property
-    def road_node_values(self) -> dict[str, Any]:
-        """Every road_node core parameter of the run, validated."""
-        return resolve(ROAD_PARAMETERS, self.road_values(), node='road_node')
-
-    @cached_property
-    def controller_values(self) -> dict[str, Any]:
-        """Every parameter of the controller's table, validated (force_limit from the plant)."""
-        entry = registry.get(self.controller)
-        return resolve(entry.parameters, {'force_limit': self.plant_values['force_limit'],
-                                          **self.controller_params}, node=entry.node_name)
-
-    @cached_property
-    def _duration(self) -> float:
-        d = self.scenario().duration if self.duration is None else float(self.duration)
-        if not np.isfinite(d) or d <= 0.0 or d > 3600.0:
-            raise ValueError(f'duration = {self.duration!r} is not allowed: expected a number of '
-                             'seconds in (0, 3600]')
-        return d
-
-    def resolved_duration(self) -> float:
-        """The run's duration [s]: given, or the preset's."""
-        return self._duration
-
-    def with_seed(self, seed: int) -> 'RunSpec':
-        """The same run on road seed `seed`; the plant and controller values already
-        resolved are shared (only the road changes)."""
-        spec = replace(self, road_params={**self.road_params, 'seed': int(seed)})
-        for name in ('plant_values', 'controller_values', '_duration'):
-            if name in self.__dict__:
-                spec.__dict__[name] = self.__dict__[name]
+        Raises
+        ------
+        ValueError
+            (a `ParameterError` for a parameter) naming what is wrong and what is allowed.
+        """
+        entry = registry.get(controller)
+        if road not in PRESETS:
+            raise ValueError(f'road {road!r} is not known: expected one of {", ".join(PRESETS)}')
+        preset = PRESETS[road]
+        if duration is not None:
+            _duration(duration, preset.duration)
+        ctrl_node = entry.node_name
+        last = {'plant_node': dict(plant or {}), 'road_node': dict(road_params or {}),
+                ctrl_node: dict(controller_params or {})}
+        sources = [*sources, {k: v for k, v in last.items() if v}]
+        tables = {
+            'plant_node': PLANT_PARAMETERS + PLANT_NODE_PARAMETERS,
+            'road_node': ROAD_PARAMETERS + ROAD_NODE_PARAMETERS,
+            ctrl_node: entry.parameters + CONTROLLER_NODE_PARAMETERS,
+        }
+        others = {e.node_name: e.parameters + CONTROLLER_NODE_PARAMETERS
+                  for e in registry.CONTROLLERS.values() if e.node_name != ctrl_node}
+        check_nodes([*tables, *others], *sources)
+        for node, specs in others.items():  # a shared file may tune every controller: check all
+            resolve(specs, overrides_for(node, *sources, accepted=[s.name for s in specs]),
+                    node=node)
+        given = {node: overrides_for(node, *sources, accepted=[s.name for s in specs])
+                 for node, specs in tables.items()}
+        if duration is None:
+            duration = given['plant_node'].get('duration')
+        given['plant_node'] = {**given['plant_node'], 'wait_for_recorder': record,
+                               'duration': _duration(duration, preset.duration)}
+        defaults = {   # what one node takes from another, unless given
+            'road_node': {**preset.road},
+            ctrl_node: {},
+        }
+        resolved = {}
+        for node, specs in tables.items():   # each table once, in the order of the graph
+            resolved[node] = resolve(specs, {**defaults.get(node, {}), **given[node]}, node=node)
+            if node == 'plant_node':
+                p = resolved[node]
+                defaults['road_node']['wheelbase'] = p['a'] + p['b']
+                defaults[ctrl_node].update(force_limit=p['force_limit'],
+                                           sample_time=1.0 / p['rate_hz'])
+        plant_node, ctrl = resolved['plant_node'], resolved[ctrl_node]
+        check_integrable({s.name: plant_node[s.name] for s in PLANT_PARAMETERS})
+        duration, rate_hz = plant_node['duration'], plant_node['rate_hz']
+        road_node = {s.name: resolved['road_node'][s.name] for s in ROAD_PARAMETERS}
+        for name in ('mode', 'rate_hz', 'duration'):   # the road follows the plant's clock
+            if name in given['road_node']:
+                _same('road_node', name, resolved['road_node'][name], plant_node[name])
+            road_node[name] = plant_node[name]
+        if round(duration * rate_hz) < 1:
+            raise ParameterError(f'duration = {shown(duration)} s is less than half a step '
+                                 f'(dt = {1.0 / rate_hz:g} s): expected at least one step')
+        entry.factory({s.name: ctrl[s.name] for s in entry.parameters})   # what it refuses
+        nodes = {   # one time base in both modes: the plant's /clock (realtime paces it)
+            'plant_node': plant_node,
+            'road_node': {**road_node, 'use_sim_time': True},
+            ctrl_node: {**ctrl, 'use_sim_time': True},
+        }
+        spec = cls(entry, road, duration, nodes, preset.window)
+        road_from_values(spec.road_values, dt=spec.dt)       # what only the road can judge
         return spec
 
+    @classmethod
+    def from_bag(cls, bag: Path, controller: str, sources: Sources = ()) -> 'RunSpec':
+        """`controller` on the road recorded in `bag`: the replay of ``halfcar replay``.
 
-def build(spec: RunSpec):
-    """(road, plant, controller, duration, plant parameter values) for `spec`, from its
-    resolved values (validated once, when first asked for)."""
-    duration = spec.resolved_duration()
-    plant_values = spec.plant_values
-    dt = 1.0 / plant_values['rate_hz']
-    road = road_from_values(spec.road_node_values, dt=dt)
-    controller = registry.get(spec.controller).factory(spec.controller_values)
-    plant = Plant(VehicleParams.from_parameters(plant_values), dt=dt)
-    return road, plant, controller, duration, plant_values
+        The plant parameters stored in the bag come first, then `sources`, validated as
+        for a run of the bag's road preset (sine for a bag without one); the window is
+        the preset's (none without one); the duration is the bag's.
+        """
+        recorded = recorded_plant(bag)
+        preset = recorded.preset if recorded.preset in PRESETS else 'sine'
+        base = cls.from_sources(controller, preset, None,
+                                [{'plant_node': recorded.plant}, *sources])
+        road = Recording.read(recorded)
+        duration = road.duration(base.dt)
+        nodes = {**base.nodes, 'plant_node': {**base.nodes['plant_node'], 'duration': duration},
+                 'road_node': {**base.nodes['road_node'], 'duration': duration}}
+        window = PRESETS[recorded.preset].window if recorded.preset in PRESETS else Window()
+        return cls(base.entry, recorded.preset or '', duration, nodes, window, road)
 
+    def with_seed(self, seed: int) -> 'RunSpec':
+        """The same run on road seed `seed` (checked against road_node's table)."""
+        spec = next(s for s in ROAD_PARAMETERS if s.name == 'seed')
+        road = {**self.nodes['road_node'], 'seed': spec.validate(seed, 'road_node')}
+        return replace(self, nodes={**self.nodes, 'road_node': road})
 
-def simulate(spec: RunSpec, recorder=None, should_stop=None) -> tuple[RunData | None, GraphStats]:
-    """Run `spec` once; returns the in-memory `RunData` when no `recorder` is given."""
-    road, plant, controller, duration, values = build(spec)
-    buffer = RunBuffer() if recorder is None else None
-    stats = run_graph(road, plant, controller, duration, recorder or buffer, should_stop,
-                      command_timeout=values['command_timeout'])
-    return (buffer.data() if buffer is not None else None), stats
+    # -- what the parts read ----------------------------------------------------------------
 
+    @property
+    def controller(self) -> str:
+        """The controller's registry name."""
+        return self.entry.name
 
-def _batch_specs(controller, road, vehicles, seeds, duration, controller_params):
-    n = len(vehicles)
-    seeds = [None] * n if seeds is None else list(seeds)
-    if len(seeds) != n:
-        raise ValueError(f'seeds has {len(seeds)} entries: expected one per vehicle ({n})')
-    return [RunSpec(controller, road, duration, dict(v),
-                    {} if s is None else {'seed': int(s)}, dict(controller_params or {}))
-            for v, s in zip(vehicles, seeds)]
+    @property
+    def plant(self) -> dict[str, Any]:
+        """The plant's core parameters (`PLANT_PARAMETERS`)."""
+        node = self.nodes['plant_node']
+        return {s.name: node[s.name] for s in PLANT_PARAMETERS}
 
+    @property
+    def road_values(self) -> dict[str, Any]:
+        """The road's core parameters (`ROAD_PARAMETERS`)."""
+        node = self.nodes['road_node']
+        return {s.name: node[s.name] for s in ROAD_PARAMETERS}
 
-def simulate_batch(controller: str, road: str, vehicles: Sequence[Mapping[str, Any]],
-                   seeds: Sequence[int] | None = None, duration: float | None = None,
-                   controller_params: Mapping[str, Any] | None = None) -> RunData:
-    """Run N vehicles side by side and return their signals with a trailing batch axis.
+    @property
+    def controller_values(self) -> dict[str, Any]:
+        """The controller's own parameters (its registry table)."""
+        node = self.nodes[self.entry.node_name]
+        return {s.name: node[s.name] for s in self.entry.parameters}
 
-    Each vehicle runs through the compiled graph loop in turn (the same
-    numbers as `simulate` of its own spec); for metrics only, `simulate_metrics`
-    keeps no per-step arrays.
+    @property
+    def dt(self) -> float:
+        """Step [s]: ``1 / plant_node.rate_hz``."""
+        return 1.0 / self.nodes['plant_node']['rate_hz']
 
-    Parameters
-    ----------
-    vehicles : sequence of plant_node overrides, one per vehicle
-    seeds : sequence of int, optional
-        Road seed per vehicle (random road); the preset's seed when omitted.
+    @property
+    def steps(self) -> int:
+        """Steps of the run."""
+        return int(round(self.duration / self.dt))
 
-    Returns
-    -------
-    RunData
-        Arrays with a trailing batch axis of length N, e.g. ``heave_acc`` (n, N).
-    """
-    runs = [simulate(spec)[0] for spec in _batch_specs(controller, road, vehicles, seeds,
-                                                         duration, controller_params)]
-    return RunData(**{f.name: runs[0].t if f.name == 't' else
-                      np.stack([getattr(r, f.name) for r in runs], axis=-1)
-                      for f in fields(RunData)})
+    @property
+    def command_timeout(self) -> float:
+        """The plant's command watchdog [s]."""
+        return self.nodes['plant_node']['command_timeout']
 
+    def build(self):
+        """Fresh ``(road, plant, controller)`` cores of the run."""
+        plant = Plant(VehicleParams.from_parameters(self.plant), dt=self.dt)
+        road = (self.recorded.road if self.recorded is not None
+                else road_from_values(self.road_values, dt=self.dt))
+        return road, plant, self.entry.factory(self.controller_values)
 
-def simulate_metrics(controller: str, road: str, vehicles: Sequence[Mapping[str, Any]],
-                     seeds: Sequence[int] | None = None, duration: float | None = None,
-                     controller_params: Mapping[str, Any] | None = None) -> list[dict]:
-    """Run N vehicles (each its own plant overrides and road seed); one metrics dict each.
+    def node_parameters(self) -> dict[str, dict[str, Any]]:
+        """Every node's parameters as a ROS 2 parameter file holds them (pairs as lists)."""
+        return {node: _plain(values) for node, values in self.nodes.items()}
 
-    The sweep's workhorse: every vehicle runs through the compiled graph loop
-    into a `MetricsAccumulator` (the SPEC section 7 metrics of its preset:
-    steady state for the sine road, settling for the bump), so memory does not
-    grow with N and no per-step arrays of the batch are kept.  Each dict also
-    carries ``steps`` and ``nonfinite`` (None or where the run stopped).
-    """
-    from halfcar_bringup.metrics.compute import MetricsAccumulator
-
-    out = []
-    for spec in _batch_specs(controller, road, vehicles, seeds, duration, controller_params):
-        r, plant, ctrl, dur, values = build(spec)
-        scenario = spec.scenario()
-        acc = MetricsAccumulator(plant.params, plant.dt, scenario.steady_state_from,
-                                 bump=(scenario.road.get('profile') == 'bump'),
-                                 samples=int(round(dur / plant.dt)))
-        steps = int(round(dur / plant.dt))
-        stats = run_graph(r, plant, ctrl, dur, acc, command_timeout=values['command_timeout'],
-                          block_steps=min(max(steps, 1), 20_000))
-        m = acc.result()
-        m['steps'] = stats.steps
-        m['nonfinite'] = stats.nonfinite
-        out.append(m)
-    return out
+    def bag_metadata(self) -> dict[str, str]:
+        """What a bag of this run carries, so that ``halfcar metrics`` can judge it alone."""
+        if self.recorded is not None:   # the source bag's, with what the replay changed
+            return {**self.recorded.metadata, 'halfcar.controller': self.controller,
+                    'halfcar.replayed_from': str(self.recorded.bag),
+                    'halfcar.plant_parameters': json.dumps(_plain(self.plant))}
+        return {
+            'halfcar.controller': self.controller,
+            'halfcar.road': self.road,
+            'halfcar.duration': repr(self.duration),
+            'halfcar.plant_parameters': json.dumps(_plain(self.plant)),
+            'halfcar.road_parameters': json.dumps(_plain(self.road_values)),
+            'halfcar.controller_parameters': json.dumps(_plain(self.controller_values)),
+            'halfcar.steady_state_from': json.dumps(self.window.steady_state_from),
+        }

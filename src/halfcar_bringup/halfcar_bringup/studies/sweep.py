@@ -1,11 +1,12 @@
-"""``halfcar sweep``: a robustness study over a parameter grid, run on Dask.
+"""``halfcar sweep``: a robustness study over a parameter grid.
 
 A study is the Cartesian product of gridded parameters x road seeds x
 controllers on one road preset. Every point is validated through the same
-builder as ``halfcar run`` before anything runs; points are grouped into
-tasks that a Dask cluster (a `LocalCluster` by default, or an existing one
-with ``--scheduler``) runs; each finished task's rows are appended to
-``results.csv`` at once, so an interrupted study keeps what it finished and
+builder as ``halfcar run`` (`RunSpec.from_sources`) before anything runs;
+points are grouped into tasks that an executor runs (threads of this
+process, or an existing Dask cluster with ``--scheduler``: `run.executors`);
+each finished task's rows are appended to ``results.csv`` at once, so an
+interrupted study keeps what it finished and
 ``--resume`` runs only the rest. When the study completes the file is
 rewritten in study order, so a resumed study and a clean one give the same
 file.
@@ -18,19 +19,19 @@ import itertools
 import math
 import os
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError, parse_value
 
-from halfcar_bringup.run.graph import BLOCK_STEPS
-from halfcar_bringup.run.ros_params import embedded_spec, run_parameters
-from halfcar_bringup.run.spec import PRESETS, RunSpec
+from halfcar_bringup.run.executors import open_executor
+from halfcar_bringup.run.presets import PRESETS
+from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.spec import RunSpec
 
 RESULTS = 'results.csv'
-STUDY_BLOCK_STEPS = 10_000
-"""Steps per block of a run without a bag (metrics only): fewer trips through Python."""
 KEY_COLUMNS = ('controller', 'road', 'seed')
 STATUS_OK = 'ok'
 
@@ -138,12 +139,13 @@ class Study:
         """Key columns of results.csv."""
         return (*KEY_COLUMNS, *self.grid)
 
-    def points(self) -> Iterator[Point]:
-        """Every point, in study order: controller, then grid (last varies fastest), then seed."""
+    def points(self, seeds: Sequence[int] | None = None) -> Iterator[Point]:
+        """Every point, in study order: controller, then grid (last varies fastest), then seed
+        (`seeds`, default the study's)."""
         names = list(self.grid)
         for c in self.controllers:
             for combo in itertools.product(*(self.grid[n] for n in names)):
-                for s in self.seeds:
+                for s in self.seeds if seeds is None else seeds:
                     yield Point(c, self.road, s, tuple(zip(names, combo)))
 
     def __len__(self) -> int:
@@ -152,9 +154,8 @@ class Study:
 
     def spec(self, point: Point) -> RunSpec:
         """The run of `point`, through the builder of ``halfcar run``."""
-        params = run_parameters(point.controller, point.road, self.duration,
-                                sources=[*self.base, *point.sources()])
-        return embedded_spec(point.controller, point.road, params)
+        return RunSpec.from_sources(point.controller, point.road, self.duration,
+                                    [*self.base, *point.sources()])
 
     def validate(self) -> None:
         """Refuse a bad study before anything runs: names, ranges, combinations.
@@ -180,18 +181,15 @@ class Study:
                                  'plant_node, road_node or a controller node')
         if len(self) == 0:
             raise SweepError('the study has no runs')
-        names = list(self.grid)
-        for c in self.controllers:
-            for combo in itertools.product(*(self.grid[n] for n in names)):
-                for s in {self.seeds[0], self.seeds[-1]}:
-                    try:
-                        self.spec(Point(c, self.road, s, tuple(zip(names, combo))))
-                    except ParameterError as err:
-                        raise SweepError(f'{c}, {_describe(names, combo)}: {err}') from None
+        for p in self.points(sorted({self.seeds[0], self.seeds[-1]})):
+            try:
+                self.spec(p)
+            except ParameterError as err:
+                raise SweepError(f'{p.controller}, {_describe(p.values)}: {err}') from None
 
 
-def _describe(names, combo) -> str:
-    return ', '.join(f'{n}={format_value(v)}' for n, v in zip(names, combo)) or 'no grid'
+def _describe(values) -> str:
+    return ', '.join(f'{n}={format_value(v)}' for n, v in values) or 'no grid'
 
 
 # -- running points ----------------------------------------------------------------------------
@@ -203,8 +201,6 @@ def run_points(study: Study, points: Sequence[Point], bags: str | None = None) -
     A run that fails, goes non-finite or breaks a limit is a row with its
     status, never an exception: a study does not stop for one vehicle.
     """
-    from halfcar_bringup.run.runner import record_run
-
     rows = []
     specs: dict[tuple, RunSpec] = {}
     for p in points:
@@ -215,10 +211,9 @@ def run_points(study: Study, points: Sequence[Point], bags: str | None = None) -
                 specs[group] = study.spec(p)
             spec = specs[group].with_seed(p.seed)
             bag = None if bags is None else Path(bags) / _bag_name(p)
-            metrics, stats = record_run(spec, bag, quiet=True,
-                                        block_steps=BLOCK_STEPS if bag else STUDY_BLOCK_STEPS)
-            row['status'] = status_of(metrics, getattr(stats, 'nonfinite', None))
-            row.update(metrics)
+            result = run(spec, Sinks(bag=bag))
+            row['status'] = status_of(result.metrics, result.stats.nonfinite)
+            row.update(result.metrics)
         except Exception as err:   # noqa: BLE001 - the row carries the reason
             row['status'] = 'failed: ' + ' '.join(str(err).split())[:200]
         rows.append(row)
@@ -327,27 +322,7 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
-# -- the scheduler -----------------------------------------------------------------------------
-
-def _client(workers: int, scheduler: str | None):
-    """A Dask client: to `scheduler`, or to a new local cluster of `workers` threads.
-
-    The local cluster is one worker in this process with a thread per core: the
-    compiled loop releases the GIL (`halfcar_plant.jit.kernel`), so the threads run on
-    every core, and no worker process has to start, import the project and load the
-    compiled kernels again (about a second of each core, docs/sweep.md).
-    """
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            return Client(scheduler, timeout='10s'), None
-        except (OSError, TimeoutError) as err:
-            raise SweepError(f'--scheduler {scheduler}: cannot connect ({err})') from None
-    cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False,
-                           dashboard_address=None, silence_logs=50)
-    return Client(cluster), cluster
-
+# -- running the study ---------------------------------------------------------------------
 
 def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None = None,
               resume: bool = False, bags: bool = False,
@@ -356,8 +331,6 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
 
     Raises KeyboardInterrupt through (after the finished rows are on disk).
     """
-    from distributed import as_completed
-
     out.mkdir(parents=True, exist_ok=True)
     results = ResultsFile(out / RESULTS, study.columns)
     if resume:
@@ -367,32 +340,18 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
                          'or choose another --out')
     points = list(study.points())
     todo = [p for p in points if p.key() not in results.done]
-    workers = workers or (os.cpu_count() or 1)
     bag_dir = str(out / 'bags') if bags else None
     if todo:
-        client, cluster = _client(workers, scheduler)
-        try:
-            n_workers = max(1, sum(client.nthreads().values()) or workers)
-            tasks = chunks(todo, task_size(len(todo), n_workers))
-            futures = client.map(run_points, [study] * len(tasks), tasks, [bag_dir] * len(tasks),
-                                 pure=False, retries=2)
+        with open_executor(workers or (os.cpu_count() or 1), scheduler) as executor:
+            tasks = chunks(todo, task_size(len(todo), executor.workers))
             done = len(points) - len(todo)
             if progress:
                 progress(done, len(points))
-            try:
-                for fut in as_completed(futures):
-                    rows = fut.result()
-                    results.append(rows)
-                    done += len(rows)
-                    if progress:
-                        progress(done, len(points))
-            except BaseException:
-                client.cancel(futures)
-                raise
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            for _, rows in executor.map_unordered(partial(run_points, study, bags=bag_dir),
+                                                  tasks):
+                results.append(rows)
+                done += len(rows)
+                if progress:
+                    progress(done, len(points))
     results.rewrite_in_order([p.key() for p in points])
     return results
-

@@ -1,0 +1,237 @@
+"""The ``halfcar`` subcommands: each turns its arguments into specs, runs them, reports.
+
+Parsing lives in `cli.main`; what runs lives below (`run`, `studies`,
+`metrics`, `report`): a command builds `RunSpec`s from its arguments, hands
+them to `run.runner.run` or a study, and prints what came back.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shlex
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from halfcar_bags.recover import recover
+from halfcar_bags.target import check_target
+from halfcar_controller import registry
+
+
+from halfcar_bringup.metrics.bag import bag_metrics
+from halfcar_bringup.report.html import sweep_report
+from halfcar_bringup.report.live import LiveView
+from halfcar_bringup.report.sweep_figures import FigureProcess, read_results, summary_markdown
+from halfcar_bringup.run import param_files
+from halfcar_bringup.run.outcome import (RunFailed, SignalInterrupt, StopFlag, finish,
+                                         print_metrics, report_stats, run_failure, usable_jobs)
+from halfcar_bringup.run.presets import PRESETS
+from halfcar_bringup.run.progress import Counter
+from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.spec import RunSpec
+from halfcar_bringup.studies import sweep
+from halfcar_bringup.studies.compare import StudyFailed, StudyStopped, bag_of, run_comparison
+from halfcar_bringup.studies.replay import replay_open_loop
+
+
+class CliError(Exception):
+    """A user error: printed as one line on stderr, exit status 2."""
+
+
+# -- from arguments to specs ---------------------------------------------------------------------
+
+def node_sources(args) -> list[dict[str, dict[str, Any]]]:
+    """Per-node overrides from --params files then --set items (later wins).
+
+    Entries of a file for another namespace are left out, each with a note on stderr.
+    """
+    notes: list[str] = []
+    sources = [param_files.load_params_file(p, notes=notes) for p in (args.params or [])]
+    sources.append(param_files.parse_set(args.set or []))
+    for line in notes:
+        print(f'halfcar: note: {line}', file=sys.stderr)
+    return sources
+
+
+def run_sources(args) -> list[dict[str, dict[str, Any]]]:
+    """`node_sources`, then ``--seed`` as ``road_node.seed``."""
+    sources = node_sources(args)
+    if getattr(args, 'seed', None) is not None:
+        sources.append({'road_node': {'seed': args.seed}})
+    return sources
+
+
+def ensure_out_dir(out: Path) -> None:
+    """Make `out` (and its parents) and prove a file can be written there, or refuse it."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix='.halfcar-probe-')
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        reason = ('not a directory' if isinstance(err, FileExistsError)
+                  else err.strerror or type(err).__name__)
+        raise CliError(f'--out {param_files.path_text(out)}: cannot write a bag there '
+                       f'({reason})') from None
+
+
+def live_view(args, stop):
+    """The `LiveView` of ``--live`` (started), or a do-nothing context without it."""
+    if getattr(args, 'live', None) is None:
+        if getattr(args, 'rate', None) is not None:
+            raise CliError('--rate paces the live view: give --live too')
+        return contextlib.nullcontext()
+    return LiveView(args.live, rate=1.0 if args.rate is None else args.rate, should_stop=stop)
+
+
+def command_line() -> str:
+    """This invocation as a shell command line."""
+    return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def _unique(names: Sequence[str], flag: str) -> None:
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise CliError(f'{flag} names {n!r} twice: expected each once')
+        seen.add(n)
+
+
+def _report(result, what: str, stop, json_out: bool, rejected: int = 0, source=None) -> int:
+    """The end of a run on the terminal: notes, why it failed or stopped, the metrics."""
+    if rejected:
+        print(f'rejected {rejected} non-finite road/profile samples of {source} (held the '
+              'previous one)', file=sys.stderr)
+    report_stats(result.stats, what)
+    status = finish(result.stats, result.metrics, result.bag, stop)
+    print(f'bag: {result.bag}' if result.bag is not None else 'bag: none (--no-bag)',
+          file=sys.stderr if json_out else sys.stdout)
+    print_metrics(result.metrics, json_out)
+    return status
+
+
+# -- commands ------------------------------------------------------------------------------------
+
+def cmd_run(args) -> int:
+    spec = RunSpec.from_sources(args.controller, args.road, args.duration, run_sources(args))
+    bag = None
+    if not args.no_bag:
+        ensure_out_dir(Path(args.out))
+        bag = Path(args.out) / f'{args.controller}_{args.road}'
+    with StopFlag() as stop, live_view(args, stop) as live:
+        result = run(spec, Sinks(bag=bag, force=args.force, live=live,
+                                 progress=not args.quiet), stop)
+    return _report(result, bag.name if bag is not None else 'run', stop, args.json)
+
+
+def cmd_replay(args) -> int:
+    bag = Path(args.bag)
+    if not bag.exists():
+        raise CliError(f'{bag}: no such bag')
+    registry.get(args.controller)
+    if not (0.0 <= args.tolerance < float('inf')):
+        raise CliError(f'--tolerance {args.tolerance!r} is not allowed: expected a finite '
+                       'number of newtons >= 0')
+    spec = RunSpec.from_bag(bag, args.controller, node_sources(args))
+    if args.open_loop:
+        print_metrics(replay_open_loop(spec, tolerance=args.tolerance), args.json)
+        return 0
+    out_dir = Path(args.out)
+    ensure_out_dir(out_dir)
+    out = out_dir / f'{bag.name}_replay_{args.controller}'
+    check_target(out, args.force)
+    with StopFlag() as stop, live_view(args, stop) as live:
+        result = run(spec, Sinks(bag=out, force=args.force, live=live,
+                                 progress=not args.quiet), stop)
+    return _report(result, out.name, stop, args.json, spec.recorded.rejected, bag)
+
+
+def cmd_metrics(args) -> int:
+    bag = Path(args.bag)
+    if not bag.exists():
+        raise CliError(f'{bag}: no such bag')
+    metrics = bag_metrics(bag, args.params)
+    print_metrics(metrics, args.json)
+    failure = run_failure(None, metrics)
+    if failure:
+        raise RunFailed(f'{bag}: {failure}')
+    return 0
+
+
+def cmd_compare(args) -> int:
+    cores = usable_jobs()
+    jobs = min(2, cores) if args.jobs is None else args.jobs
+    if not 1 <= jobs <= cores:
+        raise CliError(f'--jobs {args.jobs} is not allowed: expected an integer in [1, {cores}] '
+                       '(the cores this process may use)')
+    for c in args.controllers:
+        registry.get(c)
+    for r in args.roads:
+        if r not in PRESETS:
+            raise CliError(f'--roads {r!r} is not known: expected one of {", ".join(PRESETS)}')
+    _unique(args.controllers, '--controllers')
+    _unique(args.roads, '--roads')
+    sources = node_sources(args)
+    specs = [RunSpec.from_sources(c, r, None, sources) for r in args.roads
+             for c in args.controllers]
+    out = Path(args.out)
+    ensure_out_dir(out)
+    for s in specs:  # refuse before anything runs
+        check_target(bag_of(out, s), args.force)
+    with StopFlag() as stop:
+        try:
+            run_comparison(specs, out, jobs=jobs, should_stop=stop,
+                           figures=not args.no_figures, force=args.force,
+                           command=command_line())
+        except StudyStopped as err:
+            print(f'interrupted: {err}', file=sys.stderr)
+            return stop.status or 130
+        except StudyFailed as err:
+            raise RunFailed(str(err)) from None
+    figures = '' if args.no_figures else f' and {out}/figures/'
+    print(f'wrote {out}/metrics.md, {out}/metrics.csv, {out}/report.html{figures}')
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    cpus = usable_jobs()
+    if args.workers is not None and not 1 <= args.workers <= cpus:
+        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
+                       '(the cores of this machine; use --scheduler for more)')
+    study = sweep.Study(tuple(args.controllers), args.road, sweep.parse_grid(args.grid or []),
+                        sweep.parse_seeds(args.seeds), args.duration, tuple(node_sources(args)))
+    study.validate()
+    out = Path(args.out)
+    command = command_line()
+    start = time.monotonic()
+    with contextlib.nullcontext() if args.no_figures else FigureProcess() as drawer:
+        try:
+            with SignalInterrupt() as stop:
+                results = sweep.run_study(study, out, workers=args.workers or cpus,
+                                          scheduler=args.scheduler, resume=args.resume,
+                                          bags=args.bags,
+                                          progress=None if args.quiet else Counter('sweep'))
+        except KeyboardInterrupt:
+            print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
+                  'run the same command with --resume to complete the study', file=sys.stderr)
+            return stop.status or 130
+        wall = time.monotonic() - start
+        rows = read_results(results.path)
+        title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
+        (out / 'summary.md').write_text(summary_markdown(rows, title, command))
+        figures = [] if drawer is None else drawer.write(results.path, out / 'figures', rows)
+    sweep_report(out, rows, figures, title, command)
+    steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
+    print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '
+          f'{results.path}, {out / "summary.md"}, {out / "report.html"}'
+          + ('' if args.no_figures else f', {out / "figures"}/'))
+    return 0
+
+
+def cmd_recover(args) -> int:
+    report = recover(args.bag, args.out, force=args.force)
+    print(report.summary())
+    return 0
