@@ -24,35 +24,19 @@ import yaml
 
 from halfcar_bags import frozen as bag_wire
 from halfcar_plant.rundata import _RECORD_COLUMNS, RunData, record_rows
-from halfcar_plant.topics import JOINT_NAMES, STATE_JOINTS, TOPICS
+from halfcar_plant.topics import (ACCEL_FRAME_ID, FIELDS, JOINT_FRAME_ID, JOINT_NAMES,
+                                  JOINT_STATE_TOPICS, STATE_JOINTS, TOPICS)
 
 __all__ = ['TOPICS', 'JOINT_NAMES', 'STATE_JOINTS', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID',
            'JS_FIELDS', 'SOURCES', 'BagError', 'BagWarning', 'typestore', 'serialize',
            'n_values', 'TopicLayout', 'StepLayout', 'bag_file_name', 'qos_profiles', 'QOS_TEXT']
 
-ACCEL_FRAME_ID = 'body'
-JOINT_FRAME_ID = ''
-
 JS_FIELDS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    # topic -> (joint names, JointState arrays filled), SPEC section 2
-    'road/profile': (JOINT_NAMES, ('position', 'velocity')),
-    'body/corners': (JOINT_NAMES, ('position', 'velocity', 'effort')),
-    'suspension/deflection': (JOINT_NAMES, ('position', 'velocity')),
-    'tyre/load': (JOINT_NAMES, ('position', 'effort')),
-    'state': (STATE_JOINTS, ('position', 'velocity')),
-    'actuator/force': (JOINT_NAMES, ('effort',)),
-}
+    t: (FIELDS[t].names, FIELDS[t].arrays) for t in JOINT_STATE_TOPICS}
+"""JointState topic -> (joint names, JointState arrays filled), from `topics.FIELDS`."""
 
-SOURCES: Mapping[str, tuple[str, ...]] = {
-    # topic -> the RunData fields its values come from, in payload order
-    'road/profile': ('road', 'road_rate'),
-    'body/accel': ('heave_acc', 'pitch_acc'),
-    'body/corners': ('corner_pos', 'corner_vel', 'corner_acc'),
-    'suspension/deflection': ('deflection', 'deflection_rate'),
-    'tyre/load': ('tyre_deflection', 'tyre_load'),
-    'state': ('position', 'velocity'),
-    'actuator/force': ('force',),
-}
+SOURCES: Mapping[str, tuple[str, ...]] = {t: f.sources for t, f in FIELDS.items()}
+"""Topic -> the RunData fields its values come from, in payload order (`topics.FIELDS`)."""
 
 _INF = {'sec': 9223372036, 'nsec': 854775807}  # RMW_DURATION_INFINITE, as Jazzy writes it
 
@@ -112,10 +96,7 @@ def bag_file_name(path: str | Path) -> str:
 
 def n_values(topic: str) -> int:
     """Number of float values one message of `topic` carries."""
-    if topic == 'body/accel':
-        return 2
-    names, filled = JS_FIELDS[topic]
-    return len(names) * len(filled)
+    return FIELDS[topic].n_values
 
 
 def _message(topic: str, sec: int, nsec: int, values: list[float]):
@@ -205,9 +186,8 @@ class TopicLayout:
         self.template = tpl
         self.groups = []
         k = 0
+        width = FIELDS[topic].width
         for name in SOURCES[topic]:
-            width = 1 if name in ('heave_acc', 'pitch_acc') else (
-                4 if name in ('position', 'velocity') else 2)
             first = offsets[k]
             if offsets[k:k + width] != list(range(first, first + 8 * width, 8)):
                 raise AssertionError(f'{topic}: {name} is not contiguous')

@@ -16,7 +16,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from halfcar_plant.topics import JOINT_NAMES, STATE_JOINTS
+from halfcar_plant.topics import ACCEL_FRAME_ID, FIELDS, JOINT_FRAME_ID, JOINT_STATE_TOPICS
 from halfcar_plant.wire import WireLayout
 
 __all__ = ['joint_state', 'accel', 'clock', 'deserialize_message', 'JointState', 'Clock']
@@ -24,7 +24,7 @@ __all__ = ['joint_state', 'accel', 'clock', 'deserialize_message', 'JointState',
 
 @lru_cache(maxsize=None)
 def joint_state(names: tuple[str, ...], fields: tuple[str, ...]) -> WireLayout:
-    """Layout of a JointState with `names`, frame id '' and the arrays `fields` filled.
+    """Layout of a JointState with `names`, frame id `JOINT_FRAME_ID` and `fields` filled.
 
     The values are the arrays of `fields` one after the other, in the message's
     order (position, velocity, effort).
@@ -33,6 +33,7 @@ def joint_state(names: tuple[str, ...], fields: tuple[str, ...]) -> WireLayout:
 
     def serialize(sec, nsec, values):
         msg = JointState(name=list(names))
+        msg.header.frame_id = JOINT_FRAME_ID
         msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
         for k, field in enumerate(fields):
             setattr(msg, field, values[k * n:(k + 1) * n])
@@ -43,11 +44,11 @@ def joint_state(names: tuple[str, ...], fields: tuple[str, ...]) -> WireLayout:
 
 @lru_cache(maxsize=None)
 def accel() -> WireLayout:
-    """Layout of ``body/accel``: AccelStamped in frame ``body``; values [heave, pitch]."""
+    """Layout of ``body/accel``: AccelStamped in `ACCEL_FRAME_ID`; values [heave, pitch]."""
 
     def serialize(sec, nsec, values):
         msg = AccelStamped()
-        msg.header.frame_id = 'body'
+        msg.header.frame_id = ACCEL_FRAME_ID
         msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
         msg.accel.linear.z, msg.accel.angular.y = values
         return serialize_message(msg)
@@ -67,23 +68,12 @@ def clock() -> WireLayout:
     return WireLayout(serialize, 0)
 
 
-ROAD = ('road/profile', JOINT_NAMES, ('position', 'velocity'))
-CORNERS = ('body/corners', JOINT_NAMES, ('position', 'velocity', 'effort'))
-DEFLECTION = ('suspension/deflection', JOINT_NAMES, ('position', 'velocity'))
-TYRE = ('tyre/load', JOINT_NAMES, ('position', 'effort'))
-STATE = ('state', STATE_JOINTS, ('position', 'velocity'))
-FORCE = ('actuator/force', JOINT_NAMES, ('effort',))
-JOINT_TOPICS = (ROAD, CORNERS, DEFLECTION, TYRE, STATE, FORCE)
-"""(topic, joint names, filled arrays) of every JointState topic (SPEC section 2)."""
-
-
 def layout(topic: str) -> WireLayout:
     """The layout of `topic` (relative name, or ``/clock``)."""
     if topic == '/clock':
         return clock()
     if topic == 'body/accel':
         return accel()
-    for name, names, fields in JOINT_TOPICS:
-        if name == topic:
-            return joint_state(names, fields)
+    if topic in JOINT_STATE_TOPICS:
+        return joint_state(FIELDS[topic].names, FIELDS[topic].arrays)
     raise KeyError(f'{topic} is not a topic of the graph')

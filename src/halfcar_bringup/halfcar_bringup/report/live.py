@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from halfcar_plant.rundata import RunData
-from halfcar_plant.topics import JOINT_NAMES, STATE_JOINTS, TOPICS
+from halfcar_plant.topics import ACCEL_FRAME_ID, FIELDS, TOPICS
 
 HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
@@ -29,20 +29,6 @@ BACKLOG = 1 << 16
 
 MAX_LAG = 0.25
 """Lag behind the pace [s] after which the pace restarts from the current sample."""
-
-ACCEL_FRAME_ID = 'body'
-
-_FIELDS = {
-    # relative topic -> (joint names, (JointState array, RunData field) ...), SPEC section 2
-    'road/profile': (JOINT_NAMES, (('position', 'road'), ('velocity', 'road_rate'))),
-    'body/corners': (JOINT_NAMES, (('position', 'corner_pos'), ('velocity', 'corner_vel'),
-                                   ('effort', 'corner_acc'))),
-    'suspension/deflection': (JOINT_NAMES, (('position', 'deflection'),
-                                            ('velocity', 'deflection_rate'))),
-    'tyre/load': (JOINT_NAMES, (('position', 'tyre_deflection'), ('effort', 'tyre_load'))),
-    'state': (STATE_JOINTS, (('position', 'position'), ('velocity', 'velocity'))),
-    'actuator/force': (JOINT_NAMES, (('effort', 'force'),)),
-}
 
 @functools.lru_cache(maxsize=1)
 def _typestore():
@@ -76,7 +62,8 @@ class _Encoder:
             self.fields: tuple[tuple[str, str], ...] = (('z', 'heave_acc'), ('y', 'pitch_acc'))
             width = 1
         else:
-            self.names, self.fields = _FIELDS[rel]
+            self.names = FIELDS[rel].names
+            self.fields = tuple(zip(FIELDS[rel].arrays, FIELDS[rel].sources))
             width = len(self.names)
         markers = [struct.unpack('<d', struct.pack('<Q', 0x7FF5A5A500000000 | (k << 8) | 0x5A))[0]
                    for k in range(len(self.fields) * width)]
