@@ -22,14 +22,17 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from halfcar_bags import frozen as bag_wire
+from halfcar_bags import frozen
 from halfcar_plant.rundata import _RECORD_COLUMNS, RunData, record_rows
 from halfcar_plant.topics import (ACCEL_FRAME_ID, FIELDS, JOINT_FRAME_ID, JOINT_NAMES,
                                   JOINT_STATE_TOPICS, STATE_JOINTS, TOPICS)
+from halfcar_plant.wire import NS_PER_S, Slots, WireLayout
+from halfcar_plant.wire import sentinel_payload as _sentinel_payload
 
 __all__ = ['TOPICS', 'JOINT_NAMES', 'STATE_JOINTS', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID',
            'JS_FIELDS', 'SOURCES', 'BagError', 'BagWarning', 'typestore', 'serialize',
-           'n_values', 'TopicLayout', 'StepLayout', 'bag_file_name', 'qos_profiles', 'QOS_TEXT']
+           'n_values', 'TopicLayout', 'StepLayout', 'layout', 'wire_layout',
+           'bag_file_name', 'qos_profiles', 'QOS_TEXT']
 
 JS_FIELDS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     t: (FIELDS[t].names, FIELDS[t].arrays) for t in JOINT_STATE_TOPICS}
@@ -68,7 +71,7 @@ def typestore():
     """Return the rosbags typestore used for (de)serialisation (``ROS2_JAZZY``).
 
     Built on first use (0.1-0.3 s): writing a bag of the seven topics does not need it
-    (`bag_wire`).
+    (`frozen`).
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -78,13 +81,13 @@ def typestore():
 @lru_cache(maxsize=None)
 def definition(msgtype: str) -> tuple[str, str]:
     """(full ros2msg definition with its dependencies, RIHS01 type hash) of `msgtype`."""
-    if msgtype in bag_wire.DEFINITIONS:
-        return bag_wire.DEFINITIONS[msgtype]
+    if msgtype in frozen.DEFINITIONS:
+        return frozen.DEFINITIONS[msgtype]
     return reference_definition(msgtype)
 
 
 def reference_definition(msgtype: str) -> tuple[str, str]:
-    """`definition` computed by rosbags (the reference of `bag_wire.DEFINITIONS`)."""
+    """`definition` computed by rosbags (the reference of `frozen.DEFINITIONS`)."""
     ts = typestore()
     return ts.generate_msgdef(msgtype, ros_version=2)[0], ts.hash_rihs01(msgtype)
 
@@ -128,20 +131,10 @@ def serialize(topic: str, stamp_ns: int, values) -> bytes:
     return bytes(typestore().serialize_cdr(msg, TOPICS[topic]))
 
 
-SENTINEL_STAMP = (0x5AA5A55A, 0x3A5A5A5A)
-"""(sec, nanosec) of the payload `TopicLayout` searches (nanosec < 1e9)."""
-
-
 def sentinel_payload(topic: str) -> bytes:
-    """`topic`'s payload for `SENTINEL_STAMP` and the sentinel values, through rosbags."""
-    sec, nsec = SENTINEL_STAMP
-    return serialize(topic, sec * 10**9 + nsec, _sentinels(n_values(topic), 1))
-
-
-def _sentinels(n: int, start: int) -> list[float]:
-    # distinct doubles whose 8 bytes cannot occur by accident in a small message
-    return [struct.unpack('<d', struct.pack('<Q', 0x7FF5A5A500000000 | ((start + i) << 8)
-                                            | 0x5A))[0] for i in range(n)]
+    """`topic`'s sentinel payload (`halfcar_plant.wire.sentinel_payload`) through rosbags."""
+    return _sentinel_payload(lambda sec, nsec, values: serialize(
+        topic, sec * NS_PER_S + nsec, values), n_values(topic))
 
 
 class TopicLayout:
@@ -164,21 +157,14 @@ class TopicLayout:
     """
 
     def __init__(self, topic: str):
-        sec, nsec = SENTINEL_STAMP
-        vals = _sentinels(n_values(topic), 1)
-        payload = bag_wire.SENTINEL_PAYLOADS.get(topic) or sentinel_payload(topic)
-        self.size = len(payload)
-        self.stamp = payload.index(struct.pack('<iI', sec, nsec))
-        offsets = []
-        for v in vals:
-            pat = struct.pack('<d', v)
-            if payload.count(pat) != 1:
-                raise AssertionError(f'{topic}: sentinel found {payload.count(pat)} times')
-            offsets.append(payload.index(pat))
+        payload = frozen.SENTINEL_PAYLOADS.get(topic) or sentinel_payload(topic)
+        self.slots = Slots(payload, n_values(topic))
+        self.size = self.slots.size
+        self.stamp = self.slots.stamp
+        offsets = list(self.slots.values)
         self.values = np.array(offsets)
         variable = np.zeros(self.size, bool)
-        variable[self.stamp:self.stamp + 8] = True
-        for o in offsets:
+        for o in (self.stamp, *offsets):
             variable[o:o + 8] = True
         self.const = ~variable
         tpl = np.frombuffer(payload, np.uint8).copy()
@@ -357,3 +343,9 @@ class StepLayout:
 def layout(topic: str) -> TopicLayout:
     """The (cached) `TopicLayout` of `topic`."""
     return TopicLayout(topic)
+
+
+@lru_cache(maxsize=None)
+def wire_layout(topic: str) -> WireLayout:
+    """The (cached) `WireLayout` of `topic`'s bag payload: one message per struct call."""
+    return WireLayout.from_slots(layout(topic).slots)

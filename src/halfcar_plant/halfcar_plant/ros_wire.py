@@ -4,7 +4,7 @@ The layouts come from ``rclpy.serialization.serialize_message`` of the very
 messages the nodes used to publish (JointState with names [front, rear] or the
 state names and an empty frame id, AccelStamped in frame ``body``, Clock), so
 the bytes published raw are the RMW's bytes by construction; tests check them
-against the bag writer's reference serialiser too (tests/test_ros_wire.py).
+against the bag writer's reference serialiser too (tests/test_ros_nodes.py).
 """
 
 from __future__ import annotations

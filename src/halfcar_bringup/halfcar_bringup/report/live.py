@@ -2,25 +2,24 @@
 
 `LiveView` is a sink of the embedded graph (``write_block`` and the per-step
 ``record``). It advertises the seven recorded topics (SPEC section 2) with
-their ``ros2msg`` schemas, serialises each sample to the CDR payload that the
-bag holds for it (through the same rosbags typestore, header stamp = sim
-time), and paces the run to `rate` times real time. Only topics a client has
-subscribed to are serialised, so an idle server costs little more than the
-pacing. The server listens on loopback only.
+their ``ros2msg`` schemas (the bag's definitions), encodes each sample to the
+CDR payload that the bag holds for it (the bag's `WireLayout` of the topic,
+header stamp = sim time), and paces the run to `rate` times real time. Only
+topics a client has subscribed to are encoded, so an idle server costs little
+more than the pacing. The server listens on loopback only.
 """
 
 from __future__ import annotations
 
-import functools
-import struct
 import sys
 import time
 from typing import Callable
 
 import numpy as np
 
+from halfcar_bags.messages import definition, serialize, wire_layout
 from halfcar_plant.rundata import RunData
-from halfcar_plant.topics import ACCEL_FRAME_ID, FIELDS, TOPICS
+from halfcar_plant.topics import FIELDS, TOPICS
 
 HOST = '127.0.0.1'
 DEFAULT_PORT = 8765
@@ -30,82 +29,38 @@ BACKLOG = 1 << 16
 MAX_LAG = 0.25
 """Lag behind the pace [s] after which the pace restarts from the current sample."""
 
-@functools.lru_cache(maxsize=1)
-def _typestore():
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
-
 
 def schema_text(msgtype: str) -> str:
     """The full ``ros2msg`` definition of `msgtype`, dependencies included (as in the bags)."""
-    return _typestore().generate_msgdef(msgtype, ros_version=2)[0]
+    return definition(msgtype)[0]
 
 
 class _Encoder:
-    """CDR bytes of one topic's sample: a template from the rosbags serialiser, refilled.
+    """CDR bytes of one topic's sample, laid out as the bag holds them.
 
-    The message is serialised once through the rosbags typestore with marker
-    values; the stamp and each array of doubles are then located in those
-    bytes, so `encode` only copies the template and packs the varying fields
-    (about 100 times cheaper than serialising). `reference` is the rosbags path
-    itself, which the tests compare with.
+    `encode` fills the topic's `WireLayout` (``halfcar_bags.messages.wire_layout``:
+    one ``struct.pack``, about 100 times cheaper than serialising); `reference` is
+    rosbags' serialiser itself (``halfcar_bags.messages.serialize``), which the tests
+    compare with. `rows` maps RunData field names to per-sample values.
     """
-
-    _SEC, _NSEC = 0x5AA5A55A, 0x3A5A5A5A
 
     def __init__(self, rel: str):
         self.rel = rel
         self.msgtype = TOPICS[rel]
-        if rel == 'body/accel':
-            self.names: tuple[str, ...] = ()
-            self.fields: tuple[tuple[str, str], ...] = (('z', 'heave_acc'), ('y', 'pitch_acc'))
-            width = 1
-        else:
-            self.names = FIELDS[rel].names
-            self.fields = tuple(zip(FIELDS[rel].arrays, FIELDS[rel].sources))
-            width = len(self.names)
-        markers = [struct.unpack('<d', struct.pack('<Q', 0x7FF5A5A500000000 | (k << 8) | 0x5A))[0]
-                   for k in range(len(self.fields) * width)]
-        rows = {f: (np.reshape(markers[j * width:(j + 1) * width], -1 if width > 1 else ()),)
-                for j, (_, f) in enumerate(self.fields)}
-        template = self.reference(self._SEC * 10**9 + self._NSEC, rows, 0)
-        self.template = template
-        self.stamp_at = template.index(struct.pack('<iI', self._SEC, self._NSEC))
-        self.slots = []
-        for j, (_, f) in enumerate(self.fields):
-            first = struct.pack('<d', markers[j * width])
-            if template.count(first) != 1:
-                raise AssertionError(f'{rel}: marker of {f} found {template.count(first)} times')
-            self.slots.append((template.index(first), f, struct.Struct(f'<{width}d')))
+        self.sources = FIELDS[rel].sources
+        self.wire = wire_layout(rel)
+
+    def values(self, rows: dict, i: int) -> list[float]:
+        """Sample `i` of `rows` as the topic's values, in payload order."""
+        return [v for field in self.sources for v in np.ravel(rows[field][i]).tolist()]
 
     def encode(self, ns: int, rows: dict, i: int) -> bytes:
-        """The CDR payload of sample `i` of `rows` (RunData fields), stamped `ns`."""
-        buf = bytearray(self.template)
-        struct.pack_into('<iI', buf, self.stamp_at, *divmod(ns, 1_000_000_000))
-        for offset, field, packer in self.slots:
-            packer.pack_into(buf, offset, *np.ravel(rows[field][i]).tolist())
-        return bytes(buf)
+        """The CDR payload of sample `i` of `rows`, stamped `ns`."""
+        return self.wire.encode(ns, self.values(rows, i))
 
     def reference(self, ns: int, rows: dict, i: int) -> bytes:
         """The same payload built and serialised by the rosbags typestore (slow)."""
-        ts = _typestore().types
-        sec, nsec = divmod(ns, 1_000_000_000)
-        header = ts['std_msgs/msg/Header'](stamp=ts['builtin_interfaces/msg/Time'](
-            sec=sec, nanosec=nsec), frame_id=ACCEL_FRAME_ID if not self.names else '')
-        if not self.names:
-            v3 = ts['geometry_msgs/msg/Vector3']
-            msg = ts['geometry_msgs/msg/AccelStamped'](header=header, accel=ts[
-                'geometry_msgs/msg/Accel'](
-                linear=v3(x=0.0, y=0.0, z=float(np.ravel(rows['heave_acc'][i])[0])),
-                angular=v3(x=0.0, y=float(np.ravel(rows['pitch_acc'][i])[0]), z=0.0)))
-        else:
-            arrays = {'position': np.empty(0), 'velocity': np.empty(0), 'effort': np.empty(0)}
-            for name, field in self.fields:
-                arrays[name] = np.asarray(rows[field][i], dtype=float).reshape(-1)
-            msg = ts['sensor_msgs/msg/JointState'](header=header, name=list(self.names),
-                                                   **arrays)
-        return bytes(_typestore().serialize_cdr(msg, self.msgtype))
+        return serialize(self.rel, ns, self.values(rows, i))
 
 
 class LiveView:
