@@ -1,12 +1,13 @@
-"""bag_wire's frozen tables are rosbags' output, and writing a bag does not need rosbags."""
+"""halfcar_bags.frozen's tables are rosbags' output, and writing a bag does not need rosbags."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 
-from halfcar_bags import messages as bag_layout
 from halfcar_bags import frozen as bag_wire
+from halfcar_bags import messages as bag_layout
+from halfcar_bags import refreeze
 
 
 def test_tables_equal_rosbags():
@@ -20,7 +21,7 @@ def test_tables_equal_rosbags():
 
 def test_the_module_is_what_render_writes():
     source = open(bag_wire.__file__).read()
-    assert bag_wire.render() == source, 'run: python -m halfcar_bags.frozen'
+    assert refreeze.render() == source, 'run: python -m halfcar_bags.refreeze'
 
 
 def test_recording_a_bag_does_not_import_rosbags(tmp_path):
