@@ -1,4 +1,4 @@
-"""Bag writing and reading (bag_writer, bag_reader, bag_layout), ROS-free."""
+"""Bag writing and reading (halfcar_bags: writer, reader, messages), ROS-free."""
 
 from __future__ import annotations
 

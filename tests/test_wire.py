@@ -2,7 +2,7 @@
 
 The nodes publish payloads encoded by `WireLayout` (built there from the RMW's own
 serialiser, checked in test_ros_nodes.py); here the layout is built from rosbags'
-``serialize_cdr`` (`bag_layout.serialize`), the reference of every bag, and every
+``serialize_cdr`` (`halfcar_bags.messages.serialize`), the reference of every bag, and every
 encoded payload must equal it byte for byte; decoding must give the values back and
 refuse (None) any payload laid out otherwise.
 """

@@ -1,4 +1,4 @@
-"""One rosbag2 MCAP file and its metadata.yaml, written through `mcap_blocks.BlockWriter`.
+"""One rosbag2 MCAP file and its metadata.yaml, written through `chunks.BlockWriter`.
 
 `BagFile` registers topics (schema with the full definition, channel with
 QoS and type hash), takes blocks of message records, flushes each finished

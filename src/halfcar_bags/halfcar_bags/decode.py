@@ -1,4 +1,4 @@
-"""Decoding and aligning the SPEC topics of bag chunks (the inner part of `bag_reader`).
+"""Decoding and aligning the SPEC topics of bag chunks (the inner part of `reader`).
 
 `decode` turns the message records of one topic in one chunk into stamps and
 values: with `TopicLayout` views when the payloads have this project's fixed

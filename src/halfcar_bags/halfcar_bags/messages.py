@@ -2,14 +2,17 @@
 
 The seven topics of SPEC section 2, their QoS, the rosbags typestore that is
 the reference serialiser, and the fixed byte layout of each topic's CDR
-payload as this project writes it (`TopicLayout`): where the stamp and each
-value sit, found by serialising sentinel values through rosbags. The writer
-fills that layout with numpy; the reader checks its constant bytes and
-gathers the values back, so both stay byte-identical to ``serialize_cdr``.
+payload as this project writes it (`TopicLayout`, and of one step of seven
+records, `StepLayout`): where the stamp and each value sit, found in the
+topic's sentinel payload (`halfcar_plant.wire.Slots`; the payloads rosbags
+makes are frozen in `frozen`). The writer fills that layout with numpy; the
+reader checks its constant bytes and gathers the values back, so both stay
+byte-identical to ``serialize_cdr``.
 
-Frames: ``body/accel`` has frame ``body`` (SPEC section 2); every
-``JointState`` has an empty frame_id, the ROS convention for joint states.
-JointState arrays that a topic does not use are empty.
+Which fields each topic carries, its joint names and frame ids are the table
+`halfcar_plant.topics.FIELDS` (``body/accel`` in frame ``body``, every
+``JointState`` with an empty frame_id, the ROS convention for joint states;
+JointState arrays that a topic does not use are empty).
 """
 
 from __future__ import annotations

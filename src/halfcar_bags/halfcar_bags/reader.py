@@ -1,8 +1,8 @@
 """Read any halfcar bag chunk by chunk into compact `RunData` blocks.
 
-`iter_blocks` scans the MCAP file forward (`mcap_scan`), decodes the
+`iter_blocks` scans the MCAP file forward (`scan.McapScan`), decodes the
 payloads of each chunk with numpy where they have this project's fixed
-layout (`bag_layout.TopicLayout`) and message by message through rosbags
+layout (`messages.TopicLayout`) and message by message through rosbags
 where they do not (another writer's frame or joint order), aligns the seven
 topics on header.stamp and yields the stamps that every topic has reached.
 Memory is that of one chunk plus the stamps still waiting for a topic, so a

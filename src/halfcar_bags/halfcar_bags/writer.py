@@ -6,11 +6,11 @@ payloads byte-identical to rosbags' ``serialize_cdr``, zstd chunks with
 CRCs, message and chunk indexes, a summary, the ``rosbag2`` metadata record,
 QoS and ``topic_type_hash`` in the channel metadata, log time = publish time
 = header stamp. The MCAP structure is written by `mcap.writer.Writer`
-(`bag_file`); the messages of a block of steps are serialised by numpy
+(`bagfile.BagFile`); the messages of a block of steps are serialised by numpy
 straight into the chunk buffer, from the record rows of the compiled loop
 (`StepLayout.write`: one template copy per step, then one strided assignment
 per run of contiguous fields), with no Python per message. Where the bag
-goes and when it replaces an old one is `bag_dir.BagTarget`'s business.
+goes and when it replaces an old one is `target.BagTarget`'s business.
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ class BagRecorder:
         self._write(bag, record_rows(block))
 
     def record(self, t: float, road, road_rate, out, x, u) -> None:
-        """Buffer one step (arguments as `RunBuffer.record`); written a chunk at a time."""
+        """Buffer one step (arguments as `rundata.RunBuffer.record`); written a chunk at a time."""
         if self._bag is None:
             self._require_open()
         try:
