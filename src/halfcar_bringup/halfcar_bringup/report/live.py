@@ -52,7 +52,16 @@ class _Encoder:
 
     def values(self, rows: dict, i: int) -> list[float]:
         """Sample `i` of `rows` as the topic's values, in payload order."""
-        return [v for field in self.sources for v in np.ravel(rows[field][i]).tolist()]
+        out: list[float] = []
+        for field in self.sources:
+            v = rows[field][i]
+            if isinstance(v, float):  # numpy float64 too
+                out.append(v)
+            elif isinstance(v, np.ndarray) and v.ndim == 1:
+                out += v.tolist()
+            else:  # lists, scalars of other types, arrays of another shape
+                out += np.ravel(v).tolist()
+        return out
 
     def encode(self, ns: int, rows: dict, i: int) -> bytes:
         """The CDR payload of sample `i` of `rows`, stamped `ns`."""
