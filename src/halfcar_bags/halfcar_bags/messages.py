@@ -2,14 +2,17 @@
 
 The seven topics of SPEC section 2, their QoS, the rosbags typestore that is
 the reference serialiser, and the fixed byte layout of each topic's CDR
-payload as this project writes it (`TopicLayout`): where the stamp and each
-value sit, found by serialising sentinel values through rosbags. The writer
-fills that layout with numpy; the reader checks its constant bytes and
-gathers the values back, so both stay byte-identical to ``serialize_cdr``.
+payload as this project writes it (`TopicLayout`, and of one step of seven
+records, `StepLayout`): where the stamp and each value sit, found in the
+topic's sentinel payload (`halfcar_plant.wire.Slots`; the payloads rosbags
+makes are frozen in `frozen`). The writer fills that layout with numpy; the
+reader checks its constant bytes and gathers the values back, so both stay
+byte-identical to ``serialize_cdr``.
 
-Frames: ``body/accel`` has frame ``body`` (SPEC section 2); every
-``JointState`` has an empty frame_id, the ROS convention for joint states.
-JointState arrays that a topic does not use are empty.
+Which fields each topic carries, its joint names and frame ids are the table
+`halfcar_plant.topics.FIELDS` (``body/accel`` in frame ``body``, every
+``JointState`` with an empty frame_id, the ROS convention for joint states;
+JointState arrays that a topic does not use are empty).
 """
 
 from __future__ import annotations
@@ -22,37 +25,24 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from halfcar_bags import frozen as bag_wire
+from halfcar_bags import frozen
 from halfcar_plant.rundata import _RECORD_COLUMNS, RunData, record_rows
-from halfcar_plant.topics import JOINT_NAMES, STATE_JOINTS, TOPICS
+from halfcar_plant.topics import (ACCEL_FRAME_ID, FIELDS, JOINT_FRAME_ID, JOINT_NAMES,
+                                  JOINT_STATE_TOPICS, STATE_JOINTS, TOPICS)
+from halfcar_plant.wire import NS_PER_S, Slots, WireLayout
+from halfcar_plant.wire import sentinel_payload as _sentinel_payload
 
 __all__ = ['TOPICS', 'JOINT_NAMES', 'STATE_JOINTS', 'ACCEL_FRAME_ID', 'JOINT_FRAME_ID',
            'JS_FIELDS', 'SOURCES', 'BagError', 'BagWarning', 'typestore', 'serialize',
-           'n_values', 'TopicLayout', 'StepLayout', 'bag_file_name', 'qos_profiles', 'QOS_TEXT']
-
-ACCEL_FRAME_ID = 'body'
-JOINT_FRAME_ID = ''
+           'n_values', 'TopicLayout', 'StepLayout', 'layout', 'wire_layout',
+           'bag_file_name', 'qos_profiles', 'QOS_TEXT']
 
 JS_FIELDS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    # topic -> (joint names, JointState arrays filled), SPEC section 2
-    'road/profile': (JOINT_NAMES, ('position', 'velocity')),
-    'body/corners': (JOINT_NAMES, ('position', 'velocity', 'effort')),
-    'suspension/deflection': (JOINT_NAMES, ('position', 'velocity')),
-    'tyre/load': (JOINT_NAMES, ('position', 'effort')),
-    'state': (STATE_JOINTS, ('position', 'velocity')),
-    'actuator/force': (JOINT_NAMES, ('effort',)),
-}
+    t: (FIELDS[t].names, FIELDS[t].arrays) for t in JOINT_STATE_TOPICS}
+"""JointState topic -> (joint names, JointState arrays filled), from `topics.FIELDS`."""
 
-SOURCES: Mapping[str, tuple[str, ...]] = {
-    # topic -> the RunData fields its values come from, in payload order
-    'road/profile': ('road', 'road_rate'),
-    'body/accel': ('heave_acc', 'pitch_acc'),
-    'body/corners': ('corner_pos', 'corner_vel', 'corner_acc'),
-    'suspension/deflection': ('deflection', 'deflection_rate'),
-    'tyre/load': ('tyre_deflection', 'tyre_load'),
-    'state': ('position', 'velocity'),
-    'actuator/force': ('force',),
-}
+SOURCES: Mapping[str, tuple[str, ...]] = {t: f.sources for t, f in FIELDS.items()}
+"""Topic -> the RunData fields its values come from, in payload order (`topics.FIELDS`)."""
 
 _INF = {'sec': 9223372036, 'nsec': 854775807}  # RMW_DURATION_INFINITE, as Jazzy writes it
 
@@ -84,7 +74,7 @@ def typestore():
     """Return the rosbags typestore used for (de)serialisation (``ROS2_JAZZY``).
 
     Built on first use (0.1-0.3 s): writing a bag of the seven topics does not need it
-    (`bag_wire`).
+    (`frozen`).
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -94,13 +84,13 @@ def typestore():
 @lru_cache(maxsize=None)
 def definition(msgtype: str) -> tuple[str, str]:
     """(full ros2msg definition with its dependencies, RIHS01 type hash) of `msgtype`."""
-    if msgtype in bag_wire.DEFINITIONS:
-        return bag_wire.DEFINITIONS[msgtype]
+    if msgtype in frozen.DEFINITIONS:
+        return frozen.DEFINITIONS[msgtype]
     return reference_definition(msgtype)
 
 
 def reference_definition(msgtype: str) -> tuple[str, str]:
-    """`definition` computed by rosbags (the reference of `bag_wire.DEFINITIONS`)."""
+    """`definition` computed by rosbags (the reference of `frozen.DEFINITIONS`)."""
     ts = typestore()
     return ts.generate_msgdef(msgtype, ros_version=2)[0], ts.hash_rihs01(msgtype)
 
@@ -112,10 +102,7 @@ def bag_file_name(path: str | Path) -> str:
 
 def n_values(topic: str) -> int:
     """Number of float values one message of `topic` carries."""
-    if topic == 'body/accel':
-        return 2
-    names, filled = JS_FIELDS[topic]
-    return len(names) * len(filled)
+    return FIELDS[topic].n_values
 
 
 def _message(topic: str, sec: int, nsec: int, values: list[float]):
@@ -147,20 +134,10 @@ def serialize(topic: str, stamp_ns: int, values) -> bytes:
     return bytes(typestore().serialize_cdr(msg, TOPICS[topic]))
 
 
-SENTINEL_STAMP = (0x5AA5A55A, 0x3A5A5A5A)
-"""(sec, nanosec) of the payload `TopicLayout` searches (nanosec < 1e9)."""
-
-
 def sentinel_payload(topic: str) -> bytes:
-    """`topic`'s payload for `SENTINEL_STAMP` and the sentinel values, through rosbags."""
-    sec, nsec = SENTINEL_STAMP
-    return serialize(topic, sec * 10**9 + nsec, _sentinels(n_values(topic), 1))
-
-
-def _sentinels(n: int, start: int) -> list[float]:
-    # distinct doubles whose 8 bytes cannot occur by accident in a small message
-    return [struct.unpack('<d', struct.pack('<Q', 0x7FF5A5A500000000 | ((start + i) << 8)
-                                            | 0x5A))[0] for i in range(n)]
+    """`topic`'s sentinel payload (`halfcar_plant.wire.sentinel_payload`) through rosbags."""
+    return _sentinel_payload(lambda sec, nsec, values: serialize(
+        topic, sec * NS_PER_S + nsec, values), n_values(topic))
 
 
 class TopicLayout:
@@ -183,21 +160,14 @@ class TopicLayout:
     """
 
     def __init__(self, topic: str):
-        sec, nsec = SENTINEL_STAMP
-        vals = _sentinels(n_values(topic), 1)
-        payload = bag_wire.SENTINEL_PAYLOADS.get(topic) or sentinel_payload(topic)
-        self.size = len(payload)
-        self.stamp = payload.index(struct.pack('<iI', sec, nsec))
-        offsets = []
-        for v in vals:
-            pat = struct.pack('<d', v)
-            if payload.count(pat) != 1:
-                raise AssertionError(f'{topic}: sentinel found {payload.count(pat)} times')
-            offsets.append(payload.index(pat))
+        payload = frozen.SENTINEL_PAYLOADS.get(topic) or sentinel_payload(topic)
+        self.slots = Slots(payload, n_values(topic))
+        self.size = self.slots.size
+        self.stamp = self.slots.stamp
+        offsets = list(self.slots.values)
         self.values = np.array(offsets)
         variable = np.zeros(self.size, bool)
-        variable[self.stamp:self.stamp + 8] = True
-        for o in offsets:
+        for o in (self.stamp, *offsets):
             variable[o:o + 8] = True
         self.const = ~variable
         tpl = np.frombuffer(payload, np.uint8).copy()
@@ -205,9 +175,8 @@ class TopicLayout:
         self.template = tpl
         self.groups = []
         k = 0
+        width = FIELDS[topic].width
         for name in SOURCES[topic]:
-            width = 1 if name in ('heave_acc', 'pitch_acc') else (
-                4 if name in ('position', 'velocity') else 2)
             first = offsets[k]
             if offsets[k:k + width] != list(range(first, first + 8 * width, 8)):
                 raise AssertionError(f'{topic}: {name} is not contiguous')
@@ -377,3 +346,9 @@ class StepLayout:
 def layout(topic: str) -> TopicLayout:
     """The (cached) `TopicLayout` of `topic`."""
     return TopicLayout(topic)
+
+
+@lru_cache(maxsize=None)
+def wire_layout(topic: str) -> WireLayout:
+    """The (cached) `WireLayout` of `topic`'s bag payload: one message per struct call."""
+    return WireLayout.from_slots(layout(topic).slots)
