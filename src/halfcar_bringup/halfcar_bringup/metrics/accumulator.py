@@ -1,7 +1,7 @@
 """`MetricsAccumulator`: the metrics of SPEC section 7 from the run itself, block by block.
 
 A sink of the embedded graph (``write_block``) with the keys of
-`metrics.compute_metrics`; the streaming pieces are in `metrics_stream`, the
+`metrics.compute_metrics`; the streaming pieces are in `metrics.stream`, the
 choices in docs/metrics.md ("Metrics from the run").
 """
 
@@ -76,7 +76,7 @@ class _Window:
         self.flim = float(vehicle.force_limit)
         self.dt = dt
         self.n = 0
-        self.st = np.zeros(14)   # see metrics_stream.window_stats
+        self.st = np.zeros(14)   # see stream.window_stats
         self.wk_sumsq = 0.0
         self.spectra = _Spectra(samples, dt, fft_band)
 
@@ -126,10 +126,10 @@ class MetricsAccumulator:
 
     Memory does not grow with the run when its length is known (`samples`):
     peaks, RMS and saturation counts stream; the Wk weighting is a causal IIR
-    filter (`metrics_stream.WkFilter`); the 0.5-2 Hz FFT peak is the Hann
+    filter (`stream.WkFilter`); the 0.5-2 Hz FFT peak is the Hann
     DFT of the whole record at the band's bins only, accumulated with a chirp-z
-    transform (`metrics_stream.BandDFT`); settling times keep the suffix maxima
-    above the band (`metrics_stream.SettlingTracker`).  Without `samples`
+    transform (`stream.BandDFT`); settling times keep the suffix maxima
+    above the band (`stream.SettlingTracker`).  Without `samples`
     (a bag of unknown length) the two body accelerations are kept for the FFT
     peak (16 bytes per step).  Keys are those of `compute_metrics`; every value
     equals it to rounding except ``*_wk_rms_mps2``, the causal filter's RMS

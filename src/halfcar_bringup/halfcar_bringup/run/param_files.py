@@ -28,7 +28,7 @@ import yaml
 from halfcar_plant.parameters import ParameterError, parse_value, shown
 
 NAMESPACE = '/halfcar'
-"""The graph's namespace (``run_config.DEFAULT_NAMESPACE``)."""
+"""The graph's namespace (``run.ros_params.DEFAULT_NAMESPACE``)."""
 
 MAX_BYTES = 1 << 20
 """Largest parameter file [bytes]."""
