@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from halfcar_bags import frozen
-from halfcar_plant.rundata import _RECORD_COLUMNS, RunData, record_rows
+from halfcar_plant.rundata import RECORD_COLUMNS, RunData, record_rows
 from halfcar_plant.topics import (ACCEL_FRAME_ID, FIELDS, JOINT_FRAME_ID, JOINT_NAMES,
                                   JOINT_STATE_TOPICS, STATE_JOINTS, TOPICS)
 from halfcar_plant.wire import NS_PER_S, Slots, WireLayout
@@ -255,7 +255,7 @@ class StepLayout:
         nanosec (adjacent 32-bit) as one u64 word; the values as runs that are contiguous
         both in the payload and in the record row (e.g. corner pos, vel, acc: 6 doubles).
         """
-        column = {name: i for name, i, _ in _RECORD_COLUMNS}
+        column = {name: i for name, i, _ in RECORD_COLUMNS}
         at = dict(zip(names, offsets))
         fields: list[tuple[str, object, int]] = []
         for k in range(self.n_topics):

@@ -4,11 +4,12 @@ and `Measurement` (one sample as the ECU sees it)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from halfcar_plant.model import Outputs
+if TYPE_CHECKING:  # the type only: reading a bag need not load the model's kernels
+    from halfcar_plant.model import Outputs
 
 
 class Measurement(NamedTuple):
@@ -98,7 +99,7 @@ RECORD_WIDTH = 31
 """Columns of the compiled loop's record rows: t, road (2), road_rate (2), the 16 outputs in
 `halfcar_plant.model.OUTPUT_NAMES` order, position (4), velocity (4), force (2)."""
 
-_RECORD_COLUMNS = (('t', 0, None), ('road', 1, 3), ('road_rate', 3, 5), ('heave_acc', 5, None),
+RECORD_COLUMNS = (('t', 0, None), ('road', 1, 3), ('road_rate', 3, 5), ('heave_acc', 5, None),
                    ('pitch_acc', 6, None), ('corner_pos', 7, 9), ('corner_vel', 9, 11),
                    ('corner_acc', 11, 13), ('deflection', 13, 15), ('deflection_rate', 15, 17),
                    ('tyre_deflection', 17, 19), ('tyre_load', 19, 21), ('position', 21, 25),
@@ -114,7 +115,7 @@ def _from_record(rec: np.ndarray, copy: bool = True) -> RunData:
     views of `rec` (which the caller then must not reuse)."""
     take = np.ascontiguousarray if copy else (lambda a: a)
     data = RunData(**{name: take(rec[:, i] if j is None else rec[:, i:j])
-                      for name, i, j in _RECORD_COLUMNS})
+                      for name, i, j in RECORD_COLUMNS})
     if not copy:
         data.rows = rec
     return data
@@ -130,7 +131,7 @@ def record_rows(block: RunData) -> np.ndarray:
     t = np.asarray(block.t, dtype=float)
     n = t.shape[0] if t.ndim == 1 else -1
     rows = np.empty((max(n, 0), RECORD_WIDTH))
-    for name, i, j in _RECORD_COLUMNS:
+    for name, i, j in RECORD_COLUMNS:
         v = np.asarray(getattr(block, name), dtype=float)
         want = (n,) if j is None else (n, j - i)
         if v.shape != want:
