@@ -16,7 +16,7 @@ from halfcar_bringup.run.graph import measurement
 from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import CommandGate, Plant
-from road_profile.profiles import make_road
+from road_profile.factory import make_road
 
 N = 20_000
 

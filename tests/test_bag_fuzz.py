@@ -26,7 +26,7 @@ from halfcar_plant.rundata import RunBuffer, RunData
 from halfcar_controller.base import PassiveController
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import Plant
-from road_profile.profiles import SineRoad
+from road_profile.shapes import SineRoad
 
 N_CASES = 520
 

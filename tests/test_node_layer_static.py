@@ -171,9 +171,9 @@ def test_plant_node_declares_the_embedded_graph_table():
 def test_road_node_declares_the_embedded_graph_table():
     tree = parse(module_file('road_profile.road_node'))
     imp = _imports(tree)
-    assert imp['ROAD_PARAMETERS'] == 'road_profile.profiles'
-    assert imp['make_road'] == 'road_profile.profiles'
-    assert imp['ROAD_NODE_PARAMETERS'] == 'road_profile.profiles'
+    assert imp['ROAD_PARAMETERS'] == 'road_profile.parameters'
+    assert imp['make_road'] == 'road_profile.factory'
+    assert imp['ROAD_NODE_PARAMETERS'] == 'road_profile.parameters'
     (call,) = _calls(tree, 'SpecParameters')
     assert _arg_names(call) == ['self', 'ROAD_PARAMETERS', 'ROAD_NODE_PARAMETERS']
     assert _calls(tree, 'make_road')
@@ -197,7 +197,7 @@ def node_tables():
     """The node-only tables, from the ROS-free cores the node modules import them from."""
     from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
     from halfcar_plant.parameters import PLANT_NODE_PARAMETERS
-    from road_profile.profiles import ROAD_NODE_PARAMETERS
+    from road_profile.parameters import ROAD_NODE_PARAMETERS
 
     return {'PLANT_NODE_PARAMETERS': PLANT_NODE_PARAMETERS,
             'ROAD_NODE_PARAMETERS': ROAD_NODE_PARAMETERS,
@@ -207,7 +207,7 @@ def node_tables():
 def test_node_only_tables_are_valid_and_disjoint(node_tables):
     from halfcar_controller import registry
     from halfcar_plant.parameters import PLANT_PARAMETERS
-    from road_profile.profiles import ROAD_PARAMETERS
+    from road_profile.parameters import ROAD_PARAMETERS
 
     pairs = [(PLANT_PARAMETERS, node_tables['PLANT_NODE_PARAMETERS']),
              (ROAD_PARAMETERS, node_tables['ROAD_NODE_PARAMETERS'])]

@@ -17,7 +17,7 @@ from halfcar_bringup.run.spec import simulate
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
-from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
+from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 HOSTILE = ['nan', 'inf', '-inf', '1e308', '-0', '', 'abc', '[1, 2]', '[1']
 """nan, infinities, the largest double, negative zero, empty, a string, a list, bad YAML."""

@@ -1,17 +1,21 @@
-"""Tests of the ROS-free road core, road_profile.profiles (docs/roads.md)."""
+"""Tests of the ROS-free road core, the road_profile package but road_node (docs/roads.md)."""
 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
 
 from halfcar_plant.parameters import ParameterError
-from road_profile import profiles
-from road_profile.profiles import (
-    N0, N00, ROAD_PARAMETERS, BumpRoad, RandomRoad, SineRoad, TabulatedRoad, iso8608_band,
-    iso8608_gd, iso8608_psd, make_road, random_road_variance, sample_series, stack_roads)
+from road_profile.factory import make_road
+from road_profile.iso8608 import (N0, N00, RandomRoad, iso8608_band, iso8608_gd, iso8608_psd,
+                                  random_road_variance)
+from road_profile.parameters import ROAD_PARAMETERS
+from road_profile.shapes import BumpRoad, SineRoad
+from road_profile.stack import sample_series, stack_roads
+from road_profile.tabulated import TabulatedRoad
 
 DT = 1.0e-3
 
@@ -359,6 +363,38 @@ def test_random_road_constructor_validates(kwargs):
         RandomRoad(**kwargs)
 
 
+@pytest.mark.parametrize('road, kwargs, message', [
+    (BumpRoad, dict(speed=0), 'speed = 0.0: expected a finite number > 0'),
+    (BumpRoad, dict(length=0.0, wheelbase=-1), 'length = 0.0: expected a finite number > 0'),
+    (BumpRoad, dict(wheelbase=-1, height=math.nan), 'wheelbase = -1.0: expected >= 0'),
+    (BumpRoad, dict(height=math.nan), 'height = nan: expected a finite number'),
+    (SineRoad, dict(wheelbase=math.inf), 'wheelbase = inf: expected a finite number'),
+    (SineRoad, dict(amplitude=-math.inf), 'amplitude = -inf: expected a finite number'),
+    (SineRoad, dict(frequency=-2, speed=-1), 'speed = -1.0: expected a finite number > 0'),
+    (SineRoad, dict(frequency=-2), 'frequency = -2.0: expected >= 0'),
+    (RandomRoad, dict(iso_class='Z', seed=-1),
+     "iso_class = 'Z': expected one of A, B, C, D, E, F, G, H"),
+    (RandomRoad, dict(wheelbase=-1, iso_class='Z'), 'wheelbase = -1.0: expected >= 0'),
+    (RandomRoad, dict(seed=True, dt=0), 'seed = True: expected an integer >= 0'),
+    (RandomRoad, dict(dt=0, block=0), 'dt = 0.0: expected a finite number > 0'),
+    (RandomRoad, dict(ds=-1, dt=0), 'ds = -1.0: expected a finite number > 0'),
+    (RandomRoad, dict(block=2.5), 'block = 2.5: expected an integer >= 1')])
+def test_road_constructors_name_the_first_bad_field(road, kwargs, message):
+    with pytest.raises(ValueError, match='^' + re.escape(message) + '$'):
+        road(**kwargs)
+
+
+def test_road_constructors_normalise_their_fields():
+    bump = BumpRoad(5, 2, 0, 1)
+    assert [type(v) for v in (bump.speed, bump.wheelbase, bump.height, bump.length)] == [float] * 4
+    assert bump == BumpRoad(5.0, 2.0, 0.0, 1.0)
+    sine = SineRoad(np.float32(4), 3, np.int64(0), 2)
+    assert [type(v) for v in (sine.speed, sine.amplitude, sine.frequency)] == [float] * 3
+    rnd = RandomRoad(5, 3, 'D', seed=3.0, block=np.int64(64))
+    assert (type(rnd.seed), type(rnd.block), type(rnd.speed)) == (int, int, float)
+    assert (rnd.seed, rnd.block, rnd.ds) == (3, 64, 5 * 1.0e-3)
+
+
 # --------------------------------------------------------------------------- tabulated, stacked
 
 def test_tabulated_road_hold_and_exact_stamps():
@@ -446,5 +482,5 @@ def test_module_uses_no_global_rng(monkeypatch):
 
     for name in ('seed', 'rand', 'randn', 'normal', 'standard_normal', 'random'):
         monkeypatch.setattr(np.random, name, forbidden)
-    z, _ = sample_series(profiles.make_road({'profile': 'random'}), grid(5.0))
+    z, _ = sample_series(make_road({'profile': 'random'}), grid(5.0))
     assert abs(z).max() > 0.0

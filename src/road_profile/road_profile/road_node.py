@@ -41,7 +41,8 @@ from halfcar_plant.parameters import ParameterError
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import stamp_ns
 
-from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, make_road
+from road_profile.factory import make_road
+from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 
 class RoadNode(Node):

@@ -17,7 +17,7 @@ from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError,
                                       check_integrable, resolve)
 from halfcar_plant.qos import recorder_overrides
-from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
+from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from halfcar_bringup.run.param_files import check_nodes, load_params_file, overrides_for
 from halfcar_bringup.run.spec import RunSpec

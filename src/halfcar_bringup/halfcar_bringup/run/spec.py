@@ -17,7 +17,8 @@ from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 from halfcar_plant.plant import Plant
-from road_profile.profiles import ROAD_PARAMETERS, road_from_values
+from road_profile.factory import road_from_values
+from road_profile.parameters import ROAD_PARAMETERS
 
 from halfcar_bringup.run.graph import GraphStats, run_graph
 from halfcar_plant.rundata import RunBuffer, RunData

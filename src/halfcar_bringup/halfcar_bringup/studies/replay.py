@@ -18,7 +18,7 @@ from halfcar_controller import registry
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 from halfcar_plant.plant import Plant
-from road_profile.profiles import TabulatedRoad
+from road_profile.tabulated import TabulatedRoad
 
 from halfcar_bringup.run import param_files as config
 from halfcar_bags.reader import read_bag, read_metadata
