@@ -125,7 +125,7 @@ def test_what_rk4_cannot_integrate_is_refused_naming_the_parameters_and_the_boun
 def test_rk4_stability_radius_matches_the_known_values():
     import math
 
-    from halfcar_plant.parameters import rk4_stability_radius
+    from halfcar_plant.stability import rk4_stability_radius
 
     assert rk4_stability_radius(math.pi) == pytest.approx(2.785293563, abs=1e-8)
     assert rk4_stability_radius(math.pi / 2) == pytest.approx(2 * math.sqrt(2), abs=1e-8)
@@ -135,8 +135,8 @@ def test_a_mode_just_inside_the_bound_integrates_and_one_beyond_it_does_not():
     """The bound is not a guess: RK4 on the car at 0.99 of it decays, at 1.5 x the
     unmargined radius it grows."""
     from halfcar_plant.model import VehicleParams
-    from halfcar_plant.parameters import check_integrable
     from halfcar_plant.plant import Plant
+    from halfcar_plant.stability import check_integrable
 
     stiff = {'unsprung_mass': 1.0, 'tyre_stiffness': 1e8, 'suspension_damping': 0.0}
     with pytest.raises(ParameterError):

@@ -1,11 +1,14 @@
 """The half-car plant against closed forms, an independent integrator and the paper."""
 
+import ast
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from halfcar_plant import parameters
 from halfcar_plant.integrators import rk4_step
 from halfcar_plant.model import (VehicleParams, derivatives, energy, linearised, outputs)
 from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve
@@ -256,3 +259,34 @@ def test_bad_plant_parameters_name_the_parameter_value_and_range(name, value):
 def test_unknown_plant_parameter_is_refused():
     with pytest.raises(ParameterError, match='plant_node.spring is not a parameter'):
         resolve(PLANT_PARAMETERS, {'spring': 1.0}, node='plant_node')
+
+
+def test_from_parameters_is_from_values_of_the_resolved_values():
+    overrides = {'sprung_mass': 480.0, 'unsprung_mass': [28.0, 32.0], 'rate_hz': 2000}
+    values = resolve(PLANT_PARAMETERS, overrides, node='plant_node')
+    for built in (VehicleParams.from_values(values), VehicleParams.from_parameters(overrides)):
+        assert float(built.M) == 480.0 and list(built.mt) == [28.0, 32.0]
+    np.testing.assert_array_equal(VehicleParams.from_values(values).vector,
+                                  VehicleParams.from_parameters(overrides).vector)
+    np.testing.assert_array_equal(
+        VehicleParams.from_values(resolve(PLANT_PARAMETERS)).vector, VehicleParams().vector)
+
+
+def test_from_values_takes_resolved_values_as_they_are():
+    """No second `resolve`: a value the table would refuse is not looked at again."""
+    values = {**resolve(PLANT_PARAMETERS), 'sprung_mass': 50.0}
+    assert float(VehicleParams.from_values(values).M) == 50.0
+    with pytest.raises(ParameterError, match='plant_node.sprung_mass'):
+        VehicleParams.from_parameters({'sprung_mass': 50.0})
+
+
+def test_the_parameter_tables_import_no_project_module():
+    """parameters.py is the bottom layer: model and stability import it, never the reverse
+    (not even inside a function)."""
+    tree = ast.parse(Path(parameters.__file__).read_text())
+    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                for alias in node.names}
+    imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    project = ('halfcar_plant', 'halfcar_controller', 'halfcar_bags', 'halfcar_bringup',
+               'road_profile')
+    assert not {m for m in imported if m and m.split('.')[0] in project}

@@ -118,8 +118,13 @@ class VehicleParams:
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any] | None = None) -> 'VehicleParams':
-        """Build from ``plant_node`` parameter values (validated, defaults filled)."""
-        v = resolve(PLANT_PARAMETERS, values, node='plant_node')
+        """Build from ``plant_node`` parameter overrides (validated, defaults filled)."""
+        return cls.from_values(resolve(PLANT_PARAMETERS, values, node='plant_node'))
+
+    @classmethod
+    def from_values(cls, v: Mapping[str, Any]) -> 'VehicleParams':
+        """Build from plant values already resolved against `PLANT_PARAMETERS` (not validated
+        again; keys beyond the vehicle's, such as ``rate_hz``, are ignored)."""
         return cls(M=v['sprung_mass'], J=v['pitch_inertia'], a=v['a'], b=v['b'],
                    k=v['suspension_stiffness'], c=v['suspension_damping'],
                    kt=v['tyre_stiffness'], mt=v['unsprung_mass'],

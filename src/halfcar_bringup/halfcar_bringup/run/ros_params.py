@@ -15,8 +15,9 @@ import yaml
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError,
-                                      check_integrable, resolve)
+                                      resolve)
 from halfcar_plant.qos import recorder_overrides
+from halfcar_plant.stability import check_integrable
 from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from halfcar_bringup.run.param_files import check_nodes, load_params_file, overrides_for
