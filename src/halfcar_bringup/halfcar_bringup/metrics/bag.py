@@ -59,7 +59,7 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     dt = 1.0 / values['rate_hz']
     expected = int(round(duration / dt)) if duration else None
     for samples in ([expected, None] if expected else [None]):
-        acc = MetricsAccumulator(VehicleParams.from_parameters(values), dt,
+        acc = MetricsAccumulator(VehicleParams.from_values(values), dt,
                                  steady_state_from=steady, bump=(road == 'bump'),
                                  samples=samples)
         for block in iter_blocks(bag):

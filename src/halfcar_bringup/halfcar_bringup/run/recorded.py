@@ -17,7 +17,7 @@ import numpy as np
 from halfcar_bags.reader import read_bag, read_metadata
 from halfcar_plant.parameters import PLANT_PARAMETERS, resolve
 from halfcar_plant.rundata import RunData
-from road_profile.profiles import TabulatedRoad
+from road_profile.tabulated import TabulatedRoad
 
 
 @dataclass(frozen=True)

@@ -23,9 +23,11 @@ from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_controller.registry import ControllerEntry
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.parameters import (PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError,
-                                      check_integrable, resolve, shown)
+                                      resolve, shown)
 from halfcar_plant.plant import Plant
-from road_profile.profiles import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS, road_from_values
+from halfcar_plant.stability import check_integrable
+from road_profile.factory import road_from_values
+from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from halfcar_bringup.run.param_files import check_nodes, overrides_for
 from halfcar_bringup.run.presets import PRESETS, Window
@@ -229,7 +231,7 @@ class RunSpec:
 
     def build(self):
         """Fresh ``(road, plant, controller)`` cores of the run."""
-        plant = Plant(VehicleParams.from_parameters(self.plant), dt=self.dt)
+        plant = Plant(VehicleParams.from_values(self.plant), dt=self.dt)
         road = (self.recorded.road if self.recorded is not None
                 else road_from_values(self.road_values, dt=self.dt))
         return road, plant, self.entry.factory(self.controller_values)

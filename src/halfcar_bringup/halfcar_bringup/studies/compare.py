@@ -105,7 +105,7 @@ def run_comparison(specs: Sequence[RunSpec], out: Path, jobs: int = 2, should_st
         (out / 'metrics.md').write_text(md)
     written = []
     if figures and results:
-        vehicle = VehicleParams.from_parameters(specs[0].plant)
+        vehicle = VehicleParams.from_values(specs[0].plant)
         for road in dict.fromkeys(r for r, _ in results):
             runs = {c: data for (r, c), (_, data) in results.items() if r == road}
             written += road_figures(runs, road, vehicle, out / 'figures')
