@@ -39,6 +39,8 @@ except ValueError:  # not the main thread: nothing to guard
 
 import argparse
 import threading
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as dist_version
 import warnings
 from typing import Sequence
 
@@ -65,9 +67,6 @@ class Parser(argparse.ArgumentParser):
 
 def version() -> str:
     """The installed halfcar_bringup version."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as dist_version
-
     try:
         return dist_version('halfcar_bringup')
     except PackageNotFoundError:

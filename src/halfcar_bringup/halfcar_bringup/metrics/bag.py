@@ -24,7 +24,6 @@ def _require_bag_libraries() -> None:
     """One line naming what is missing when the bag libraries are not installed."""
     try:
         import rosbags  # noqa: F401 - decoding other writers' bags needs its typestore
-        import mcap  # noqa: F401
     except ImportError as err:
         missing = (err.name or '?').split('.')[0]
         raise ValueError(f'reading bags needs the bag libraries ({missing} is missing): '

@@ -8,14 +8,13 @@ runs (``halfcar compare`` and ``halfcar sweep``).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
 
 def is_terminal(stream) -> bool:
     """True when `stream` is an interactive terminal (and TERM is not 'dumb')."""
-    import os
-
     try:
         return bool(stream.isatty()) and os.environ.get('TERM', '') != 'dumb'
     except (AttributeError, ValueError):
@@ -27,8 +26,6 @@ def _size(stream) -> dict:
 
     A terminal of 0 rows (a bare pseudo-terminal) would make tqdm hide the bar.
     """
-    import os
-
     try:
         size = os.get_terminal_size(stream.fileno())
     except (AttributeError, OSError, ValueError):
