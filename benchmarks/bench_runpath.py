@@ -78,12 +78,12 @@ def main() -> None:
         try:
             sides = {'old': old, 'new': ROOT}
             for name, tree in sides.items():   # compile or load each side's kernels once
-                one(tree, Path(tmp) / f'warm_{name}', args)
+                one(tree, Path(tmp) / 'out' / f'warm_{name}', args)
             times = {name: [] for name in sides}
             steal = steal_s()
             for _ in range(args.pairs):
                 for name, tree in sides.items():
-                    times[name].append(one(tree, Path(tmp) / name, args))
+                    times[name].append(one(tree, Path(tmp) / 'out' / name, args))
             steal = steal_s() - steal
         finally:
             subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', str(old)],

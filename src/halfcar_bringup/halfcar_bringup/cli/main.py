@@ -39,8 +39,6 @@ except ValueError:  # not the main thread: nothing to guard
 
 import argparse
 import threading
-from importlib.metadata import PackageNotFoundError
-from importlib.metadata import version as dist_version
 import warnings
 from typing import Sequence
 
@@ -67,6 +65,9 @@ class Parser(argparse.ArgumentParser):
 
 def version() -> str:
     """The installed halfcar_bringup version."""
+    from importlib.metadata import PackageNotFoundError  # 40 ms: only --version needs it
+    from importlib.metadata import version as dist_version
+
     try:
         return dist_version('halfcar_bringup')
     except PackageNotFoundError:
