@@ -23,7 +23,7 @@ PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags
 HEAVY = {'matplotlib', 'distributed', 'rosbags', 'foxglove', 'tqdm', 'zstandard', 'lz4', 'zlib_ng',
          'argcomplete', 'yaml', 'importlib'}
 """Modules that may be imported inside a function: loaded only by the commands that need them
-(importlib: ``importlib.metadata`` costs 40 ms of every command, and only ``--version`` reads it)."""
+(importlib: ``importlib.metadata`` costs 40 ms of every command; only ``--version`` reads it)."""
 MAX_MODULE_LINES = 450
 MAX_PACKAGE_SHARE = 0.45
 
