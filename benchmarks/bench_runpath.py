@@ -21,16 +21,11 @@ import resource
 import shutil
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-BEFORE_REDESIGN = '5caff72'
-"""The last commit before issue 16's redesign."""
-PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags',
-            'halfcar_bringup')
+from old_commit import BEFORE_REDESIGN, HALFCAR, ROOT, env_for, worktree
 
 
 def steal_s() -> float:
@@ -42,17 +37,10 @@ def steal_s() -> float:
         return float('nan')
 
 
-def env_for(tree: Path) -> dict[str, str]:
-    """This interpreter's environment with the packages of `tree` first on the path."""
-    paths = [str(tree / 'src' / p) for p in PACKAGES if (tree / 'src' / p).is_dir()]
-    return dict(os.environ, PYTHONPATH=os.pathsep.join(paths), NUMBA_CACHE_DIR=str(
-        tree / '.numba-cache'))
-
-
 def one(tree: Path, out: Path, args) -> tuple[float, float, float]:
     """(wall s, CPU s, peak RSS MB) of one whole command in a child process."""
     shutil.rmtree(out, ignore_errors=True)
-    cmd = [sys.executable, '-m', 'halfcar_bringup.cli', 'run', '--controller', args.controller,
+    cmd = [*HALFCAR, 'run', '--controller', args.controller,
            '--road', args.road, '--duration', str(args.duration), '--out', str(out), '--quiet']
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -71,23 +59,16 @@ def main() -> None:
     ap.add_argument('--controller', default='mfaflc')
     ap.add_argument('--road', default='random')
     args = ap.parse_args()
-    with tempfile.TemporaryDirectory(prefix='bench_runpath_') as tmp:
-        old = Path(tmp) / 'old'
-        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', '-q', str(old),
-                        args.against], check=True)
-        try:
-            sides = {'old': old, 'new': ROOT}
-            for name, tree in sides.items():   # compile or load each side's kernels once
-                one(tree, Path(tmp) / 'out' / f'warm_{name}', args)
-            times = {name: [] for name in sides}
-            steal = steal_s()
-            for _ in range(args.pairs):
-                for name, tree in sides.items():
-                    times[name].append(one(tree, Path(tmp) / 'out' / name, args))
-            steal = steal_s() - steal
-        finally:
-            subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', str(old)],
-                           check=False)
+    with worktree(args.against) as old, tempfile.TemporaryDirectory() as tmp:
+        sides = {'old': old, 'new': ROOT}
+        for name, tree in sides.items():   # compile or load each side's kernels once
+            one(tree, Path(tmp) / f'warm_{name}', args)
+        times = {name: [] for name in sides}
+        steal = steal_s()
+        for _ in range(args.pairs):
+            for name, tree in sides.items():
+                times[name].append(one(tree, Path(tmp) / name, args))
+        steal = steal_s() - steal
     what = (f'halfcar run --controller {args.controller} --road {args.road} '
             f'--duration {args.duration:g} (recorded)')
     print(f'{what}, {args.pairs} alternating pairs against {args.against}:')
