@@ -49,7 +49,7 @@ LAUNCH = SRC / 'halfcar_bringup' / 'launch'
 
 NODE_MODULES = {
     'halfcar_plant.plant_node', 'halfcar_plant.ros_parameters', 'halfcar_plant.lean_loop',
-    'halfcar_plant.ros_wire',
+    'halfcar_plant.ros_wire', 'halfcar_plant.node_main',
     'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
@@ -434,12 +434,23 @@ def test_launch_files_and_composed_compile():
 
 
 def test_node_modules_follow_the_jazzy_main_shape():
+    """The shape is written once (`node_main.run_node`); every node's main() goes through it."""
+    shape = module_file('halfcar_plant.node_main').read_text()
+    for text in ('rclpy.init(', 'SignalHandlerOptions.NO', 'StopFlag()', 'stop_with_parent()',
+                 'except (KeyboardInterrupt, ExternalShutdownException)', 'finally:',
+                 'destroy_node()', 'rclpy.try_shutdown()'):
+        assert text in shape, f'node_main: no {text}'
     for module in ('halfcar_plant.plant_node', 'road_profile.road_node',
-                   'halfcar_controller.controller_node', 'halfcar_bringup.composed'):
+                   'halfcar_controller.controller_node', 'halfcar_bringup.composed',
+                   'halfcar_plant.node_main'):
         src = module_file(module).read_text()
-        assert 'rclpy.try_shutdown()' in src and 'destroy_node()' in src, module
         assert 'with rclpy.init' not in src, f'{module}: Rolling-only idiom'
         assert 'time.sleep' not in src, f'{module}: no sleeping in a node'
+        if module != 'halfcar_plant.node_main':
+            tree = parse(module_file(module))
+            assert _imports(tree).get('run_node') == 'halfcar_plant.node_main', module
+            assert _calls(tree, 'run_node'), f'{module}: its main() is not run_node'
+            assert 'rclpy.init(' not in src, f'{module}: a second copy of the main() shape'
 
 
 # ------------------------------------------------------------------------------ run_graph.sh

@@ -37,19 +37,17 @@ use, so the three ways of running share one set of parameters).
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import tempfile
 
-import rclpy
-from rclpy.logging import get_logger
-from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
 from halfcar_controller import registry
 from halfcar_controller.controller_node import ControllerNode
-from halfcar_plant.lean_loop import LeanLoop, StopRequest, flush_publishers
+from halfcar_plant.node_main import run_node
 from halfcar_plant.parameters import ParameterError
-from halfcar_plant.plant_node import PlantNode, spin_plant
+from halfcar_plant.plant_node import PlantNode, serve_plant
 from road_profile.road_node import RoadNode
 
 from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE, run_parameters, write_parameters_file
@@ -102,30 +100,9 @@ def main(args=None):
 
 
 def _run(argv: list, controller: str) -> int:
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    nodes = []
-    try:
-        nodes.append(RoadNode())
-        nodes.append(ControllerNode(controller))
-        nodes.append(PlantNode())
-    except (ParameterError, ValueError) as exc:
-        get_logger('halfcar_composed').fatal(str(exc))
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        return 2
-    plant = nodes[-1]
-    try:
-        plant.stop(spin_plant(LeanLoop(nodes), plant, stop))
-        plant.flush()
-        for node in nodes[:2]:
-            flush_publishers(node.publishers)
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 1 if plant.failed else 0
+    return run_node('halfcar_composed',
+                    [RoadNode, functools.partial(ControllerNode, controller), PlantNode],
+                    serve_plant, argv)
 
 
 if __name__ == '__main__':

@@ -25,7 +25,7 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from halfcar_plant.lean_loop import StopRequest
+from halfcar_plant.stop import StopFlag, stop_with_parent
 
 from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE, RECORDED_TOPICS, write_recorder_qos
 
@@ -46,15 +46,15 @@ def main(args=None) -> int:
     ns = '/' + opts.namespace.strip('/') if opts.namespace.strip('/') else ''
     topics = [f'{ns}/{t}' for t in RECORDED_TOPICS]
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    node = rclpy.create_node('halfcar_record_watch')
-    with tempfile.TemporaryDirectory(prefix='halfcar_record_') as tmp:
+    with StopFlag() as stop, tempfile.TemporaryDirectory(prefix='halfcar_record_') as tmp:
+        stop_with_parent()
+        node = rclpy.create_node('halfcar_record_watch')
         qos = write_recorder_qos(f'{tmp}/qos.yaml', opts.namespace)
         rec = subprocess.Popen(['ros2', 'bag', 'record', '-s', 'mcap', '-o', opts.out,
                                 '--qos-profile-overrides-path', str(qos), '--topics', *topics],
                                start_new_session=True)
         try:
-            while not stop.requested and rec.poll() is None:
+            while not stop() and rec.poll() is None:
                 time.sleep(0.1)
             deadline = time.monotonic() + opts.grace
             while (rec.poll() is None and time.monotonic() < deadline

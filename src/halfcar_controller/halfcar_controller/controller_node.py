@@ -38,28 +38,25 @@ nothing.  Runs on `LeanLoop`; messages come in and go out as serialized CDR
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 
 import numpy as np
-import rclpy
-from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
-from halfcar_plant.lean_loop import StopRequest, serve, topic_qos
-from halfcar_plant.parameters import ParameterError
+from halfcar_plant.lean_loop import serve, topic_qos
+from halfcar_plant.node_main import run_node
 from halfcar_plant.plant import ns_step, step_ns
 from halfcar_plant.qos import QUEUE_DEPTH
 from halfcar_plant.ros_parameters import SpecParameters
+from halfcar_plant.rundata import Measurement
 from halfcar_plant.stamps import finite_pair, pair_names_ok, stamp_ns
 
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
-from halfcar_plant.rundata import Measurement
-
 
 _BUFFERED = QUEUE_DEPTH
 """Unpaired samples kept per input topic: as many as a reader queue holds (the loop takes
@@ -209,20 +206,8 @@ class ControllerNode(Node):
 
 def main(args=None, controller: str = 'passive'):
     """Run the controller node `controller` until SIGINT/SIGTERM; exit 2 on a bad parameter."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    try:
-        node = ControllerNode(controller)
-    except (ParameterError, ValueError) as exc:
-        get_logger(f'{controller}_node').fatal(str(exc))
-        rclpy.try_shutdown()
-        return 2
-    try:
-        serve(node, stop)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(f'{controller}_node', [functools.partial(ControllerNode, controller)],
+                    serve, args)
 
 
 if __name__ == '__main__':

@@ -1,5 +1,5 @@
-"""The node layer's rclpy helpers: the graph's QoS profile, signals, and a minimal
-executor loop over rclpy's wait set: subscriptions and services only.
+"""The node layer's rclpy helpers: the graph's QoS profile and a minimal executor
+loop over rclpy's wait set: subscriptions and services only.
 
 rclpy's ``SingleThreadedExecutor`` costs ~125 us per message it hands to a
 callback (it rebuilds its wait set, makes a task per callback and runs it as a
@@ -18,11 +18,7 @@ rclpy API used (jazzy, rclpy/executors.py and wait_for_message.py):
 
 from __future__ import annotations
 
-import ctypes
 import gc
-import os
-import signal
-import sys
 import time
 
 import rclpy
@@ -31,6 +27,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from halfcar_plant.qos import QUEUE_DEPTH
+from halfcar_plant.stop import StopFlag
 
 
 def topic_qos(depth: int = QUEUE_DEPTH):
@@ -127,45 +124,6 @@ def flush_publishers(publishers, timeout: float = 2.0) -> None:
             break
 
 
-class StopRequest:
-    """SIGINT/SIGTERM as a flag checked between steps, never mid-step.
-
-    rclpy's own handlers shut the context down wherever Python happens to be,
-    which could leave a step half published; the processes of the graph init
-    rclpy with ``SignalHandlerOptions.NO`` and install this instead.  On Linux
-    the process also asks for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``):
-    ``ros2 launch`` exits on SIGTERM without stopping its processes, and ``ros2
-    run`` does not pass signals on; the nodes then stop as cleanly as on Ctrl-C.
-    """
-
-    def __init__(self):
-        self.requested = False
-        self.signal = None
-        signal.signal(signal.SIGINT, self._handler)
-        signal.signal(signal.SIGTERM, self._handler)
-        _stop_with_parent()
-
-    def _handler(self, signum, frame):
-        self.requested = True
-        self.signal = signal.Signals(signum).name
-
-
-def _stop_with_parent() -> None:
-    if not sys.platform.startswith('linux'):
-        return
-    parent = os.getppid()
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != parent:        # the parent died before the request took effect
-        os.kill(os.getpid(), signal.SIGTERM)
-
-
-_PR_SET_PDEATHSIG = 1
-
-
 def settle_memory() -> None:
     """Move every object made at start-up out of the garbage collector's sight (``gc.freeze``).
 
@@ -176,10 +134,13 @@ def settle_memory() -> None:
     gc.freeze()
 
 
-def serve(node, stop: StopRequest) -> None:
-    """Run `node` on a `LeanLoop` until SIGINT/SIGTERM, then flush its publishers."""
-    loop = LeanLoop([node])
+def serve(nodes, stop: StopFlag) -> int:
+    """Run `nodes` on one `LeanLoop` until `stop` or the context's end, then flush their
+    publishers; the exit status (0)."""
+    loop = LeanLoop(nodes)
     settle_memory()
-    while not stop.requested and rclpy.ok():
+    while not stop() and rclpy.ok():
         loop.spin_once(0.1)
-    flush_publishers(node.publishers)
+    for node in nodes:
+        flush_publishers(node.publishers)
+    return 0

@@ -35,22 +35,21 @@ import time
 from geometry_msgs.msg import AccelStamped
 import numpy as np
 import rclpy
-from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
-from halfcar_plant.lean_loop import (LeanLoop, StopRequest, flush_publishers, settle_memory,
-                                     topic_qos)
+from halfcar_plant.lean_loop import LeanLoop, flush_publishers, settle_memory, topic_qos
 from halfcar_plant.lockstep import Lockstep
 from halfcar_plant.model import VehicleParams
-from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS, ParameterError
+from halfcar_plant.node_main import run_node
+from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS
 from halfcar_plant.plant import CommandGate, Plant
 from halfcar_plant.realtime import Realtime
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import stamp_ns
+from halfcar_plant.stop import StopFlag
 
 START_SETTLE = 0.5
 """Wall time [s] the start conditions must hold before step 0."""
@@ -282,36 +281,33 @@ def lateness_line(lateness) -> str:
             f'{lateness.over(1e-3)}, over 5 ms {lateness.over(5e-3)} of {len(lateness)}')
 
 
-def spin_plant(loop: LeanLoop, plant: PlantNode, stop: StopRequest) -> str:
+def spin_plant(loop: LeanLoop, plant: PlantNode, stop: StopFlag) -> str:
     """Run `loop` until the plant is done, a stop was requested or the context ended."""
     settle_memory()
-    while not stop.requested and not plant.done and rclpy.ok():
+    while not stop() and not plant.done and rclpy.ok():
         timeout = plant.poll(time.monotonic())
         if plant.done:
             break
         loop.spin_once(timeout)
     if plant.done:
         return plant.protocol.reason
-    return f'interrupted ({stop.signal})' if stop.requested else 'context shut down'
+    return f'interrupted ({stop.signal_name})' if stop() else 'context shut down'
+
+
+def serve_plant(nodes, stop: StopFlag) -> int:
+    """Run `nodes` (the plant last) on one loop, clocked by the plant, until it is done or
+    `stop`; flush every publisher; exit status 1 when the run failed, else 0."""
+    plant = nodes[-1]
+    plant.stop(spin_plant(LeanLoop(nodes), plant, stop))
+    plant.flush()
+    for node in nodes[:-1]:
+        flush_publishers(node.publishers)
+    return 1 if plant.failed else 0
 
 
 def main(args=None):
     """Run plant_node until its duration ends or SIGINT/SIGTERM; exit 2 on a bad parameter."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    try:
-        node = PlantNode()
-    except ParameterError as exc:
-        get_logger('plant_node').fatal(str(exc))
-        rclpy.try_shutdown()
-        return 2
-    try:
-        node.stop(spin_plant(LeanLoop([node]), node, stop))
-        node.flush()
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 1 if node.failed else 0
+    return run_node('plant_node', [PlantNode], serve_plant, args)
 
 
 if __name__ == '__main__':

@@ -27,17 +27,14 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
-from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
-from halfcar_plant.lean_loop import StopRequest, serve, topic_qos
+from halfcar_plant.lean_loop import serve, topic_qos
 from halfcar_plant.lockstep import RoadAhead
-from halfcar_plant.parameters import ParameterError
+from halfcar_plant.node_main import run_node
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import stamp_ns
 
@@ -98,20 +95,7 @@ class RoadNode(Node):
 
 def main(args=None):
     """Run road_node until SIGINT/SIGTERM; exit 2 on a bad parameter."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
-    try:
-        node = RoadNode()
-    except ParameterError as exc:
-        get_logger('road_node').fatal(str(exc))
-        rclpy.try_shutdown()
-        return 2
-    try:
-        serve(node, stop)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('road_node', [RoadNode], serve, args)
 
 
 if __name__ == '__main__':

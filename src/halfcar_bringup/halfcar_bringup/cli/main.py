@@ -49,10 +49,11 @@ from typing import Any, Sequence
 
 from halfcar_controller import registry
 from halfcar_plant.parameters import PLANT_PARAMETERS, ParameterError, resolve, shown
+from halfcar_plant.stop import SignalInterrupt, StopFlag
 
 from halfcar_bringup.run import param_files as config
-from halfcar_bringup.run.outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed, SignalInterrupt,  # noqa: F401
-                      StopFlag, finish, format_metrics, print_metrics, report_stats, run_failure,
+from halfcar_bringup.run.outcome import (EXIT_BAD_INPUT, EXIT_FAILED, RunFailed,  # noqa: F401
+                      finish, format_metrics, print_metrics, report_stats, run_failure,
                       usable_jobs)
 from halfcar_bringup.run.ros_params import embedded_spec, run_parameters
 from halfcar_bringup.run.runner import bag_metrics, prepare_bag_dir, record_run, run_metadata  # noqa: F401

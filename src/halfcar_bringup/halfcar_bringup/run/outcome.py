@@ -1,7 +1,8 @@
 """How a run ended, in the terms the command line reports: failed, interrupted or done.
 
 Exit statuses (docs/cli.md): 0 done, 1 a failed run, 2 bad input, 128 + the
-signal number for a run ended by a signal (130 SIGINT, 143 SIGTERM).
+signal number for a run ended by a signal (130 SIGINT, 143 SIGTERM; the flag
+that catches the signal is `halfcar_plant.stop.StopFlag`).
 """
 
 from __future__ import annotations
@@ -9,10 +10,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import sys
 from pathlib import Path
 from typing import Any
+
+from halfcar_plant.stop import StopFlag
 
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -50,56 +52,8 @@ def json_safe(value: Any) -> Any:
     return value
 
 
-def signal_status(signum: int) -> int:
-    """Exit status of a process ended by signal `signum`, as a shell reports it."""
-    return 128 + int(signum)
-
-
 class RunFailed(Exception):
     """A run that could not finish (non-finite state, disk full): one line, exit status 1."""
-
-
-class StopFlag:
-    """Turns SIGINT/SIGTERM into a clean end of the run (the bag is closed properly).
-
-    `status` is the exit status the signal calls for (130, 143), 0 before one.
-    """
-
-    def __init__(self):
-        self.stopped = False
-        self.status = 0
-        self._old = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, frame):
-        if not self.stopped:
-            self.status = signal_status(signum)
-        self.stopped = True
-
-    def __call__(self) -> bool:
-        return self.stopped
-
-    def __exit__(self, *exc):
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
-        return False
-
-
-class SignalInterrupt(StopFlag):
-    """A `StopFlag` whose signals also raise KeyboardInterrupt in the main thread, for waits
-    that cannot poll a flag (a Dask study).
-
-    Like `StopFlag`, it installs its handlers even where the parent left SIGINT ignored (a
-    job started with ``&`` by a non-interactive shell).
-    """
-
-    def _handle(self, signum, frame):
-        super()._handle(signum, frame)
-        raise KeyboardInterrupt
 
 
 def format_metrics(metrics: dict[str, Any]) -> str:
