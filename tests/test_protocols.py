@@ -371,3 +371,55 @@ def test_realtime_counts_held_ticks_apart_from_the_plants_own_lateness():
     # tick 51 waits 2 ms for its answer, tick 52 (catching up) 0.2 ms; tick 53 starts 0.4 ms
     # after its due time: not late
     assert c['late_ticks'] == c['held_ticks'] == 2 and c['stale_commands'] == 0
+
+
+class _Protocol:
+    """What `StartGate` calls, recorded: prime(), ready() (true after `ready_after` looks)."""
+
+    def __init__(self, ready_after=0):
+        self.calls = []
+        self.looks = 0
+        self.ready_after = ready_after
+
+    def prime(self):
+        self.calls.append('prime')
+
+    def ready(self):
+        self.looks += 1
+        return self.looks > self.ready_after
+
+    def start(self, now):
+        self.calls.append(('start', now))
+
+
+@pytest.mark.parametrize('prime', [False, True])
+def test_the_start_gate_waits_for_the_graph_to_stay_connected(prime):
+    from halfcar_plant.start_gate import CHECK_PERIOD, START_SETTLE, StartGate
+    protocol = _Protocol(ready_after=3)
+    graph = {'missing': ['a controller']}
+    gate = StartGate(protocol, lambda: graph['missing'], prime=prime)
+    now = 0.0
+
+    def run_until(t_end):
+        nonlocal now
+        while now < t_end and not gate.started:
+            now += gate.poll(now)
+
+    run_until(2.0)
+    assert protocol.calls == [] and not gate.started, 'nothing while a reader is missing'
+    graph['missing'] = []
+    connected = now
+    run_until(connected + START_SETTLE / 2)
+    graph['missing'] = ['a recorder']                # a reader leaves: the settling starts over
+    run_until(connected + 2 * START_SETTLE)
+    assert protocol.calls == []
+    graph['missing'] = []
+    again = now
+    run_until(again + 10.0)
+    assert gate.started
+    if prime:                                        # prime once; start once the road is there
+        assert protocol.calls[0] == 'prime' and protocol.looks == 4
+    assert protocol.calls[-1] == ('start', gate.started_at)
+    assert len(protocol.calls) == 1 + prime
+    settle_end = again + START_SETTLE                # and no sooner than settled, and soon after
+    assert settle_end <= gate.started_at <= settle_end + (2 + 2 * prime) * CHECK_PERIOD

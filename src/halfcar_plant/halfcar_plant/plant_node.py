@@ -24,7 +24,9 @@ without rclpy's message conversion.
 
 Stepping starts when a road source and a controller are connected (and, with
 ``wait_for_recorder``, a recorder on every topic) and have stayed so for
-`START_SETTLE` s: a message published before a reader matched is lost.
+`start_gate.START_SETTLE` s: a message published before a reader matched is
+lost.  The node says what is missing (`PlantNode.missing`); `StartGate`
+decides when.
 """
 
 from __future__ import annotations
@@ -48,12 +50,9 @@ from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS
 from halfcar_plant.plant import CommandGate, Plant
 from halfcar_plant.realtime import Realtime
 from halfcar_plant.ros_parameters import SpecParameters
+from halfcar_plant.start_gate import StartGate
 from halfcar_plant.stamps import stamp_ns
 from halfcar_plant.stop import StopFlag
-
-START_SETTLE = 0.5
-"""Wall time [s] the start conditions must hold before step 0."""
-
 
 class PlantNode(Node):
     """The half-car plant: a `Lockstep` or `Realtime` protocol behind ROS topics."""
@@ -91,11 +90,8 @@ class PlantNode(Node):
         self.wire = {t: ros_wire.layout(t) for t in (
             '/clock', 'body/accel', 'body/corners', 'suspension/deflection', 'tyre/load',
             'state', 'road/profile', 'actuator/force')}
-        self.started = False
-        self.primed = False
-        self.wall_start = None
-        self._ready_since = None
-        self._checked_at = -1.0
+        self.start_gate = StartGate(self.protocol, self.missing, prime=not self.lockstep)
+        self._said_stop = False
         self._reported_at = time.monotonic()
         self.get_logger().info(
             f'{v["mode"]} at {self.rate_hz} Hz, '
@@ -164,40 +160,18 @@ class PlantNode(Node):
             self.report()
         if self.done:
             return 0.0
-        if not self.started:
-            return self._poll_start(now)
+        if not self.start_gate.started:
+            wait = self.start_gate.poll(now)
+            if self.start_gate.started:
+                self.get_logger().info('road and controller connected: stepping')
+            return wait
         if self.lockstep:
             self.protocol.poll(now)
             return 0.1
         return max(0.0, self.protocol.poll(now) - time.monotonic())
 
-    def _poll_start(self, now: float) -> float:
-        if self.primed:                      # realtime: the road ahead of t_0 is coming
-            if self.protocol.ready():
-                self._begin(now)
-            return 0.001
-        if now - self._checked_at < 0.01:
-            return 0.01
-        self._checked_at = now
-        if self._missing():
-            self._ready_since = None
-        elif self._ready_since is None:
-            self._ready_since = now
-        elif now - self._ready_since >= START_SETTLE:
-            if self.lockstep:
-                self._begin(now)
-            else:
-                self.primed = True
-                self.protocol.prime()
-        return 0.01
-
-    def _begin(self, now: float) -> None:
-        self.started = True
-        self.wall_start = now
-        self.get_logger().info('road and controller connected: stepping')
-        self.protocol.start(now)
-
-    def _missing(self) -> list[str]:
+    def missing(self) -> list[str]:
+        """What the start gate still waits for, in words (empty: every reader is there)."""
         missing = []
         if self.count_publishers('road/profile') < 1:
             missing.append('a road/profile publisher (road_node, or ros2 bag play)')
@@ -220,8 +194,8 @@ class PlantNode(Node):
 
     def report(self) -> None:
         """Progress and counters (every report_period of wall time)."""
-        if not self.started:
-            missing = self._missing()
+        if not self.start_gate.started:
+            missing = self.missing()
             if missing:
                 self.get_logger().info('waiting for ' + '; '.join(missing))
         elif not self.done:
@@ -236,7 +210,8 @@ class PlantNode(Node):
 
     def summary(self) -> str:
         """One line: where the run is and what went wrong so far."""
-        wall = 0.0 if self.wall_start is None else time.monotonic() - self.wall_start
+        start = self.start_gate.started_at
+        wall = 0.0 if start is None else time.monotonic() - start
         rate = self.plant.k / wall if wall > 0 else 0.0
         bad = ', '.join(f'{k.replace("_", " ")} {n}' for k, n in self.counts().items() if n)
         return (f't = {self.plant.t:.3f} s, {self.plant.k} steps ({rate:.0f} steps/s wall)'
@@ -247,7 +222,7 @@ class PlantNode(Node):
         """Stop stepping (at a step boundary) and say why, once."""
         if not self.done:
             self.protocol.stop(reason)
-        if not getattr(self, '_said_stop', False):
+        if not self._said_stop:
             self._said_stop = True
             self.get_logger().info(f'stopped ({self.protocol.reason}): {self.summary()}')
             if not self.lockstep and self.protocol.lateness:
