@@ -61,12 +61,14 @@ def _node_python():
     """The python3 first on PATH when it has numba and rclpy, else None (as run_graph.sh does).
 
     A node executable's #! names the interpreter colcon ran under; on these machines that is
-    the shared Jazzy's venv, without numba (the kernels would run as plain Python).
+    the shared Jazzy's venv, without numba (the kernels would run as plain Python).  numba is
+    looked up, not imported (its import takes seconds on a busy machine); rclpy is imported.
     """
     exe = shutil.which('python3')
     if exe is None:
         return None
-    ok = subprocess.run([exe, '-c', 'import numba, rclpy'], capture_output=True).returncode == 0
+    probe = 'import importlib.util, sys, rclpy; sys.exit(importlib.util.find_spec("numba") is None)'
+    ok = subprocess.run([exe, '-c', probe], capture_output=True).returncode == 0
     return exe if ok else None
 
 

@@ -20,6 +20,8 @@ NAMESPACE=/halfcar
 QUEUE_DEPTH=2000   # halfcar_plant.qos.QUEUE_DEPTH (tests check it)
 # The seven recorded topics: halfcar_bringup.composed.RECORDED_TOPICS (tests check it).
 TOPICS=(road/profile body/accel body/corners suspension/deflection tyre/load state actuator/force)
+# Can this python3 run the nodes? The launch file asks the same (halfcar.launch.py, _node_python).
+NODE_PYTHON_PROBE='import importlib.util, sys, rclpy; sys.exit(importlib.util.find_spec("numba") is None)'
 
 usage() {
     echo "usage: run_graph.sh --controller {passive,pid,ipid,mfaflc} --road {bump,sine,random}" \
@@ -92,9 +94,10 @@ if grep -q '^ *mode: realtime' "$params_file"; then
 fi
 # A node executable's #! names the interpreter colcon ran under (on these machines the shared Jazzy's
 # venv, which has no numba: the kernels would run as plain Python, ~100x slower). The nodes run on
-# the python3 first on PATH instead when it has numba and rclpy (the README's .venv-ros).
+# the python3 first on PATH instead when it has numba and rclpy (the README's .venv-ros). numba is
+# looked up, not imported: its import takes seconds on a busy machine, before the traps below.
 node_python=()
-if python3 -c 'import numba, rclpy' >/dev/null 2>&1; then
+if python3 -c "$NODE_PYTHON_PROBE" >/dev/null 2>&1; then
     node_python=(--prefix "$(command -v python3)")
 fi
 # The recorder's readers get the graph's QoS (halfcar_plant.qos: reliable, keep-last QUEUE_DEPTH),
