@@ -423,3 +423,44 @@ def test_the_start_gate_waits_for_the_graph_to_stay_connected(prime):
     assert len(protocol.calls) == 1 + prime
     settle_end = again + START_SETTLE                # and no sooner than settled, and soon after
     assert settle_end <= gate.started_at <= settle_end + (2 + 2 * prime) * CHECK_PERIOD
+
+
+def test_the_controller_pairs_its_inputs_by_stamp_once_each():
+    from halfcar_controller.pairing import InputPairing
+    pairs = InputPairing()       # keeps a reader queue's worth: nothing dropped here
+    rng = random.Random(5)
+    queues = {side: deque(step_ns(k, 1000) for k in range(50)) for side in 'cd'}
+    arrivals = []                # each topic in order, the two interleaved at random
+    while any(queues.values()):
+        side = rng.choice([s for s in 'cd' if queues[s]])
+        arrivals.append((side, queues[side].popleft()))
+    answered = []
+    for side, ns in arrivals:
+        put = pairs.put_corners if side == 'c' else pairs.put_deflection
+        pair = put(ns, (side, ns))
+        if pair is not None:
+            assert pair == (('c', ns), ('d', ns))
+            answered.append(ns)
+    assert answered == [step_ns(k, 1000) for k in range(50)], 'every stamp answered once'
+    assert not pairs.corners and not pairs.deflection
+    last = answered[-1]
+    assert pairs.last_ns == last
+    assert pairs.put_corners(last, ('c', last)) is None and pairs.repeated == 1
+    nxt = last + 1_000_000
+    pairs.put_deflection(nxt, ('d', nxt))
+    assert pairs.put_deflection(nxt, ('d', nxt)) is None and pairs.repeated == 2
+    assert pairs.put_corners(nxt, ('c', nxt)) == (('c', nxt), ('d', nxt))
+    assert pairs.older(0) and not pairs.older(nxt)
+    pairs.reset()
+    assert not pairs.older(0) and pairs.put_corners(0, 'c') is None
+    assert pairs.put_deflection(0, 'd') == ('c', 'd')
+
+
+def test_the_controller_keeps_at_most_keep_unpaired_samples():
+    from halfcar_controller.pairing import InputPairing
+    pairs = InputPairing(keep=4)
+    for k in range(10):
+        assert pairs.put_corners(step_ns(k, 1000), k) is None
+    assert sorted(pairs.corners) == [step_ns(k, 1000) for k in range(6, 10)]   # the newest 4
+    assert pairs.put_deflection(step_ns(9, 1000), 'd9') == (9, 'd9')
+    assert not pairs.corners and not pairs.deflection

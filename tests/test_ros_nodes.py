@@ -220,10 +220,10 @@ def test_messages_in_another_layout_take_the_full_deserialiser(ros):
         corners = JointState(position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])
         corners.header.frame_id = 'body'
         ctrl.corners_callback(serialize_message(corners))
-        assert 0 in ctrl.corners and ctrl.rejected == 0
+        assert 0 in ctrl.pairs.corners and ctrl.rejected == 0
         bad = ros_wire.layout('suspension/deflection').encode(0, [0.0, math.nan, 0.0, 0.0])
         ctrl.deflection_callback(bad)
-        assert ctrl.rejected == 1 and 0 not in ctrl.deflection
+        assert ctrl.rejected == 1 and 0 not in ctrl.pairs.deflection
     finally:
         plant.destroy_node()
         ctrl.destroy_node()

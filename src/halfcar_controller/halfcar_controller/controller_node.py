@@ -19,12 +19,13 @@ class with another registry name, so they share topics and behaviour and any
 one can replace another while road and plant keep running:
 
 * subscribes ``body/corners`` and ``suspension/deflection``, pairs them by
-  exact header.stamp, builds a `Measurement` ([front, rear] float64 arrays);
+  exact header.stamp (`pairing.InputPairing`, ROS-free), builds a
+  `Measurement` ([front, rear] float64 arrays);
 * ``u = core.update(t, meas, sample_time)`` with t = k * sample_time on the
   plant's grid, bit for bit the embedded graph's t;
 * publishes ``actuator/force`` (effort = u, already saturated by the core),
   header.stamp = the stamp it answers, once per stamp (a repeated sample is
-  counted in `repeated`, never answered twice);
+  counted in `InputPairing.repeated`, never answered twice);
 * rejects and counts a non-finite or malformed input, and never publishes a
   non-finite force.
 
@@ -50,18 +51,13 @@ from halfcar_plant import ros_wire
 from halfcar_plant.lean_loop import serve, topic_qos
 from halfcar_plant.node_main import run_node
 from halfcar_plant.plant import ns_step, step_ns
-from halfcar_plant.qos import QUEUE_DEPTH
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.rundata import Measurement
 from halfcar_plant.stamps import finite_pair, pair_names_ok, stamp_ns
 
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
-
-_BUFFERED = QUEUE_DEPTH
-"""Unpaired samples kept per input topic: as many as a reader queue holds (the loop takes
-every ready ``body/corners`` sample before the ``suspension/deflection`` ones)."""
-
+from halfcar_controller.pairing import InputPairing
 
 class ControllerNode(Node):
     """Serve the controller `controller` of the registry on the graph's topics.
@@ -93,11 +89,8 @@ class ControllerNode(Node):
         self.wire_corners = ros_wire.layout('body/corners')
         self.wire_deflection = ros_wire.layout('suspension/deflection')
         self.wire_force = ros_wire.layout('actuator/force')
-        self.corners: dict[int, tuple] = {}
-        self.deflection: dict[int, tuple] = {}
-        self.last_ns = None
+        self.pairs = InputPairing()
         self.rejected = 0
-        self.repeated = 0
         self.bad_outputs = 0
         self.get_logger().info(f'{controller} controller, sample time {self.dt:g} s')
 
@@ -133,14 +126,14 @@ class ControllerNode(Node):
                     and finite_pair(msg.effort) and pair_names_ok(msg.name)):
                 self.rejected += 1
                 return
-            self._take(self.corners, stamp_ns(msg.header.stamp),
+            self._take(self.pairs.put_corners, stamp_ns(msg.header.stamp),
                        (msg.position, msg.velocity, msg.effort))
             return
         ns, v = got
         if not all(map(math.isfinite, v)):
             self.rejected += 1
             return
-        self._take(self.corners, ns, (v[0:2], v[2:4], v[4:6]))
+        self._take(self.pairs.put_corners, ns, (v[0:2], v[2:4], v[4:6]))
 
     def deflection_callback(self, data: bytes) -> None:
         """Buffer a suspension/deflection sample and answer when its corners sample is there."""
@@ -151,49 +144,34 @@ class ControllerNode(Node):
                     and pair_names_ok(msg.name)):
                 self.rejected += 1
                 return
-            self._take(self.deflection, stamp_ns(msg.header.stamp),
+            self._take(self.pairs.put_deflection, stamp_ns(msg.header.stamp),
                        (msg.position, msg.velocity, ()))
             return
         ns, v = got
         if not all(map(math.isfinite, v)):
             self.rejected += 1
             return
-        self._take(self.deflection, ns, (v[0:2], v[2:4], ()))
+        self._take(self.pairs.put_deflection, ns, (v[0:2], v[2:4], ()))
 
-    def _take(self, buf: dict, ns: int, arrays: tuple) -> None:
-        if self.last_ns is not None and ns < self.last_ns:
+    def _take(self, put, ns: int, sample: tuple) -> None:
+        if self.pairs.older(ns):
             # Time went backwards: the plant was restarted.  Start from scratch.
             self.get_logger().warning(f'sample at {ns * 1e-9:.3f} s is older than the last '
-                                      f'one ({self.last_ns * 1e-9:.3f} s): plant restarted? '
-                                      'controller reset')
+                                      f'one ({self.pairs.last_ns * 1e-9:.3f} s): plant '
+                                      'restarted? controller reset')
             self.core.reset()
-            self.corners.clear()
-            self.deflection.clear()
-            self.last_ns = None
-        if (self.last_ns is not None and ns == self.last_ns) or ns in buf:
-            self.repeated += 1
-            return
-        buf[ns] = arrays
-        self._answer(ns)
+            self.pairs.reset()
+        pair = put(ns, sample)
+        if pair is not None:
+            self._answer(ns, *pair)
 
-    def _answer(self, ns: int) -> None:
-        c = self.corners.get(ns)
-        d = self.deflection.get(ns)
-        if c is None or d is None:
-            for buf in (self.corners, self.deflection):
-                if len(buf) > _BUFFERED:
-                    del buf[min(buf)]
-            return
-        for buf in (self.corners, self.deflection):
-            for old in [k for k in buf if k <= ns]:
-                del buf[old]
+    def _answer(self, ns: int, c: tuple, d: tuple) -> None:
         meas = Measurement(np.array(c[0], dtype=float), np.array(c[1], dtype=float),
                            np.array(c[2], dtype=float), np.array(d[0], dtype=float),
                            np.array(d[1], dtype=float))
         k = ns_step(ns, self.rate_hz)
         t = k * self.dt if step_ns(k, self.rate_hz) == ns else ns * 1e-9
         u = np.asarray(self.core.update(t, meas, self.dt), dtype=float)
-        self.last_ns = ns
         if u.shape != (2,) or not (math.isfinite(u[0]) and math.isfinite(u[1])):
             self.bad_outputs += 1
             if self.bad_outputs == 1:
