@@ -17,11 +17,13 @@ import numpy as np
 import pytest
 
 from halfcar_bringup.run.spec import RunSpec, build, simulate
+from halfcar_controller.pairing import InputPairing
 from halfcar_plant.rundata import Measurement
 from halfcar_plant.lockstep import (CLOCK_EVERY, ROAD_AHEAD_STEPS, Lockstep, RoadAhead,
                                     RoadBuffer)
 from halfcar_plant.plant import CommandGate, ns_step, step_ns
 from halfcar_plant.realtime import Realtime
+from halfcar_plant.start_gate import CHECK_PERIOD, START_SETTLE, StartGate
 
 TOPICS = ('clock', 'road', 'outputs', 'command')
 
@@ -394,7 +396,6 @@ class _Protocol:
 
 @pytest.mark.parametrize('prime', [False, True])
 def test_the_start_gate_waits_for_the_graph_to_stay_connected(prime):
-    from halfcar_plant.start_gate import CHECK_PERIOD, START_SETTLE, StartGate
     protocol = _Protocol(ready_after=3)
     graph = {'missing': ['a controller']}
     gate = StartGate(protocol, lambda: graph['missing'], prime=prime)
@@ -426,7 +427,6 @@ def test_the_start_gate_waits_for_the_graph_to_stay_connected(prime):
 
 
 def test_the_controller_pairs_its_inputs_by_stamp_once_each():
-    from halfcar_controller.pairing import InputPairing
     pairs = InputPairing()       # keeps a reader queue's worth: nothing dropped here
     rng = random.Random(5)
     queues = {side: deque(step_ns(k, 1000) for k in range(50)) for side in 'cd'}
@@ -457,7 +457,6 @@ def test_the_controller_pairs_its_inputs_by_stamp_once_each():
 
 
 def test_the_controller_keeps_at_most_keep_unpaired_samples():
-    from halfcar_controller.pairing import InputPairing
     pairs = InputPairing(keep=4)
     for k in range(10):
         assert pairs.put_corners(step_ns(k, 1000), k) is None
