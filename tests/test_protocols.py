@@ -18,11 +18,13 @@ import pytest
 
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec
+from halfcar_controller.pairing import InputPairing
 from halfcar_plant.rundata import Measurement
 from halfcar_plant.lockstep import (CLOCK_EVERY, ROAD_AHEAD_STEPS, Lockstep, RoadAhead,
                                     RoadBuffer)
 from halfcar_plant.plant import CommandGate, ns_step, step_ns
 from halfcar_plant.realtime import Realtime
+from halfcar_plant.start_gate import CHECK_PERIOD, START_SETTLE, StartGate
 
 TOPICS = ('clock', 'road', 'outputs', 'command')
 
@@ -375,3 +377,93 @@ def test_realtime_counts_held_ticks_apart_from_the_plants_own_lateness():
     # tick 51 waits 2 ms for its answer, tick 52 (catching up) 0.2 ms; tick 53 starts 0.4 ms
     # after its due time: not late
     assert c['late_ticks'] == c['held_ticks'] == 2 and c['stale_commands'] == 0
+
+
+class _Protocol:
+    """What `StartGate` calls, recorded: prime(), ready() (true after `ready_after` looks)."""
+
+    def __init__(self, ready_after=0):
+        self.calls = []
+        self.looks = 0
+        self.ready_after = ready_after
+
+    def prime(self):
+        self.calls.append('prime')
+
+    def ready(self):
+        self.looks += 1
+        return self.looks > self.ready_after
+
+    def start(self, now):
+        self.calls.append(('start', now))
+
+
+@pytest.mark.parametrize('prime', [False, True])
+def test_the_start_gate_waits_for_the_graph_to_stay_connected(prime):
+    protocol = _Protocol(ready_after=3)
+    graph = {'missing': ['a controller']}
+    gate = StartGate(protocol, lambda: graph['missing'], prime=prime)
+    now = 0.0
+
+    def run_until(t_end):
+        nonlocal now
+        while now < t_end and not gate.started:
+            now += gate.poll(now)
+
+    run_until(2.0)
+    assert protocol.calls == [] and not gate.started, 'nothing while a reader is missing'
+    graph['missing'] = []
+    connected = now
+    run_until(connected + START_SETTLE / 2)
+    graph['missing'] = ['a recorder']                # a reader leaves: the settling starts over
+    run_until(connected + 2 * START_SETTLE)
+    assert protocol.calls == []
+    graph['missing'] = []
+    again = now
+    run_until(again + 10.0)
+    assert gate.started
+    if prime:                                        # prime once; start once the road is there
+        assert protocol.calls[0] == 'prime' and protocol.looks == 4
+    assert protocol.calls[-1] == ('start', gate.started_at)
+    assert len(protocol.calls) == 1 + prime
+    settle_end = again + START_SETTLE                # and no sooner than settled, and soon after
+    assert settle_end <= gate.started_at <= settle_end + (2 + 2 * prime) * CHECK_PERIOD
+
+
+def test_the_controller_pairs_its_inputs_by_stamp_once_each():
+    pairs = InputPairing()       # keeps a reader queue's worth: nothing dropped here
+    rng = random.Random(5)
+    queues = {side: deque(step_ns(k, 1000) for k in range(50)) for side in 'cd'}
+    arrivals = []                # each topic in order, the two interleaved at random
+    while any(queues.values()):
+        side = rng.choice([s for s in 'cd' if queues[s]])
+        arrivals.append((side, queues[side].popleft()))
+    answered = []
+    for side, ns in arrivals:
+        put = pairs.put_corners if side == 'c' else pairs.put_deflection
+        pair = put(ns, (side, ns))
+        if pair is not None:
+            assert pair == (('c', ns), ('d', ns))
+            answered.append(ns)
+    assert answered == [step_ns(k, 1000) for k in range(50)], 'every stamp answered once'
+    assert not pairs.corners and not pairs.deflection
+    last = answered[-1]
+    assert pairs.last_ns == last
+    assert pairs.put_corners(last, ('c', last)) is None and pairs.repeated == 1
+    nxt = last + 1_000_000
+    pairs.put_deflection(nxt, ('d', nxt))
+    assert pairs.put_deflection(nxt, ('d', nxt)) is None and pairs.repeated == 2
+    assert pairs.put_corners(nxt, ('c', nxt)) == (('c', nxt), ('d', nxt))
+    assert pairs.older(0) and not pairs.older(nxt)
+    pairs.reset()
+    assert not pairs.older(0) and pairs.put_corners(0, 'c') is None
+    assert pairs.put_deflection(0, 'd') == ('c', 'd')
+
+
+def test_the_controller_keeps_at_most_keep_unpaired_samples():
+    pairs = InputPairing(keep=4)
+    for k in range(10):
+        assert pairs.put_corners(step_ns(k, 1000), k) is None
+    assert sorted(pairs.corners) == [step_ns(k, 1000) for k in range(6, 10)]   # the newest 4
+    assert pairs.put_deflection(step_ns(9, 1000), 'd9') == (9, 'd9')
+    assert not pairs.corners and not pairs.deflection

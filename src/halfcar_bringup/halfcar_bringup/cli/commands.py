@@ -19,6 +19,7 @@ from typing import Any, Sequence
 from halfcar_bags.recover import recover
 from halfcar_bags.target import check_target
 from halfcar_controller import registry
+from halfcar_plant.stop import SignalInterrupt, StopFlag
 
 
 from halfcar_bringup.metrics.bag import bag_metrics
@@ -26,8 +27,8 @@ from halfcar_bringup.report.html import sweep_report
 from halfcar_bringup.report.live import LiveView
 from halfcar_bringup.report.sweep_figures import FigureProcess, read_results, summary_markdown
 from halfcar_bringup.run import param_files
-from halfcar_bringup.run.outcome import (RunFailed, SignalInterrupt, StopFlag, finish,
-                                         print_metrics, report_stats, run_failure, usable_jobs)
+from halfcar_bringup.run.outcome import (RunFailed, finish, print_metrics, report_stats,
+                                         run_failure, usable_jobs)
 from halfcar_bringup.run.presets import PRESETS
 from halfcar_bringup.run.progress import Counter
 from halfcar_bringup.run.runner import Sinks, run
