@@ -127,6 +127,10 @@ class RunSpec:
                     node=node)
         given = {node: overrides_for(node, *sources, accepted=[s.name for s in specs])
                  for node, specs in tables.items()}
+        node_only = {s.name: s for s in PLANT_NODE_PARAMETERS}
+        for name in ('duration', 'wait_for_recorder'):   # given, then set by the run itself
+            if name in given['plant_node']:
+                node_only[name].validate(given['plant_node'][name], 'plant_node')
         if duration is None:
             duration = given['plant_node'].get('duration')
         given['plant_node'] = {**given['plant_node'], 'wait_for_recorder': record,
