@@ -3,7 +3,7 @@
 #   ./dev.sh demo    the embedded graph comparing the controllers: bags, figures, metrics table
 #   ./dev.sh test    the whole test suite (what CI runs)
 #   ./dev.sh bench   the benchmarks in benchmarks/
-#   ./dev.sh reference   regenerate the reference bags of tests/test_reference_bags.py
+#   ./dev.sh reference   regenerate the reference bags (halfcar regress --update bags/reference)
 #   ./dev.sh shell   a shell with the environment active
 # HALFCAR_VENV (default .venv), PYTHON (default python3) and HALFCAR_CONSTRAINTS (a pip constraints
 # file, e.g. .ci/numpy-1.26.txt) choose the environment; CI uses them for its second leg.
@@ -66,9 +66,7 @@ case "$job" in
     demo)  setup; exec "$venv/bin/halfcar" compare --out bags --force "$@" ;;  # its own bags, anew
     test)  setup; exec "$venv/bin/python" -m pytest "$@" ;;
     bench) setup; for b in benchmarks/bench_*.py; do "$venv/bin/python" "$b" "$@"; done ;;
-    reference) setup
-           case "$venv" in /*) bin=$venv/bin ;; *) bin=$PWD/$venv/bin ;; esac
-           HALFCAR="$bin/halfcar" exec bags/reference/make.sh ;;
+    reference) setup; exec "$venv/bin/halfcar" regress --update bags/reference "$@" ;;
     shell) setup; exec bash --rcfile <(echo "source $venv/bin/activate") ;;
     *) echo "usage: ./dev.sh {demo|test|bench|reference|shell} [args...]" >&2; exit 2 ;;
 esac

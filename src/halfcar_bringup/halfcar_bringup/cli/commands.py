@@ -8,8 +8,11 @@ them to `run.runner.run` or a study, and prints what came back.
 from __future__ import annotations
 
 import contextlib
+import datetime
+import json
 import os
 import shlex
+import socket
 import sys
 import tempfile
 import time
@@ -26,15 +29,16 @@ from halfcar_bringup.report.html import sweep_report
 from halfcar_bringup.report.live import LiveView
 from halfcar_bringup.report.sweep_figures import FigureProcess, read_results, summary_markdown
 from halfcar_bringup.run import param_files
-from halfcar_bringup.run.outcome import (RunFailed, SignalInterrupt, StopFlag, finish,
-                                         print_metrics, report_stats, run_failure, usable_jobs)
+from halfcar_bringup.run.outcome import (EXIT_FAILED, RunFailed, SignalInterrupt, StopFlag,
+                                         finish, json_safe, print_metrics, report_stats,
+                                         run_failure, usable_jobs)
 from halfcar_bringup.run.presets import PRESETS
 from halfcar_bringup.run.progress import Counter
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec
-from halfcar_bringup.studies import sweep
+from halfcar_bringup.studies import regress, sweep
 from halfcar_bringup.studies.compare import StudyFailed, StudyStopped, bag_of, run_comparison
-from halfcar_bringup.studies.replay import replay_open_loop
+from halfcar_bringup.studies.replay import Tolerance, replay_open_loop
 
 
 class CliError(Exception):
@@ -87,6 +91,14 @@ def live_view(args, stop):
     return LiveView(args.live, rate=1.0 if args.rate is None else args.rate, should_stop=stop)
 
 
+def tolerance_of(args) -> Tolerance:
+    """The `Tolerance` of ``--tolerance`` and ``--rms-tolerance`` (one line if out of range)."""
+    try:
+        return Tolerance(args.tolerance, args.rms_tolerance)
+    except ValueError as err:
+        raise CliError(str(err)) from None
+
+
 def command_line() -> str:
     """This invocation as a shell command line."""
     return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
@@ -132,12 +144,18 @@ def cmd_replay(args) -> int:
     if not bag.exists():
         raise CliError(f'{bag}: no such bag')
     registry.get(args.controller)
-    if not (0.0 <= args.tolerance < float('inf')):
-        raise CliError(f'--tolerance {args.tolerance!r} is not allowed: expected a finite '
-                       'number of newtons >= 0')
+    tolerance = tolerance_of(args)
+    if args.rms_tolerance is not None and not args.open_loop:
+        raise CliError('--rms-tolerance judges an open-loop replay: give --open-loop too')
     spec = RunSpec.from_bag(bag, args.controller, node_sources(args))
     if args.open_loop:
-        print_metrics(replay_open_loop(spec, tolerance=args.tolerance), args.json)
+        report = replay_open_loop(spec, tolerance)
+        print_metrics(report, args.json)
+        beyond = tolerance.beyond(report)
+        if beyond:
+            print(f'halfcar: {bag}: {args.controller} is beyond tolerance: {beyond}',
+                  file=sys.stderr)
+            return EXIT_FAILED
         return 0
     out_dir = Path(args.out)
     ensure_out_dir(out_dir)
@@ -147,6 +165,60 @@ def cmd_replay(args) -> int:
         result = run(spec, Sinks(bag=out, force=args.force, live=live,
                                  progress=not args.quiet), stop)
     return _report(result, out.name, stop, args.json, spec.recorded.rejected, bag)
+
+
+def cmd_regress(args) -> int:
+    root = Path(args.dir)
+    if not root.is_dir():
+        raise CliError(f'{root}: no such folder of bags')
+    tolerance = tolerance_of(args)
+    sources = node_sources(args)
+    RunSpec.from_sources(args.controller or 'passive', 'sine', None, sources)  # refuse now
+    if args.update:
+        for flag, given in (('--controller', args.controller), ('--junit', args.junit),
+                            ('--json', args.json),
+                            ('--rms-tolerance', args.rms_tolerance is not None)):
+            if given:
+                raise CliError(f'{flag} is not allowed with --update: it regenerates each bag '
+                               'with the controller the bag names')
+        return _update(root, sources)
+    junit = Path(args.junit) if args.junit else None
+    if junit is not None and junit.is_dir():
+        raise CliError(f'--junit {junit}: is a folder: expected a file to write')
+    start = time.monotonic()
+    stamp = datetime.datetime.now(datetime.timezone.utc).isoformat()
+
+    def say(check):
+        if check.reason:
+            print(f'halfcar: regress: {check.name}: {check.verdict}: {check.reason}',
+                  file=sys.stderr)
+
+    checks = regress.regress(root, args.controller, sources, tolerance, on_check=say)
+    wall = time.monotonic() - start
+    if args.json:
+        print(json.dumps(json_safe(regress.as_json(checks)), indent=2, allow_nan=False))
+    else:
+        print(regress.table(checks))
+        print(regress.summary(checks, wall) + f'; tolerance {tolerance.text()}')
+    if junit is not None:
+        junit.parent.mkdir(parents=True, exist_ok=True)
+        junit.write_text(regress.junit_xml(checks, root.name or str(root), wall, stamp,
+                                           socket.gethostname(), tolerance), encoding='utf-8')
+    return EXIT_FAILED if any(c.reason for c in checks) else 0
+
+
+def _update(root: Path, sources) -> int:
+    start = time.monotonic()
+
+    def say(u):
+        print(f'{u.name}: {u.outcome}', flush=True)
+
+    done = regress.update(root, sources, on_update=say)
+    replaced = [u for u in done if u.replaced]
+    changed = sum(u.changed for u in replaced)
+    print(f'{len(replaced)} of {len(done)} bags regenerated, {changed} changed on disk '
+          f'({time.monotonic() - start:.1f} s); review with git diff --stat {root}, then commit')
+    return 0 if len(replaced) == len(done) else EXIT_FAILED
 
 
 def cmd_metrics(args) -> int:

@@ -48,13 +48,16 @@ from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError
 
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
-                                          cmd_replay, cmd_run, cmd_sweep)
+                                          cmd_regress, cmd_replay, cmd_run, cmd_sweep)
 from halfcar_bringup.report.live import DEFAULT_PORT
 from halfcar_bringup.run import param_files
 from halfcar_bringup.run.outcome import EXIT_BAD_INPUT, EXIT_FAILED, RunFailed
 from halfcar_bringup.run.presets import PRESETS
 
 DEFAULT_OUT = 'bags'
+REGRESS_TOLERANCE = 1e-6
+"""regress's default tolerance [N]: far above the rounding a numpy, BLAS or CPU change brings
+(1e-11 N), far below what a 1 % change of a gain does (> 1e-3 N; docs/cli.md)."""
 
 
 class Parser(argparse.ArgumentParser):
@@ -114,6 +117,15 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument('--set', action='append', metavar='NODE.PARAM=VALUE',
                        help='override one parameter, e.g. plant_node.sprung_mass=550; repeatable')
 
+    def add_tolerance(q, where='', default=0.0):
+        q.add_argument('--tolerance', type=float, default=default, metavar='N',
+                       help=f'{where}force difference [N] of one step and wheel beyond which '
+                            f'the replay fails, exit status 1 (default {default:g}'
+                            + (': any difference)' if default == 0 else ')'))
+        q.add_argument('--rms-tolerance', type=float, metavar='N',
+                       help=f'{where}also fail when a wheel\'s RMS force difference over the '
+                            'run is beyond N [N] (default: not checked)')
+
     q = sub.add_parser('run', help='run the embedded graph once and record a bag')
     q.add_argument('--controller', required=True, choices=controllers)
     q.add_argument('--road', required=True, choices=roads)
@@ -144,9 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--controller', required=True, choices=controllers)
     q.add_argument('--open-loop', action='store_true',
                    help="feed the bag's body/corners to the controller and compare its forces")
-    q.add_argument('--tolerance', type=float, default=0.0, metavar='N',
-                   help='--open-loop: force difference [N] above which a step differs '
-                   '(default 0: any difference)')
+    add_tolerance(q, '--open-loop: ')
     q.add_argument('--json', action='store_true', help='print the report or metrics as JSON')
     q.add_argument('--out', default=DEFAULT_OUT)
     q.add_argument('--force', action='store_true', help='replace an existing bag')
@@ -154,6 +164,21 @@ def build_parser() -> argparse.ArgumentParser:
     add_live(q)
     add_params(q)
     q.set_defaults(func=cmd_replay)
+
+    q = sub.add_parser('regress', help='every bag under DIR replayed open loop: a CI gate '
+                       '(exit 1 when a bag is beyond tolerance)')
+    q.add_argument('dir', metavar='DIR', help='folder of bags (searched recursively)')
+    q.add_argument('--controller', choices=controllers,
+                   help='replay every bag with this controller (default: the one each bag '
+                        'names; required for bags of ros2 bag record)')
+    add_tolerance(q, default=REGRESS_TOLERANCE)
+    q.add_argument('--junit', metavar='FILE', help='also write the results as JUnit XML')
+    q.add_argument('--json', action='store_true', help='print the results as JSON')
+    q.add_argument('--update', action='store_true',
+                   help='regenerate the bags of halfcar run under DIR with today\'s '
+                        'controllers, saying what changed')
+    add_params(q)
+    q.set_defaults(func=cmd_regress)
 
     q = sub.add_parser('sweep', help='a robustness study over a parameter grid, on Dask')
     q.add_argument('--controllers', nargs='+', required=True, metavar='CONTROLLER',
@@ -248,7 +273,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = old_show
 
 
-QUICK_EXIT_COMMANDS = ('run', 'metrics', 'replay', 'recover')
+QUICK_EXIT_COMMANDS = ('run', 'metrics', 'replay', 'recover', 'regress')
 """Commands after which the console script leaves by ``os._exit`` (`entry`)."""
 
 
