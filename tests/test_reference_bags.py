@@ -4,8 +4,9 @@ bags/reference/ holds 3 roads x 4 controllers, 0.5 s each, made by
 bags/reference/make.sh with the default gains.  Replaying a bag's plant
 samples through today's controller must give the bag's forces; a change of
 any active gain by 1 % fails here, naming the first step and the size of the
-difference.  When a controller changes on purpose, run bags/reference/make.sh
-(or ./dev.sh reference) and commit the new bags with the change.
+difference (and exits 1).  When a controller changes on purpose, run
+``halfcar regress --update bags/reference`` (or ./dev.sh reference) and commit
+the new bags with the change.
 """
 
 import io
@@ -34,9 +35,9 @@ def difference(bag: Path, controller: str, sets=()) -> str | None:
     out, err = io.StringIO(), io.StringIO()
     with redirect_stdout(out), redirect_stderr(err):
         status = cli.main(argv)
-    assert status == 0, err.getvalue()
     report = json.loads(out.getvalue())
     k = report['first_differing_step']
+    assert status == (0 if k is None else 1), err.getvalue()   # the exit status is the verdict
     if k is None:
         return None
     largest = max(report['max_abs_force_difference_front_N'],
@@ -44,7 +45,7 @@ def difference(bag: Path, controller: str, sets=()) -> str | None:
     return (f'{bag.name}: {controller} differs from the reference from step {k} '
             f'(t = {k * 1e-3:.3f} s), by {report["first_difference_N"]:+.6g} N on the '
             f'{report["first_difference_wheel"]} wheel (largest difference {largest:.6g} N); '
-            'if the change is meant, regenerate with bags/reference/make.sh')
+            'if the change is meant, regenerate with halfcar regress --update bags/reference')
 
 
 def test_the_reference_bags_are_all_there_and_small():

@@ -87,6 +87,18 @@ def positive_float(text: str) -> float:
     return value
 
 
+def newtons(text: str) -> float:
+    """A finite force >= 0 [N] (argparse type), else one line naming the allowed range."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float('nan')
+    if not 0.0 <= value < float('inf'):
+        raise argparse.ArgumentTypeError(f'{text!r} is not allowed: expected a finite number '
+                                         'of newtons >= 0')
+    return value
+
+
 def port_number(text: str) -> int:
     """A TCP port 0 to 65535 (argparse type); 0 picks a free one."""
     if not text.isdigit() or not 0 <= int(text) <= 65535:
@@ -118,11 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help='override one parameter, e.g. plant_node.sprung_mass=550; repeatable')
 
     def add_tolerance(q, where='', default=0.0):
-        q.add_argument('--tolerance', type=float, default=default, metavar='N',
+        q.add_argument('--tolerance', type=newtons, default=default, metavar='N',
                        help=f'{where}force difference [N] of one step and wheel beyond which '
                             f'the replay fails, exit status 1 (default {default:g}'
                             + (': any difference)' if default == 0 else ')'))
-        q.add_argument('--rms-tolerance', type=float, metavar='N',
+        q.add_argument('--rms-tolerance', type=newtons, metavar='N',
                        help=f'{where}also fail when a wheel\'s RMS force difference over the '
                             'run is beyond N [N] (default: not checked)')
 

@@ -137,8 +137,8 @@ def check_bag(bag: Path, name: str, controller: str | None, sources: Sources,
             kind = '' if isinstance(err, (ValueError, OSError)) else f'{type(err).__name__}: '
             error = f'{kind}{_one_line(err)}'
     damage, notes = _read_problems(caught)
-    if error is None and damage is not None:
-        error, report = f'damaged: {damage}', None
+    if damage is not None:   # what reading the bag found wrong: the reason, or its cause
+        error, report = (f'{error} ({damage})' if error else damage), None
     if error is None:
         beyond = tolerance.beyond(report)
     return BagCheck(name, Path(bag), chosen, report, beyond, error, notes,
