@@ -57,7 +57,7 @@ from halfcar_bringup.run.presets import PRESETS
 DEFAULT_OUT = 'bags'
 REGRESS_TOLERANCE = 1e-6
 """regress's default tolerance [N]: far above the rounding a numpy, BLAS or CPU change brings
-(1e-11 N), far below what a 1 % change of a gain does (> 1e-3 N; docs/cli.md)."""
+(1e-11 N), below what a 1 % change of a gain does (5.6e-5 N at the least; docs/cli.md)."""
 
 
 class Parser(argparse.ArgumentParser):
