@@ -199,5 +199,5 @@ fi
 [ "$interrupted" -eq 0 ] || echo "run_graph.sh: interrupted; the bag holds every step up to the stop" >&2
 echo "bag: $bag"
 echo "parameters: $params_file"
-python3 -m halfcar_bringup.cli.main metrics "$bag" --params "$params_file" \
+python3 -m halfcar_bringup.cli metrics "$bag" --params "$params_file" \
     || echo "run_graph.sh: halfcar metrics failed (the bag is complete)" >&2
