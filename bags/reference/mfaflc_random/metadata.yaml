@@ -7,8 +7,9 @@ rosbag2_bagfile_information:
       100.0, "fo_order": 1.5, "fo_gain": 1.0, "fo_exponent": 1.0, "eta1": 3.0, "eta2":
       0.2, "boundary_layer": 0.02, "gamma": 10000.0, "theta_max": 3.0, "e_modification":
       10.0, "fuzzy_int_range": 0.01, "fuzzy_washout": 2.0, "fuzzy_err_range": 0.05,
-      "fuzzy_sigma_ratio": 0.5, "fo_filter_hz": 50.0, "gl_memory": 1.0, "travel_protection":
-      true, "travel_start": 0.07, "travel_rate": 20.0}'
+      "fuzzy_inputs": "error", "fuzzy_input_hz": 0.0, "fuzzy_sigma_ratio": 0.5, "fo_filter_hz":
+      50.0, "gl_memory": 1.0, "travel_protection": true, "travel_start": 0.07, "travel_rate":
+      20.0}'
     halfcar.duration: '0.5'
     halfcar.plant_parameters: '{"sprung_mass": 500.0, "pitch_inertia": 910.0, "a": 1.5,
       "b": 1.5, "suspension_stiffness": [10000.0, 10000.0], "suspension_damping": [1000.0,
