@@ -8,36 +8,9 @@ error is one line on stderr; exit statuses are those of `run.outcome`
 
 from __future__ import annotations
 
-import gc
-import os
-import signal
-import sys
-
-# One BLAS thread: the core's arrays are small, and OpenBLAS's idle worker threads spin
-# on the other core after each call (numpy's and scipy's each: 0.3 s of CPU in a 2 s run,
-# taken from the bag compressor's core).  Set before numpy loads; a user's value wins.
-os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
-# No collections while the modules load (~15 % of the loading time); `_end_of_loading`
-# freezes what loaded out of the collector's sight.
-gc.disable()
-
-
-def _sigint_while_loading(signum, frame):
-    """SIGINT while the modules load: remembered and acted on once they have loaded.
-
-    Raising here would surface inside importlib's or numpy's own frames (a traceback, or
-    an ImportError); a flag cannot.
-    """
-    _sigint_while_loading.seen = True
-
-
-_sigint_while_loading.seen = False
-try:
-    _previous_sigint = signal.signal(signal.SIGINT, _sigint_while_loading)
-except ValueError:  # not the main thread: nothing to guard
-    _previous_sigint = None
-
 import argparse
+import os
+import sys
 import threading
 import warnings
 from typing import Sequence
@@ -45,6 +18,7 @@ from typing import Sequence
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError
 
+from halfcar_bringup.cli import end_of_loading
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
                                           cmd_regress, cmd_replay, cmd_run, cmd_sweep)
 from halfcar_bringup.report.live import DEFAULT_PORT
@@ -316,22 +290,7 @@ def entry() -> None:
     sys.exit(status)
 
 
-def _end_of_loading() -> None:
-    """Give SIGINT back its handler; one that came while loading ends the program now.
-
-    The collector comes back on, with the loaded modules' objects frozen (``gc.freeze``):
-    later collections do not walk them again.
-    """
-    gc.freeze()
-    gc.enable()
-    if _previous_sigint is not None:
-        signal.signal(signal.SIGINT, _previous_sigint)
-    if _sigint_while_loading.seen:
-        sys.stderr.write('halfcar: interrupted\n')
-        raise SystemExit(130)
-
-
-_end_of_loading()
+end_of_loading()
 
 if __name__ == '__main__':
     entry()
