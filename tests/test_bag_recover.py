@@ -174,7 +174,7 @@ def test_existing_bag_is_refused_without_force_and_kept(tmp_path):
                      '--out', tmp_path, '--quiet', '--force')
     assert forced.returncode == 0, forced.stderr
     assert len(read_bag(bag)) == 300
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['.passive_bump.lock', 'passive_bump']
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['passive_bump']  # no lock (issue 21)
 
 
 def test_two_concurrent_runs_into_one_target(tmp_path):
@@ -194,7 +194,7 @@ def test_two_concurrent_runs_into_one_target(tmp_path):
         f'halfcar: error: {tmp_path / "passive_sine"}: another run is writing this bag: '
         'refusing a second writer']
     assert len(read_bag(tmp_path / 'passive_sine')) > 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['.passive_sine.lock', 'passive_sine']
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['passive_sine']  # no lock (issue 21)
 
 
 def test_lock_refuses_a_second_writer_in_process(tmp_path):

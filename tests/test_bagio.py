@@ -210,7 +210,7 @@ def test_interrupted_recording_is_finalised_and_readable(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         with BagRecorder(path, chunk_size=16 * 1024) as rec:
             _drive(_Tee(rec, buf), fail_at=321, exc=KeyboardInterrupt)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['.cut.lock', 'cut']
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['cut']  # no lock file left (issue 21)
     info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['message_count'] == 7 * 321
     with warnings.catch_warnings():
@@ -226,7 +226,7 @@ def test_failed_run_leaves_no_bag_and_keeps_the_old_one(tmp_path):
         with BagRecorder(path, force=True, chunk_size=16 * 1024) as rec:
             _drive(rec, fail_at=400)
     assert {p.name: p.read_bytes() for p in path.iterdir()} == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['.run.lock', 'run']
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['run']  # no lock file left (issue 21)
     _assert_same(read_bag(path), old)
     with pytest.raises(RuntimeError):  # no old bag: nothing at all is left
         with BagRecorder(tmp_path / 'new') as rec:

@@ -67,6 +67,19 @@ def resolve_source(path) -> tuple[Path, Path | None]:
     raise BagError(f'{path}: no such bag (and no partial bag of a killed run beside it)')
 
 
+def _refuse_source(src: Path, out: Path) -> None:
+    """Refuse an `out` that is the source, holds it or lies inside it: recover never deletes
+    (or writes into) what it reads."""
+    here, there = src.resolve(), out.resolve()
+    if there == here:
+        raise BagError(f'{out}: the recovered bag cannot replace its own source; pass --out')
+    if there in here.parents:
+        raise BagError(f'--out {out}: holds the source {src}: the recovered bag cannot '
+                       'replace it; choose another --out')
+    if here in there.parents:
+        raise BagError(f'--out {out}: is inside the source {src}: choose an --out outside it')
+
+
 def _source_files(src: Path) -> tuple[list[Path], dict | None, str | None]:
     try:
         files, info = bag_files(src)
@@ -120,8 +133,7 @@ def recover(path, out=None, force: bool = False) -> Recovery:
                                                     else src)
             out = base.parent / f'{base.name}_recovered'
     out = Path(out)
-    if out.resolve() == src.resolve():
-        raise BagError(f'{out}: the recovered bag cannot replace its own source; pass --out')
+    _refuse_source(src, out)
     files, info, meta_problem = _source_files(src)
     report = Recovery(src, out)
     if meta_problem:

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from halfcar_bags.target import BagTarget
+from halfcar_bags.target import BagTarget, BagWriteError
 from halfcar_bags.bagfile import BagFile
-from halfcar_bags.messages import QOS_TEXT, TOPICS, BagError, StepLayout
+from halfcar_bags.messages import QOS_TEXT, TOPICS, StepLayout
 from halfcar_plant.rundata import RECORD_WIDTH, RunData, record_rows
 
 __all__ = ['BagRecorder']
@@ -85,7 +85,8 @@ class BagRecorder:
                 bag.add_metadata('halfcar', self.custom_data)
         except OSError as exc:
             self._target.discard()
-            raise BagError(f'{self.path}: cannot write the bag: {exc.strerror or exc}') from None
+            raise BagWriteError(f'{self.path}: cannot write the bag: '
+                                f'{exc.strerror or exc}') from None
         except BaseException:
             self._target.discard()
             raise
@@ -107,7 +108,8 @@ class BagRecorder:
         except OSError as exc:
             bag.abort()
             self._target.discard()
-            raise BagError(f'{self.path}: cannot write the bag: {exc.strerror or exc}') from None
+            raise BagWriteError(f'{self.path}: cannot write the bag: '
+                                f'{exc.strerror or exc}') from None
         except BaseException:
             bag.abort()
             self._target.discard()
@@ -173,7 +175,8 @@ class BagRecorder:
         try:
             self._write_steps(bag, rows)
         except OSError as exc:  # a full disk, a vanished directory: one line, not a traceback
-            raise BagError(f'{self.path}: cannot write the bag: {exc.strerror or exc}') from None
+            raise BagWriteError(f'{self.path}: cannot write the bag: '
+                                f'{exc.strerror or exc}') from None
 
     def _write_steps(self, bag: BagFile, rows: np.ndarray) -> None:
         lay = self._layout

@@ -17,11 +17,14 @@ import re
 from pathlib import Path
 from typing import Any, Sequence
 
+from halfcar_bags.target import LAYOUT_NAME
+
 LAYOUT_FILE = Path(__file__).parent.parent / 'layouts' / 'halfcar.foxglove.json'
 """The shipped layout (nominal car, namespace /halfcar)."""
 
-BAG_LAYOUT_NAME = 'foxglove_layout.json'
-"""Its copy inside every bag directory halfcar writes."""
+BAG_LAYOUT_NAME = LAYOUT_NAME
+"""Its copy inside every bag directory halfcar writes (a file `target.replaceable` lets
+``--force`` replace with the bag)."""
 
 NOMINAL = {'deflection_limit': 0.1, 'force_limit': 2500.0, 'static_load': (2744.0, 2744.0)}
 """Limits of the nominal car (SPEC section 4 and 7) for the shipped file."""

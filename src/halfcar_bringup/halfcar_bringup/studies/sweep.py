@@ -308,12 +308,16 @@ class ResultsFile:
     def rewrite_in_order(self, keys: Sequence[tuple[str, ...]]) -> None:
         """Rewrite the file with its rows in study order (atomically)."""
         tmp = self.path.with_suffix('.csv.tmp')
-        with tmp.open('w', newline='') as f:
-            w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
-            w.writeheader()
-            for k in keys:
-                w.writerow(self.done[k])
-        os.replace(tmp, self.path)
+        try:
+            with tmp.open('w', newline='') as f:
+                w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
+                w.writeheader()
+                for k in keys:
+                    w.writerow(self.done[k])
+            os.replace(tmp, self.path)
+        except BaseException:  # a full disk: the old file stands, no half copy beside it
+            tmp.unlink(missing_ok=True)
+            raise
 
 
 def _cell(v: Any) -> str:
