@@ -149,6 +149,11 @@ class ParamSpec:
 def parse_value(text: str, what: str = 'value') -> Any:
     """Parse a ``--set`` or ``--grid`` value the way YAML would (numbers, lists, true/false).
 
+    A quoted scalar is a string, as rcl_yaml_param_parser reads a parameter file
+    (``"500"`` is refused for a number parameter); an unquoted ``nan``/``inf`` is
+    a float, as rcl's ``strtod`` reads it; ``0x1F4`` is the integer 500 (YAML's
+    hex, and rcl's ``strtol(value, &end, 0)``).
+
     Refuses, with one `ParameterError` line, what is not YAML, longer than
     1000 characters or uses aliases (a value has no use for them, and they are
     how a few bytes become gigabytes).
@@ -158,16 +163,18 @@ def parse_value(text: str, what: str = 'value') -> Any:
     if len(text) > 1000:
         raise ParameterError(f'{what} {shown(text)}: longer than 1000 characters')
     try:
-        aliases = any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text))
+        events = list(yaml.parse(text))
+        aliases = any(isinstance(e, yaml.AliasEvent) for e in events)
         value = None if aliases else yaml.safe_load(text)
     except (yaml.YAMLError, ValueError, OverflowError) as err:
         problem = ' '.join(str(err).split()).replace(' in "<unicode string>",', ' at')[:160]
         raise ParameterError(f'{what} {shown(text)}: not a YAML value ({problem})') from None
     if aliases:
         raise ParameterError(f'{what} {shown(text)}: YAML aliases are not allowed in a value')
-    if isinstance(value, str):
-        try:
-            return float(value)  # 'nan', 'inf': numbers to YAML's eye only as '.nan'
+    plain = [e.style for e in events if isinstance(e, yaml.ScalarEvent)] == [None]
+    if isinstance(value, str) and plain:
+        try:  # 'nan', 'inf': numbers to YAML's eye only as '.nan'; rcl's strtod reads them
+            return float(value)
         except ValueError:
             pass
     return value

@@ -42,6 +42,7 @@ import threading
 import warnings
 from typing import Sequence
 
+from halfcar_bags.target import BagWriteError
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError
 
@@ -230,6 +231,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def refuse_undecodable(argv: Sequence[str]) -> None:
+    """Refuse (one `CliError` line) an argument that is not UTF-8 text, before anything runs.
+
+    Linux allows any bytes in a file name, and Python hands them over as lone
+    surrogates; halfcar writes its paths and values into UTF-8 files (the command line
+    in summary.md and report.html, metadata.yaml, the parameter file of a run), where
+    such a byte has no faithful spelling, so the name is refused rather than mangled.
+    """
+    for i, arg in enumerate(argv):
+        try:
+            arg.encode('utf-8')
+        except UnicodeEncodeError as err:
+            flag, value = 'argument', arg
+            if arg.startswith('--') and '=' in arg:
+                flag, value = arg.split('=', 1)
+            elif i and argv[i - 1].startswith('-'):
+                flag = argv[i - 1]
+            shown = os.fsencode(value).decode('utf-8', 'backslashreplace')
+            byte = os.fsencode(arg[err.start:err.end])[:1].hex()
+            raise CliError(f'{flag} {param_files.path_text(shown)}: not UTF-8 text (byte '
+                           f'0x{byte}): halfcar writes its paths into UTF-8 files (metadata.yaml, '
+                           'summary.md, report.html); give a UTF-8 name') from None
+
+
 def _warning_line(message, category, filename, lineno, file=None, line=None):
     """Python warnings as one line on stderr, naming the category."""
     text = ' '.join(str(message).split())[:300]
@@ -255,8 +280,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             pass
         else:
             argcomplete.autocomplete(parser)
+        refuse_undecodable(sys.argv[1:] if argv is None else list(argv))
         args = parser.parse_args(argv)
         return args.func(args)
+    except BagWriteError as err:  # the run had begun: a full disk is a failed run
+        _error(err)
+        return EXIT_FAILED
     except (CliError, ParameterError, ValueError) as err:
         _error(err)
         return EXIT_BAD_INPUT
