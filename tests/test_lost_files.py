@@ -215,7 +215,9 @@ def small_disk(tmp_path):
 
 
 def test_a_real_full_disk_is_status_1(small_disk, capsys):
-    bag = a_bag(capsys, small_disk)
+    status, _, err = halfcar(capsys, *RUN[:-2], '1', '--quiet', '--out', small_disk)
+    assert status == 0, err
+    bag = small_disk / 'pid_bump'  # about 430 kB
     old = {p.name: p.read_bytes() for p in bag.iterdir()}
     status, _, err = halfcar(capsys, 'run', '--controller', 'pid', '--road', 'bump',
                              '--duration', '20', '--quiet', '--out', small_disk, '--force')
@@ -224,6 +226,18 @@ def test_a_real_full_disk_is_status_1(small_disk, capsys):
     assert 'No space left on device' in line, line
     assert {p.name: p.read_bytes() for p in bag.iterdir()} == old
     assert sorted(p.name for p in small_disk.iterdir()) == ['pid_bump']
+    copies = 0
+    while True:  # recover until the disk is full: one line naming the bag, status 1
+        copies += 1
+        assert copies < 20, 'the 2 MiB disk never filled'
+        out = small_disk / f'r{copies}'
+        status, _, err = halfcar(capsys, 'recover', bag, '--out', out)
+        if status:
+            break
+    line = one_error(err)
+    assert status == 1 and str(out) in line and 'No space left on device' in line, line
+    assert not out.exists() and {p.name: p.read_bytes() for p in bag.iterdir()} == old
+    assert not [p for p in small_disk.iterdir() if p.name.startswith('.')]
 
 
 def test_rewriting_results_on_a_full_disk_leaves_no_tmp(tmp_path, monkeypatch):

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from halfcar_bags.target import BagTarget, partial_dirs
+from halfcar_bags.target import BagTarget, BagWriteError, partial_dirs
 from halfcar_bags.bagfile import BagFile
 from halfcar_bags.messages import BagError
 from halfcar_bags.reader import bag_files
@@ -154,6 +154,9 @@ def recover(path, out=None, force: bool = False) -> Recovery:
         if custom:
             bag.add_metadata('halfcar', custom)
         bag.close(custom)
+    except OSError as exc:  # a full disk: one line naming the bag, the source untouched
+        target.discard()
+        raise BagWriteError(f'{out}: cannot write the bag: {exc.strerror or exc}') from None
     except BaseException:
         target.discard()
         raise
