@@ -197,6 +197,19 @@ def test_a_full_disk_is_status_1_and_the_old_bag_survives(tmp_path, capsys, monk
     assert sorted(p.name for p in tmp_path.iterdir()) == ['pid_bump']
 
 
+def test_a_killed_runs_partial_with_this_pid_is_kept(tmp_path):
+    """PIDs come round again: the partial bag of a killed run that had this PID is recover's,
+    not ours to delete."""
+    killed = tmp_path / f'.x.partial-{os.getpid()}'
+    killed.mkdir()
+    (killed / 'x_0.mcap').write_bytes(b'the killed run\'s samples')
+    new = BagTarget(tmp_path / 'x')
+    tmp = new.acquire()
+    assert tmp != killed
+    new.discard()
+    assert (killed / 'x_0.mcap').read_bytes() == b'the killed run\'s samples'
+
+
 @pytest.fixture
 def small_disk(tmp_path):
     mnt = tmp_path / 'disk'
@@ -300,3 +313,21 @@ def test_a_quoted_number_is_refused_for_a_float_parameter(capsys, tmp_path):
     status, _, err = halfcar(capsys, *RUN, '--no-bag', '--set', 'plant_node.sprung_mass="500"')
     line = one_error(err)
     assert status == 2 and 'sprung_mass' in line and 'a finite number' in line, line
+
+
+def test_a_layout_that_does_not_fit_leaves_no_half_file(small_disk):
+    """The layout is written after the bag is in place: on a full disk it is not left half
+    written (nor a temporary file that would make the bag one --force refuses)."""
+    from halfcar_bringup.report import foxglove
+
+    bag = small_disk / 'b'
+    bag.mkdir()
+    free = os.statvfs(small_disk)
+    (small_disk / 'filler').write_bytes(b'x' * (free.f_bavail * free.f_frsize - 4096))
+    with pytest.raises(OSError) as err:
+        foxglove.write_layout(bag)
+    assert err.value.errno == errno.ENOSPC
+    assert list(bag.iterdir()) == []
+    (small_disk / 'filler').unlink()
+    foxglove.write_layout(bag)
+    assert [p.name for p in bag.iterdir()] == ['foxglove_layout.json']

@@ -13,6 +13,7 @@ the SDK's own classes). The copy beside a bag takes that run's limits.
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 from typing import Any, Sequence
@@ -125,7 +126,13 @@ def write_layout(bag_dir: Path, namespace: str = '/halfcar', vehicle=None) -> Pa
                   'force_limit': float(vehicle.force_limit),
                   'static_load': tuple(float(v) for v in vehicle.static_tyre_load)}
     path = Path(bag_dir) / BAG_LAYOUT_NAME
-    path.write_text(to_json(build_layout(namespace, **limits)), encoding='utf-8')
+    tmp = path.with_name(f'.{BAG_LAYOUT_NAME}.tmp')
+    try:  # whole or not at all: a full disk leaves no half layout, no temporary file
+        tmp.write_text(to_json(build_layout(namespace, **limits)), encoding='utf-8')
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
