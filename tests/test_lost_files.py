@@ -331,3 +331,28 @@ def test_a_layout_that_does_not_fit_leaves_no_half_file(small_disk):
     (small_disk / 'filler').unlink()
     foxglove.write_layout(bag)
     assert [p.name for p in bag.iterdir()] == ['foxglove_layout.json']
+
+
+def test_a_file_dropped_into_the_old_bag_during_the_swap_is_kept(tmp_path, capsys,
+                                                                 monkeypatch):
+    """The old bag's files go by the names checked, its folder by rmdir: a file that
+    appears in it after the check (a race with the user) survives, with a warning."""
+    bag = a_bag(capsys, tmp_path)
+    real_rename = os.rename
+    moved = []
+
+    def rename_then_user_writes(src, dst):
+        real_rename(src, dst)
+        if Path(src) == bag and not moved:
+            moved.append(Path(dst))
+            (Path(dst) / 'late.txt').write_text('mine')
+
+    rec = BagRecorder(bag, force=True).open()
+    monkeypatch.setattr(os, 'rename', rename_then_user_writes)
+    with pytest.warns(UserWarning, match='the replaced bag was kept'):
+        rec.close()
+    monkeypatch.setattr(os, 'rename', real_rename)
+    (old,) = moved
+    assert [p.name for p in old.iterdir()] == ['late.txt']
+    assert (old / 'late.txt').read_text() == 'mine'
+    assert (bag / 'metadata.yaml').is_file()
