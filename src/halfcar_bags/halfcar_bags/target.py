@@ -96,7 +96,8 @@ def replaceable(target) -> tuple[list[str] | None, str]:
         return [], 'an empty folder'
     folders = [e.name + '/' for e in entries if e.is_dir() or e.is_symlink()]
     if folders:
-        return None, f'holds {", ".join(folders[:3])} (a folder)'
+        kind = 'a folder' if len(folders) == 1 else f'{len(folders)} folders'
+        return None, f'holds {", ".join(folders[:3])} ({kind})'
     names = [e.name for e in entries]
     listed = _listed_files(target / 'metadata.yaml') if 'metadata.yaml' in names else None
     if listed is None:
