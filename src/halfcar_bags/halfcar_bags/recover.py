@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from halfcar_bags.target import BagTarget, partial_dirs
+from halfcar_bags.target import BagTarget, BagWriteError, partial_dirs
 from halfcar_bags.bagfile import BagFile
 from halfcar_bags.messages import BagError
 from halfcar_bags.reader import bag_files
@@ -65,6 +65,19 @@ def resolve_source(path) -> tuple[Path, Path | None]:
     if partial:
         return partial[0], path
     raise BagError(f'{path}: no such bag (and no partial bag of a killed run beside it)')
+
+
+def _refuse_source(src: Path, out: Path) -> None:
+    """Refuse an `out` that is the source, holds it or lies inside it: recover never deletes
+    (or writes into) what it reads."""
+    here, there = src.resolve(), out.resolve()
+    if there == here:
+        raise BagError(f'{out}: the recovered bag cannot replace its own source; pass --out')
+    if there in here.parents:
+        raise BagError(f'--out {out}: holds the source {src}: the recovered bag cannot '
+                       'replace it; choose another --out')
+    if here in there.parents:
+        raise BagError(f'--out {out}: is inside the source {src}: choose an --out outside it')
 
 
 def _source_files(src: Path) -> tuple[list[Path], dict | None, str | None]:
@@ -120,8 +133,7 @@ def recover(path, out=None, force: bool = False) -> Recovery:
                                                     else src)
             out = base.parent / f'{base.name}_recovered'
     out = Path(out)
-    if out.resolve() == src.resolve():
-        raise BagError(f'{out}: the recovered bag cannot replace its own source; pass --out')
+    _refuse_source(src, out)
     files, info, meta_problem = _source_files(src)
     report = Recovery(src, out)
     if meta_problem:
@@ -142,6 +154,9 @@ def recover(path, out=None, force: bool = False) -> Recovery:
         if custom:
             bag.add_metadata('halfcar', custom)
         bag.close(custom)
+    except OSError as exc:  # a full disk: one line naming the bag, the source untouched
+        target.discard()
+        raise BagWriteError(f'{out}: cannot write the bag: {exc.strerror or exc}') from None
     except BaseException:
         target.discard()
         raise

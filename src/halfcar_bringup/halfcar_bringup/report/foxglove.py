@@ -13,15 +13,19 @@ the SDK's own classes). The copy beside a bag takes that run's limits.
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
 from typing import Any, Sequence
 
+from halfcar_bags.target import LAYOUT_NAME
+
 LAYOUT_FILE = Path(__file__).parent.parent / 'layouts' / 'halfcar.foxglove.json'
 """The shipped layout (nominal car, namespace /halfcar)."""
 
-BAG_LAYOUT_NAME = 'foxglove_layout.json'
-"""Its copy inside every bag directory halfcar writes."""
+BAG_LAYOUT_NAME = LAYOUT_NAME
+"""Its copy inside every bag directory halfcar writes (a file `target.replaceable` lets
+``--force`` replace with the bag)."""
 
 NOMINAL = {'deflection_limit': 0.1, 'force_limit': 2500.0, 'static_load': (2744.0, 2744.0)}
 """Limits of the nominal car (SPEC section 4 and 7) for the shipped file."""
@@ -122,7 +126,13 @@ def write_layout(bag_dir: Path, namespace: str = '/halfcar', vehicle=None) -> Pa
                   'force_limit': float(vehicle.force_limit),
                   'static_load': tuple(float(v) for v in vehicle.static_tyre_load)}
     path = Path(bag_dir) / BAG_LAYOUT_NAME
-    path.write_text(to_json(build_layout(namespace, **limits)), encoding='utf-8')
+    tmp = path.with_name(f'.{BAG_LAYOUT_NAME}.tmp')
+    try:  # whole or not at all: a full disk leaves no half layout, no temporary file
+        tmp.write_text(to_json(build_layout(namespace, **limits)), encoding='utf-8')
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
