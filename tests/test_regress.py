@@ -327,8 +327,9 @@ def test_dev_sh_reference_and_make_sh_call_regress_update(tmp_path):
         ['bash', '-c', 'cat requirements.txt requirements-test.txt src/*/setup.py | cksum'],
         cwd=ROOT, capture_output=True, text=True, check=True).stdout
     (venv / '.halfcar-installed').write_text(stamp)
+    env = {k: v for k, v in os.environ.items() if k != 'HALFCAR_CONSTRAINTS'}  # CI's 2nd leg
     r = subprocess.run(['bash', str(ROOT / 'dev.sh'), 'reference'], capture_output=True,
-                       text=True, timeout=60, env={**os.environ, 'HALFCAR_VENV': str(venv)})
+                       text=True, timeout=60, env={**env, 'HALFCAR_VENV': str(venv)})
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == 'HALFCAR regress --update bags/reference'
     r = subprocess.run(['bash', str(REFERENCE / 'make.sh')], capture_output=True, text=True,
