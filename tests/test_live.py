@@ -1,8 +1,11 @@
 """``halfcar run --live``: a real WebSocket client against the Foxglove server of a run."""
 
+import base64
 import json
+import os
 import re
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -255,3 +258,123 @@ def test_blocks_and_steps_publish_the_same_messages():
     for rel in TOPICS:
         a, b = views[0].channels[rel].logged, views[1].channels[rel].logged
         assert len(a) == len(b) == 50 and a == b, rel
+
+
+# -- issue 21: a client that never reads, a signal while waiting, the SDK's log lines -----------
+
+def ws_frame(payload: bytes, opcode: int = 1) -> bytes:
+    """One masked client-to-server WebSocket frame (RFC 6455 section 5.2)."""
+    mask = os.urandom(4)
+    n = len(payload)
+    head = bytes([0x80 | opcode])
+    if n < 126:
+        head += bytes([0x80 | n])
+    elif n < 1 << 16:
+        head += bytes([0x80 | 126]) + struct.pack('>H', n)
+    else:
+        head += bytes([0x80 | 127]) + struct.pack('>Q', n)
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+def stalled_client(port: int, topics: int = 7) -> socket.socket:
+    """A raw client that shakes hands, subscribes to `topics` channels and never reads again.
+
+    Its receive buffer is the smallest the kernel allows, so the server's send queue fills
+    within a second or two of streaming.
+    """
+    s = socket.socket()
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1024)
+    s.settimeout(10)
+    s.connect(('127.0.0.1', port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    s.sendall((f'GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n'
+               f'Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n'
+               f'Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {SUBPROTOCOL}\r\n\r\n'
+               ).encode())
+    seen, ids = b'', []
+    deadline = time.monotonic() + 10
+    while len(ids) < topics and time.monotonic() < deadline:
+        seen += s.recv(1 << 16)
+        m = re.search(rb'"op":"advertise","channels":\[(.*?)\]\}', seen)
+        if m:
+            ids = [int(i) for i in re.findall(rb'"id":(\d+)', m.group(1))]
+    assert len(ids) >= topics, seen[:300]
+    subs = [{'id': i + 1, 'channelId': c} for i, c in enumerate(ids[:topics])]
+    s.sendall(ws_frame(json.dumps({'op': 'subscribe', 'subscriptions': subs}).encode()))
+    return s
+
+
+@pytest.mark.parametrize('signalled', [False, True], ids=['to_the_end', 'sigint'])
+def test_a_client_that_never_reads_does_not_hold_the_command(tmp_path, signalled):
+    """Before issue 21 the server's stop() waited for ever to send its Close frame to a client
+    whose socket was full, with the main thread inside the SDK: Ctrl-C and SIGTERM did nothing."""
+    # 1 s of streaming to the end, or 10 s cut at 3 s by the signal
+    proc, port = start_live(tmp_path, '--duration', '200' if signalled else '20', '--rate', '20')
+    client = None
+    try:
+        assert 'waiting for a client' in proc.stderr.readline()
+        client = stalled_client(port)
+        time.sleep(3)              # the stream runs; the client's socket fills and stays full
+        if signalled:
+            proc.send_signal(signal.SIGINT)
+        sent = time.monotonic()
+        try:
+            out, err = proc.communicate(timeout=20 if signalled else 60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+            raise AssertionError(f'the command did not end: {err}') from None
+        took = time.monotonic() - sent
+    finally:
+        proc.kill()
+        if client is not None:
+            client.close()
+    print(f'ended {took:.2f} s after {"SIGINT" if signalled else "the stall"}:\n{err}')
+    assert proc.returncode == (130 if signalled else 0), err
+    assert 'Traceback' not in err
+    dropped = [x for x in err.splitlines() if 'stopped reading' in x]
+    assert len(dropped) == 1 and dropped[0].startswith('live: '), err
+    assert (tmp_path / 'passive_sine' / 'metadata.yaml').exists()
+    if signalled:
+        assert took < 10, f'{took:.1f} s from SIGINT to the exit'
+
+
+def test_sigint_while_waiting_for_a_client_of_a_one_block_run_is_acted_on(tmp_path):
+    """A run of one block: the block is computed before the view waits, so the signal came
+    too late for the graph's next check; it exited 0 as a finished run (issue 21)."""
+    proc, port = start_live(tmp_path, '--duration', '1')
+    try:
+        assert 'waiting for a client' in proc.stderr.readline()
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert 'interrupted after 1000 steps' in err and 'Traceback' not in err
+
+
+SDK_LOGS = f"""
+import sys, time
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from test_live import stalled_client, ws_frame
+from halfcar_bringup.report.live import LiveView
+
+view = LiveView(0, wait=False).start()
+client = stalled_client(view.port, topics=1)
+client.sendall(ws_frame(b'{{"op": "no such op"}}'))
+client.sendall(ws_frame(b'not json'))
+time.sleep(1)
+view.close()
+"""
+
+
+def test_the_sdks_log_lines_are_halfcar_warnings():
+    """The SDK logs through Python's logging; unconfigured, its lines came out bare."""
+    proc = subprocess.run([sys.executable, '-c', SDK_LOGS], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    sdk = [x for x in proc.stderr.splitlines() if not x.startswith('live: ')]
+    assert len(sdk) == 2 and all('Invalid message' in x for x in sdk), proc.stderr
+    assert all(x.startswith('halfcar: warning: live: ') and x.endswith('(foxglove)')
+               for x in sdk), proc.stderr

@@ -7,11 +7,24 @@ CDR payload that the bag holds for it (the bag's `WireLayout` of the topic,
 header stamp = sim time), and paces the run to `rate` times real time. Only
 topics a client has subscribed to are encoded, so an idle server costs little
 more than the pacing. The server listens on loopback only.
+
+A client that stops reading never holds the command: the SDK drops its oldest
+messages once `BACKLOG` wait for it (memory stays bounded), and `close` gives
+the server `STOP_GRACE` seconds to say goodbye before it shuts the sockets of
+the clients it could not reach (`_drop_connections`; the SDK's own ``stop``
+waits for ever to send a Close frame into a full socket, and offers neither a
+timeout nor a way to remove a client). The SDK's log lines become
+``halfcar: warning: live: ... (foxglove)`` (`_SdkLog`).
 """
 
 from __future__ import annotations
 
+import logging
+import os
+import socket
+import stat
 import sys
+import threading
 import time
 from typing import Callable
 
@@ -28,6 +41,76 @@ BACKLOG = 1 << 16
 
 MAX_LAG = 0.25
 """Lag behind the pace [s] after which the pace restarts from the current sample."""
+
+STOP_GRACE = 1.0
+"""Seconds the server has to close its connections before those still open are shut."""
+
+STOP_LIMIT = 2.0
+"""Seconds more after which `LiveView.close` leaves a server that has not stopped to the exit."""
+
+SDK_LOG_LINES = 20
+"""The SDK's warnings shown per process; one line then says that more are not shown."""
+
+
+class _SdkLog(logging.Handler):
+    """The foxglove SDK's log records (WARNING and above) as one ``halfcar: warning:`` line."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.shown = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.shown += 1
+        if self.shown > SDK_LOG_LINES + 1:
+            return
+        text = ' '.join(record.getMessage().split())[:300]
+        if self.shown > SDK_LOG_LINES:
+            text = f'further warnings of the Foxglove SDK are not shown ({SDK_LOG_LINES} were)'
+        try:
+            print(f'halfcar: warning: live: {text} (foxglove)', file=sys.stderr, flush=True)
+        except (OSError, ValueError):  # stderr gone: nothing to tell it to
+            pass
+
+
+def _route_sdk_logs() -> None:
+    """Send the SDK's logger (``foxglove`` and below) to `_SdkLog`, once per process."""
+    logger = logging.getLogger('foxglove')
+    if not any(isinstance(h, _SdkLog) for h in logger.handlers):
+        logger.addHandler(_SdkLog())
+        logger.setLevel(logging.WARNING)
+        logger.propagate = False
+
+
+def _drop_connections(port: int) -> int:
+    """Shut (both ways) this process's TCP connections accepted on `port`; returns how many.
+
+    The SDK keeps its sockets to itself; they are found among the process's open files
+    (Linux ``/proc/self/fd``; elsewhere none is found). A shut socket fails the SDK's
+    pending write, which ends that client's task.
+    """
+    try:
+        names = os.listdir('/proc/self/fd')
+    except OSError:
+        return 0
+    dropped = 0
+    for name in names:
+        try:
+            fd = int(name)
+            if not stat.S_ISSOCK(os.fstat(fd).st_mode):
+                continue
+            sock = socket.socket(fileno=os.dup(fd))
+        except (ValueError, OSError):
+            continue
+        with sock:   # closes the duplicate only
+            try:
+                if sock.type != socket.SOCK_STREAM or sock.getsockname()[1] != port:
+                    continue
+                sock.getpeername()             # a connection, not the listening socket
+                sock.shutdown(socket.SHUT_RDWR)
+                dropped += 1
+            except (OSError, IndexError, TypeError):
+                continue
+    return dropped
 
 
 def schema_text(msgtype: str) -> str:
@@ -92,7 +175,7 @@ class LiveView:
 
     def __init__(self, port: int = DEFAULT_PORT, rate: float = 1.0, namespace: str = '/halfcar',
                  wait: bool = True, should_stop: Callable[[], bool] | None = None,
-                 stream=sys.stderr):
+                 stream=None):
         if not rate > 0:
             raise ValueError(f'--rate {rate} is not allowed: expected a number > 0')
         if not 0 <= port <= 65535:
@@ -103,6 +186,7 @@ class LiveView:
         self.wait = wait
         self.should_stop = should_stop or (lambda: False)
         self.stream = stream
+        """where the ``live:`` lines go (None: sys.stderr at the time of writing)"""
         self.server = None
         self.channels: dict[str, object] = {}
         self._encoders = {rel: _Encoder(rel) for rel in TOPICS}
@@ -122,6 +206,7 @@ class LiveView:
         from foxglove import Channel, Schema
         from foxglove.websocket import Capability
 
+        _route_sdk_logs()
         try:
             self.server = foxglove.start_server(
                 name='halfcar', host=HOST, port=self.requested_port,
@@ -133,18 +218,41 @@ class LiveView:
             schema = Schema(name=msgtype, encoding='ros2msg', data=schema_text(msgtype).encode())
             self.channels[rel] = Channel(f'{self.prefix}/{rel}', schema=schema,
                                          message_encoding='cdr')
-        print(f'live: Foxglove WebSocket on ws://{HOST}:{self.port} '
-              f'({self.rate:g} x real time)', file=self.stream, flush=True)
+        self._say(f'live: Foxglove WebSocket on ws://{HOST}:{self.port} '
+                  f'({self.rate:g} x real time)')
         return self
 
+    def _say(self, line: str) -> None:
+        print(line, file=self.stream or sys.stderr, flush=True)
+
     def close(self) -> None:
-        """Unadvertise the topics and stop the server (idempotent)."""
+        """Unadvertise the topics and stop the server (idempotent), in bounded time.
+
+        The SDK's ``stop`` runs in a thread of its own, so that the main thread stays in
+        Python (signals are handled) and can give up on it: after `STOP_GRACE` seconds the
+        connections still open (clients that stopped reading) are shut, and after
+        `STOP_LIMIT` more the server is left to the exit of the process.
+        """
         for ch in self.channels.values():
             ch.close()
         self.channels = {}
-        if self.server is not None:
-            self.server.stop()
-            self.server = None
+        server, self.server = self.server, None
+        if server is None:
+            return
+        port = server.port
+        stopper = threading.Thread(target=server.stop, name='halfcar-live-stop', daemon=True)
+        stopper.start()
+        stopper.join(STOP_GRACE)
+        if not stopper.is_alive():
+            return
+        dropped = _drop_connections(port)
+        stopper.join(STOP_LIMIT)
+        if dropped:
+            self._say(f'live: dropped {dropped} client(s) that stopped reading (their '
+                      f'connection was still full {STOP_GRACE:g} s after the run)')
+        if stopper.is_alive():
+            self._say(f'live: the server on port {port} did not stop within '
+                      f'{STOP_GRACE + STOP_LIMIT:g} s; it ends with the process')
 
     def __enter__(self) -> 'LiveView':
         return self.start()
@@ -190,8 +298,8 @@ class LiveView:
             return
         if self._origin is None:
             if self.wait and not self._subscribed():
-                print('live: waiting for a client to subscribe (Foxglove: open connection, '
-                      f'ws://{HOST}:{self.port}; Ctrl-C to stop)', file=self.stream, flush=True)
+                self._say('live: waiting for a client to subscribe (Foxglove: open connection, '
+                          f'ws://{HOST}:{self.port}; Ctrl-C to stop)')
                 while not self._subscribed() and not self.should_stop():
                     time.sleep(0.02)
             self._origin = (t, time.monotonic())
@@ -202,8 +310,8 @@ class LiveView:
         if lag > MAX_LAG:  # the run is slower than the pace: go on from here, never burst
             self._origin = (t0, wall0 + lag)
             if not self.slips:
-                print(f'live: the run falls behind {self.rate:g} x real time; it goes on at the '
-                      'pace it can', file=self.stream, flush=True)
+                self._say(f'live: the run falls behind {self.rate:g} x real time; it goes on '
+                          'at the pace it can')
             self.slips += 1
         ns = round(t * 1e9)
         for rel, ch in self.channels.items():
