@@ -189,7 +189,8 @@ def run_graph(road, plant: Plant, controller, duration: float, sinks=None,
         (an object with only the per-step ``record(t, road, road_rate, outputs,
         x, u)`` is fed row by row).
     should_stop : callable returning bool, optional
-        Polled every block; True ends the run early and cleanly (Ctrl-C).
+        Polled before every block and once after the last; True ends the run early and
+        cleanly (Ctrl-C), and marks it interrupted even when it came during the last block.
     command_timeout : float
         Watchdog timeout [s] of the command gate (unbatched runs only).
     block_steps : int
@@ -244,6 +245,10 @@ def run_graph(road, plant: Plant, controller, duration: float, sinks=None,
         if code >= 0:
             stats.nonfinite = _nonfinite_line((k0 + steps) * dt, code)
             break
+    if (not stats.interrupted and stats.nonfinite is None and should_stop is not None
+            and should_stop()):
+        stats.interrupted = True   # asked while the sinks took the last block (a live view
+        #                            waiting for its client): a stop all the same
     return stats
 
 
