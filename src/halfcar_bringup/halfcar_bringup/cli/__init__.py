@@ -35,6 +35,12 @@ try:
 except ValueError:  # not the main thread: nothing to guard
     _previous_sigint = None
 
+# A standard stream closed at start becomes /dev/null (`streams.closed_to_null`) before
+# anything else opens a file, and before `end_of_loading` may write to stderr.
+from halfcar_bringup.cli.streams import closed_to_null  # noqa: E402
+
+closed_to_null()
+
 
 def end_of_loading() -> None:
     """Give SIGINT back its handler; one that came while loading ends the program now.

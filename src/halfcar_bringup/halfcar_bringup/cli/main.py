@@ -22,6 +22,7 @@ from halfcar_plant.parameters import ParameterError
 from halfcar_bringup.cli import end_of_loading
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
                                           cmd_regress, cmd_replay, cmd_run, cmd_sweep)
+from halfcar_bringup.cli.streams import outlive_readers
 from halfcar_bringup.report.live import DEFAULT_PORT
 from halfcar_bringup.run import param_files
 from halfcar_bringup.run.outcome import EXIT_BAD_INPUT, EXIT_FAILED, RunFailed
@@ -296,6 +297,9 @@ QUICK_EXIT_COMMANDS = ('run', 'metrics', 'replay', 'recover', 'regress')
 def entry() -> None:
     """The ``halfcar`` console script: `main`, then the exit.
 
+    Its stdout and stderr outlive their readers (`cli.streams`: a broken pipe is
+    /dev/null from then on, and the command goes on).
+
     Tearing the interpreter down after a run (numba's and LLVM's objects, the
     modules) costs 0.3-0.6 s of a 2 s command.  After the commands of
     `QUICK_EXIT_COMMANDS`, which have closed their bags and files and stopped
@@ -303,6 +307,7 @@ def entry() -> None:
     and leaves with ``os._exit``; with any other thread alive, or under
     coverage, it exits normally.
     """
+    outlive_readers()
     status = main()
     try:
         command = next((a for a in sys.argv[1:] if not a.startswith('-')), None)
@@ -311,7 +316,7 @@ def entry() -> None:
             for stream in (sys.stdout, sys.stderr):
                 try:
                     stream.flush()
-                except (OSError, ValueError):
+                except (OSError, ValueError, AttributeError):  # a stream gone or replaced
                     pass
             os._exit(status)
     except KeyboardInterrupt:  # Ctrl-C after the command's own handling: its status stands
