@@ -114,3 +114,62 @@ def test_compare_with_a_closed_stream(tmp_path, stream):
     assert_bag(tmp_path / 'passive_bump', samples=3000)
     if stream == 'stderr':
         assert 'wrote' in proc.stdout
+
+
+# -- what an open-loop replay says of a bag with a non-finite sample ------------------------------
+
+def nan_bag(path: Path, field: str, step: int = 40) -> Path:
+    """A 0.1 s PID bump run recorded with one non-finite front value of `field` at `step`."""
+    from halfcar_bags.writer import BagRecorder
+    from halfcar_bringup.run.runner import Sinks, run
+    from halfcar_bringup.run.spec import RunSpec
+    from halfcar_plant.model import Outputs
+
+    spec = RunSpec.from_sources('pid', 'bump', 0.1)
+    d = run(spec, Sinks(keep_data=True)).data
+    x = np.concatenate([d.position, d.velocity], axis=1)
+    with BagRecorder(path, custom_data=spec.bag_metadata()) as rec:
+        for i in range(len(d)):
+            out = Outputs(float(d.heave_acc[i]), float(d.pitch_acc[i]), *(
+                getattr(d, f)[i].copy() for f in ('corner_pos', 'corner_vel', 'corner_acc',
+                                                  'deflection', 'deflection_rate',
+                                                  'tyre_deflection', 'tyre_load')))
+            force = d.force[i].copy()
+            if i == step:
+                (force if field == 'force' else getattr(out, field))[0] = np.nan
+            rec.record(float(d.t[i]), d.road[i], d.road_rate[i], out, x[i], force)
+    return path
+
+
+@pytest.mark.parametrize('field, signal', [('corner_pos', 'body/corners position[front]'),
+                                           ('deflection', 'suspension/deflection position[front]'),
+                                           ('force', 'actuator/force effort[front]')])
+def test_open_loop_replay_names_the_bags_non_finite_sample(tmp_path, capsys, field, signal):
+    """A NaN the controller does not act on gave 'identical' and exit 0; one it does, a
+    '+nan N beyond tolerance' that did not say the bag itself holds the NaN."""
+    from halfcar_bringup.cli.main import main
+
+    bag = nan_bag(tmp_path / field, field)
+    status = main(['replay', str(bag), '--controller', 'pid', '--open-loop', '--json',
+                   '--tolerance', '1e-6'])
+    out, err = capsys.readouterr()
+    report = json.loads(out)
+    assert status == 1, err
+    assert report['nonfinite_samples'] == 1 and report['first_nonfinite_step'] == 40
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f'halfcar: {bag}: pid: '), err
+    assert f"the bag's sample 40 (t = 0.04 s) of {signal} is not finite" in lines[0]
+    assert 'within tolerance' not in err and 'beyond tolerance' not in err
+
+    status = main(['regress', str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert status == 1 and 'FAIL' in out, (out, err)
+    assert f"the bag's sample 40 (t = 0.04 s) of {signal}" in err
+
+
+def test_open_loop_replay_of_a_finite_bag_reports_no_non_finite_sample(recorded, capsys):
+    from halfcar_bringup.cli.main import main
+
+    assert main(['replay', str(recorded), '--controller', 'pid', '--open-loop', '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report['nonfinite_samples'] == 0 and report['first_nonfinite_step'] is None

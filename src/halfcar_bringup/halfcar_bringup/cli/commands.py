@@ -153,8 +153,8 @@ def cmd_replay(args) -> int:
         print_metrics(report, args.json)
         beyond = tolerance.beyond(report)
         if beyond:
-            print(f'halfcar: {bag}: {args.controller} is beyond tolerance: {beyond}',
-                  file=sys.stderr)
+            verdict = ':' if report['nonfinite_samples'] else ' is beyond tolerance:'
+            print(f'halfcar: {bag}: {args.controller}{verdict} {beyond}', file=sys.stderr)
             return EXIT_FAILED
         return 0
     out_dir = Path(args.out)

@@ -6,6 +6,9 @@ node; that is a run of `RunSpec.from_bag` (`run.runner.run`).  Open loop:
 the bag's plant samples are fed to a controller and its forces compared with
 the bag's ``actuator/force`` (`replay_open_loop`), and `Tolerance` judges the
 difference (the exit status of ``replay --open-loop`` and ``halfcar regress``).
+A bag whose samples hold a non-finite value the replay reads (a measurement or a
+recorded force) cannot be judged: the report counts them and names the first,
+and `Tolerance.beyond` fails it whatever the forces.
 """
 
 from __future__ import annotations
@@ -16,9 +19,18 @@ from typing import Any
 
 import numpy as np
 
+from halfcar_plant.topics import FIELDS
+
 from halfcar_bringup.run.spec import RunSpec
 
 WHEELS = ('front', 'rear')
+
+READ = ('corner_pos', 'corner_vel', 'corner_acc', 'deflection', 'deflection_rate', 'force')
+"""The `RunData` fields an open-loop replay reads: the controller's inputs and the forces."""
+
+_SIGNAL = {source: f'{topic} {array}' for topic, f in reversed(FIELDS.items())
+           for array, source in zip(f.arrays, f.sources)}
+"""`RunData` field -> the topic and message array that carry it (``body/corners position``)."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +65,12 @@ class Tolerance:
         The first step beyond `max_abs` (its wheel and signed difference), else the
         first wheel whose RMS difference is beyond `rms`.
         """
+        bad = report.get('nonfinite_samples')
+        if bad:
+            return (f"not comparable: the bag's sample {report['first_nonfinite_step']} "
+                    f"(t = {report['first_nonfinite_t']:.6g} s) of "
+                    f"{report['first_nonfinite_signal']} is not finite ({bad} of "
+                    f"{report['samples']} samples hold a non-finite value the replay reads)")
         k = report['first_differing_step']
         if k is not None:
             largest = max(report['max_abs_force_difference_front_N'],
@@ -88,12 +106,38 @@ def first_difference(u, recorded, tolerance: float = 0.0) -> dict[str, Any]:
             'first_difference_N': float(u[k, wheel] - recorded[k, wheel])}
 
 
+def first_nonfinite(data) -> dict[str, Any]:
+    """How many samples of `data` hold a non-finite value in a field of `READ`, and the first.
+
+    The step is counted from the bag's first sample, its time from the first sample's
+    stamp; the signal is the topic, array and wheel (``body/corners position[front]``).
+    """
+    n = len(data)
+    rows = np.zeros(n, dtype=bool)
+    first = None
+    for name in READ:
+        bad = ~np.isfinite(np.asarray(getattr(data, name), dtype=float).reshape(n, -1))
+        hit = bad.any(axis=1)
+        rows |= hit
+        if hit.any():
+            k = int(np.argmax(hit))
+            if first is None or k < first[0]:
+                first = (k, f'{_SIGNAL[name]}[{WHEELS[int(np.argmax(bad[k]))]}]')
+    if first is None:
+        return {'nonfinite_samples': 0, 'first_nonfinite_step': None,
+                'first_nonfinite_t': None, 'first_nonfinite_signal': None}
+    return {'nonfinite_samples': int(np.count_nonzero(rows)), 'first_nonfinite_step': first[0],
+            'first_nonfinite_t': float(data.t[first[0]] - data.t[0]),
+            'first_nonfinite_signal': first[1]}
+
+
 def replay_open_loop(spec: RunSpec, tolerance: float | Tolerance = 0.0) -> dict[str, Any]:
     """Forces of `spec`'s controller on its bag's samples against the bag's recorded forces.
 
     `spec` is a `RunSpec.from_bag`.  The report gives the largest and RMS differences
-    [N], and the first step (from the bag's first sample) whose difference exceeds
-    the tolerance's `max_abs` [N] (a number: that bound alone).
+    [N], the first step (from the bag's first sample) whose difference exceeds the
+    tolerance's `max_abs` [N] (a number: that bound alone), and the bag's samples with
+    a non-finite value the replay reads (`first_nonfinite`).
     """
     if not isinstance(tolerance, Tolerance):
         tolerance = Tolerance(tolerance)
@@ -117,4 +161,5 @@ def replay_open_loop(spec: RunSpec, tolerance: float | Tolerance = 0.0) -> dict[
             'identical': bool(np.array_equal(u, data.force)),
             **first,
             'first_differing_t': None if k is None else float(data.t[k] - data.t[0]),
+            **first_nonfinite(data),
         }
