@@ -173,3 +173,19 @@ def test_open_loop_replay_of_a_finite_bag_reports_no_non_finite_sample(recorded,
     assert main(['replay', str(recorded), '--controller', 'pid', '--open-loop', '--json']) == 0
     report = json.loads(capsys.readouterr().out)
     assert report['nonfinite_samples'] == 0 and report['first_nonfinite_step'] is None
+
+
+# -- a stream whose reader goes away while the command runs ------------------------------------
+
+def test_run_whose_stderr_reader_went_away_still_records_its_bag(tmp_path):
+    """The note about the file's other namespace met a closed pipe: BrokenPipeError ended the
+    command before the run, with exit status 0 and no bag."""
+    params = tmp_path / 'other.yaml'
+    params.write_text('/other_ns/plant_node:\n  ros__parameters:\n    sprung_mass: 550.0\n')
+    proc = subprocess.Popen([*CLI, *RUN, '--out', str(tmp_path), '--params', str(params)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stderr.close()                     # the reader is gone before the note is written
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, out
+    assert out.startswith('bag: ') and 'samples' in out
+    assert_bag(tmp_path / 'pid_bump')
