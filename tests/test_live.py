@@ -304,7 +304,8 @@ def stalled_client(port: int, topics: int = 7) -> socket.socket:
     return s
 
 
-@pytest.mark.parametrize('signalled', [False, True], ids=['to_the_end', 'sigint'])
+@pytest.mark.parametrize('signalled', [None, signal.SIGINT, signal.SIGTERM],
+                         ids=['to_the_end', 'sigint', 'sigterm'])
 def test_a_client_that_never_reads_does_not_hold_the_command(tmp_path, signalled):
     """Before issue 21 the server's stop() waited for ever to send its Close frame to a client
     whose socket was full, with the main thread inside the SDK: Ctrl-C and SIGTERM did nothing."""
@@ -316,7 +317,7 @@ def test_a_client_that_never_reads_does_not_hold_the_command(tmp_path, signalled
         client = stalled_client(port)
         time.sleep(3)              # the stream runs; the client's socket fills and stays full
         if signalled:
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signalled)
         sent = time.monotonic()
         try:
             out, err = proc.communicate(timeout=20 if signalled else 60)
@@ -329,14 +330,14 @@ def test_a_client_that_never_reads_does_not_hold_the_command(tmp_path, signalled
         proc.kill()
         if client is not None:
             client.close()
-    print(f'ended {took:.2f} s after {"SIGINT" if signalled else "the stall"}:\n{err}')
-    assert proc.returncode == (130 if signalled else 0), err
+    print(f'ended {took:.2f} s after {signalled.name if signalled else "the stall"}:\n{err}')
+    assert proc.returncode == (128 + signalled if signalled else 0), err
     assert 'Traceback' not in err
     dropped = [x for x in err.splitlines() if 'stopped reading' in x]
     assert len(dropped) == 1 and dropped[0].startswith('live: '), err
     assert (tmp_path / 'passive_sine' / 'metadata.yaml').exists()
     if signalled:
-        assert took < 10, f'{took:.1f} s from SIGINT to the exit'
+        assert took < 10, f'{took:.1f} s from {signalled.name} to the exit'
 
 
 def test_sigint_while_waiting_for_a_client_of_a_one_block_run_is_acted_on(tmp_path):
