@@ -235,9 +235,11 @@ def pytest_junit(tmp_path) -> ET.Element:
     (tmp_path / 'test_tiny.py').write_text('def test_ok():\n    pass\n\n\n'
                                            'def test_bad():\n    assert 1 == 2\n')
     xml = tmp_path / 'pytest.xml'
-    subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
-                    f'--junitxml={xml}', str(tmp_path / 'test_tiny.py')], cwd=tmp_path,
-                   capture_output=True, timeout=120)
+    env = dict(os.environ, PYTEST_DISABLE_PLUGIN_AUTOLOAD='1')   # ROS's launch_testing plugin
+    r = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
+                        f'--junitxml={xml}', str(tmp_path / 'test_tiny.py')], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120, env=env)
+    assert xml.exists(), r.stdout[-2000:] + r.stderr[-2000:]
     return ET.parse(xml).getroot()
 
 

@@ -312,6 +312,9 @@ def graph_env(tmp_path):
     tag = uuid.uuid4().hex
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), HALFCAR_TEST_TAG=tag)
     yield env
+    deadline = time.monotonic() + 10.0   # a node sent SIGTERM as the script ended is still leaving
+    while tagged_processes(tag) and time.monotonic() < deadline:
+        time.sleep(0.2)
     left = {pid: command_line(pid) for pid in tagged_processes(tag)}
     for pid in left:
         os.kill(pid, signal.SIGKILL)
