@@ -22,7 +22,7 @@ from typing import Any, Sequence
 from halfcar_bags.recover import recover
 from halfcar_bags.target import check_target
 from halfcar_controller import registry
-from halfcar_plant.stop import SignalInterrupt, StopFlag
+from halfcar_plant.stop import StopFlag
 
 
 from halfcar_bringup.metrics.bag import bag_metrics
@@ -32,6 +32,7 @@ from halfcar_bringup.report.sweep_figures import FigureProcess, read_results, su
 from halfcar_bringup.run import param_files
 from halfcar_bringup.run.outcome import (EXIT_FAILED, RunFailed, finish, json_safe,
                                          print_metrics, report_stats, run_failure, usable_jobs)
+from halfcar_bringup.run.executors import check_address
 from halfcar_bringup.run.presets import PRESETS
 from halfcar_bringup.run.progress import Counter
 from halfcar_bringup.run.runner import Sinks, run
@@ -39,6 +40,7 @@ from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies import regress, sweep
 from halfcar_bringup.studies.compare import StudyFailed, StudyStopped, bag_of, run_comparison
 from halfcar_bringup.studies.replay import Tolerance, replay_open_loop
+from halfcar_bringup.studies.study_dir import StudyLock
 
 
 class CliError(Exception):
@@ -251,9 +253,9 @@ def cmd_compare(args) -> int:
              for c in args.controllers]
     out = Path(args.out)
     ensure_out_dir(out)
-    for s in specs:  # refuse before anything runs
-        check_target(bag_of(out, s), args.force)
-    with StopFlag() as stop:
+    with StudyLock(out, 'compare'), StopFlag() as stop:   # one study writes into out
+        for s in specs:  # refuse before anything runs
+            check_target(bag_of(out, s), args.force)
         try:
             run_comparison(specs, out, jobs=jobs, should_stop=stop,
                            figures=not args.no_figures, force=args.force,
@@ -273,23 +275,40 @@ def cmd_sweep(args) -> int:
     if args.workers is not None and not 1 <= args.workers <= cpus:
         raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
                        '(the cores of this machine; use --scheduler for more)')
-    study = sweep.Study(tuple(args.controllers), args.road, sweep.parse_grid(args.grid or []),
-                        sweep.parse_seeds(args.seeds), args.duration, tuple(node_sources(args)))
+    if args.scheduler is not None:
+        check_address(args.scheduler)
+    grid = sweep.parse_grid(args.grid or [])
+    given = param_files.parse_set(args.set or [])
+    for name in grid:
+        node, param = name.split('.', 1)
+        if param in given.get(node, {}):
+            raise CliError(f'{name} is given by --grid and by --set: give its values in --grid '
+                           'only')
+    study = sweep.Study(tuple(args.controllers), args.road, grid, sweep.parse_seeds(args.seeds),
+                        args.duration, tuple(node_sources(args)))
     study.validate()
     out = Path(args.out)
+    path = out / sweep.RESULTS
     command = command_line()
     start = time.monotonic()
     with contextlib.nullcontext() if args.no_figures else FigureProcess() as drawer:
-        try:
-            with SignalInterrupt() as stop:
+        with StopFlag() as stop:
+            try:
                 results = sweep.run_study(study, out, workers=args.workers or cpus,
                                           scheduler=args.scheduler, resume=args.resume,
-                                          bags=args.bags,
+                                          bags=args.bags, should_stop=stop,
                                           progress=None if args.quiet else Counter('sweep'))
-        except KeyboardInterrupt:
-            print(f'interrupted: the finished runs are in {out / sweep.RESULTS}; '
-                  'run the same command with --resume to complete the study', file=sys.stderr)
-            return stop.status or 130
+            except sweep.SweepStopped as err:
+                kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
+                        if err.finished else f'no run had finished ({path} not written)')
+                print(f'interrupted: {kept}; run the same command with --resume to complete '
+                      'the study', file=sys.stderr)
+                return stop.status or 130
+            except sweep.SweepLost as err:
+                kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
+                        if err.finished else f'no run had finished ({path} not written)')
+                raise RunFailed(f'{err.reason}: {kept}; run the same command with --resume to '
+                                'complete the study (without --scheduler it runs here)') from None
         wall = time.monotonic() - start
         rows = read_results(results.path)
         title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
@@ -300,6 +319,10 @@ def cmd_sweep(args) -> int:
     print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '
           f'{results.path}, {out / "summary.md"}, {out / "report.html"}'
           + ('' if args.no_figures else f', {out / "figures"}/'))
+    failed = [r['status'] for r in rows if r.get('status', '').startswith('failed')]
+    if rows and len(failed) == len(rows):
+        raise RunFailed(f'every run of the study failed (the first: {failed[0][:160]}); see '
+                        f'{results.path}')
     return 0
 
 

@@ -13,6 +13,9 @@ sweep and the ablation use them through `open_executor`.
 from __future__ import annotations
 
 import itertools
+import logging
+import re
+import time
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from typing import Callable, Iterable, Iterator, TypeVar
 
@@ -23,8 +26,31 @@ IN_FLIGHT_PER_WORKER = 4
 """Tasks submitted ahead per worker thread (enough to keep every thread busy)."""
 
 
+ADDRESS = re.compile(r'(tcp|tls)://([A-Za-z0-9._-]+|\[[0-9A-Fa-f:.]+\]):[0-9]{1,5}')
+"""A scheduler address ``--scheduler`` accepts."""
+
+POLL_S = 0.2
+"""How often a wait for tasks looks at its stop flag [s]."""
+
+
+RECONNECT_S = 10.0
+"""How long a study waits for a lost scheduler to come back before it gives up [s]."""
+
+
 class ExecutorError(ValueError):
     """An executor that cannot be had as asked (one line for the user)."""
+
+
+class ExecutorLost(RuntimeError):
+    """The cluster went away mid-study (one line: what happened); finished tasks stand."""
+
+
+def check_address(address: str) -> None:
+    """Refuse a ``--scheduler`` address that is not ``tcp://HOST:PORT`` (or ``tls://``)."""
+    m = ADDRESS.fullmatch(address)
+    if m is None or not 0 < int(address.rsplit(':', 1)[1]) < 65536:
+        raise ExecutorError(f'--scheduler {address}: expected tcp://HOST:PORT (or '
+                            'tls://HOST:PORT, PORT 1 to 65535), e.g. tcp://10.0.0.5:8786')
 
 
 class LocalExecutor:
@@ -34,21 +60,25 @@ class LocalExecutor:
         self.workers = max(1, int(workers))
         self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix='halfcar-run')
 
-    def map_unordered(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[tuple[T, R]]:
+    def map_unordered(self, fn: Callable[[T], R], tasks: Iterable[T],
+                      should_stop: Callable[[], bool] | None = None) -> Iterator[tuple[T, R]]:
         """``(task, fn(task))`` as each finishes; an exception in `fn` is raised here.
 
-        Closing the iterator early (a signal, an error) cancels the tasks not started.
+        `tasks` are drawn as threads free up (a generator of a million is fine). When
+        `should_stop()` turns true, or the iterator is closed early, no task is started
+        any more and the iterator ends (the running ones finish: give them the flag too).
         """
         todo = iter(tasks)
         running: dict[Future, T] = {}
+        stopped = should_stop or (lambda: False)
         try:
             for task in itertools.islice(todo, self.workers * IN_FLIGHT_PER_WORKER):
                 running[self._pool.submit(fn, task)] = task
-            while running:
-                done, _ = wait(running, timeout=0.2, return_when=FIRST_COMPLETED)
+            while running and not stopped():
+                done, _ = wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)
                 for fut in done:
                     task = running.pop(fut)
-                    for more in itertools.islice(todo, 1):
+                    for more in itertools.islice(todo, 0 if stopped() else 1):
                         running[self._pool.submit(fn, more)] = more
                     yield task, fut.result()
         finally:
@@ -73,30 +103,90 @@ class DaskExecutor:
     def __init__(self, address: str, retries: int = 2):
         from distributed import Client  # heavy: only a study that names a scheduler needs it
 
+        check_address(address)
+        self.address = address
         try:
             self._client = Client(address, timeout='10s')
         except (OSError, TimeoutError, ValueError) as err:
-            raise ExecutorError(f'--scheduler {address}: cannot connect ({err})') from None
+            raise ExecutorError(f'--scheduler {address}: cannot connect '
+                                f'({" ".join(str(err).split())[:200]})') from None
         self.retries = retries
         self.workers = max(1, sum(self._client.nthreads().values()))
+        # a lost scheduler is reported as one line (ExecutorLost), not pages of log
+        names = [n for n in logging.root.manager.loggerDict
+                 if n.split('.', 1)[0] in ('distributed', 'tornado', 'asyncio')]
+        self._quiet = [(logging.getLogger(n), logging.getLogger(n).level)
+                       for n in {'distributed', 'tornado', 'asyncio', *names}]
+        for logger, _ in self._quiet:
+            logger.setLevel(logging.CRITICAL)
 
-    def map_unordered(self, fn: Callable[[T], R], tasks: Iterable[T]) -> Iterator[tuple[T, R]]:
+    def map_unordered(self, fn: Callable[[T], R], tasks: Iterable[T],
+                      should_stop: Callable[[], bool] | None = None) -> Iterator[tuple[T, R]]:
         """``(task, fn(task))`` as each finishes on the cluster (a lost worker's tasks are
-        retried); `fn` and the tasks must pickle."""
-        from distributed import as_completed
+        retried); `fn` and the tasks must pickle. At most `IN_FLIGHT_PER_WORKER` tasks per
+        worker thread are on the cluster at once; `should_stop` as `LocalExecutor`'s.
 
-        tasks = list(tasks)
-        futures = self._client.map(fn, tasks, pure=False, retries=self.retries)
-        index = {f.key: i for i, f in enumerate(futures)}
+        Raises
+        ------
+        ExecutorLost
+            When the scheduler goes away (or the connection to it).
+        """
+        from distributed import wait as dask_wait
+
+        todo = iter(tasks)
+        running: dict = {}
+        stopped = should_stop or (lambda: False)
+
+        def submit(n: int) -> None:
+            for task in itertools.islice(todo, n):
+                running[self._client.submit(fn, task, pure=False, retries=self.retries)] = task
+
+        task_error: BaseException | None = None
+        away: float | None = None
         try:
-            for fut in as_completed(futures):
-                yield tasks[index[fut.key]], fut.result()
+            submit(self.workers * IN_FLIGHT_PER_WORKER)
+            while running and not stopped() and task_error is None:
+                if self._client.status == 'running':
+                    away = None
+                elif away is None:
+                    away = time.monotonic()
+                elif time.monotonic() - away > RECONNECT_S:
+                    raise ExecutorLost(f'lost the scheduler {self.address} (no connection '
+                                       f'for {RECONNECT_S:.0f} s)')
+                try:
+                    done = dask_wait(list(running), timeout=POLL_S,
+                                     return_when='FIRST_COMPLETED').done
+                except TimeoutError:
+                    continue
+                for fut in done:
+                    task = running.pop(fut)
+                    if fut.status == 'error':   # the task itself raised: not the cluster
+                        task_error = fut.exception()
+                        break
+                    result = fut.result()
+                    submit(0 if stopped() else 1)
+                    yield task, result
+        except ExecutorLost:
+            raise
+        except Exception as err:  # noqa: BLE001 - the cluster's, not a task's: lost
+            raise ExecutorLost(f'lost the scheduler {self.address} '
+                               f'({type(err).__name__})') from None
         finally:
-            self._client.cancel(futures)
+            try:
+                self._client.cancel(list(running))
+            except Exception:  # noqa: BLE001 - the cluster is gone: nothing to cancel
+                pass
+        if task_error is not None:
+            raise task_error
 
     def close(self) -> None:
         """Leave the cluster running; close this client."""
-        self._client.close()
+        try:
+            self._client.close(timeout=5)
+        except Exception:  # noqa: BLE001 - a scheduler already gone
+            pass
+        for logger, level in self._quiet:
+            logger.setLevel(level)
 
     def __enter__(self) -> 'DaskExecutor':
         return self

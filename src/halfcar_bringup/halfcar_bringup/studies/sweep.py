@@ -14,7 +14,6 @@ file.
 
 from __future__ import annotations
 
-import csv
 import itertools
 import math
 import os
@@ -26,18 +25,35 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError, parse_value
 
-from halfcar_bringup.run.executors import open_executor
+from halfcar_bringup.run.executors import ExecutorLost, LocalExecutor, open_executor
 from halfcar_bringup.run.presets import PRESETS
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec
+from halfcar_bringup.studies.study_dir import (IDENTITY_VERSION, RESULTS, ResultsFile, StudyLock,
+                                               check_identity)
 
-RESULTS = 'results.csv'
 KEY_COLUMNS = ('controller', 'road', 'seed')
 STATUS_OK = 'ok'
 
 
 class SweepError(ValueError):
     """A study that cannot be run as given (one line for the user)."""
+
+
+class SweepStopped(Exception):
+    """A signal ended the study; `finished` rows of it are in results.csv (0: no file)."""
+
+    def __init__(self, finished: int, total: int):
+        super().__init__(f'{finished} of {total} runs finished')
+        self.finished, self.total = finished, total
+
+
+class SweepLost(RuntimeError):
+    """The cluster went away mid-study (`reason`); `finished` rows are in results.csv."""
+
+    def __init__(self, reason: str, finished: int, total: int):
+        super().__init__(reason)
+        self.reason, self.finished, self.total = reason, finished, total
 
 
 # -- the study ---------------------------------------------------------------------------------
@@ -152,6 +168,20 @@ class Study:
         return len(self.controllers) * math.prod(len(v) for v in self.grid.values()) * len(
             self.seeds)
 
+    def identity(self) -> dict[str, Any]:
+        """Every input that changes a row of results.csv, as JSON (``study.json``)."""
+        settings: dict[str, str] = {}
+        for source in self.base:
+            for node, params in source.items():
+                for param, value in params.items():
+                    settings[f'{node}.{param}'] = format_value(value)
+        return {'halfcar_study': IDENTITY_VERSION, 'controllers': list(self.controllers),
+                'road': self.road,
+                'grid': {n: [format_value(v) for v in vs] for n, vs in self.grid.items()},
+                'seeds': f'{self.seeds[0]}:{self.seeds[-1]}' if self.seeds else '',
+                'duration': None if self.duration is None else repr(float(self.duration)),
+                '--params/--set': settings}
+
     def spec(self, point: Point) -> RunSpec:
         """The run of `point`, through the builder of ``halfcar run``."""
         return RunSpec.from_sources(point.controller, point.road, self.duration,
@@ -194,24 +224,32 @@ def _describe(values) -> str:
 
 # -- running points ----------------------------------------------------------------------------
 
-def run_points(study: Study, points: Sequence[Point], bags: str | None = None) -> list[dict]:
+def run_points(study: Study, points: Sequence[Point], bags: str | None = None,
+               should_stop: Callable[[], bool] | None = None) -> list[dict]:
     """Run `points` (one task) and return one results row per point.
 
     Points that differ only in their seed share one validated run description.
     A run that fails, goes non-finite or breaks a limit is a row with its
     status, never an exception: a study does not stop for one vehicle.
+    `should_stop()` (threads of this process only: it does not pickle) ends the
+    task at the next step: the run it cut short and those after it have no row.
     """
     rows = []
     specs: dict[tuple, RunSpec] = {}
     for p in points:
-        row: dict[str, Any] = dict(zip(study.columns, p.key()))
+        if should_stop is not None and should_stop():
+            break
+        key = p.key()
+        row: dict[str, Any] = dict(zip(study.columns, key))
         try:
-            group = (p.controller, p.values)
+            group = (p.controller, key[3:])   # the values as text: a pair (a list) too
             if group not in specs:
                 specs[group] = study.spec(p)
             spec = specs[group].with_seed(p.seed)
             bag = None if bags is None else Path(bags) / _bag_name(p)
-            result = run(spec, Sinks(bag=bag))
+            result = run(spec, Sinks(bag=bag), should_stop)
+            if result.stats.interrupted:
+                break
             row['status'] = status_of(result.metrics, result.stats.nonfinite)
             row.update(result.metrics)
         except Exception as err:   # noqa: BLE001 - the row carries the reason
@@ -236,21 +274,25 @@ LIMIT_KEYS = {
 def status_of(metrics: Mapping[str, Any], nonfinite: str | None = None) -> str:
     """``ok``, ``nonfinite: ...`` or ``limit: deflection_front tyre_lift_rear ...``.
 
-    A settling time may be NaN (the body never settled): that is a value, not a fault.
+    A settling time may be NaN (the body never settled), and so may a spectral peak (a
+    record shorter than the band's lowest frequency has no bin in it): those are values
+    ("undefined"), not a blow-up.
     """
     if nonfinite:
         return 'nonfinite: ' + nonfinite
     bad = [k for k, v in metrics.items() if isinstance(v, float) and not math.isfinite(v)
-           and not k.endswith('settling_time_s')]
+           and not k.endswith('settling_time_s') and '_fft_peak_' not in k]
     if bad:
         return 'nonfinite: ' + bad[0]
     broken = [name for key, name in LIMIT_KEYS.items() if metrics.get(key, 0.0) > 1.0]
     return 'limit: ' + ' '.join(broken) if broken else STATUS_OK
 
 
-def chunks(points: Sequence[Point], size: int) -> list[list[Point]]:
-    """`points` in consecutive tasks of `size` (the last may be shorter)."""
-    return [list(points[i:i + size]) for i in range(0, len(points), size)]
+def chunks(points: Iterable[Point], size: int) -> Iterator[list[Point]]:
+    """`points` in consecutive tasks of `size` (the last may be shorter), as they are drawn."""
+    it = iter(points)
+    while batch := list(itertools.islice(it, size)):
+        yield batch
 
 
 def task_size(n_points: int, workers: int) -> int:
@@ -260,102 +302,51 @@ def task_size(n_points: int, workers: int) -> int:
     return max(1, min(32, math.ceil(n_points / (48 * max(1, workers)))))
 
 
-# -- results.csv -------------------------------------------------------------------------------
-
-class ResultsFile:
-    """results.csv written row by row: header first, each row flushed as it comes."""
-
-    def __init__(self, path: Path, key_columns: Sequence[str]):
-        self.path = path
-        self.key_columns = list(key_columns)
-        self.header: list[str] | None = None
-        self.done: dict[tuple[str, ...], dict[str, str]] = {}
-
-    def load(self) -> None:
-        """Read the finished rows of an earlier, interrupted study (``--resume``)."""
-        if not self.path.exists():
-            return
-        text = self.path.read_text()
-        if text and not text.endswith('\n'):   # a row cut by a kill: drop it
-            text = text[:text.rfind('\n') + 1]
-            self.path.write_text(text)
-        reader = csv.DictReader(text.splitlines())
-        if reader.fieldnames is None:
-            return
-        if list(reader.fieldnames[:len(self.key_columns)]) != self.key_columns:
-            raise SweepError(f'{self.path}: its columns are not those of this study '
-                             f'({", ".join(self.key_columns)}): use another --out')
-        self.header = list(reader.fieldnames)
-        for row in reader:
-            self.done[tuple(row[c] for c in self.key_columns)] = row
-
-    def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
-        """Append `rows`, writing the header with the first row of a new file."""
-        if self.header is None:
-            metric_names = [k for k in rows[0] if k not in self.key_columns and k != 'status']
-            self.header = [*self.key_columns, 'status', *metric_names]
-            with self.path.open('w', newline='') as f:
-                csv.writer(f).writerow(self.header)
-        with self.path.open('a', newline='') as f:
-            w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
-            for row in rows:
-                text = {k: _cell(v) for k, v in row.items()}
-                w.writerow(text)
-                self.done[tuple(text[c] for c in self.key_columns)] = text
-            f.flush()
-            os.fsync(f.fileno())
-
-    def rewrite_in_order(self, keys: Sequence[tuple[str, ...]]) -> None:
-        """Rewrite the file with its rows in study order (atomically)."""
-        tmp = self.path.with_suffix('.csv.tmp')
-        try:
-            with tmp.open('w', newline='') as f:
-                w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
-                w.writeheader()
-                for k in keys:
-                    w.writerow(self.done[k])
-            os.replace(tmp, self.path)
-        except BaseException:  # a full disk: the old file stands, no half copy beside it
-            tmp.unlink(missing_ok=True)
-            raise
-
-
-def _cell(v: Any) -> str:
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ('nan' if math.isnan(v) else repr(v))
-    return str(v)
-
-
 # -- running the study ---------------------------------------------------------------------
 
 def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None = None,
               resume: bool = False, bags: bool = False,
-              progress: Callable[[int, int], None] | None = None) -> ResultsFile:
+              progress: Callable[[int, int], None] | None = None,
+              should_stop: Callable[[], bool] | None = None) -> ResultsFile:
     """Run every point of `study` not yet in ``out/results.csv``; returns the results.
 
-    Raises KeyboardInterrupt through (after the finished rows are on disk).
+    The executor comes first (a scheduler that cannot be had leaves no `out`); then
+    `out` is locked for the whole study and its ``study.json`` checked (``--resume``)
+    or written. Points are drawn as workers free up: nothing is listed up front.
+
+    Raises
+    ------
+    SweepStopped
+        When `should_stop()` turned true (the finished rows are on disk).
+    SweepLost
+        When the scheduler went away (the finished rows are on disk).
     """
-    out.mkdir(parents=True, exist_ok=True)
-    results = ResultsFile(out / RESULTS, study.columns)
-    if resume:
-        results.load()
-    elif results.path.exists():
-        raise SweepError(f'{results.path} exists: pass --resume to complete that study, '
-                         'or choose another --out')
-    points = list(study.points())
-    todo = [p for p in points if p.key() not in results.done]
-    bag_dir = str(out / 'bags') if bags else None
-    if todo:
-        with open_executor(workers or (os.cpu_count() or 1), scheduler) as executor:
-            tasks = chunks(todo, task_size(len(todo), executor.workers))
-            done = len(points) - len(todo)
-            if progress:
-                progress(done, len(points))
-            for _, rows in executor.map_unordered(partial(run_points, study, bags=bag_dir),
-                                                  tasks):
-                results.append(rows)
+    stopped = should_stop or (lambda: False)
+    total = len(study)
+    with open_executor(workers or (os.cpu_count() or 1), scheduler) as executor, \
+            StudyLock(out, 'sweep'):
+        results = ResultsFile(out / RESULTS, study.columns)
+        check_identity(out, study.identity(), resume, results.path.exists())
+        if resume:
+            results.load()
+        done = len(results.done)
+        todo = (p for p in study.points() if p.key() not in results.done)
+        bag_dir = str(out / 'bags') if bags else None
+        local = isinstance(executor, LocalExecutor)
+        task = partial(run_points, study, bags=bag_dir, should_stop=should_stop if local else None)
+        if progress:
+            progress(done, total)
+        try:
+            for _, rows in executor.map_unordered(
+                    task, chunks(todo, task_size(total - done, executor.workers)), stopped):
+                if rows:
+                    results.append(rows)
                 done += len(rows)
                 if progress:
-                    progress(done, len(points))
-    results.rewrite_in_order([p.key() for p in points])
+                    progress(done, total)
+        except ExecutorLost as err:
+            raise SweepLost(str(err), len(results.done), total) from None
+        if stopped() or len(results.done) < total:
+            raise SweepStopped(len(results.done), total)
+        results.rewrite_in_order(p.key() for p in study.points())
     return results
