@@ -43,8 +43,8 @@ def test_bad_grid_items_are_named(item, needle):
 
 
 def test_seeds_are_an_inclusive_range():
-    assert sweep.parse_seeds('3:5') == (3, 4, 5)
-    assert sweep.parse_seeds('7') == (7,)
+    assert sweep.parse_seeds('3:5') == range(3, 6)
+    assert sweep.parse_seeds('7') == range(7, 8)
     for bad in ('5:3', 'a:b', '-1:2'):
         with pytest.raises(sweep.SweepError, match='--seeds'):
             sweep.parse_seeds(bad)

@@ -161,10 +161,10 @@ def test_memory_does_not_grow_with_the_runs_planned_and_a_million_run_study_stop
 
 
 def test_sigint_during_a_long_run_stops_promptly_and_says_what_is_true(tmp_path):
-    """One run of 3000 s (minutes of work): SIGINT before its row exists."""
+    """One MFAFLC run of 3600 s (6 s of work on an idle core): SIGINT before its row exists."""
     out = tmp_path / 'long'
-    proc = subprocess.Popen(CLI + ['sweep', '--controllers', 'passive', '--road', 'random',
-                                   '--duration', '3000', '--out', str(out), '--workers', '1',
+    proc = subprocess.Popen(CLI + ['sweep', '--controllers', 'mfaflc', '--road', 'random',
+                                   '--duration', '3600', '--out', str(out), '--workers', '1',
                                    '--no-figures', '--quiet'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     end = time.monotonic() + 60

@@ -92,8 +92,9 @@ def _split_values(text: str) -> list[str]:
     return [p.strip() for p in parts if p.strip()]
 
 
-def parse_seeds(text: str) -> tuple[int, ...]:
-    """``A:B`` (both included) or a single ``N`` as a tuple of seeds."""
+def parse_seeds(text: str) -> range:
+    """``A:B`` (both included) or a single ``N`` as a range of seeds (a million seeds as a
+    tuple would be 36 MB, pickled into every task sent to a cluster)."""
     try:
         if ':' in text:
             a, b = (int(v) for v in text.split(':', 1))
@@ -104,7 +105,7 @@ def parse_seeds(text: str) -> tuple[int, ...]:
                          'whole numbers, e.g. 1:50') from None
     if a < 0 or b < a or b - a >= 1_000_000:
         raise SweepError(f'--seeds {text!r}: expected 0 <= A <= B, at most 1000000 seeds')
-    return tuple(range(a, b + 1))
+    return range(a, b + 1)
 
 
 @dataclass(frozen=True)
@@ -145,7 +146,7 @@ class Study:
     controllers: tuple[str, ...]
     road: str
     grid: Mapping[str, tuple[Any, ...]]
-    seeds: tuple[int, ...]
+    seeds: Sequence[int]
     duration: float | None = None
     base: Sequence[Mapping[str, Mapping[str, Any]]] = field(default=())
     """per-node overrides common to every point (``--params`` / ``--set``)"""
