@@ -58,16 +58,18 @@ def test_a_sweep_into_a_study_another_is_writing_is_refused_with_one_line(tmp_pa
 
 def test_two_sweeps_started_together_into_one_out_one_is_refused(tmp_path):
     out = tmp_path / 'study'
-    args = [*TINY[:6], '1:40', *TINY[7:], '--out', str(out)]
+    args = [*TINY[:6], '1:200', *TINY[7:], '--out', str(out)]
     procs = [subprocess.Popen(CLI + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True) for _ in range(2)]
     outs = [p.communicate(timeout=300) for p in procs]
     codes = sorted(p.returncode for p in procs)
     assert codes == [0, 2], outs
     refused = [e for p, (_, e) in zip(procs, outs) if p.returncode == 2][0]
-    assert 'another halfcar' in one_line(refused)
+    line = one_line(refused)
+    # refused at the lock while the other runs; or, should it have finished first, as a study
+    assert 'another halfcar' in line or 'holds a study' in line, line
     rows = rows_of(out / 'results.csv')
-    assert [r['seed'] for r in rows] == [str(s) for s in range(1, 41)]
+    assert [r['seed'] for r in rows] == [str(s) for s in range(1, 201)]
 
 
 def test_compare_into_an_out_a_sweep_is_writing_is_refused(tmp_path, capsys):
