@@ -87,6 +87,7 @@ def test_compare_into_an_out_a_sweep_is_writing_is_refused(tmp_path, capsys):
 def test_the_lock_is_released_when_the_sweep_ends(tmp_path):
     out = tmp_path / 'study'
     assert main([*TINY, '--out', str(out)]) == 0
+    assert not (out / study_dir.LOCK).exists()   # removed by its holder, as a bag's lock
     _hold_lock(out).close()   # would raise BlockingIOError if still held
 
 

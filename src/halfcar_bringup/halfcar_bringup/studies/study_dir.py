@@ -4,8 +4,10 @@ A sweep or a comparison holds an exclusive lock on ``OUT/.halfcar.lock``
 from before it looks at OUT until it has written its last file, so a second
 one started into the same OUT (at the same instant too) is refused, never
 mixed in. The lock is a ``flock(2)`` on that file: it goes with the process
-(a killed study leaves no stale lock), and the file stays (it is ours and
-harmless; removing it would race with the next study's lock).
+(a killed study leaves no stale lock, only the file). The holder removes the
+file before it lets go, as a bag's lock (`halfcar_bags.target`): a study that
+locked a file just removed sees that it is not the one at the path and
+tries again, so two studies never both hold the lock.
 
 ``results.csv`` is written row by row (`ResultsFile`). ``study.json`` holds
 every input that changes a row of it (controllers, road, grid, seeds,
@@ -43,16 +45,32 @@ class StudyLock:
 
     def __enter__(self) -> 'StudyLock':
         self.out.mkdir(parents=True, exist_ok=True)
-        f = open(self.out / LOCK, 'a+', encoding='utf-8')
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.seek(0)
-            holder = f.read().strip() or 'another process'
+        path = self.out / LOCK
+        for _ in range(100):
+            f = open(path, 'a+', encoding='utf-8')
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.seek(0)
+                holder = f.read().strip() or 'another process'
+                f.close()
+                raise StudyDirError(f'--out {self.out}: another halfcar study is writing there '
+                                    f'({holder}): wait for it to end, or choose another --out'
+                                    ) from None
+            except OSError as err:
+                f.close()
+                raise StudyDirError(f'--out {self.out}: cannot lock it ({err.strerror})'
+                                    ) from None
+            try:   # the holder before us removed the file it locked: lock the one there now
+                mine, there = os.fstat(f.fileno()), os.stat(path)
+                if (mine.st_dev, mine.st_ino) == (there.st_dev, there.st_ino):
+                    break
+            except FileNotFoundError:
+                pass
             f.close()
-            raise StudyDirError(f'--out {self.out}: another halfcar study is writing there '
-                                f'({holder}): wait for it to end, or choose another --out'
-                                ) from None
+        else:
+            raise StudyDirError(f'--out {self.out}: cannot lock it: its {LOCK} keeps being '
+                                'replaced')
         f.seek(0)
         f.truncate()
         f.write(f'halfcar {self.what}, pid {os.getpid()}')
@@ -62,6 +80,10 @@ class StudyLock:
 
     def __exit__(self, *exc) -> bool:
         if self._file is not None:
+            try:
+                os.unlink(self.out / LOCK)   # while still holding it: see __enter__
+            except OSError:
+                pass
             self._file.close()   # closing releases the flock
             self._file = None
         return False
