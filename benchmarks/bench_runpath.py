@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import shutil
 import statistics
 import subprocess
@@ -38,17 +37,18 @@ def steal_s() -> float:
 
 
 def one(tree: Path, out: Path, args) -> tuple[float, float, float]:
-    """(wall s, CPU s, peak RSS MB) of one whole command in a child process."""
+    """(wall s, CPU s, peak RSS MB) of one whole command in a child process (its own rusage)."""
     shutil.rmtree(out, ignore_errors=True)
     cmd = [*HALFCAR, 'run', '--controller', args.controller,
            '--road', args.road, '--duration', str(args.duration), '--out', str(out), '--quiet']
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run(cmd, env=env_for(tree), cwd=tree, check=True, stdout=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, env=env_for(tree), cwd=tree, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return wall, cpu, after.ru_maxrss / 1024.0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(f'{tree}: {" ".join(cmd)} exited {proc.returncode}')
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0
 
 
 def main() -> None:
@@ -78,7 +78,7 @@ def main() -> None:
         med[name] = statistics.median(walls)
         print(f'  {name}: wall median {med[name]:.3f} s (min {min(walls):.3f}, max '
               f'{max(walls):.3f}), CPU {statistics.median(cpus):.3f} s, peak RSS '
-              f'{max(rss):.0f} MB (children so far)')
+              f'{max(rss):.0f} MB')
     ratio = med['new'] / med['old']
     print(f'  ratio new / old: {ratio:.3f} (target <= 1.05); CPU stolen by the hypervisor '
           f'meanwhile {steal:.2f} s (both cores)')
