@@ -4,7 +4,7 @@
 
 The study is issue 9's: 2 controllers (pid, mfaflc) x 3 sprung masses x 2 unsprung masses
 x 2 speeds x the seeds, random road, metrics only.  Figure: vehicle-steps per second over
-the whole command (``time halfcar sweep ...``: start-up, Dask cluster, runs, results,
+the whole command (``time halfcar sweep ...``: start-up, executor threads, runs, results,
 summary and figures), median of `--repeat` commands.  Baseline, measured in the same run:
 the same points one by one through `run.runner.run` in this process (`--serial` of them,
 evenly spread over the study, after one warm-up run of each controller), i.e. what a user's
