@@ -3,7 +3,7 @@
 <package format="3">
   <name>halfcar_bringup</name>
   <version>0.1.0</version>
-  <description>Launch, configuration, embedded graph, bag tools, metrics, figures and the halfcar CLI.</description>
+  <description>Launch, configuration, the run path (embedded graph), metrics, studies, figures and the halfcar CLI.</description>
   <maintainer email="halfcar@example.org">halfcar maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -25,7 +25,7 @@ setup(
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
     description=(
-        'Launch, configuration, embedded graph, bag tools, metrics, figures and the halfcar CLI.'
+        'Launch, configuration, the run path, metrics, studies, figures and the halfcar CLI.'
     ),
     license='Apache-2.0',
     entry_points={

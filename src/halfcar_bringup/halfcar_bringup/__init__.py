@@ -1,1 +1,1 @@
-"""Wiring and tools: embedded graph, bag I/O, metrics, figures and the ``halfcar`` CLI."""
+"""The run path, metrics, studies, reports and the ``halfcar`` CLI; launch files and ROS launchers."""
