@@ -1,1 +1,1 @@
-"""The run path, metrics, studies, reports and the ``halfcar`` CLI; launch files and ROS launchers."""
+"""The run path, metrics, studies, reports and the ``halfcar`` CLI; launch files, ROS launchers."""
