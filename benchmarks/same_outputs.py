@@ -76,10 +76,12 @@ def main() -> int:
         produce(ROOT, work, Path(tmp) / 'new')
         files = sorted(p.relative_to(Path(tmp) / 'old') for p in (Path(tmp) / 'old').rglob('*')
                        if p.is_file())
-        same, apart, differ = 0, [], []
+        same, apart, differ, gone = 0, [], [], []
         for rel in files:
             a, b = Path(tmp) / 'old' / rel, Path(tmp) / 'new' / rel
-            if b.is_file() and filecmp.cmp(a, b, shallow=False):
+            if not b.is_file():
+                gone.append(str(rel))
+            elif filecmp.cmp(a, b, shallow=False):
                 same += 1
             elif rel.name.endswith(APART):
                 apart.append(str(rel))
@@ -91,10 +93,12 @@ def main() -> int:
     print(f'{same} of {len(files)} files byte-identical to {args.against}\'s '
           f'(bags, metadata, layouts, metrics, results)')
     print(f'differ as expected (time stamps, timings, completion order): {", ".join(apart)}')
-    if differ or missing:
-        print(f'DIFFER: {", ".join(differ)}; only in the new tree: {", ".join(missing)}')
-        return 1
-    return 0
+    if gone or missing:
+        print(f'only in the old tree: {", ".join(gone) or "-"}; only in the new tree: '
+              f'{", ".join(missing) or "-"}')
+    if differ:
+        print(f'DIFFER: {", ".join(differ)}')
+    return 1 if differ or gone or missing else 0
 
 
 if __name__ == '__main__':
