@@ -61,19 +61,6 @@ class StopFlag:
         return False
 
 
-class SignalInterrupt(StopFlag):
-    """A `StopFlag` whose signals also raise KeyboardInterrupt in the main thread, for waits
-    that cannot poll a flag (a Dask study).
-
-    Like `StopFlag`, it installs its handlers even where the parent left SIGINT ignored (a
-    job started with ``&`` by a non-interactive shell).
-    """
-
-    def _handle(self, signum, frame):
-        super()._handle(signum, frame)
-        raise KeyboardInterrupt
-
-
 def stop_with_parent() -> None:
     """Ask Linux for SIGTERM when the parent process dies (``PR_SET_PDEATHSIG``); elsewhere
     nothing.
