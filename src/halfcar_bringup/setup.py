@@ -9,7 +9,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['layouts/*.json']},
+    package_data={package_name: ['layouts/*.json', 'suites/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -17,6 +17,8 @@ setup(
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
         # the Foxglove layout of a run, also written into every bag halfcar records
         (os.path.join('share', package_name, 'layouts'), glob(package_name + '/layouts/*.json')),
+        # the frozen benchmark suites of halfcar suite (docs/suite.md)
+        (os.path.join('share', package_name, 'suites'), glob(package_name + '/suites/*.yaml')),
         # lib/<pkg>: where `ros2 run halfcar_bringup run_graph.sh` finds it (mode kept: executable)
         (os.path.join('lib', package_name), glob('scripts/*.sh')),
     ],

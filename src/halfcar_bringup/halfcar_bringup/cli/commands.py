@@ -40,6 +40,8 @@ from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies import regress, sweep
 from halfcar_bringup.studies.compare import StudyFailed, StudyStopped, bag_of, run_comparison
 from halfcar_bringup.studies.replay import Tolerance, replay_open_loop
+from halfcar_bringup.studies.suite import run_case
+from halfcar_bringup.studies.suite_cases import load_suite
 from halfcar_bringup.studies.study_dir import StudyLock
 
 
@@ -130,14 +132,24 @@ def _report(result, what: str, stop, json_out: bool, rejected: int = 0, source=N
 # -- commands ------------------------------------------------------------------------------------
 
 def cmd_run(args) -> int:
-    spec = RunSpec.from_sources(args.controller, args.road, args.duration, run_sources(args))
+    case = None
+    if args.case is not None:
+        for flag, given in (('--duration', args.duration), ('--seed', args.seed)):
+            if given is not None:
+                raise CliError(f'{flag} is not allowed with --case: the case fixes it')
+        case = load_suite(args.suite).case(args.case)
+    elif args.suite is not None:
+        raise CliError('--suite names the file of --case: give --case too')
+    else:
+        spec = RunSpec.from_sources(args.controller, args.road, args.duration, run_sources(args))
     bag = None
     if not args.no_bag:
         ensure_out_dir(Path(args.out))
-        bag = Path(args.out) / f'{args.controller}_{args.road}'
+        bag = Path(args.out) / f'{args.controller}_{args.road or args.case}'
     with StopFlag() as stop, live_view(args, stop) as live:
-        result = run(spec, Sinks(bag=bag, force=args.force, live=live,
-                                 progress=not args.quiet), stop)
+        sinks = Sinks(bag=bag, force=args.force, live=live, progress=not args.quiet)
+        result = (run_case(case, args.controller, node_sources(args), stop, sinks)
+                  if case is not None else run(spec, sinks, stop))
     return _report(result, bag.name if bag is not None else 'run', stop, args.json)
 
 

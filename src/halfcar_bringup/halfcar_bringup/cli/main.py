@@ -23,6 +23,7 @@ from halfcar_bringup.cli import end_of_loading
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
                                           cmd_regress, cmd_replay, cmd_run, cmd_sweep)
 from halfcar_bringup.cli.streams import outlive_readers
+from halfcar_bringup.cli.suite_command import cmd_suite
 from halfcar_bringup.report.live import DEFAULT_PORT
 from halfcar_bringup.run import param_files
 from halfcar_bringup.run.outcome import EXIT_BAD_INPUT, EXIT_FAILED, RunFailed
@@ -117,7 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     q = sub.add_parser('run', help='run the embedded graph once and record a bag')
     q.add_argument('--controller', required=True, choices=controllers)
-    q.add_argument('--road', required=True, choices=roads)
+    where = q.add_mutually_exclusive_group(required=True)
+    where.add_argument('--road', choices=roads)
+    where.add_argument('--case', metavar='NAME',
+                       help='a case of the benchmark suite (halfcar suite --list): its road, '
+                            'car, duration and window, as its row of suite.csv')
+    q.add_argument('--suite', metavar='FILE', help='with --case: the suite file (default: the '
+                   'shipped halfcar-suite-v1)')
     q.add_argument('--duration', type=float, help='simulated seconds (default: the preset)')
     q.add_argument('--seed', type=int, help='random-road seed (road_node.seed)')
     q.add_argument('--out', default=DEFAULT_OUT, help='directory for the bag (default: bags)')
@@ -189,6 +196,29 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--quiet', action='store_true', help='no progress lines')
     add_params(q)
     q.set_defaults(func=cmd_sweep)
+
+    q = sub.add_parser('suite', help='the frozen benchmark suite: leaderboard, frequency '
+                       'responses, every limit checked')
+    q.add_argument('--controllers', nargs='+', metavar='CONTROLLER', choices=controllers,
+                   help='default: passive pid ipid mfaflc (passive is always added: the '
+                        'leaderboard is against it)')
+    q.add_argument('--family', action='append', metavar='FAMILY',
+                   help='only the cases of this family (repeatable; see --list)')
+    q.add_argument('--case', action='append', metavar='NAME',
+                   help='only this case (repeatable; see --list)')
+    q.add_argument('--file', metavar='YAML', help='another suite file (default: the shipped '
+                   'halfcar-suite-v1)')
+    q.add_argument('--list', action='store_true', help='list the cases and exit')
+    q.add_argument('--out', default='suite', help='directory for suite.csv, suite.md, '
+                   'suite.json, report.html, figures (default: suite)')
+    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
+    q.add_argument('--scheduler', metavar='ADDRESS',
+                   help='an existing Dask scheduler, e.g. tcp://10.0.0.5:8786')
+    q.add_argument('--resume', action='store_true', help='complete an interrupted suite in --out')
+    q.add_argument('--no-figures', action='store_true')
+    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_params(q)
+    q.set_defaults(func=cmd_suite)
 
     q = sub.add_parser('metrics', help='the metrics of any bag with the SPEC topics')
     q.add_argument('bag')

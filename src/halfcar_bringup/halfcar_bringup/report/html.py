@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from halfcar_bringup.report.sweep_figures import COMFORT, SAFETY, summarise
+from halfcar_bringup.studies.leaderboard import LEADERBOARD, REFERENCE
 from halfcar_bringup.studies.tables import PAPER_SINE_HEAVE_REDUCTION, PAPER_SINE_PITCH, road_tables
 
 REPORT = 'report.html'
@@ -202,3 +203,33 @@ def sweep_report(out: Path, rows, figures: Sequence[Path], title: str, command: 
     return write_report(out / REPORT, title, sweep_tables(rows), figures,
                         [command] if command else [],
                         f'{len(rows)} runs; median / p95 / worst over the runs that finished.')
+
+
+def suite_tables(board, flags) -> list[Table]:
+    """The leaderboard per family, then the cases that broke a limit."""
+    tables = []
+    for fam, entries in board.items():
+        rows = []
+        for ctrl, e in entries.items():
+            ref = ctrl == REFERENCE
+            rows.append([ctrl + (' (absolute)' if ref else '')]
+                        + [fmt(e[k]) if ref else
+                           ('–' if not math.isfinite(e[k]) else f'{e[k]:+.1f} %')
+                           for k, _ in LEADERBOARD]
+                        + [f'{e["flagged"]} of {e["cases"]}'])
+        tables.append(Table(f'Leaderboard: {fam}', ['controller', *(lb for _, lb in LEADERBOARD),
+                                                    'limits broken'], rows,
+                            'Mean over the family\'s cases of 100 (x / x_passive − 1); lower is '
+                            'better; a corner metric is the worse corner.'))
+    tables.append(Table('Cases that broke a limit', ['controller', 'case', 'status'],
+                        [list(f) for f in flags] or [['–', 'none', 'every limit kept']]))
+    return tables
+
+
+def suite_report(out: Path, board, flags, figures: Sequence[Path], tag: str,
+                 command: str = '') -> Path:
+    """``out/report.html`` of ``halfcar suite``."""
+    return write_report(out / REPORT, f'Benchmark suite {tag}', suite_tables(board, flags),
+                        figures, [command] if command else [],
+                        'Cases and metrics: docs/suite.md and docs/metrics.md; every row in '
+                        'suite.csv.')

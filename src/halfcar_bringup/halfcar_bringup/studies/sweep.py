@@ -308,8 +308,13 @@ def task_size(n_points: int, workers: int) -> int:
 def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None = None,
               resume: bool = False, bags: bool = False,
               progress: Callable[[int, int], None] | None = None,
-              should_stop: Callable[[], bool] | None = None) -> ResultsFile:
+              should_stop: Callable[[], bool] | None = None, runner: Callable = None,
+              results_name: str = RESULTS, what: str = 'sweep') -> ResultsFile:
     """Run every point of `study` not yet in ``out/results.csv``; returns the results.
+
+    `runner(study, points, bags=, should_stop=) -> rows` runs one task (default
+    `run_points`); the suite passes its own, with its file name (`results_name`) and its
+    name for the lock (`what`).
 
     The executor comes first (a scheduler that cannot be had leaves no `out`); then
     `out` is locked for the whole study and its ``study.json`` checked (``--resume``)
@@ -325,8 +330,8 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
     stopped = should_stop or (lambda: False)
     total = len(study)
     with open_executor(workers or (os.cpu_count() or 1), scheduler) as executor, \
-            StudyLock(out, 'sweep'):
-        results = ResultsFile(out / RESULTS, study.columns)
+            StudyLock(out, what):
+        results = ResultsFile(out / results_name, study.columns)
         check_identity(out, study.identity(), resume, results.path.exists())
         if resume:
             results.load()
@@ -334,7 +339,7 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
         todo = (p for p in study.points() if p.key() not in results.done)
         bag_dir = str(out / 'bags') if bags else None
         local = isinstance(executor, LocalExecutor)
-        task = partial(run_points, study, bags=bag_dir, should_stop=should_stop if local else None)
+        task = partial(runner or run_points, study, bags=bag_dir, should_stop=should_stop if local else None)
         if progress:
             progress(done, total)
         try:

@@ -1,0 +1,99 @@
+"""``halfcar suite``: the frozen benchmark suite for a set of controllers (docs/suite.md)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from halfcar_plant.stop import StopFlag
+
+from halfcar_bringup.cli.commands import CliError, command_line, node_sources
+from halfcar_bringup.report.html import suite_report
+from halfcar_bringup.report.suite_figures import frequency_figure, leaderboard_figure
+from halfcar_bringup.report.sweep_figures import read_results
+from halfcar_bringup.run.executors import check_address
+from halfcar_bringup.run.outcome import RunFailed, json_safe, usable_jobs
+from halfcar_bringup.run.progress import Counter
+from halfcar_bringup.studies import sweep
+from halfcar_bringup.studies.leaderboard import REFERENCE, flagged, leaderboard, markdown
+from halfcar_bringup.studies.suite import SUITE_CSV, SuiteStudy, run_suite
+from halfcar_bringup.studies.suite_cases import load_suite
+
+PAPER_CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+"""The default controllers: the paper's four."""
+
+
+def list_cases(suite) -> int:
+    print(f'{suite.tag}  ({suite.path})')
+    for c in suite.cases:
+        road = ', '.join(f'{k}={v}' for k, v in c.road.items())
+        car = ', '.join(f'{k}={v}' for k, v in c.plant.items()) or 'paper car'
+        print(f'  {c.name:32s} {c.family:10s} {c.duration:7.3f} s  {road}; {car}')
+    print(f'{len(suite.cases)} cases, {sum(c.duration for c in suite.cases):.0f} s of driving '
+          'per controller')
+    return 0
+
+
+def cmd_suite(args) -> int:
+    suite = load_suite(args.file)
+    if args.list:
+        return list_cases(suite)
+    cpus = usable_jobs()
+    if args.workers is not None and not 1 <= args.workers <= cpus:
+        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
+                       '(the cores of this machine; use --scheduler for more)')
+    if args.scheduler is not None:
+        check_address(args.scheduler)
+    controllers = tuple(args.controllers or PAPER_CONTROLLERS)
+    if REFERENCE not in controllers:   # every entry of the leaderboard is against it
+        controllers = (REFERENCE, *controllers)
+    study = SuiteStudy(suite, controllers, suite.select(args.family, args.case),
+                       tuple(node_sources(args)))
+    study.validate()
+    out = Path(args.out)
+    path = out / SUITE_CSV
+    start = time.monotonic()
+    cpu0 = time.process_time()
+    with StopFlag() as stop:
+        try:
+            results = run_suite(study, out, workers=args.workers or cpus,
+                                scheduler=args.scheduler, resume=args.resume, should_stop=stop,
+                                progress=None if args.quiet else Counter('suite'))
+        except sweep.SweepStopped as err:
+            kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
+                    if err.finished else f'no run had finished ({path} not written)')
+            print(f'interrupted: {kept}; run the same command with --resume to complete '
+                  'the suite', file=sys.stderr)
+            return stop.status or 130
+        except sweep.SweepLost as err:
+            kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
+                    if err.finished else f'no run had finished ({path} not written)')
+            raise RunFailed(f'{err.reason}: {kept}; run the same command with --resume to '
+                            'complete the suite (without --scheduler it runs here)') from None
+    wall, cpu = time.monotonic() - start, time.process_time() - cpu0
+    rows = read_results(results.path)
+    board, flags = leaderboard(rows), flagged(rows)
+    command = command_line()
+    (out / 'suite.md').write_text(markdown(board, flags, suite.tag, command))
+    steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
+    summary = {'suite': suite.tag, 'file': str(suite.path), 'sha256': suite.sha256,
+               'command': command, 'controllers': list(controllers),
+               'cases': [c.name for c in study.cases], 'runs': len(rows),
+               'wall_s': wall, 'cpu_s': cpu, 'vehicle_steps': steps,
+               'leaderboard': board, 'limits_broken': [list(f) for f in flags]}
+    (out / 'suite.json').write_text(json.dumps(json_safe(summary), indent=2) + '\n')
+    figures = []
+    if not args.no_figures:
+        figures = [p for p in (leaderboard_figure(board, out / 'figures'),
+                               frequency_figure(rows, out / 'figures')) if p is not None]
+    suite_report(out, board, flags, figures, suite.tag, command)
+    print(f'{suite.tag}: {len(rows)} runs in {wall:.1f} s wall, {cpu:.1f} s CPU '
+          f'({steps / max(wall, 1e-9):.3g} vehicle-steps/s); {len(flags)} broke a limit; '
+          f'{path}, {out / "suite.md"}, {out / "suite.json"}, {out / "report.html"}')
+    failed = [r['status'] for r in rows if r.get('status', '').startswith('failed')]
+    if rows and failed:
+        raise RunFailed(f'{len(failed)} runs of the suite failed (the first: '
+                        f'{failed[0][:160]}); see {path}')
+    return 0
