@@ -56,8 +56,10 @@ def _points(rows, ctrl: str, tone_input: str, key: str) -> tuple[np.ndarray, np.
     return np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
 
 
-def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path) -> Path | None:
-    """``frequency_response.png`` of the frequency-response rows, or None if there are none."""
+def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path,
+                     dt: float = 1e-3) -> Path | None:
+    """``frequency_response.png`` of the frequency-response rows, or None if there are none;
+    the prediction holds the road over `dt` [s] as the plant does (the suite's 1 kHz)."""
     if not any(r.get('family') == 'frequency' for r in rows):
         return None
     plt = _pyplot()
@@ -70,7 +72,7 @@ def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path) -> Path | Non
             if f.size:
                 ax.plot(f, g, 'o-' if ctrl != REFERENCE else 's', ms=4, lw=0.8, label=ctrl)
         fl = np.geomspace(0.5, 25.0, 300)
-        ax.plot(fl, passive_response(fl, tone_input)[signal], 'k--', lw=1,
+        ax.plot(fl, passive_response(fl, tone_input, dt=dt)[signal], 'k--', lw=1,
                 label='passive, linearised')
         if invariant:
             ax.axvline(inv[invariant], color='grey', lw=1, ls=':')

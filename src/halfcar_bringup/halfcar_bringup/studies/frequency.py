@@ -63,12 +63,16 @@ def tone_speed(f: float, wheelbase: float, tone_input: str) -> float:
     return wheelbase * f / (n + half)
 
 
-def passive_response(f, tone_input: str, p: VehicleParams | None = None) -> dict[str, np.ndarray]:
+def passive_response(f, tone_input: str, p: VehicleParams | None = None,
+                     dt: float | None = None) -> dict[str, np.ndarray]:
     """Gains of the passive car linearised at rest, per metre of road amplitude, at `f` [Hz].
 
-    ``(-w^2 M + i w C + K) q = E z0`` with ``z0 = [1, 1]`` ('heave') or ``[1, -1]`` ('pitch')
-    and E the tyre stiffnesses on the wheel coordinates (`model.linearised`).  Keys as the
-    suite's tone fit: heave_acc, pitch_acc, deflection_front/_rear, tyre_load_front/_rear.
+    ``(-w^2 M + i w C + K) q = E z0h`` with ``z0 = [1, 1]`` ('heave') or ``[1, -1]``
+    ('pitch') and E the tyre stiffnesses on the wheel coordinates (`model.linearised`).
+    With `dt` the road is held over each step, as the plant holds it (SPEC section 3): the
+    car then feels ``z0h = z0 sinc(w dt / 2) exp(-i w dt / 2)``, the zero-order hold to first
+    order, while the tyre load is measured against the sample z0 itself.  Keys as the suite's
+    tone fit: heave_acc, pitch_acc, deflection_front/_rear, tyre_load_front/_rear.
     """
     p = p or VehicleParams()
     Mm, C, K = linearised(p)
@@ -81,7 +85,8 @@ def passive_response(f, tone_input: str, p: VehicleParams | None = None) -> dict
                                                   'tyre_load_rear')}
     for fi in np.atleast_1d(np.asarray(f, dtype=float)):
         w = 2.0 * math.pi * fi
-        q = np.linalg.solve(-w * w * Mm + 1j * w * C + K, E @ z0)
+        hold = 1.0 if dt is None else np.sinc(w * dt / (2.0 * math.pi)) * np.exp(-0.5j * w * dt)
+        q = np.linalg.solve(-w * w * Mm + 1j * w * C + K, E @ (z0 * hold))
         out['heave_acc'].append(abs(w * w * q[0]))
         out['pitch_acc'].append(abs(w * w * q[1]))
         out['deflection_front'].append(abs(q[0] + a * q[1] - q[2]))
