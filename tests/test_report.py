@@ -10,6 +10,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 
@@ -48,6 +49,29 @@ def sweep(tmp_path_factory):
     report.sweep_report(out, rows, figures, 'Sweep: pid, mfaflc on the random road',
                         'halfcar sweep --controllers pid mfaflc --road random')
     return out, rows, figures
+
+
+@pytest.fixture(scope='module')
+def suite(tmp_path_factory):
+    """A small ``halfcar suite`` through the CLI: two families' worth of short cases."""
+    out = tmp_path_factory.mktemp('suite')
+    cases = ['paper_bump', 'pothole', 'fr_heave_0.960hz', 'fr_heave_9.189hz', 'fr_pitch_1.067hz',
+             'fr_pitch_9.189hz', 'fr_heave_3.008hz', 'fr_pitch_3.303hz']
+    proc = subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli', 'suite', '--controllers',
+                           'pid', 'mfaflc', *[a for c in cases for a in ('--case', c)],
+                           '--out', str(out), '--quiet'], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_suite_report_has_the_leaderboard_and_the_frequency_responses(suite):
+    page = (suite / 'report.html').read_text(encoding='utf-8')
+    assert 'Leaderboard: paper' in page and 'Leaderboard: shapes' in page
+    assert 'Leaderboard: frequency' not in page          # drawn, not ranked
+    assert 'frequency response' in page and 'leaderboard' in page   # the two figures' captions
+    assert page.count('<img ') == 2
+    assert 'halfcar-suite-v1@' in page
 
 
 def test_comparison_report_is_self_contained_with_the_papers_values(comparison):
@@ -258,9 +282,9 @@ def test_harness_sees_a_console_error_and_a_broken_image(browser, tmp_path):
     assert any('boom' in e for e in errors), errors
 
 
-@pytest.mark.parametrize('which', ['compare', 'sweep'])
-def test_report_renders_in_headless_chromium(browser, comparison, sweep, which):
-    out = comparison if which == 'compare' else sweep[0]
+@pytest.mark.parametrize('which', ['compare', 'sweep', 'suite'])
+def test_report_renders_in_headless_chromium(browser, comparison, sweep, suite, which):
+    out = {'compare': comparison, 'sweep': sweep[0], 'suite': suite}[which]
     page = out / 'report.html'
     errors, widths, shot = render(browser, page.as_uri())
     assert errors == []

@@ -285,3 +285,18 @@ def test_identity_names_the_suite_and_every_case():
     ident = study.identity()
     assert ident['suite'] == suite.tag
     assert ident['cases'] == ['paper_bump', 'paper_sine', 'paper_random']
+
+
+def test_results_file_widens_its_header_and_drops_no_value(tmp_path):
+    from halfcar_bringup.studies.study_dir import ResultsFile
+
+    f = ResultsFile(tmp_path / 'r.csv', ('controller', 'case'))
+    f.append([{'controller': 'p', 'case': 'a', 'status': 'ok', 'x': 1.0}])
+    f.append([{'controller': 'p', 'case': 'b', 'status': 'ok', 'x': 2.0, 'fr_y': 3.0},
+              {'controller': 'p', 'case': 'c', 'status': 'ok', 'z': 4.0}])
+    rows = list(csv.DictReader((tmp_path / 'r.csv').open()))
+    assert [r['case'] for r in rows] == ['a', 'b', 'c']
+    assert rows[1]['fr_y'] == '3.0' and rows[2]['z'] == '4.0' and rows[0]['fr_y'] == ''
+    again = ResultsFile(tmp_path / 'r.csv', ('controller', 'case'))
+    again.load()
+    assert again.done[('p', 'c')]['z'] == '4.0'

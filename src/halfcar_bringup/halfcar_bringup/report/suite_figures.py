@@ -66,7 +66,7 @@ def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path,
     ctrls = list(dict.fromkeys(r['controller'] for r in rows))
     inv = invariant_frequencies()
     fig, axes = plt.subplots(3, 2, figsize=(12, 11), squeeze=False)
-    for ax, (tone_input, signal, key, ylabel, invariant) in zip(axes.T.flat, PANELS):
+    for ax, (tone_input, signal, key, ylabel, invariant) in zip(axes.flat, PANELS):
         for ctrl in ctrls:
             f, g = _points(rows, ctrl, tone_input, key)
             if f.size:
@@ -77,8 +77,8 @@ def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path,
         if invariant:
             ax.axvline(inv[invariant], color='grey', lw=1, ls=':')
             ax.annotate(f'{invariant.replace("_", " ")} {inv[invariant]:.2f} Hz',
-                        (inv[invariant], 0.97), xycoords=('data', 'axes fraction'),
-                        fontsize=8, ha='center', va='top', rotation=90, color='grey')
+                        (inv[invariant], 0.03), xycoords=('data', 'axes fraction'),
+                        fontsize=8, ha='right', va='bottom', rotation=90, color='grey')
         ax.set_xscale('log')
         ax.set_yscale('log')
         ax.set_title(f'{tone_input} input (wheels {"in phase" if tone_input == "heave" else "in anti-phase"})',

@@ -174,12 +174,21 @@ class ResultsFile:
             self.done[tuple(row[c] for c in self.key_columns)] = row
 
     def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
-        """Append `rows`, writing the header with the first row of a new file."""
+        """Append `rows`, writing the header with the first row of a new file.
+
+        A row with a column the header lacks (a suite's cases differ in their windows: a
+        bump's settling times, a sine's ``ss_`` keys) widens the header: the file is
+        rewritten with it first (atomically), so no value is ever dropped.
+        """
         if self.header is None:
             metric_names = [k for k in rows[0] if k not in self.key_columns and k != 'status']
             self.header = [*self.key_columns, 'status', *metric_names]
             with self.path.open('w', newline='') as f:
                 csv.writer(f).writerow(self.header)
+        new = [k for k in dict.fromkeys(k for r in rows for k in r) if k not in self.header]
+        if new:
+            self.header += new
+            self.rewrite_in_order(list(self.done))
         with self.path.open('a', newline='') as f:
             w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
             for row in rows:
