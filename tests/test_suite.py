@@ -46,7 +46,8 @@ def test_the_shipped_file_is_what_the_generator_writes_byte_for_byte():
 
 def test_the_tag_carries_the_files_hash_and_the_cases_are_those_of_the_docs():
     suite = load_suite()
-    assert suite.tag == f'halfcar-suite-v1@{hashlib.sha256(DEFAULT_SUITE.read_bytes()).hexdigest()[:12]}'
+    digest = hashlib.sha256(DEFAULT_SUITE.read_bytes()).hexdigest()
+    assert suite.tag == f'halfcar-suite-v1@{digest[:12]}'
     assert suite.families == ('paper', 'iso8608', 'shapes', 'cars', 'frequency')
     iso = suite.select(['iso8608'])
     assert {(c.road['iso_class'], c.road['speed']) for c in iso} == {

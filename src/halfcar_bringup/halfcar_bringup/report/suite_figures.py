@@ -81,7 +81,8 @@ def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path,
                         fontsize=8, ha='right', va='bottom', rotation=90, color='grey')
         ax.set_xscale('log')
         ax.set_yscale('log')
-        ax.set_title(f'{tone_input} input (wheels {"in phase" if tone_input == "heave" else "in anti-phase"})',
+        phase = 'in phase' if tone_input == 'heave' else 'in anti-phase'
+        ax.set_title(f'{tone_input} input (wheels {phase})',
                      fontsize=10)
         ax.set_ylabel(ylabel, fontsize=9)
         ax.set_xlabel('road frequency [Hz]', fontsize=9)

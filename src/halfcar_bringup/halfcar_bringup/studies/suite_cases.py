@@ -151,11 +151,12 @@ def load_suite(path: Path | str | None = None) -> Suite:
         raise SuiteError(f'{path}: expected a mapping with suite (a name), version (an '
                          'integer) and cases (a list)')
     cases = []
+    required = {'name', 'family', 'road', 'duration'}
+    optional = ', '.join(sorted(_CASE_KEYS - required))
     for i, c in enumerate(doc['cases']):
-        if not isinstance(c, dict) or not {'name', 'family', 'road', 'duration'} <= set(c) \
-                or set(c) - _CASE_KEYS:
+        if not isinstance(c, dict) or not required <= set(c) or set(c) - _CASE_KEYS:
             raise SuiteError(f'{path}: case {i + 1}: expected the keys name, family, road, '
-                             f'duration and optionally {", ".join(sorted(_CASE_KEYS - {"name", "family", "road", "duration"}))}')
+                             f'duration and optionally {optional}')
         plant = {k: (tuple(v) if isinstance(v, list) else v)
                  for k, v in (c.get('plant') or {}).items()}
         cases.append(Case(c['name'], c['family'], dict(c['road']), float(c['duration']), plant,

@@ -339,7 +339,8 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
         todo = (p for p in study.points() if p.key() not in results.done)
         bag_dir = str(out / 'bags') if bags else None
         local = isinstance(executor, LocalExecutor)
-        task = partial(runner or run_points, study, bags=bag_dir, should_stop=should_stop if local else None)
+        task = partial(runner or run_points, study, bags=bag_dir,
+                       should_stop=should_stop if local else None)
         if progress:
             progress(done, total)
         try:
