@@ -23,7 +23,7 @@ from halfcar_bringup.cli import end_of_loading
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
                                           cmd_regress, cmd_replay, cmd_run, cmd_sweep)
 from halfcar_bringup.cli.streams import outlive_readers
-from halfcar_bringup.cli.suite_command import cmd_suite
+from halfcar_bringup.cli.suite_command import cmd_frontier, cmd_suite
 from halfcar_bringup.report.live import DEFAULT_PORT
 from halfcar_bringup.run import param_files
 from halfcar_bringup.run.outcome import EXIT_BAD_INPUT, EXIT_FAILED, RunFailed
@@ -219,6 +219,22 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--quiet', action='store_true', help='no progress lines')
     add_params(q)
     q.set_defaults(func=cmd_suite)
+
+    q = sub.add_parser('frontier', help='comfort against road holding and travel: each '
+                       "controller's main gain swept on one suite case")
+    q.add_argument('--controllers', nargs='+', metavar='CONTROLLER', choices=controllers,
+                   help='default: every controller (passive is always added)')
+    q.add_argument('--case', default='iso_C_15mps', metavar='NAME',
+                   help='the suite case (default iso_C_15mps: ISO 8608 class C, 15 m/s, 600 s)')
+    q.add_argument('--file', metavar='YAML', help='another suite file')
+    q.add_argument('--out', default='frontier', help='directory (default: frontier)')
+    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
+    q.add_argument('--scheduler', metavar='ADDRESS', help='an existing Dask scheduler')
+    q.add_argument('--resume', action='store_true')
+    q.add_argument('--no-figures', action='store_true')
+    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_params(q)
+    q.set_defaults(func=cmd_frontier)
 
     q = sub.add_parser('metrics', help='the metrics of any bag with the SPEC topics')
     q.add_argument('bag')

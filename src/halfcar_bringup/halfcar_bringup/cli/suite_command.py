@@ -1,4 +1,5 @@
-"""``halfcar suite``: the frozen benchmark suite for a set of controllers (docs/suite.md)."""
+"""``halfcar suite`` and ``halfcar frontier``: the frozen benchmark suite, and the trade-off
+curves of each controller's main gain on one of its cases (docs/suite.md)."""
 
 from __future__ import annotations
 
@@ -7,17 +8,20 @@ import sys
 import time
 from pathlib import Path
 
+from halfcar_controller import registry
 from halfcar_plant.stop import StopFlag
 
 from halfcar_bringup.cli.commands import CliError, command_line, node_sources
-from halfcar_bringup.report.html import suite_report
-from halfcar_bringup.report.suite_figures import frequency_figure, leaderboard_figure
+from halfcar_bringup.report.html import Table, fmt, suite_report, write_report
+from halfcar_bringup.report.suite_figures import (frequency_figure, frontier_figure,
+                                                  leaderboard_figure)
 from halfcar_bringup.report.sweep_figures import read_results
 from halfcar_bringup.run.executors import check_address
 from halfcar_bringup.run.outcome import RunFailed, json_safe, usable_jobs
 from halfcar_bringup.run.progress import Counter
 from halfcar_bringup.studies import sweep
-from halfcar_bringup.studies.leaderboard import REFERENCE, flagged, leaderboard, markdown
+from halfcar_bringup.studies.frontier import FRONTIER_CSV, frontier_study
+from halfcar_bringup.studies.leaderboard import REFERENCE, flagged, leaderboard, markdown, value
 from halfcar_bringup.studies.suite import SUITE_CSV, SuiteStudy, run_suite
 from halfcar_bringup.studies.suite_cases import load_suite
 
@@ -96,4 +100,37 @@ def cmd_suite(args) -> int:
     if rows and failed:
         raise RunFailed(f'{len(failed)} runs of the suite failed (the first: '
                         f'{failed[0][:160]}); see {path}')
+    return 0
+
+
+def cmd_frontier(args) -> int:
+    suite = load_suite(args.file)
+    study = frontier_study(suite, tuple(args.controllers or registry.CONTROLLERS), args.case,
+                           tuple(node_sources(args)))
+    study.validate()
+    out = Path(args.out)
+    start = time.monotonic()
+    with StopFlag() as stop:
+        try:
+            results = run_suite(study, out, workers=args.workers or usable_jobs(),
+                                scheduler=args.scheduler, resume=args.resume, should_stop=stop,
+                                progress=None if args.quiet else Counter('frontier'),
+                                results_name=FRONTIER_CSV)
+        except sweep.SweepStopped as err:
+            print(f'interrupted: {err.finished} of {err.total} runs finished; run the same '
+                  'command with --resume to complete the frontier', file=sys.stderr)
+            return stop.status or 130
+    rows = read_results(results.path)
+    figures = [] if args.no_figures else [frontier_figure(rows, out / 'figures')]
+    tables = [Table(f'Frontier on {args.case}: {suite.tag}',
+                    ['controller', 'parameter', 'value', 'Wk RMS z̈c', 'RMS tyre load/static',
+                     'RMS travel [m]', 'status'],
+                    [[r['controller'], r['parameter'] or '–', r['value'] or '–',
+                      fmt(value(r, 'heave_acc_wk_rms_mps2')), fmt(value(r, 'tyre_load_rms_ratio')),
+                      fmt(value(r, 'deflection_rms_m')), r['status']] for r in rows])]
+    write_report(out / 'report.html', 'Comfort / road-holding / travel frontier', tables,
+                 [f for f in figures if f is not None], [command_line()],
+                 'Each controller at its defaults and with its main gain scaled (docs/suite.md).')
+    print(f'{len(rows)} runs in {time.monotonic() - start:.1f} s: {results.path}, '
+          f'{out / "report.html"}')
     return 0

@@ -16,7 +16,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from halfcar_bringup.studies.frequency import invariant_frequencies, passive_response
-from halfcar_bringup.studies.leaderboard import LEADERBOARD, REFERENCE
+from halfcar_bringup.studies.frontier import main_gain
+from halfcar_bringup.studies.leaderboard import LEADERBOARD, REFERENCE, value
 
 PANELS = (
     # (tone input, fitted signal, its row key, y label, invariant drawn)
@@ -124,3 +125,55 @@ def leaderboard_figure(board: Mapping[str, Mapping[str, Mapping[str, float]]],
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+FRONTIER_AXES = (('tyre_load_rms_ratio', 'RMS dynamic tyre load / static load (worse corner)'),
+                 ('deflection_rms_m', 'RMS suspension travel [m] (worse corner)'))
+
+
+def frontier_figure(rows: Sequence[Mapping[str, str]], out: Path) -> Path | None:
+    """``frontier.png``: Wk RMS z̈c against RMS tyre load and RMS travel, a curve per controller
+    through its main gain's values (the default marked), the passive car a point."""
+    if not rows:
+        return None
+    plt = _pyplot()
+    ctrls = list(dict.fromkeys(r['controller'] for r in rows))
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2), squeeze=False)
+    for ax, (xkey, xlabel) in zip(axes.flat, FRONTIER_AXES):
+        for ctrl in ctrls:
+            mine = [r for r in rows if r['controller'] == ctrl and r.get('status') != '']
+            pts = sorted((_value_or_nan(r, 'value'), value(r, xkey),
+                          value(r, 'heave_acc_wk_rms_mps2'), r) for r in mine)
+            if not pts:
+                continue
+            line, = ax.plot([p[1] for p in pts], [p[2] for p in pts],
+                            's' if len(pts) == 1 else '.-', ms=6, lw=1, label=ctrl)
+            default = [p for p in pts if _is_default(p[3])]
+            ax.plot([p[1] for p in default], [p[2] for p in default], 'o', ms=9,
+                    mfc='none', color=line.get_color())
+        ax.set_xlabel(xlabel, fontsize=9)
+        ax.set_ylabel('Wk RMS z̈c [m/s²]', fontsize=9)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=8, title='circles: defaults', title_fontsize=8)
+    case = rows[0].get('case', '')
+    fig.suptitle(f'Comfort against road holding and travel, each controller\'s main gain '
+                 f'swept ({case})', fontsize=10)
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.1, top=0.91, wspace=0.2)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'frontier.png'
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _value_or_nan(row, key) -> float:
+    try:
+        return float(row.get(key, ''))
+    except ValueError:
+        return math.nan
+
+
+def _is_default(row) -> bool:
+    """The run at the controller's default parameters (no gain, or the gain's default)."""
+    gain = main_gain(row['controller'])
+    return gain is None or _value_or_nan(row, 'value') == gain[1]

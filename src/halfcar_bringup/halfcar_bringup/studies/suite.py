@@ -31,13 +31,24 @@ KEY_COLUMNS = ('controller', 'case')
 
 @dataclass(frozen=True)
 class SuitePoint:
-    """One run of the suite: a controller on a case."""
+    """One run of the suite: a controller on a case (a frontier's: with one gain changed)."""
 
     controller: str
     case: Case
+    setting: tuple[tuple[str, Any], ...] = ()
+    """(``NODE.PARAM``, value) of a frontier point; none in the suite itself"""
 
-    def key(self) -> tuple[str, str]:
-        return (self.controller, self.case.name)
+    def key(self) -> tuple[str, ...]:
+        return (self.controller, self.case.name,
+                *(text for name, v in self.setting for text in (name, sweep.format_value(v))))
+
+    def sources(self, base: Sources) -> list:
+        """`base`, then this point's setting, as per-node sources."""
+        per_node: dict[str, dict[str, Any]] = {}
+        for name, value in self.setting:
+            node, param = name.split('.', 1)
+            per_node.setdefault(node, {})[param] = value
+        return [*base, per_node] if per_node else list(base)
 
 
 @dataclass(frozen=True)
@@ -80,7 +91,7 @@ class SuiteStudy:
             raise SuiteError('the selection has no case')
         for p in self.points():
             try:
-                p.case.spec(p.controller, self.base)
+                p.case.spec(p.controller, p.sources(self.base))
             except ParameterError as err:
                 raise SuiteError(f'{p.controller} on {p.case.name}: {err}') from None
 
@@ -105,9 +116,9 @@ def run_points(study: SuiteStudy, points: Sequence[SuitePoint], bags: str | None
     for p in points:
         if should_stop is not None and should_stop():
             break
-        row: dict[str, Any] = {'controller': p.controller, 'case': p.case.name}
+        row: dict[str, Any] = dict(zip(study.columns, p.key()))
         try:
-            result = run_case(p.case, p.controller, study.base, should_stop)
+            result = run_case(p.case, p.controller, p.sources(study.base), should_stop)
             if result.stats.interrupted:
                 break
             row['status'] = sweep.status_of(result.metrics, result.stats.nonfinite)
@@ -121,11 +132,12 @@ def run_points(study: SuiteStudy, points: Sequence[SuitePoint], bags: str | None
 
 def run_suite(study: SuiteStudy, out: Path, workers: int = 0, scheduler: str | None = None,
               resume: bool = False, progress: Callable[[int, int], None] | None = None,
-              should_stop: Callable[[], bool] | None = None) -> ResultsFile:
-    """Run every (controller, case) of `study` not yet in ``out/suite.csv``.
+              should_stop: Callable[[], bool] | None = None,
+              results_name: str = SUITE_CSV) -> ResultsFile:
+    """Run every (controller, case) of `study` not yet in ``out/suite.csv`` (`results_name`).
 
     Raises `sweep.SweepStopped` / `sweep.SweepLost` as the sweep does (rows kept on disk).
     """
     return sweep.run_study(study, out, workers=workers, scheduler=scheduler, resume=resume,
                            progress=progress, should_stop=should_stop, runner=run_points,
-                           results_name=SUITE_CSV, what='suite')
+                           results_name=results_name, what='suite')
