@@ -12,7 +12,8 @@ import math
 import numpy as np
 
 from halfcar_bringup.metrics.compute import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND,
-                                             WK_PARAMS, fft_peak)
+                                             WE_PARAMS, WK_PARAMS, fft_peak)
+from halfcar_bringup.metrics.dose import DoseWindow, dose_keys
 from halfcar_bringup.metrics.stream import (BandDFT, SettlingTracker, WkFilter, add_squares,
                                             window_stats)
 from halfcar_plant.rundata import RunData
@@ -79,19 +80,22 @@ class _Window:
         self.st = np.zeros(14)   # see stream.window_stats
         self.wk_sumsq = 0.0
         self.spectra = _Spectra(samples, dt, fft_band)
+        self.dose = DoseWindow(dt, vehicle.static_tyre_load)
 
-    def add(self, b: RunData, wk) -> None:
-        """Take block `b` and the Wk-weighted heave acceleration `wk` of its rows."""
+    def add(self, b: RunData, wk, we) -> None:
+        """Take block `b` and the Wk-weighted heave `wk` and We-weighted pitch acceleration
+        `we` of its rows."""
         if len(b) == 0:
             return
         self.n += len(b)
         self.wk_sumsq = add_squares(self.wk_sumsq, np.ascontiguousarray(wk))
+        self.dose.add(wk, we, b)
         heave, pitch = b.heave_acc, b.pitch_acc
         window_stats(self.st, heave, pitch, b.velocity[:, 1], b.deflection, b.tyre_load,
                      b.force, self.flim - SATURATION_TOL)
         self.spectra.add(heave, pitch)
 
-    def metrics(self, vehicle) -> dict:
+    def metrics(self, vehicle, speed: float | None) -> dict:
         n, nan = self.n, math.nan
         st = self.st
         pk = [float(v) if n else nan for v in st[2:5]]
@@ -118,6 +122,8 @@ class _Window:
             f, a = self.spectra.peak(i)
             m[f'{name}_fft_peak_hz'] = f
             m[f'{name}_fft_peak_{unit}'] = a
+        m.update(dose_keys(self.dose.st, self.dt, vehicle.static_tyre_load, speed,
+                           self.wk_sumsq))
         return m
 
 
@@ -125,9 +131,10 @@ class MetricsAccumulator:
     """The SPEC section 7 metrics from the run itself, block by block (a graph sink).
 
     Memory does not grow with the run when its length is known (`samples`):
-    peaks, RMS and saturation counts stream; the Wk weighting is a causal IIR
-    filter (`stream.WkFilter`); the 0.5-2 Hz FFT peak is the Hann
-    DFT of the whole record at the band's bins only, accumulated with a chirp-z
+    peaks, RMS and saturation counts stream; the Wk and We weightings are causal
+    IIR filters (`stream.WkFilter`), the VDV, MTVV and effort sums
+    `dose.DoseWindow`; the 0.5-2 Hz FFT peak is the Hann DFT of the whole
+    record at the band's bins only, accumulated with a chirp-z
     transform (`stream.BandDFT`); settling times keep the suffix maxima
     above the band (`stream.SettlingTracker`).  Without `samples`
     (a bag of unknown length) the two body accelerations are kept for the FFT
@@ -149,11 +156,13 @@ class MetricsAccumulator:
         As in `compute_metrics` (settling times).
     samples : int, optional
         Number of samples the run will have.
+    speed : float, optional
+        Road speed V [m/s] (`RunSpec.speed`), for the energy per km (nan without it).
     """
 
     def __init__(self, vehicle, dt: float, steady_state_from: float | None = None,
                  bump: bool = False, fft_band: tuple[float, float] = FFT_BAND,
-                 samples: int | None = None):
+                 samples: int | None = None, speed: float | None = None):
         self.vehicle = vehicle
         self.dt = float(dt)
         self.steady_state_from = steady_state_from
@@ -161,7 +170,9 @@ class MetricsAccumulator:
         self.fft_band = fft_band
         self.samples = None if samples is None else int(samples)
         self._all = _Window(vehicle, self.dt, fft_band, self.samples)
+        self.speed = None if speed is None else float(speed)
         self._wk = WkFilter(self.dt, WK_PARAMS)
+        self._we = WkFilter(self.dt, WE_PARAMS)
         self._ss = None
         self._before_ss = 0
         self._t0 = None       # first time the road leaves zero (bump)
@@ -177,7 +188,8 @@ class MetricsAccumulator:
         if self._first_t is None:
             self._first_t = float(block.t[0])
         wk = self._wk.filter(block.heave_acc)
-        self._all.add(block, wk)
+        we = self._we.filter(block.pitch_acc)
+        self._all.add(block, wk, we)
         if self.steady_state_from is not None:
             keep = block.t >= self.steady_state_from - 1e-9   # as RunData.slice
             ss = block.slice(start=self.steady_state_from)
@@ -187,7 +199,7 @@ class MetricsAccumulator:
                     left = None if self.samples is None else self.samples - self._before_ss
                     self._ss = _Window(self.vehicle, self.dt, self.fft_band, left)
             if self._ss is not None:
-                self._ss.add(ss, wk[keep])
+                self._ss.add(ss, wk[keep], we[keep])
         if self.bump:
             self._settle(block)
 
@@ -210,7 +222,7 @@ class MetricsAccumulator:
 
     def result(self) -> dict:
         """The metrics of everything written so far (keys of `compute_metrics`)."""
-        m = self._all.metrics(self.vehicle)
+        m = self._all.metrics(self.vehicle, self.speed)
         if self.bump:
             if self._t0 is not None:
                 t0, trackers = self._t0, self._settle_moved
@@ -224,5 +236,5 @@ class MetricsAccumulator:
         if self.steady_state_from is not None:
             ss = (self._ss or _Window(self.vehicle, self.dt, self.fft_band, None))
             m['steady_state_from_s'] = float(self.steady_state_from)
-            m.update({f'ss_{k}': v for k, v in ss.metrics(self.vehicle).items()})
+            m.update({f'ss_{k}': v for k, v in ss.metrics(self.vehicle, self.speed).items()})
         return m

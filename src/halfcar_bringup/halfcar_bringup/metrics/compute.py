@@ -1,9 +1,13 @@
-"""Metrics of one run (SPEC section 7), pure numpy; definitions in docs/metrics.md.
+"""Metrics of one run (SPEC section 7) from whole arrays; definitions in docs/metrics.md.
 
-Keys are flat, snake_case, with the unit in the name: ``_mps2`` m/s^2,
-``_radps2`` rad/s^2, ``_degps`` deg/s, ``_s`` seconds, ``_m`` metres, ``_hz``;
-``_ratio_`` and ``_share_`` keys are dimensionless (peak / limit, fraction of
-steps). Per-corner keys end in ``_front`` / ``_rear``.
+numpy, and the causal ISO 2631-1 filters of `metrics.stream` for the keys that
+need the weighted time signal (VDV, MTVV, crest factor, We RMS).  Keys are flat,
+snake_case, with the unit in the name: ``_mps2`` m/s^2, ``_radps2`` rad/s^2,
+``_degps`` deg/s, ``_s`` seconds, ``_m`` metres, ``_hz``, ``_n`` N, ``_nps``
+N/s, ``_w`` W, ``_jpkm`` J/km, ``_mps175`` m/s^1.75, ``_radps175``
+rad/s^1.75; ``_ratio_`` and ``_share_`` keys are dimensionless (peak or RMS /
+limit or static load, fraction of steps), and so is ``_crest_factor``.
+Per-corner keys end in ``_front`` / ``_rear``.
 """
 
 from __future__ import annotations
@@ -12,10 +16,13 @@ import math
 
 import numpy as np
 
+from halfcar_bringup.metrics.dose import dose_keys, one_shot_stats
+from halfcar_bringup.metrics.stream import wk_filtered
 from halfcar_plant.rundata import RunData
 
-__all__ = ['compute_metrics', 'improvement', 'fft_peak', 'wk_response', 'wk_weighted',
-           'settling_time', 'rms', 'peak', 'WK_PARAMS', 'SETTLING_BAND', 'FFT_BAND']
+__all__ = ['compute_metrics', 'improvement', 'fft_peak', 'wk_response', 'we_response',
+           'weighting_response', 'wk_weighted', 'settling_time', 'rms', 'peak', 'WK_PARAMS',
+           'WE_PARAMS', 'SETTLING_BAND', 'FFT_BAND']
 
 WK_PARAMS = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35,
                  q6=0.91, k=1.0)
@@ -23,6 +30,10 @@ WK_PARAMS = dict(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, 
 
 f6 is 3.35 Hz and K is 1 (1.024 is the gain of Wb); docs/metrics.md.
 """
+
+WE_PARAMS = dict(f1=0.4, f2=100.0, f3=1.0, f4=1.0, q4=0.63, k=1.0)
+"""Parameters of the We weighting (rotational vibration), ISO 2631-1:1997 Annex A as
+restated by ISO 8041 [Hz]: no upward step (f5 = f6 = infinity); docs/metrics.md."""
 
 SETTLING_BAND = 0.02
 """Settling band, a fraction of the signal's peak (the 2 % criterion)."""
@@ -50,37 +61,50 @@ def peak(x) -> float:
     return float(np.max(np.abs(x))) if x.size else math.nan
 
 
-def wk_response(f, params: dict | None = None) -> np.ndarray:
-    """Complex frequency response of the ISO 2631-1 Wk weighting at `f` [Hz].
+def weighting_response(f, params: dict) -> np.ndarray:
+    """Complex frequency response of an ISO 2631-1 weighting at `f` [Hz].
 
     ``H = K Hh Hl Ht Hs`` with ``p = j 2 pi f`` and ``w_i = 2 pi f_i``:
     band-limiting high pass ``Hh = 1 / (1 + sqrt2 w1/p + (w1/p)^2)``, low pass
     ``Hl = 1 / (1 + sqrt2 p/w2 + (p/w2)^2)``, a-v transition
     ``Ht = (1 + p/w3) / (1 + p/(Q4 w4) + (p/w4)^2)``, upward step
-    ``Hs = (1 + p/(Q5 w5) + (p/w5)^2) / (1 + p/(Q6 w6) + (p/w6)^2) (w5/w6)^2``.
+    ``Hs = (1 + p/(Q5 w5) + (p/w5)^2) / (1 + p/(Q6 w6) + (p/w6)^2) (w5/w6)^2``
+    (``Hs = 1`` when `params` has no ``f5``: f5 = f6 = infinity, as We).
 
     Parameters
     ----------
     f : array_like
         Frequencies [Hz]; 0 gives 0 (the high pass).
-    params : dict, optional
-        Overrides of `WK_PARAMS`.
+    params : dict
+        All of `WK_PARAMS` or of `WE_PARAMS`.
 
     Returns
     -------
     ndarray of complex, shape of `f`
     """
-    c = dict(WK_PARAMS, **(params or {}))
+    c = params
     f = np.asarray(f, dtype=float)
-    w = {k: 2 * np.pi * c[k] for k in ('f1', 'f2', 'f3', 'f4', 'f5', 'f6')}
+    w = {k: 2 * np.pi * c[k] for k in ('f1', 'f2', 'f3', 'f4', 'f5', 'f6') if k in c}
     p = 2j * np.pi * f
     with np.errstate(divide='ignore', invalid='ignore'):
         hh = np.where(f > 0, 1 / (1 + np.sqrt(2) * w['f1'] / p + (w['f1'] / p) ** 2), 0)
     hl = 1 / (1 + np.sqrt(2) * p / w['f2'] + (p / w['f2']) ** 2)
     ht = (1 + p / w['f3']) / (1 + p / (c['q4'] * w['f4']) + (p / w['f4']) ** 2)
-    hs = ((1 + p / (c['q5'] * w['f5']) + (p / w['f5']) ** 2)
-          / (1 + p / (c['q6'] * w['f6']) + (p / w['f6']) ** 2) * (w['f5'] / w['f6']) ** 2)
+    hs = 1.0
+    if 'f5' in c:
+        hs = ((1 + p / (c['q5'] * w['f5']) + (p / w['f5']) ** 2)
+              / (1 + p / (c['q6'] * w['f6']) + (p / w['f6']) ** 2) * (w['f5'] / w['f6']) ** 2)
     return c['k'] * hh * hl * ht * hs
+
+
+def wk_response(f, params: dict | None = None) -> np.ndarray:
+    """`weighting_response` of Wk (`WK_PARAMS`, with `params` overriding some)."""
+    return weighting_response(f, dict(WK_PARAMS, **(params or {})))
+
+
+def we_response(f) -> np.ndarray:
+    """`weighting_response` of We (`WE_PARAMS`): rotational vibration."""
+    return weighting_response(f, WE_PARAMS)
 
 
 def wk_weighted(x, dt: float) -> np.ndarray:
@@ -157,9 +181,10 @@ def _dt(run: RunData) -> float:
     return float(np.median(np.diff(run.t))) if len(run.t) > 1 else 1e-3
 
 
-def _window_metrics(run: RunData, vehicle, fft_band) -> dict:
+def _window_metrics(run: RunData, vehicle, fft_band, weighted, speed, dt: float) -> dict:
+    """The keys of one window; `weighted` = (Wk heave, We pitch), the causal filters'
+    outputs at the window's samples."""
     m: dict = {}
-    dt = _dt(run)
     m['samples'] = len(run)
     m['duration_s'] = float(len(run) * dt)
     m['heave_acc_peak_mps2'] = peak(run.heave_acc)
@@ -189,11 +214,16 @@ def _window_metrics(run: RunData, vehicle, fft_band) -> dict:
         f, a = fft_peak(sig, dt, *fft_band)
         m[f'{name}_fft_peak_hz'] = f
         m[f'{name}_fft_peak_{unit}'] = a
+    wk, we = weighted
+    st = one_shot_stats(dt, wk, we, run.deflection, run.deflection_rate, run.tyre_load,
+                        run.force, -static)
+    m.update(dose_keys(st, dt, static, speed, float(np.sum(wk * wk))))
     return m
 
 
 def compute_metrics(run: RunData, vehicle, steady_state_from: float | None = None,
-                    bump: bool = False, fft_band: tuple[float, float] = FFT_BAND) -> dict:
+                    bump: bool = False, fft_band: tuple[float, float] = FFT_BAND,
+                    speed: float | None = None, dt: float | None = None) -> dict:
     """Compute the SPEC section 7 metrics of `run`.
 
     Parameters
@@ -212,12 +242,21 @@ def compute_metrics(run: RunData, vehicle, steady_state_from: float | None = Non
         measured from the first sample where the road leaves zero.
     fft_band : (float, float)
         Band [Hz] of the spectral peaks.
+    speed : float, optional
+        Road speed V [m/s], for the energy per km (nan without it).
+    dt : float, optional
+        Sample time [s]; default the median spacing of ``run.t`` (whose rounding,
+        about 1e-13 relative at 1 kHz, then reaches every key that uses dt).
 
     Returns
     -------
     dict of str to float or int
     """
-    m = _window_metrics(run, vehicle, fft_band)
+    given = dt
+    dt = _dt(run) if given is None else float(given)
+    weighted = (wk_filtered(run.heave_acc, dt, WK_PARAMS),
+                wk_filtered(run.pitch_acc, dt, WE_PARAMS))
+    m = _window_metrics(run, vehicle, fft_band, weighted, speed, dt)
     if bump:
         moved = np.flatnonzero(np.any(np.abs(run.road) > 1e-12, axis=1))
         t0 = float(run.t[moved[0]]) if moved.size else float(run.t[0]) if len(run) else 0.0
@@ -229,7 +268,10 @@ def compute_metrics(run: RunData, vehicle, steady_state_from: float | None = Non
         m['settling_time_s'] = (math.nan if math.isnan(ts_h) or math.isnan(ts_p)
                                 else max(ts_h, ts_p))
     if steady_state_from is not None:
-        ss = _window_metrics(run.slice(start=steady_state_from), vehicle, fft_band)
+        keep = run.t >= steady_state_from - 1e-9   # as RunData.slice
+        window = run.slice(start=steady_state_from)
+        ss = _window_metrics(window, vehicle, fft_band, tuple(w[keep] for w in weighted),
+                             speed, _dt(window) if given is None else dt)
         m['steady_state_from_s'] = float(steady_state_from)
         m.update({f'ss_{k}': v for k, v in ss.items()})
     return m
@@ -237,7 +279,8 @@ def compute_metrics(run: RunData, vehicle, steady_state_from: float | None = Non
 
 def _lower_is_better(key: str) -> bool:
     base = key[3:] if key.startswith('ss_') else key
-    return base not in _INFO_KEYS and not base.endswith('_hz')
+    return (base not in _INFO_KEYS and not base.endswith('_hz')
+            and not base.endswith('_crest_factor'))   # a shape of the signal, not a cost
 
 
 def improvement(metrics: dict, passive_metrics: dict) -> dict:
@@ -246,7 +289,8 @@ def improvement(metrics: dict, passive_metrics: dict) -> dict:
     ``100 (passive - value) / passive``: positive means better than passive,
     negative worse. Keys that are not better when lower (frequencies, sample
     counts, durations) and keys whose passive value is 0 or not finite are left
-    out. Keys are those of `metrics`, suffixed ``_improvement_pct``.
+    out, and so are crest factors (they qualify the RMS method, ISO 2631-1 6.3.3).
+    Keys are those of `metrics`, suffixed ``_improvement_pct``.
     """
     out = {}
     for k, v in metrics.items():

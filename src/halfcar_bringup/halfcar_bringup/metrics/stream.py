@@ -1,8 +1,8 @@
 """Streaming pieces of the metrics: bounded state, fed one block of samples at a time.
 
-* `wk_sos` / `WkFilter`: the ISO 2631-1 Wk weighting as a causal IIR filter
-  (four biquads, bilinear transform prewarped at each section's corner),
-  whose state is eight numbers.
+* `wk_sos` / `WkFilter`: the ISO 2631-1 Wk (and We) weighting as a causal IIR
+  filter (four biquads, three for We, bilinear transform prewarped at each
+  section's corner), whose state is eight (six) numbers.
 * `BandDFT`: the Hann-windowed DFT of a record of known length n, only at
   the bins of a band, accumulated block by block with a chirp-z (Bluestein)
   transform: O(K) memory for K bins, whatever n.
@@ -40,12 +40,14 @@ def _bilinear(b, a, fw: float, dt: float):
 
 
 def wk_sos(dt: float, params: dict) -> np.ndarray:
-    """Second-order sections (4, 6) of the Wk weighting at sample time `dt` [s].
+    """Second-order sections (S, 6) of an ISO 2631-1 weighting at sample time `dt` [s].
 
-    The factors of `metrics.wk_response` (``Hh``, ``Hl``, ``Ht``, ``Hs``),
-    each transformed alone; `params` as `metrics.WK_PARAMS`.
+    The factors of `metrics.weighting_response` (``Hh``, ``Hl``, ``Ht``, and
+    ``Hs`` when `params` has ``f5``), each transformed alone; `params` as
+    `metrics.WK_PARAMS` (4 sections) or `metrics.WE_PARAMS` (3).
     """
-    w = {k: 2.0 * math.pi * params[k] for k in ('f1', 'f2', 'f3', 'f4', 'f5', 'f6')}
+    w = {k: 2.0 * math.pi * params[k] for k in ('f1', 'f2', 'f3', 'f4', 'f5', 'f6')
+         if k in params}
     s2 = math.sqrt(2.0)
     sections = [
         # Hh = s^2 / (s^2 + sqrt2 w1 s + w1^2)
@@ -55,11 +57,13 @@ def wk_sos(dt: float, params: dict) -> np.ndarray:
         # Ht = (1 + s/w3) / (1 + s/(Q4 w4) + (s/w4)^2)
         ((0.0, 1.0 / w['f3'], 1.0), (1.0 / w['f4'] ** 2, 1.0 / (params['q4'] * w['f4']), 1.0),
          params['f4']),
-        # Hs = (w5/w6)^2 (1 + s/(Q5 w5) + (s/w5)^2) / (1 + s/(Q6 w6) + (s/w6)^2)
-        (tuple((w['f5'] / w['f6']) ** 2 * v for v in
-               (1.0 / w['f5'] ** 2, 1.0 / (params['q5'] * w['f5']), 1.0)),
-         (1.0 / w['f6'] ** 2, 1.0 / (params['q6'] * w['f6']), 1.0), params['f6']),
     ]
+    if 'f5' in w:   # We has no upward step (f5 = f6 = infinity)
+        # Hs = (w5/w6)^2 (1 + s/(Q5 w5) + (s/w5)^2) / (1 + s/(Q6 w6) + (s/w6)^2)
+        sections.append((tuple((w['f5'] / w['f6']) ** 2 * v for v in
+                               (1.0 / w['f5'] ** 2, 1.0 / (params['q5'] * w['f5']), 1.0)),
+                         (1.0 / w['f6'] ** 2, 1.0 / (params['q6'] * w['f6']), 1.0),
+                         params['f6']))
     sos = np.array([_bilinear(b, a, fw, dt) for b, a, fw in sections])
     sos[0, :3] *= params['k']
     return sos
@@ -126,7 +130,8 @@ def window_stats(st, heave, pitch, pitch_rate, defl, tyre, force, sat_level):
 
 
 class WkFilter:
-    """The Wk filter run over consecutive blocks of one signal (zero initial state)."""
+    """A weighting filter (Wk, or We by its `params`) over consecutive blocks of one
+    signal (zero initial state)."""
 
     def __init__(self, dt: float, params: dict):
         self.sos = wk_sos(dt, params)
@@ -141,7 +146,8 @@ class WkFilter:
 
 
 def wk_filtered(x, dt: float, params: dict) -> np.ndarray:
-    """`x` through the Wk IIR filter from rest: the time signal whose RMS is the metric."""
+    """`x` through the weighting's IIR filter (`params`: Wk or We) from rest: the weighted
+    time signal of the metrics."""
     x = np.ascontiguousarray(x, dtype=float)
     sos = wk_sos(dt, params)
     out = np.empty_like(x)
