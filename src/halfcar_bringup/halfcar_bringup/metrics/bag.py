@@ -33,8 +33,9 @@ def _require_bag_libraries() -> None:
 def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     """Metrics of `bag`, judged with the vehicle and window stored in it (or the defaults).
 
-    `params_file` (the file run_graph.sh writes) gives the vehicle, the duration and
-    the road preset (so its window) of a bag that does not carry them.
+    `params_file` (the file run_graph.sh writes) gives the vehicle, the duration, the
+    road speed (energy per km) and the road preset (so its window) of a bag that does
+    not carry them; without either the energy per km is nan.
     """
     _require_bag_libraries()
     recorded = recorded_plant(bag)
@@ -43,6 +44,7 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     steady = recorded.steady_state_from
     road = recorded.preset
     duration = recorded.duration
+    speed = recorded.speed
     if params_file:
         given = param_files.load_params_file(params_file)
         node = param_files.overrides_for('plant_node', given)
@@ -50,8 +52,11 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
         if duration is None and node.get('duration'):   # the run's length: the same sums
             duration = float(node['duration'])
         plant = {k: v for k, v in plant.items() if k in names}   # node-only ones too
+        road_node = param_files.overrides_for('road_node', given)
+        if speed is None and road_node.get('speed') is not None:   # energy per km
+            speed = float(road_node['speed'])
         if road is None:
-            road = param_files.overrides_for('road_node', given).get('profile')
+            road = road_node.get('profile')
             if road in PRESETS:
                 steady = PRESETS[road].steady_state_from
     values = resolve(PLANT_PARAMETERS, plant, node='plant_node')
@@ -60,7 +65,7 @@ def bag_metrics(bag: Path, params_file=None) -> dict[str, Any]:
     for samples in ([expected, None] if expected else [None]):
         acc = MetricsAccumulator(VehicleParams.from_values(values), dt,
                                  steady_state_from=steady, bump=(road == 'bump'),
-                                 samples=samples)
+                                 samples=samples, speed=speed)
         for block in iter_blocks(bag):
             acc.write_block(block)
         if acc.complete:   # else a cut-off bag: read it again without the length

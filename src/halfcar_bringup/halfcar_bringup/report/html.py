@@ -79,7 +79,7 @@ def comparison_tables(results: Mapping[tuple[str, str], tuple[dict, Any]]) -> li
         for prefix, caption, cols in windows:
             header = ['controller'] + [h for _, h in cols]
             paper_col = []
-            if road == 'sine' and prefix == 'ss_':
+            if road == 'sine' and any(k == 'ss_pitch_rate_peak_degps' for k, _ in cols):
                 header.append('paper: peak θ̇ [deg/s]')
                 paper_col = [len(header) - 1]
             rows = []

@@ -43,6 +43,20 @@ class RecordedPlant:
         d = self.metadata.get('halfcar.duration')
         return float(d) if d else None
 
+    @property
+    def speed(self) -> float | None:
+        """The road speed V [m/s] the run drove at, as recorded."""
+        return recorded_speed(self.metadata)
+
+
+def recorded_speed(metadata) -> float | None:
+    """``speed`` of a bag's ``halfcar.road_parameters`` [m/s]; None when it does not say."""
+    try:
+        speed = json.loads(metadata.get('halfcar.road_parameters', '{}')).get('speed')
+        return float(speed) if speed is not None else None
+    except (ValueError, TypeError, AttributeError):
+        return None
+
 
 def recorded_plant(bag: Path) -> RecordedPlant:
     """Read `bag`'s metadata; refuse (one line) plant parameters that are not usable."""

@@ -79,7 +79,7 @@ def run(spec: RunSpec, sinks: Sinks = Sinks(),
     """
     road, plant, controller = spec.build()
     acc = MetricsAccumulator(plant.params, plant.dt, spec.window.steady_state_from,
-                             bump=spec.window.bump, samples=spec.steps)
+                             bump=spec.window.bump, samples=spec.steps, speed=spec.speed)
     buffer = RunBuffer() if sinks.keep_data else None
     bar = None
     if sinks.progress:

@@ -31,7 +31,7 @@ from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from halfcar_bringup.run.param_files import check_nodes, overrides_for
 from halfcar_bringup.run.presets import PRESETS, Window
-from halfcar_bringup.run.recorded import Recording, recorded_plant
+from halfcar_bringup.run.recorded import Recording, recorded_plant, recorded_speed
 
 MAX_DURATION = 3600.0
 """Longest run [s]."""
@@ -217,6 +217,14 @@ class RunSpec:
         """The controller's own parameters (its registry table)."""
         node = self.nodes[self.entry.node_name]
         return {s.name: node[s.name] for s in self.entry.parameters}
+
+    @property
+    def speed(self) -> float | None:
+        """Road speed V [m/s]: the recorded run's (a replay; None if its bag does not say),
+        else ``road_node.speed``."""
+        if self.recorded is not None:
+            return recorded_speed(self.recorded.metadata)
+        return float(self.nodes['road_node']['speed'])
 
     @property
     def dt(self) -> float:

@@ -276,13 +276,15 @@ def status_of(metrics: Mapping[str, Any], nonfinite: str | None = None) -> str:
     """``ok``, ``nonfinite: ...`` or ``limit: deflection_front tyre_lift_rear ...``.
 
     A settling time may be NaN (the body never settled), and so may a spectral peak (a
-    record shorter than the band's lowest frequency has no bin in it): those are values
-    ("undefined"), not a blow-up.
+    record shorter than the band's lowest frequency has no bin in it), a crest factor
+    (a signal that is zero throughout) and the energy per km (no road speed): those are
+    values ("undefined"), not a blow-up.
     """
     if nonfinite:
         return 'nonfinite: ' + nonfinite
     bad = [k for k, v in metrics.items() if isinstance(v, float) and not math.isfinite(v)
-           and not k.endswith('settling_time_s') and '_fft_peak_' not in k]
+           and not k.endswith(('settling_time_s', '_crest_factor', 'energy_per_km_jpkm'))
+           and '_fft_peak_' not in k]
     if bad:
         return 'nonfinite: ' + bad[0]
     broken = [name for key, name in LIMIT_KEYS.items() if metrics.get(key, 0.0) > 1.0]

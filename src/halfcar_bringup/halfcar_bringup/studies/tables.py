@@ -31,6 +31,36 @@ COLUMNS = [
     ('force_saturated_share', 'saturated'),
 ]
 
+DOSE_COLUMNS = [
+    ('heave_acc_wk_vdv_mps175', 'VDV z̈c [m/s^1.75]'),
+    ('heave_acc_wk_mtvv_mps2', 'MTVV z̈c [m/s²]'),
+    ('heave_acc_wk_crest_factor', 'crest z̈c'),
+    ('pitch_acc_we_rms_radps2', 'We RMS θ̈ [rad/s²]'),
+    ('pitch_acc_we_vdv_radps175', 'VDV θ̈ [rad/s^1.75]'),
+    ('pitch_acc_we_mtvv_radps2', 'MTVV θ̈ [rad/s²]'),
+]
+"""ISO 2631-1 beyond the weighted RMS (docs/metrics.md): Wk heave, We pitch."""
+
+EFFORT_COLUMNS = [
+    ('deflection_rms_m_front', 'RMS defl F [m]'),
+    ('deflection_rms_m_rear', 'RMS defl R [m]'),
+    ('tyre_load_rms_ratio_front', 'RMS Fdyn/Fstat F'),
+    ('tyre_load_rms_ratio_rear', 'RMS Fdyn/Fstat R'),
+    ('tyre_liftoff_share_front', 'lift-off F'),
+    ('tyre_liftoff_share_rear', 'lift-off R'),
+    ('force_rms_n_front', 'RMS u F [N]'),
+    ('force_rms_n_rear', 'RMS u R [N]'),
+    ('power_mean_w', 'mean |u ḋ| [W]'),
+    ('energy_per_km_jpkm', 'energy [J/km]'),
+    ('force_rate_peak_nps_front', 'peak |u̇| F [N/s]'),
+    ('force_rate_peak_nps_rear', 'peak |u̇| R [N/s]'),
+]
+"""Road holding, travel and actuator effort (docs/metrics.md)."""
+
+GROUPS = (('', COLUMNS), ('ISO 2631-1 dose', DOSE_COLUMNS),
+          ('travel, road holding, effort', EFFORT_COLUMNS))
+"""The column groups of a window, each a table: (caption suffix, columns)."""
+
 
 def write_csv(results, path: Path) -> None:
     """Long format: road, controller, metric, value."""
@@ -64,16 +94,18 @@ def road_tables(results):
 
     Yields ``(road, {controller: metrics}, windows, extra)``: `windows` lists
     ``(prefix, caption, [(key, header), ...])`` for the whole run and the steady state,
+    one per column group of `GROUPS`,
     `extra` the `EXTRA_KEYS` present.
     """
     for road in dict.fromkeys(r for r, _ in results):
         rows = {c: m for (r, c), (m, _) in results.items() if r == road}
         windows = []
         for prefix, caption in (('', 'whole run'), ('ss_', 'steady state')):
-            cols = [(prefix + k, h) for k, h in COLUMNS
-                    if any(prefix + k in m for m in rows.values())]
-            if cols:
-                windows.append((prefix, caption, cols))
+            for group, columns in GROUPS:
+                cols = [(prefix + k, h) for k, h in columns
+                        if any(prefix + k in m for m in rows.values())]
+                if cols:
+                    windows.append((prefix, f'{caption}: {group}' if group else caption, cols))
         extra = [k for k in EXTRA_KEYS if any(k in m for m in rows.values())]
         yield road, rows, windows, extra
 
@@ -82,7 +114,9 @@ def markdown(results) -> str:
     """The comparison as Markdown: one table per road, then the paper's headline numbers."""
     lines = ['# Controller comparison', '',
              'Nominal car (M = 500 kg, m_t = 30 kg), presets of SPEC §4. '
-             'Metric definitions: docs/metrics.md. Lower is better everywhere.', '']
+             'Metric definitions: docs/metrics.md. Lower is better everywhere but the '
+             'crest factors (a shape of the signal: above 9 ISO 2631-1 asks for VDV and '
+             'MTVV beside the RMS).', '']
     for road, rows, windows, extra in road_tables(results):
         for _, caption, cols in windows:
             lines += [f'## {road} road — {caption}', '',
