@@ -36,14 +36,22 @@ def test_rms_and_peak_of_sine():
     assert mx.peak(-x - 0.1) == pytest.approx(0.9, rel=1e-6)
 
 
-# ISO 2631-1:1997, Wk weighting factors x 1000 at one-third-octave centre frequencies
-ISO_WK_TABLE = {0.5: 418, 1.0: 482, 2.0: 531, 4.0: 967, 5.0: 1039, 6.3: 1054, 8.0: 1036,
-                10.0: 988, 16.0: 768, 31.5: 405, 80.0: 132}
+# ISO 2631-1:1997 Table 3, Wk weighting factors x 1000 at the nominal one-third-octave
+# centre frequencies 0.1-80 Hz
+ISO_WK_TABLE = {0.1: 31.2, 0.125: 48.6, 0.16: 79.0, 0.2: 121, 0.25: 182, 0.315: 263,
+                0.4: 352, 0.5: 418, 0.63: 459, 0.8: 477, 1.0: 482, 1.25: 484, 1.6: 494,
+                2.0: 531, 2.5: 631, 3.15: 804, 4.0: 967, 5.0: 1039, 6.3: 1054, 8.0: 1036,
+                10.0: 988, 12.5: 902, 16.0: 768, 20.0: 636, 25.0: 513, 31.5: 405, 40.0: 314,
+                50.0: 246, 63.0: 186, 80.0: 132}
 
 
 @pytest.mark.parametrize('f, factor', sorted(ISO_WK_TABLE.items()))
 def test_wk_magnitude_matches_iso_table(f, factor):
-    assert abs(mx.wk_response(f)) == pytest.approx(factor / 1000, rel=0.01)
+    """Within 1 % and within 0.1 dB (1.2 %) at every tabulated frequency (measured: 0.024 dB
+    at most, at 80 Hz)."""
+    gain = abs(mx.wk_response(f))
+    assert gain == pytest.approx(factor / 1000, rel=0.01)
+    assert abs(20 * math.log10(gain / (factor / 1000))) < 0.1
 
 
 def test_wk_weighted_rms_of_sines():
