@@ -289,7 +289,7 @@ def improvement(metrics: dict, passive_metrics: dict) -> dict:
     ``100 (passive - value) / passive``: positive means better than passive,
     negative worse. Keys that are not better when lower (frequencies, sample
     counts, durations) and keys whose passive value is 0 or not finite are left
-    out, and so are crest factors (they qualify the RMS method, ISO 2631-1 6.3.3).
+    out, and so are crest factors (they qualify the RMS method, ISO 2631-1 6.2.1).
     Keys are those of `metrics`, suffixed ``_improvement_pct``.
     """
     out = {}
