@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from halfcar_bringup.metrics import compute as mx
 from halfcar_bringup.metrics import dose
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
+from halfcar_bringup.metrics.bag import bag_metrics
 from halfcar_bringup.metrics.stream import wk_filtered, wk_sos
 from halfcar_bringup.run import runner
 from halfcar_bringup.run.recorded import recorded_speed
@@ -297,7 +299,14 @@ def test_the_compiled_kernel_equals_its_python_source():
 # ------------------------------------------------------------------- where they show
 
 
-def test_road_speed_reaches_the_run_and_a_replay():
+def test_road_speed_reaches_the_run_a_replay_and_a_bag():
+    """The random preset drives at 5 m/s: a run, a replay of its reference bag and
+    ``halfcar metrics`` of that bag all know it (energy per km = 1000 P / V)."""
+    bag = Path(__file__).resolve().parents[1] / 'bags' / 'reference' / 'mfaflc_random'
+    assert RunSpec.from_bag(bag, 'pid').speed == 5.0
+    m = bag_metrics(bag)
+    assert m['power_mean_w'] > 0
+    assert m['energy_per_km_jpkm'] == pytest.approx(1000 * m['power_mean_w'] / 5.0, rel=1e-15)
     assert RunSpec.from_sources('pid', 'random', 1.0).speed == 5.0
     assert RunSpec.from_sources('pid', 'bump', 1.0, road_params={'speed': 9.0}).speed == 9.0
     assert recorded_speed({'halfcar.road_parameters': '{"speed": 7.5}'}) == 7.5
