@@ -301,3 +301,26 @@ def test_results_file_widens_its_header_and_drops_no_value(tmp_path):
     again = ResultsFile(tmp_path / 'r.csv', ('controller', 'case'))
     again.load()
     assert again.done[('p', 'c')]['z'] == '4.0'
+
+
+def test_frontier_sweeps_each_main_gain_and_its_default_is_the_suite_row(tmp_path):
+    from halfcar_bringup.studies.frontier import FACTORS, main_gain
+
+    halfcar('frontier', '--controllers', 'pid', 'mfaflc', '--case', 'paper_bump',
+            '--out', str(tmp_path / 'f'), '--quiet')
+    rows = list(csv.DictReader((tmp_path / 'f' / 'frontier.csv').open()))
+    assert [r['controller'] for r in rows].count('passive') == 1
+    for ctrl in ('pid', 'mfaflc'):
+        name, default = main_gain(ctrl)
+        mine = [r for r in rows if r['controller'] == ctrl]
+        assert {r['parameter'] for r in mine} == {name}
+        assert sorted(float(r['value']) for r in mine) == pytest.approx(
+            sorted([default, *(default * f for f in FACTORS)]))
+        at_default = next(r for r in mine if float(r['value']) == default)
+        single = run_case(load_suite().case('paper_bump'), ctrl).metrics
+        assert float(at_default['heave_acc_wk_rms_mps2']) == single['heave_acc_wk_rms_mps2']
+        # the gain matters: the runs differ in comfort across the sweep
+        wk = [float(r['heave_acc_wk_rms_mps2']) for r in mine]
+        assert max(wk) > 1.02 * min(wk)
+    page = (tmp_path / 'f' / 'report.html').read_text()
+    assert page.count('<img ') == 1 and 'Frontier on paper_bump' in page

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from halfcar_bringup.report.sweep_figures import COMFORT, SAFETY, summarise
-from halfcar_bringup.studies.leaderboard import LEADERBOARD, REFERENCE
+from halfcar_bringup.studies.leaderboard import LEADERBOARD, REFERENCE, cell
 from halfcar_bringup.studies.tables import PAPER_SINE_HEAVE_REDUCTION, PAPER_SINE_PITCH, road_tables
 
 REPORT = 'report.html'
@@ -212,15 +212,14 @@ def suite_tables(board, flags) -> list[Table]:
         rows = []
         for ctrl, e in entries.items():
             ref = ctrl == REFERENCE
-            rows.append([ctrl + (' (absolute)' if ref else '')]
-                        + [fmt(e[k]) if ref else
-                           ('–' if not math.isfinite(e[k]) else f'{e[k]:+.1f} %')
-                           for k, _ in LEADERBOARD]
+            rows.append([ctrl + (' (values)' if ref else '')]
+                        + [cell(e[k], relative and not ref) for k, _, relative in LEADERBOARD]
                         + [f'{e["flagged"]} of {e["cases"]}'])
-        tables.append(Table(f'Leaderboard: {fam}', ['controller', *(lb for _, lb in LEADERBOARD),
-                                                    'limits broken'], rows,
-                            'Mean over the family\'s cases of 100 (x / x_passive − 1); lower is '
-                            'better; a corner metric is the worse corner.'))
+        tables.append(Table(f'Leaderboard: {fam}',
+                            ['controller', *(lb for _, lb, _ in LEADERBOARD), 'limits broken'],
+                            rows, '% entries: the mean over the family\'s cases of 100 (x / '
+                            'x_passive − 1); the others mean values; lower is better; a corner '
+                            'metric is the worse corner.'))
     tables.append(Table('Cases that broke a limit', ['controller', 'case', 'status'],
                         [list(f) for f in flags] or [['–', 'none', 'every limit kept']]))
     return tables

@@ -108,13 +108,14 @@ def leaderboard_figure(board: Mapping[str, Mapping[str, Mapping[str, float]]],
     for ax, fam in zip(axes.flat, fams):
         ctrls = [c for c in board[fam] if c != REFERENCE]
         width = 0.8 / max(1, len(ctrls))
-        x = np.arange(len(LEADERBOARD))
+        ranked = [(k, label) for k, label, relative in LEADERBOARD if relative]
+        x = np.arange(len(ranked))
         for i, ctrl in enumerate(ctrls):
-            vals = [board[fam][ctrl][k] for k, _ in LEADERBOARD]
+            vals = [board[fam][ctrl][k] for k, _ in ranked]
             ax.bar(x + i * width, [v if math.isfinite(v) else 0.0 for v in vals], width,
                    label=ctrl)
         ax.axhline(0.0, color='k', lw=0.8)
-        ax.set_xticks(x + 0.4 - width / 2, [label for _, label in LEADERBOARD], fontsize=8)
+        ax.set_xticks(x + 0.4 - width / 2, [label for _, label in ranked], fontsize=8)
         ax.set_ylabel('% vs passive', fontsize=9)
         ax.set_title(fam, fontsize=10)
         ax.grid(True, axis='y', alpha=0.3)

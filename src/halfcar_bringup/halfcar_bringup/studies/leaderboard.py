@@ -15,14 +15,21 @@ from typing import Any, Mapping, Sequence
 from halfcar_bringup.studies.suite import KEY_COLUMNS
 
 LEADERBOARD = (
-    ('heave_acc_wk_rms_mps2', 'Wk RMS z̈c'),
-    ('heave_acc_rms_mps2', 'RMS z̈c'),
-    ('pitch_acc_rms_radps2', 'RMS θ̈'),
-    ('pitch_rate_peak_degps', 'peak θ̇'),
-    ('deflection_ratio', 'peak travel/limit'),
-    ('tyre_load_ratio', 'peak dyn. tyre load/static'),
+    ('heave_acc_wk_rms_mps2', 'Wk RMS z̈c', True),
+    ('heave_acc_wk_vdv_mps175', 'Wk VDV z̈c', True),
+    ('pitch_acc_we_rms_radps2', 'We RMS θ̈', True),
+    ('pitch_rate_peak_degps', 'peak θ̇', True),
+    ('deflection_rms_m', 'RMS travel', True),
+    ('deflection_ratio', 'peak travel/limit', True),
+    ('tyre_load_rms_ratio', 'RMS dyn. tyre load', True),
+    ('tyre_load_ratio', 'peak dyn. tyre load', True),
+    ('tyre_liftoff_share', 'lift-off share', False),
+    ('force_rms_n', 'RMS force [N]', False),
+    ('power_mean_w', 'mean |u ḋ| [W]', False),
 )
-"""(metric, label): the leaderboard's columns, lower is better for each."""
+"""(metric, label, relative): the leaderboard's columns, lower is better for each; a relative
+one is shown as % against the passive car, the others (the passive car has no actuator, and
+rarely a lift-off) as the family's mean value."""
 
 REFERENCE = 'passive'
 UNRANKED = ('frequency',)
@@ -52,7 +59,7 @@ def flagged(rows: Sequence[Mapping[str, Any]]) -> list[tuple[str, str, str]]:
 def leaderboard(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[str, Any]]]:
     """``{family: {controller: {metric: mean % vs passive, 'cases': n, 'flagged': k}}}``.
 
-    The passive car's own entry holds the family's mean absolute values instead.
+    The passive car's own entry, and a metric that is not relative, hold mean values instead.
     """
     by_key = {tuple(r[c] for c in KEY_COLUMNS): r for r in rows}
     families = list(dict.fromkeys(r.get('family', '') for r in rows))
@@ -68,8 +75,8 @@ def leaderboard(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[s
             mine = [r for r in mine if r is not None]
             entry: dict[str, Any] = {'cases': len(mine),
                                      'flagged': sum(r.get('status') != 'ok' for r in mine)}
-            for key, _ in LEADERBOARD:
-                if ctrl == REFERENCE:
+            for key, _, relative in LEADERBOARD:
+                if ctrl == REFERENCE or not relative:
                     vals = [value(r, key) for r in mine]
                 else:
                     vals = []
@@ -84,7 +91,8 @@ def leaderboard(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, dict[s
     return board
 
 
-def _cell(v: float, percent: bool) -> str:
+def cell(v: float, percent: bool) -> str:
+    """A leaderboard entry as text: a signed percentage or a value, '–' for none."""
     if not math.isfinite(v):
         return '–'
     return f'{v:+.1f} %' if percent else f'{v:.4g}'
@@ -96,15 +104,15 @@ def markdown(board: Mapping[str, Mapping[str, Mapping[str, Any]]],
     lines = [f'# Suite {tag}', '']
     if command:
         lines += [f'`{command}`', '']
-    lines += ['Each entry: the mean over the family\'s cases of 100 (x / x_passive - 1) [%], '
-              'lower is better; the passive row gives its mean absolute values. '
-              '"limits" counts the cases with a broken limit (listed below).', '']
-    header = ['controller', *(label for _, label in LEADERBOARD), 'limits']
+    lines += ['Each % entry: the mean over the family\'s cases of 100 (x / x_passive - 1), '
+              'lower is better; the passive row and the effort and lift-off columns give mean '
+              'values. "limits" counts the cases with a broken limit (listed below).', '']
+    header = ['controller', *(label for _, label, _ in LEADERBOARD), 'limits']
     for fam, entries in board.items():
         lines += [f'## {fam}', '', '| ' + ' | '.join(header) + ' |',
                   '|' + '---|' * len(header)]
         for ctrl, e in entries.items():
-            cells = [_cell(e[k], ctrl != REFERENCE) for k, _ in LEADERBOARD]
+            cells = [cell(e[k], relative and ctrl != REFERENCE) for k, _, relative in LEADERBOARD]
             lines.append(f'| {ctrl} | ' + ' | '.join(cells)
                          + f' | {e["flagged"]} of {e["cases"]} |')
         lines.append('')
