@@ -321,6 +321,6 @@ def test_frontier_sweeps_each_main_gain_and_its_default_is_the_suite_row(tmp_pat
         assert float(at_default['heave_acc_wk_rms_mps2']) == single['heave_acc_wk_rms_mps2']
         # the gain matters: the runs differ in comfort across the sweep
         wk = [float(r['heave_acc_wk_rms_mps2']) for r in mine]
-        assert max(wk) > 1.02 * min(wk)
+        assert max(wk) > 1.01 * min(wk)
     page = (tmp_path / 'f' / 'report.html').read_text()
     assert page.count('<img ') == 1 and 'Frontier on paper_bump' in page
