@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from halfcar_bringup.metrics.dose import CORNERS as _CORNERS
 from halfcar_bringup.metrics.dose import dose_keys, one_shot_stats
 from halfcar_bringup.metrics.stream import wk_filtered
 from halfcar_plant.rundata import RunData
@@ -46,7 +47,6 @@ SATURATION_TOL = 1e-9
 """|u| >= force_limit - SATURATION_TOL [N] counts as a saturated step."""
 
 _INFO_KEYS = frozenset({'samples', 'duration_s', 'steady_state_from_s'})
-_CORNERS = ('front', 'rear')
 
 
 def rms(x) -> float:

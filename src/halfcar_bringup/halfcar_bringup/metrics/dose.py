@@ -4,10 +4,12 @@ The keys of docs/metrics.md ("ISO 2631-1 dose, road holding, effort"), from the
 Wk-weighted heave and We-weighted pitch accelerations (the causal filters of
 `metrics.stream`) and the corner signals of a window:
 
-* `vdv`, `mtvv`, `crest_factor`: the numpy definitions (ISO 2631-1:1997 6.3.2,
-  6.3.1, 6.2.1), the reference `compute_metrics` uses;
-* `dose_stats` / `DoseWindow`: the same sufficient statistics streamed, one
-  compiled pass per block, with the 1 s running RMS kept in a ring of squares;
+* `vdv`, `mtvv`, `crest_factor`: the definitions on one signal, numpy
+  (ISO 2631-1:1997 6.3.2, 6.3.1, 6.2.1);
+* `one_shot_stats`: the sufficient statistics of a window from whole arrays,
+  numpy (the reference, `compute_metrics`);
+* `dose_stats` / `DoseWindow`: the same statistics streamed, one compiled pass
+  per block, with the 1 s running RMS kept in a ring of squares;
 * `dose_keys`: the one table of the keys, formed from those statistics (both
   callers format through it, so the two key lists cannot drift apart).
 """
@@ -23,7 +25,8 @@ from halfcar_plant.jit import kernel
 TAU = 1.0
 """Integration time of the running RMS for the MTVV [s] (ISO 2631-1 6.3.1: 1 s)."""
 
-_CORNERS = ('front', 'rear')
+CORNERS = ('front', 'rear')
+"""The per-corner key suffixes, in the order of the pair columns."""
 
 NSTATS = 25
 """Slots of the statistics vector (see `dose_stats`)."""
@@ -192,7 +195,7 @@ def dose_keys(st, dt: float, static_load, speed: float | None, wk_sumsq: float) 
          'pitch_acc_we_mtvv_radps2': root(st[6] * dt / TAU),
          'pitch_acc_we_crest_factor': crest(st[5], st[3])}
     static = np.asarray(static_load, dtype=float)
-    for c, name in enumerate(_CORNERS):
+    for c, name in enumerate(CORNERS):
         m[f'deflection_rms_m_{name}'] = root(st[7 + c] / max(n, 1))
         m[f'tyre_load_rms_ratio_{name}'] = root(st[9 + c] / max(n, 1)) / float(static[c])
         m[f'tyre_liftoff_share_{name}'] = float(st[11 + c]) / n if n else nan
