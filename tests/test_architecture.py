@@ -4,8 +4,8 @@
   functions too (a function-local import hides a cycle, it does not break it);
 * a function-local import is of a heavy third-party module loaded on demand,
   never of a project module;
-* the graph loop (`run.graph.run_graph`) has one caller in the sources:
-  `run.runner.run`, and no study reads a bag back;
+* the graph loop (`run.graph.run_graphs`, and `run_graph`, its batch of one) has one
+  caller in the sources besides the graph itself: `run.runner`, and no study reads a bag back;
 * no top-level package holds more than 45 % of the source lines, no module
   more than 450.
 """
@@ -145,7 +145,7 @@ def test_the_graph_loop_has_one_caller_and_no_study_reads_back_its_bags():
             if isinstance(node, ast.Call):
                 f = node.func
                 called = f.id if isinstance(f, ast.Name) else getattr(f, 'attr', None)
-                if called == 'run_graph':
+                if called in ('run_graph', 'run_graphs') and name != 'halfcar_bringup.run.graph':
                     callers.append(name)
     assert callers == ['halfcar_bringup.run.runner']
     for name in MODULES:

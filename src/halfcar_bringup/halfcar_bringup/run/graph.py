@@ -1,22 +1,30 @@
-"""The embedded graph: road, plant and controller cores wired in one process.
+"""The embedded graph: road, plant and controller cores wired in one process, for one vehicle
+or a batch of them.
 
 The causality is that of SPEC section 3, identical to the ROS graph in
 lockstep mode: at step k the road gives its sample at t_k, the plant its
 outputs at t_k, the controller answers with u_k, and the plant integrates
 t_k -> t_k+1 with u_k and the road sample at t_k held.
 
-Runs go in blocks of steps: the road's samples for a block are computed at
-once (the road is open loop), then one compiled loop (`run_block`) does
-outputs -> controller -> command gate -> RK4 for every step of the block and
-hands the block to the sinks as a `RunData`.  Roads, plants or controllers
-without kernels (a test double, a batched plant) take the same path one step
-at a time in Python (`_python_block`).
+Runs go in blocks of steps.  A batch (`run_graphs`: lanes, one per vehicle)
+keeps every vehicle's state, controller state and command gate as one row of
+an array; per block the roads give their samples (open loop), then one
+compiled call (`run_block`) does outputs -> controller -> command gate -> RK4
+for every step of every vehicle of a slice of the batch (`vehicle_block`, the
+same arithmetic for each vehicle as for a run alone, so each vehicle's bits
+are its single run's), and each vehicle's block goes to its own sinks as a
+`RunData` of views.  A single run (`run_graph`) is the batch of one.  Lanes
+whose road, plant or controller have no kernels (a test double, a batched
+plant, a controller without a compiled law) run one at a time in Python
+(`stepwise.python_block`).  Choices and figures: docs/kernels.md ("The
+batched loop").
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -25,38 +33,23 @@ from halfcar_controller.mfaflc import mfaflc_step
 from halfcar_controller.pid import pid_step
 from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
-from halfcar_plant.model import (NOUTPUTS, NSTATES, OUTPUT_NAMES, STATE_NAMES, Outputs,
-                                 outputs_into)
+from halfcar_plant.model import NOUTPUTS, NSTATES, outputs_into
 from halfcar_plant.plant import CommandGate, Plant, gate_accept, gate_command
-
 from halfcar_plant.rundata import (REC_FORCE, REC_OUTPUTS, REC_ROAD, REC_STATE, REC_T,
-                                   RECORD_WIDTH, Measurement, RunBuffer, RunData)
+                                   RECORD_WIDTH, RunData)
+
+from halfcar_bringup.run.stepwise import (GraphStats, as_sinks, measurement,  # noqa: F401
+                                          nonfinite_line, python_block)
 
 BLOCK_STEPS = 1000
 """Steps per block handed to the sinks (1 s of simulated time at 1 kHz)."""
 
-_OUTPUT_LABELS = ('heave_acc', 'pitch_acc') + tuple(
-    f'{name}[{c}]' for name in OUTPUT_NAMES[2:] for c in ('front', 'rear'))
+CALL_VEHICLE_STEPS = 1 << 15
+"""Vehicle-steps of one compiled call at most (vehicles x block steps; at least one vehicle):
+bounds the record rows in memory (8 MiB) whatever the batch size, and the time before a
+stop is seen (a few ms to ~0.1 s)."""
 
-
-def measurement(out) -> Measurement:
-    """What a controller sees of the outputs (``body/corners``, ``suspension/deflection``)."""
-    return Measurement(out.corner_pos, out.corner_vel, out.corner_acc,
-                       out.deflection, out.deflection_rate)
-
-
-@dataclass
-class GraphStats:
-    """What happened in a run besides the signals."""
-
-    steps: int = 0
-    rejected_commands: int = 0
-    """non-finite controller outputs, rejected by the plant's command gate"""
-    interrupted: bool = False
-    watchdog_events: list = field(default_factory=list)
-    """(t, tripped) each time the watchdog changed state"""
-    nonfinite: str | None = None
-    """None, or one line: at which t which state or output went non-finite (the run stopped)"""
+_python_block = python_block   # the name the tests know
 
 
 @kernel
@@ -73,25 +66,20 @@ def controller_step(kind, p, s, m, dt, u):
         u[1] = 0.0
 
 
-@kernel(nogil=True)
-def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_limit, rec, events):
-    """Closed loop over the rows of `road` (n, 4); returns ``(steps done, non-finite code)``.
+@kernel
+def vehicle_block(kind, cp, cs, c, x, u_applied, g, road, k0, n, dt, timeout, force_limit,
+                  rec, events, w, out, u, xn, stages):
+    """Closed loop of one vehicle over rows 0..n-1 of `road`; ``(steps done, non-finite code)``.
 
     Per step: outputs at t_k (`outputs_into`, with the force of the last
     step), controller (`controller_step`), gate (`gate_accept`,
-    `gate_command`), RK4 with the road sample held.  `x` (8,) and
-    `u_applied` (2,) are advanced in place; row i of `rec` (n, RECORD_WIDTH)
-    receives the RunData row of step i; ``events[i]`` is 1 when the watchdog
-    trips there, 2 when it recovers, else 0.  The code is -1, or j < 8 for a
-    non-finite state x[j], or 8 + j for a non-finite output j; that step is
-    not recorded.
+    `gate_command`), RK4 with the road sample held.  `x` (8,), `u_applied`
+    (2,), the controller state `cs` and the gate state `g` are advanced in
+    place; row i of `rec` receives the RunData row of step i; ``events[i]`` is
+    1 when the watchdog trips there, 2 when it recovers, else 0.  The code is
+    -1, or j < 8 for a non-finite state x[j], or 8 + j for a non-finite output
+    j; that step is not recorded.  `w`, `out`, `u`, `xn`, `stages`: work arrays.
     """
-    w = np.empty(4)
-    out = np.empty(NOUTPUTS)
-    u = np.empty(2)
-    xn = np.empty(NSTATES)
-    stages = np.empty((4, NSTATES))
-    n = road.shape[0]
     for i in range(n):
         t = (k0 + i) * dt
         for j in range(NSTATES):
@@ -130,49 +118,173 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, k0, dt, timeout, force_lim
     return n, -1
 
 
-class _RecordSink:
-    """Feeds a block to an object that only has the per-step ``record(t, road, ...)``."""
+@kernel(nogil=True)
+def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, timeout,
+              force_limit, rec, events, result):
+    """`vehicle_block` for the vehicles ``lanes`` (G,) of a batch, in one call without the GIL.
 
-    def __init__(self, recorder):
-        self.recorder = recorder
-
-    def write_block(self, block: RunData) -> None:
-        record = self.recorder.record
-        x = np.concatenate([block.position, block.velocity], axis=1)
-        for i in range(len(block)):
-            out = Outputs(float(block.heave_acc[i]), float(block.pitch_acc[i]),
-                          block.corner_pos[i], block.corner_vel[i], block.corner_acc[i],
-                          block.deflection[i], block.deflection_rate[i],
-                          block.tyre_deflection[i], block.tyre_load[i])
-            record(float(block.t[i]), block.road[i], block.road_rate[i], out, x[i],
-                   block.force[i])
-
-
-def as_sinks(sinks) -> list:
-    """One sink, a sequence of sinks (None entries skipped) or None, as a list of objects with
-    ``write_block``."""
-    if sinks is None:
-        return []
-    items = list(sinks) if isinstance(sinks, (list, tuple)) else [sinks]
-    items = [s for s in items if s is not None]
-    return [s if hasattr(s, 'write_block') else _RecordSink(s) for s in items]
+    Batch rows (one per vehicle of the batch): controller parameters `cp` (N, P)
+    and state `cs` (N, S), coefficients `c` (N, 12), state `x` (N, 8),
+    `u_applied` (N, 2), gate states `g` (N, 5), first step `k0`, `timeout` and
+    `force_limit` (N,).  Per called vehicle q (vehicle ``lanes[q]``): road rows
+    ``road[q]`` (G, n, 4), ``count[q]`` steps, record rows ``rec[q]`` (G, n,
+    RECORD_WIDTH), ``events[q]`` (G, n); ``result[q]`` = (steps done, code).
+    """
+    w = np.empty(4)
+    out = np.empty(NOUTPUTS)
+    u = np.empty(2)
+    xn = np.empty(NSTATES)
+    stages = np.empty((4, NSTATES))
+    for q in range(lanes.shape[0]):
+        j = lanes[q]
+        steps, code = vehicle_block(kind, cp[j], cs[j], c[j], x[j], u_applied[j], g[j], road[q],
+                                    k0[j], count[q], dt, timeout[j], force_limit[j], rec[q],
+                                    events[q], w, out, u, xn, stages)
+        result[q, 0] = steps
+        result[q, 1] = code
 
 
-def _compiled(road, plant, controller) -> bool:
-    return (np.ndim(plant.x) == 1 and hasattr(road, 'sample_block')
-            and hasattr(controller, 'kernel_args'))
+@dataclass
+class Lane:
+    """One vehicle of a batch: its cores, its sinks, how many steps it runs."""
+
+    road: object
+    """with ``sample(t)``; with ``sample_block(k0, n, dt)`` it can be compiled"""
+    plant: Plant
+    controller: object
+    """with ``update(t, meas, dt)``; with ``kernel_args(dt)`` it can be compiled"""
+    steps: int
+    sinks: list = field(default_factory=list)
+    """objects with ``write_block(RunData)`` (`stepwise.as_sinks`)"""
+    command_timeout: float = 0.02
+    """watchdog timeout [s] of the command gate (unbatched plants only)"""
+    stats: GraphStats = field(default_factory=GraphStats)
+
+    @property
+    def compiled(self) -> bool:
+        """True when road, plant and controller all have kernels."""
+        return (np.ndim(self.plant.x) == 1 and hasattr(self.road, 'sample_block')
+                and hasattr(self.controller, 'kernel_args'))
 
 
-def _nonfinite_line(t: float, code: int) -> str:
-    what = (f'state {STATE_NAMES[code]}' if code < NSTATES
-            else f'output {_OUTPUT_LABELS[code - NSTATES]}')
-    return f't = {t:.6f} s: {what} is not finite; the run stopped there'
+def _deliver(lane: Lane, block: RunData, steps: int, code: int, k0: int, dt: float) -> None:
+    lane.stats.steps += steps
+    if steps:
+        for sink in lane.sinks:
+            sink.write_block(block)
+    if code >= 0:
+        lane.stats.nonfinite = nonfinite_line((k0 + steps) * dt, code)
+
+
+def _run_stepwise(lane: Lane, should_stop, block_steps: int) -> None:
+    """One lane without kernels, block by block through `python_block`."""
+    plant = lane.plant
+    gate = (None if np.ndim(plant.x) > 1
+            else CommandGate(plant.params.force_limit, lane.command_timeout))
+    while lane.stats.steps < lane.steps and lane.stats.nonfinite is None:
+        if should_stop():
+            lane.stats.interrupted = True
+            return
+        k0 = plant.k
+        block, steps, code = python_block(lane.road, plant, lane.controller, gate,
+                                          min(block_steps, lane.steps - lane.stats.steps),
+                                          lane.stats)
+        _deliver(lane, block, steps, code, k0, plant.dt)
+
+
+def _signature(lane: Lane) -> tuple:
+    """What lanes batched together share: kind, dt and the sizes of the controller's rows."""
+    dt = lane.plant.dt
+    kind, p, s = lane.controller.kernel_args(dt)
+    return int(kind), dt, np.shape(p), np.shape(s)
+
+
+def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
+    """Lanes of one `_signature` through `run_block`, a slice of the batch per call."""
+    dt = lanes[0].plant.dt
+    args = [lane.controller.kernel_args(dt) for lane in lanes]
+    kind = int(args[0][0])
+    cp = np.array([a[1] for a in args], dtype=float)
+    cs = np.array([a[2] for a in args], dtype=float)
+    c = np.array([lane.plant.params.vector for lane in lanes])
+    x = np.array([lane.plant.x for lane in lanes], dtype=float)
+    ua = np.array([lane.plant.u for lane in lanes], dtype=float)
+    gates = [CommandGate(lane.plant.params.force_limit, lane.command_timeout) for lane in lanes]
+    g = np.array([gate.state for gate in gates])
+    timeout = np.array([gate.timeout for gate in gates])
+    flim = np.array([gate.force_limit for gate in gates])
+    k = np.array([lane.plant.k for lane in lanes], dtype=np.int64)
+    left = np.array([lane.steps for lane in lanes], dtype=np.int64)
+    active = [j for j in range(len(lanes)) if left[j] > 0]
+    try:
+        while active:
+            b = int(min(block_steps, left[active].max()))
+            size = max(1, CALL_VEHICLE_STEPS // b)
+            for a in range(0, len(active), size):
+                if should_stop():
+                    for j in active:
+                        lanes[j].stats.interrupted = True
+                    return
+                idx = np.array(active[a:a + size], dtype=np.int64)
+                count = np.minimum(left[idx], b)
+                road = np.empty((idx.size, b, 4))
+                for q, j in enumerate(idx.tolist()):
+                    road[q, :count[q]] = lanes[j].road.sample_block(int(k[j]), int(count[q]), dt)
+                rec = np.empty((idx.size, b, RECORD_WIDTH))   # each call its own rows: views
+                events = np.zeros((idx.size, b), dtype=np.int64)
+                result = np.empty((idx.size, 2), dtype=np.int64)
+                rejected = g[idx, 4].copy()
+                run_block(kind, cp, cs, c, x, ua, g, road, idx, k, count, dt, timeout, flim,
+                          rec, events, result)
+                for q, j in enumerate(idx.tolist()):
+                    lane, (steps, code), k0 = lanes[j], result[q].tolist(), int(k[j])
+                    lane.stats.rejected_commands += int(g[j, 4] - rejected[q])
+                    for i in np.flatnonzero(events[q, :steps]).tolist():
+                        lane.stats.watchdog_events.append(((k0 + i) * dt, bool(events[q, i] == 1)))
+                    k[j] += steps
+                    left[j] = 0 if code >= 0 else left[j] - steps
+                    lane.plant.x, lane.plant.u, lane.plant.k = x[j].copy(), ua[j].copy(), int(k[j])
+                    _deliver(lane, RunData.from_record(rec[q, :steps], copy=False), steps, code,
+                             k0, dt)
+            active = [j for j in active if left[j] > 0]
+    finally:
+        for j, a in enumerate(args):   # the controllers' own state follows, as a run alone's
+            a[2][...] = cs[j]
+
+
+def run_graphs(lanes: Sequence[Lane], should_stop: Callable[[], bool] | None = None,
+               block_steps: int = BLOCK_STEPS) -> list[GraphStats]:
+    """Run every lane to its `steps`; returns each lane's `GraphStats`, in order.
+
+    Compiled lanes of one kind, dt and controller row sizes run together; the
+    others one at a time.  `should_stop()`, polled before every compiled call
+    (at most `CALL_VEHICLE_STEPS` vehicle-steps) and once after the last,
+    ends the batch early and cleanly: every lane not finished is marked
+    interrupted (and every lane when the stop came during the last call).
+    """
+    stop = should_stop or (lambda: False)
+    groups: dict = {}
+    for j, lane in enumerate(lanes):
+        groups.setdefault(_signature(lane) if lane.compiled else ('python', j), []).append(lane)
+    for key, group in groups.items():
+        if any(lane.stats.interrupted for lane in lanes):
+            for lane in group:
+                lane.stats.interrupted = True
+        elif key[0] == 'python':
+            _run_stepwise(group[0], stop, block_steps)
+        else:
+            _run_compiled(group, stop, block_steps)
+    if should_stop is not None and should_stop():
+        for lane in lanes:   # asked while the sinks took the last block (a live view waiting
+            if lane.stats.nonfinite is None:   # for its client): a stop all the same
+                lane.stats.interrupted = True
+    return [lane.stats for lane in lanes]
 
 
 def run_graph(road, plant: Plant, controller, duration: float, sinks=None,
               should_stop=None, command_timeout: float = 0.02,
               block_steps: int = BLOCK_STEPS) -> GraphStats:
-    """Run the closed loop for `duration` seconds.
+    """Run the closed loop of one vehicle for `duration` seconds: the batch of one.
 
     Parameters
     ----------
@@ -192,7 +304,7 @@ def run_graph(road, plant: Plant, controller, duration: float, sinks=None,
         Polled before every block and once after the last; True ends the run early and
         cleanly (Ctrl-C), and marks it interrupted even when it came during the last block.
     command_timeout : float
-        Watchdog timeout [s] of the command gate (unbatched runs only).
+        Watchdog timeout [s] of the command gate (unbatched plants only).
     block_steps : int
         Steps per block.
 
@@ -202,79 +314,6 @@ def run_graph(road, plant: Plant, controller, duration: float, sinks=None,
         ``nonfinite`` says where the run stopped on a non-finite state or
         output; the sinks have every step before it.
     """
-    dt = plant.dt
-    n = int(round(duration / dt))
-    sinks = as_sinks(sinks)
-    stats = GraphStats()
-    compiled = _compiled(road, plant, controller)
-    batched = np.ndim(plant.x) > 1
-    gate = None if batched else CommandGate(plant.params.force_limit, command_timeout)
-    if compiled:
-        kind, cp, cs = controller.kernel_args(dt)
-        x = np.array(plant.x, dtype=float)
-        u_applied = np.array(plant.u, dtype=float)
-        lim = float(plant.params.force_limit)
-        events = np.zeros(block_steps, dtype=np.int64)
-    done = 0
-    while done < n:
-        if should_stop is not None and should_stop():
-            stats.interrupted = True
-            break
-        b = min(block_steps, n - done)
-        k0 = plant.k
-        if compiled:
-            rejected = gate.rejected
-            samples = road.sample_block(k0, b, dt)
-            rec = np.empty((b, RECORD_WIDTH))   # each block its own rows: the sinks get views
-            steps, code = run_block(kind, cp, cs, plant.params.vector, x, u_applied, gate.state,
-                                    samples, k0, dt, gate.timeout, lim, rec, events)
-            stats.rejected_commands += gate.rejected - rejected
-            for i in np.flatnonzero(events[:steps]).tolist():
-                stats.watchdog_events.append(((k0 + i) * dt, bool(events[i] == 1)))
-            plant.x = x.copy()
-            plant.u = u_applied.copy()
-            plant.k = k0 + steps
-            block = RunData.from_record(rec[:steps], copy=False)
-        else:
-            block, steps, code = _python_block(road, plant, controller, gate, b, stats)
-        stats.steps += steps
-        done += steps
-        if steps:
-            for sink in sinks:
-                sink.write_block(block)
-        if code >= 0:
-            stats.nonfinite = _nonfinite_line((k0 + steps) * dt, code)
-            break
-    if (not stats.interrupted and stats.nonfinite is None and should_stop is not None
-            and should_stop()):
-        stats.interrupted = True   # asked while the sinks took the last block (a live view
-        #                            waiting for its client): a stop all the same
-    return stats
-
-
-def _python_block(road, plant, controller, gate, n, stats):
-    """`run_block` one step at a time through the objects' own methods (no kernels needed)."""
-    buf = RunBuffer()
-    dt = plant.dt
-    for i in range(n):
-        t = plant.t
-        x_bad = np.flatnonzero(~np.isfinite(np.reshape(plant.x, (NSTATES, -1))).all(axis=1))
-        if x_bad.size:
-            return buf.data(), i, int(x_bad[0])
-        z, z_rate = road.sample(t)
-        out = plant.outputs(z)
-        flat = np.concatenate([np.reshape(v, (-1,) + np.shape(plant.x)[1:])
-                               for v in out], axis=0)
-        o_bad = np.flatnonzero(~np.isfinite(flat.reshape(NOUTPUTS, -1)).all(axis=1))
-        if o_bad.size:
-            return buf.data(), i, NSTATES + int(o_bad[0])
-        u = controller.update(t, measurement(out), dt)
-        if gate is not None:
-            if not gate.accept(u, t):
-                stats.rejected_commands += 1
-            u, changed = gate.command(t)
-            if changed:
-                stats.watchdog_events.append((t, gate.tripped))
-        buf.record(t, z, z_rate, out, plant.x, u)
-        plant.step(u, z)
-    return buf.data(), n, -1
+    lane = Lane(road, plant, controller, int(round(duration / plant.dt)), as_sinks(sinks),
+                command_timeout)
+    return run_graphs([lane], should_stop, block_steps)[0]

@@ -1,4 +1,5 @@
-"""`run(spec, sinks) -> RunResult`: the one way a simulation happens.
+"""`run(spec, sinks) -> RunResult` and `run_batch(specs, sinks) -> [RunResult]`: the one way a
+simulation happens (`run` is the batch of one).
 
 Every caller (``halfcar run``, compare and its ablation, replay, sweep, the
 report, the live view, tests and benchmarks) builds a `RunSpec`, says which
@@ -6,14 +7,17 @@ sinks it wants (`Sinks`: a bag, the in-memory data, the live view, a
 progress line) and gets a `RunResult`.  The metrics always come from a
 `MetricsAccumulator` fed by the run itself: nothing reads back a bag it has
 just written.  This module is the only caller of the graph loop
-(`graph.run_graph`).
+(`graph.run_graphs`).  A batch runs its vehicles of one controller kind in
+one compiled loop (docs/kernels.md, "The batched loop"); each vehicle gets the
+samples, metrics and bag of its run alone.
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from halfcar_bags.target import check_target
 from halfcar_bags.writer import BagRecorder
@@ -21,7 +25,7 @@ from halfcar_plant.rundata import RunBuffer, RunData
 
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
 from halfcar_bringup.report.foxglove import write_layout
-from halfcar_bringup.run.graph import BLOCK_STEPS, GraphStats, run_graph
+from halfcar_bringup.run.graph import BLOCK_STEPS, GraphStats, Lane, as_sinks, run_graphs
 from halfcar_bringup.run.outcome import run_failure
 from halfcar_bringup.run.progress import RunProgress
 from halfcar_bringup.run.spec import RunSpec
@@ -69,44 +73,80 @@ def run(spec: RunSpec, sinks: Sinks = Sinks(),
         should_stop: Callable[[], bool] | None = None) -> RunResult:
     """Run `spec` into `sinks`; `should_stop()`, polled every block, ends it early and cleanly.
 
-    An existing bag at ``sinks.bag`` is refused unless ``sinks.force``, before
-    anything runs; the bag gets its Foxglove layout beside it.
+    The batch of one (`run_batch`).  An existing bag at ``sinks.bag`` is refused
+    unless ``sinks.force``, before anything runs; the bag gets its Foxglove
+    layout beside it.
 
     Raises
     ------
     ValueError
         When the run recorded no sample at all (stopped before its first step).
     """
-    road, plant, controller = spec.build()
-    acc = MetricsAccumulator(plant.params, plant.dt, spec.window.steady_state_from,
-                             bump=spec.window.bump, samples=spec.steps)
-    buffer = RunBuffer() if sinks.keep_data else None
-    bar = None
-    if sinks.progress:
-        bar = RunProgress(spec.duration, sinks.bag.name if sinks.bag is not None
-                          else spec.controller)
-    plain = sinks.bag is None and sinks.live is None and buffer is None
-    block_steps = STUDY_BLOCK_STEPS if plain else BLOCK_STEPS
-
-    def loop(recorder):
-        try:
-            return run_graph(road, plant, controller, spec.duration,
-                             [recorder, acc, sinks.live, buffer, bar, *sinks.extra],
-                             should_stop, command_timeout=spec.command_timeout,
-                             block_steps=block_steps)
-        finally:
-            if bar is not None:
-                bar.close()
-
-    if sinks.bag is None:
-        stats = loop(None)
-    else:
-        check_target(sinks.bag, sinks.force)
-        with BagRecorder(sinks.bag, custom_data=spec.bag_metadata(),
-                         force=sinks.force) as recorder:
-            stats = loop(recorder)
-        write_layout(sinks.bag, vehicle=plant.params)
-    if stats.steps == 0:
+    result = run_batch([spec], [sinks], should_stop)[0]
+    if result.stats.steps == 0:
         raise ValueError('the run recorded no samples')
-    return RunResult(spec, acc.result(), stats, sinks.bag,
-                     buffer.data() if buffer is not None else None)
+    return result
+
+
+class _Vehicle:
+    """One spec of a batch, built: its cores, accumulator, buffer, progress bar and sinks."""
+
+    def __init__(self, spec: RunSpec, sinks: Sinks):
+        self.spec, self.sinks = spec, sinks
+        road, plant, controller = spec.build()
+        self.plant = plant
+        self.acc = MetricsAccumulator(plant.params, plant.dt, spec.window.steady_state_from,
+                                      bump=spec.window.bump, samples=spec.steps)
+        self.buffer = RunBuffer() if sinks.keep_data else None
+        self.bar = None
+        if sinks.progress:
+            self.bar = RunProgress(spec.duration, sinks.bag.name if sinks.bag is not None
+                                   else spec.controller)
+        self.plain = sinks.bag is None and sinks.live is None and self.buffer is None
+        self.lane = Lane(road, plant, controller, spec.steps, [], spec.command_timeout)
+
+    def open(self, stack: contextlib.ExitStack) -> None:
+        """Start the bag (if any) inside `stack` and wire the sinks."""
+        recorder = None
+        if self.sinks.bag is not None:
+            recorder = stack.enter_context(BagRecorder(
+                self.sinks.bag, custom_data=self.spec.bag_metadata(), force=self.sinks.force))
+        if self.bar is not None:
+            stack.callback(self.bar.close)
+        self.lane.sinks = as_sinks([recorder, self.acc, self.sinks.live, self.buffer, self.bar,
+                                    *self.sinks.extra])
+
+    def result(self) -> RunResult:
+        if self.sinks.bag is not None:
+            write_layout(self.sinks.bag, vehicle=self.plant.params)
+        return RunResult(self.spec, self.acc.result(), self.lane.stats, self.sinks.bag,
+                         self.buffer.data() if self.buffer is not None else None)
+
+
+def run_batch(specs: Sequence[RunSpec], sinks: Sequence[Sinks] | None = None,
+              should_stop: Callable[[], bool] | None = None) -> list[RunResult]:
+    """Run every spec, vehicles of one controller kind (and dt) in one compiled loop.
+
+    `sinks` holds one `Sinks` per spec (default: metrics only); every bag is
+    checked before anything runs.  `should_stop()`, polled before every
+    compiled call (at most `graph.CALL_VEHICLE_STEPS` vehicle-steps), ends the
+    batch early: the unfinished runs are marked interrupted.  A run that
+    recorded nothing (stopped before its first step) has empty metrics (nan)
+    and ``stats.steps == 0``.  Each run's samples, metrics and bag are those of
+    the same spec run alone (docs/kernels.md, "The batched loop").
+    """
+    specs = list(specs)
+    sinks = [Sinks()] * len(specs) if sinks is None else list(sinks)
+    if len(sinks) != len(specs):
+        raise ValueError(f'run_batch: {len(sinks)} Sinks for {len(specs)} specs: expected one '
+                         'per spec')
+    for s in sinks:
+        if s.bag is not None:
+            check_target(s.bag, s.force)
+    vehicles = [_Vehicle(spec, s) for spec, s in zip(specs, sinks)]
+    block_steps = (STUDY_BLOCK_STEPS if all(v.plain for v in vehicles) else BLOCK_STEPS)
+    with contextlib.ExitStack() as stack:
+        for v in vehicles:
+            v.open(stack)
+        run_graphs([v.lane for v in vehicles], should_stop, block_steps)
+    return [v.result() for v in vehicles]
