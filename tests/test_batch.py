@@ -1,0 +1,204 @@
+"""The batched core (`runner.run_batch`, `graph.run_graphs`): each vehicle of a batch is its
+single run, bit for bit, whatever else is in the batch."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from halfcar_bags.reader import read_bag
+from halfcar_controller import registry
+from halfcar_plant import jit
+from halfcar_plant.rundata import RunBuffer, RunData
+
+from halfcar_bringup.run import graph
+from halfcar_bringup.run.graph import Lane, run_graphs
+from halfcar_bringup.run.runner import Sinks, run, run_batch
+from halfcar_bringup.run.spec import RunSpec
+
+ROADS = ('bump', 'sine', 'random')
+
+
+def random_specs(rng, count: int) -> list[RunSpec]:
+    """`count` specs over every registered controller, road, vehicle, seed and length."""
+    names = sorted(registry.CONTROLLERS)
+    specs = []
+    for i in range(count):
+        plant = {'sprung_mass': float(rng.uniform(450, 550)),
+                 'unsprung_mass': [float(rng.uniform(27, 33)), float(rng.uniform(27, 33))]}
+        road = {'seed': int(rng.integers(0, 1000)), 'speed': float(rng.uniform(5, 20))}
+        specs.append(RunSpec.from_sources(names[i % len(names)], ROADS[int(rng.integers(3))],
+                                          float(rng.choice([0.2, 0.35, 0.5])),
+                                          plant=plant, road_params=road))
+    return specs
+
+
+def assert_same_run(got, want) -> None:
+    for f in fields(RunData):
+        np.testing.assert_array_equal(getattr(got.data, f.name), getattr(want.data, f.name),
+                                      err_msg=f.name)
+    assert got.metrics.keys() == want.metrics.keys()
+    for k, v in want.metrics.items():
+        assert got.metrics[k] == v or (math.isnan(v) and math.isnan(got.metrics[k])), k
+    assert got.stats.steps == want.stats.steps == got.spec.steps
+
+
+def test_each_vehicle_of_a_mixed_batch_is_its_single_run_bit_for_bit():
+    """Random specs of every controller (several of each kind, different lengths) in one
+    batch: samples and metrics equal their runs alone, bit for bit (the reassociated GL sum
+    of MFAFLC too: the batch calls the same compiled kernel per vehicle)."""
+    specs = random_specs(np.random.default_rng(20), 3 * len(registry.CONTROLLERS))
+    batch = run_batch(specs, [Sinks(keep_data=True)] * len(specs))
+    assert [r.spec for r in batch] == specs
+    for spec, got in zip(specs, batch):
+        assert_same_run(got, run(spec, Sinks(keep_data=True)))
+    peaks = {r.metrics['heave_acc_peak_mps2'] for r in batch}
+    assert len(peaks) == len(batch)   # the vehicles did differ
+
+
+def test_a_batch_of_one_kind_runs_in_slices_and_gives_the_same_bits(monkeypatch):
+    """More vehicles than one compiled call takes: the slices give the same samples."""
+    monkeypatch.setattr(graph, 'CALL_VEHICLE_STEPS', 600)   # two 300-step vehicles a call
+    calls = []
+    inner = graph.run_block
+    monkeypatch.setattr(graph, 'run_block', lambda *a: calls.append(a[8].size) or inner(*a))
+    specs = [RunSpec.from_sources('mfaflc', 'random', 0.3, road_params={'seed': s})
+             for s in range(5)]
+    batch = run_batch(specs, [Sinks(keep_data=True)] * 5)
+    assert calls == [2, 2, 1]
+    for spec, got in zip(specs, batch):
+        assert_same_run(got, run(spec, Sinks(keep_data=True)))
+
+
+class _NoKernel:
+    """A registry controller seen only through ``update`` (as one with no compiled law)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.force_limit = inner.force_limit
+
+    def update(self, t, meas, dt):
+        return self.inner.update(t, meas, dt)
+
+
+def _lanes(specs, wrap=lambda c: c, road=lambda r: r):
+    lanes, bufs = [], []
+    for spec in specs:
+        r, p, c = spec.build()
+        bufs.append(RunBuffer())
+        lanes.append(Lane(road(r), p, wrap(c), spec.steps, [bufs[-1]], spec.command_timeout))
+    return lanes, bufs
+
+
+def test_lanes_without_kernels_run_one_at_a_time_beside_the_compiled_ones():
+    """A controller without ``kernel_args`` goes through the Python path, in the same batch
+    as compiled lanes: the same bits as the compiled run of the same controller."""
+    specs = [RunSpec.from_sources(c, 'sine', 0.1) for c in ('pid', 'mfaflc')]
+    plain, want = _lanes(specs)
+    slow, got = _lanes(specs, wrap=_NoKernel)
+    stats = run_graphs([slow[0], plain[0], slow[1], plain[1]])
+    assert [s.steps for s in stats] == [100] * 4
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a.data().position, b.data().position)
+        np.testing.assert_array_equal(a.data().force, b.data().force)
+
+
+def test_a_vehicle_that_goes_non_finite_stops_alone():
+    """One vehicle's road turns NaN at step 123: it stops there with its line; the others
+    run to the end with their own samples."""
+    specs = [RunSpec.from_sources('ipid', 'random', 0.4, road_params={'seed': s})
+             for s in range(3)]
+    ref, ref_bufs = _lanes(specs)
+    run_graphs(ref)
+
+    class Blow:
+        def __init__(self, road):
+            self.road = road
+
+        def sample_block(self, k0, n, dt):
+            out = self.road.sample_block(k0, n, dt)
+            if 0 <= 123 - k0 < n:
+                out[123 - k0, 0] = math.nan
+            return out
+
+    lanes, bufs = _lanes(specs)
+    lanes[1].road = Blow(lanes[1].road)
+    stats = run_graphs(lanes, block_steps=100)
+    assert stats[1].steps == 123 and 't = 0.123000 s' in stats[1].nonfinite
+    assert [stats[0].steps, stats[2].steps] == [400, 400]
+    assert stats[0].nonfinite is None and stats[2].nonfinite is None
+    for j in (0, 2):
+        np.testing.assert_array_equal(bufs[j].data().force, ref_bufs[j].data().force)
+    np.testing.assert_array_equal(bufs[1].data().force, ref_bufs[1].data().force[:123])
+
+
+def test_a_stop_marks_every_unfinished_vehicle_interrupted():
+    """`should_stop` turning true between calls ends the batch: every vehicle interrupted,
+    each with the same whole number of blocks, none run past it."""
+    specs = [RunSpec.from_sources('pid', 'random', 3.0, road_params={'seed': s})
+             for s in range(4)]
+    polls = []
+    results = run_batch(specs, [Sinks(keep_data=True)] * 4,   # 1000-step blocks, one call each
+                        should_stop=lambda: polls.append(1) or len(polls) > 2)
+    assert all(r.stats.interrupted for r in results)
+    assert [r.stats.steps for r in results] == [2000] * 4
+    assert [len(r.data) for r in results] == [2000] * 4
+
+
+def test_run_batch_refuses_sinks_that_do_not_match_the_specs():
+    spec = RunSpec.from_sources('passive', 'bump', 0.01)
+    with pytest.raises(ValueError, match='2 Sinks for 1 specs'):
+        run_batch([spec], [Sinks(), Sinks()])
+
+
+def test_each_vehicle_of_a_batch_may_record_its_own_bag(tmp_path):
+    """Bags optional per vehicle: the recorded one holds the samples of its run alone."""
+    specs = [RunSpec.from_sources('mfaflc', 'bump', 0.2, road_params={'bump_height': h})
+             for h in (0.03, 0.05)]
+    run_batch(specs, [Sinks(), Sinks(bag=tmp_path / 'b')])
+    run(specs[1], Sinks(bag=tmp_path / 'alone'))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['alone', 'b']
+    got, want = read_bag(tmp_path / 'b'), read_bag(tmp_path / 'alone')
+    for f in fields(RunData):
+        np.testing.assert_array_equal(getattr(got, f.name), getattr(want, f.name), f.name)
+    assert len(got) == 200
+
+
+@pytest.mark.skipif(not jit.COMPILED, reason='numba not importable or disabled here')
+def test_the_batched_loop_runs_uncompiled_with_the_same_numbers():
+    """NUMBA_DISABLE_JIT=1: the batched loop's Python source gives the compiled batch's
+    samples (the passive and PID bits exactly; MFAFLC's reassociated sum to 1e-12)."""
+    code = textwrap.dedent('''
+        import json
+        import numpy as np
+        from halfcar_bringup.run.runner import Sinks, run_batch
+        from halfcar_bringup.run.spec import RunSpec
+        specs = [RunSpec.from_sources(c, 'random', 0.05, road_params={'seed': s})
+                 for c in ('passive', 'pid', 'mfaflc') for s in (1, 2)]
+        out = run_batch(specs, [Sinks(keep_data=True)] * len(specs))
+        print(json.dumps([np.column_stack([r.data.force, r.data.position]).tolist() for r in out]))
+    ''')
+    env = dict(os.environ, NUMBA_DISABLE_JIT='1')
+    res = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    ref = json.loads(res.stdout)
+    specs = [RunSpec.from_sources(c, 'random', 0.05, road_params={'seed': s})
+             for c in ('passive', 'pid', 'mfaflc') for s in (1, 2)]
+    got = run_batch(specs, [Sinks(keep_data=True)] * len(specs))
+    for i, r in enumerate(got):
+        a = np.asarray(ref[i], dtype=float)
+        b = np.column_stack([r.data.force, r.data.position])
+        if specs[i].controller == 'mfaflc':
+            scale = np.maximum(np.abs(a).max(axis=0), 1e-300)
+            assert (np.abs(a - b) / scale).max() <= 1e-12
+        else:
+            np.testing.assert_array_equal(a, b)
