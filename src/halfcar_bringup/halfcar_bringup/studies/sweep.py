@@ -27,7 +27,7 @@ from halfcar_plant.parameters import ParameterError, parse_value
 
 from halfcar_bringup.run.executors import ExecutorLost, LocalExecutor, open_executor
 from halfcar_bringup.run.presets import PRESETS
-from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.runner import Sinks, run_batch
 from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies.study_dir import (IDENTITY_VERSION, RESULTS, ResultsFile, StudyLock,
                                                check_identity)
@@ -227,36 +227,54 @@ def _describe(values) -> str:
 
 def run_points(study: Study, points: Sequence[Point], bags: str | None = None,
                should_stop: Callable[[], bool] | None = None) -> list[dict]:
-    """Run `points` (one task) and return one results row per point.
+    """Run `points` (one task, one batch: `run_batch`) and return one results row per point.
 
     Points that differ only in their seed share one validated run description.
     A run that fails, goes non-finite or breaks a limit is a row with its
-    status, never an exception: a study does not stop for one vehicle.
+    status, never an exception: a study does not stop for one vehicle (a batch
+    that raises is run again one point at a time, so the row says which).
     `should_stop()` (threads of this process only: it does not pickle) ends the
-    task at the next step: the run it cut short and those after it have no row.
+    task at the next compiled call: the runs it cut short have no row.
     """
-    rows = []
+    rows: list[dict | None] = []
     specs: dict[tuple, RunSpec] = {}
+    todo: list[tuple[int, RunSpec, Sinks]] = []
     for p in points:
-        if should_stop is not None and should_stop():
-            break
         key = p.key()
         row: dict[str, Any] = dict(zip(study.columns, key))
+        rows.append(row)
         try:
             group = (p.controller, key[3:])   # the values as text: a pair (a list) too
             if group not in specs:
                 specs[group] = study.spec(p)
-            spec = specs[group].with_seed(p.seed)
             bag = None if bags is None else Path(bags) / _bag_name(p)
-            result = run(spec, Sinks(bag=bag), should_stop)
-            if result.stats.interrupted:
-                break
-            row['status'] = status_of(result.metrics, result.stats.nonfinite)
-            row.update(result.metrics)
+            todo.append((len(rows) - 1, specs[group].with_seed(p.seed), Sinks(bag=bag)))
         except Exception as err:   # noqa: BLE001 - the row carries the reason
-            row['status'] = 'failed: ' + ' '.join(str(err).split())[:200]
-        rows.append(row)
-    return rows
+            row['status'] = _failed(err)
+    try:
+        results = run_batch([t[1] for t in todo], [t[2] for t in todo], should_stop)
+    except Exception:   # noqa: BLE001 - one point of the batch: find which, row by row
+        results = []
+        for _, spec, sinks in todo:
+            try:
+                results.append(run_batch([spec], [sinks], should_stop)[0])
+            except Exception as err:   # noqa: BLE001 - the row carries the reason
+                results.append(err)
+    for (i, _, _), result in zip(todo, results):
+        if isinstance(result, Exception):
+            rows[i]['status'] = _failed(result)
+        elif result.stats.interrupted:
+            rows[i] = None
+        else:
+            rows[i]['status'] = status_of(result.metrics, result.stats.nonfinite)
+            rows[i].update(result.metrics)
+    if any(r is None for r in rows):   # stopped: the rows before the first cut run stand
+        rows = rows[:rows.index(None)]
+    return [r for r in rows if r is not None]
+
+
+def _failed(err: Exception) -> str:
+    return 'failed: ' + ' '.join(str(err).split())[:200]
 
 
 def _bag_name(p: Point) -> str:
