@@ -1,0 +1,201 @@
+"""The batched core (issue 20): the passive car's batched step against its derived limit, the
+step of each controller batched and alone, and peak memory against the batch size.
+
+    python benchmarks/bench_batch.py [--vehicles 64] [--steps 2000] [--memory 100,1000]
+        [--memory-duration 5] [--skip-memory]
+
+* Limit (docs/kernels.md, "The batched loop"): a passive vehicle-step is 10 libm calls
+  (sin and cos at the outputs and at each of RK4's four stages), ~330 other flops and ~440
+  bytes of memory traffic.  Measured here, in the same minutes as the loop: the throughput
+  of independent sin + cos pairs, of the scalar flops (a dependent-free multiply-add
+  stream), and the write bandwidth of numpy; the limit is the sum of the three shares.
+* Batched step: `graph.run_block` on `--vehicles` passive vehicles (no sinks, the road's rows
+  given), ns per vehicle-step; then `runner.run_batch` of the same with the metrics (the
+  whole per-vehicle cost) and, for each controller, a batch of `--vehicles` against the same
+  runs one `run` each.  Ratios are same-run figures; absolute ones follow the load.
+* Memory: in one child process per size, the peak RSS a batch of N passive runs of
+  `--memory-duration` s adds to the process (after a warm-up run), per vehicle: issue 20's
+  target is 1,000 vehicles <= 2x the per-vehicle figure of 100.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from bench_runpath import steal_s
+
+PASSIVE_FLOPS = 330
+"""Flops of a passive vehicle-step besides its 10 libm calls (docs/kernels.md)."""
+PASSIVE_BYTES = 440
+"""Bytes of memory traffic of a passive vehicle-step: the record row written (248) and the
+metrics' reads of it (~80), the road rows written and read (64), the FFT copies (16), the
+state and work arrays (~30, cached)."""
+PASSIVE_TRIG_PAIRS = 5
+
+
+def _best(fn, repeat: int = 5) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def limit_ns() -> dict:
+    """The three shares of the passive step's limit [ns], measured now."""
+    import numba
+
+    @numba.njit
+    def trig(th):
+        acc = 0.0
+        for i in range(th.size):
+            acc += math.sin(th[i]) + math.cos(th[i])
+        return acc
+
+    @numba.njit
+    def flops(a, b):
+        s0 = s1 = s2 = s3 = 0.0
+        for i in range(0, a.size, 4):   # four independent chains: throughput, not latency
+            s0 = s0 * 0.999 + a[i] * b[i]
+            s1 = s1 * 0.999 + a[i + 1] * b[i + 1]
+            s2 = s2 * 0.999 + a[i + 2] * b[i + 2]
+            s3 = s3 * 0.999 + a[i + 3] * b[i + 3]
+        return s0 + s1 + s2 + s3
+
+    rng = np.random.default_rng(0)
+    th = rng.uniform(-0.05, 0.05, 1 << 16)   # the pitch angles of a run: a few degrees
+    a, b = rng.random(1 << 16), rng.random(1 << 16)
+    trig(th[:8])
+    flops(a[:8], b[:8])
+    pair = _best(lambda: trig(th)) / th.size * 1e9
+    flop = _best(lambda: flops(a, b)) / (3 * a.size) * 1e9   # 3 flops per element
+    big = np.empty(1 << 24)   # 128 MiB: beyond every cache
+    src = np.ones_like(big)
+    np.copyto(big, src)
+    bw = 2 * big.nbytes / _best(lambda: np.copyto(big, src), 3)   # read + write [B/s]
+    parts = {'trig': PASSIVE_TRIG_PAIRS * pair, 'flops': PASSIVE_FLOPS * flop,
+             'memory': PASSIVE_BYTES / bw * 1e9}
+    parts['limit'] = sum(parts.values())
+    parts.update(pair_ns=pair, flop_ns=flop, bandwidth_gbs=bw / 1e9)
+    return parts
+
+
+def batched_loop_ns(vehicles: int, steps: int) -> float:
+    """`run_block` alone on `vehicles` passive vehicles: ns per vehicle-step (best of 5)."""
+    from halfcar_bringup.run import graph
+    from halfcar_bringup.run.spec import RunSpec
+
+    spec = RunSpec.from_sources('passive', 'random', steps / 1000.0)
+    road_, plant, _ = spec.build()
+    rows = road_.sample_block(0, steps, plant.dt)
+    n = vehicles
+    road = np.ascontiguousarray(np.broadcast_to(rows, (n, steps, 4)))
+    c = np.ascontiguousarray(np.broadcast_to(plant.params.vector, (n, 12)))
+    one = np.zeros((n, 1))
+    lanes = np.arange(n, dtype=np.int64)
+    count = np.full(n, steps, dtype=np.int64)
+    rec = np.empty((n, steps, 31))
+    events = np.zeros((n, steps), dtype=np.int64)
+    result = np.empty((n, 2), dtype=np.int64)
+
+    def call():
+        x, ua = np.zeros((n, 8)), np.zeros((n, 2))
+        g = np.tile([0.0, 0.0, -math.inf, 0.0, 0.0], (n, 1))
+        graph.run_block(0, one, one, c, x, ua, g, road, lanes, np.zeros(n, dtype=np.int64),
+                        count, plant.dt, np.full(n, 0.02), np.full(n, 2500.0), rec, events,
+                        result)
+    call()
+    return _best(call) / (n * steps) * 1e9
+
+
+def run_ns(controller: str, vehicles: int, duration: float) -> tuple[float, float]:
+    """(batched, one by one) ns per vehicle-step of `vehicles` runs with their metrics."""
+    from halfcar_bringup.run.runner import run, run_batch
+    from halfcar_bringup.run.spec import RunSpec
+
+    specs = [RunSpec.from_sources(controller, 'random', duration, road_params={'seed': s},
+                                  plant={'sprung_mass': 450.0 + s % 100})
+             for s in range(vehicles)]
+    run(specs[0])
+    steps = sum(s.steps for s in specs)
+    batched = _best(lambda: run_batch(specs), 3) / steps * 1e9
+    alone = _best(lambda: [run(s) for s in specs], 3) / steps * 1e9
+    return batched, alone
+
+
+MEMORY_CHILD = '''
+import json, sys
+from halfcar_bringup.run.runner import run, run_batch
+from halfcar_bringup.run.spec import RunSpec
+n, duration = int(sys.argv[1]), float(sys.argv[2])
+specs = [RunSpec.from_sources('passive', 'random', duration, road_params={'seed': s})
+         for s in range(n)]
+def hwm():   # this process's own peak (ru_maxrss would keep the parent's across exec)
+    line = next(x for x in open('/proc/self/status') if x.startswith('VmHWM'))
+    return int(line.split()[1])
+run(specs[0])
+base = hwm()
+results = run_batch(specs)
+peak = hwm()
+assert all(r.stats.steps == specs[0].steps for r in results)
+print(json.dumps({'base_kb': base, 'peak_kb': peak}))
+'''
+
+
+def memory(n: int, duration: float) -> dict:
+    """Peak RSS (VmHWM) a batch of `n` passive runs adds to a child process [kB], and per vehicle."""
+    out = subprocess.run([sys.executable, '-c', MEMORY_CHILD, str(n), str(duration)],
+                         capture_output=True, text=True, check=True).stdout
+    m = json.loads(out)
+    m['added_kb'] = m['peak_kb'] - m['base_kb']
+    m['per_vehicle_kb'] = m['added_kb'] / n
+    return m
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--vehicles', type=int, default=64)
+    ap.add_argument('--steps', type=int, default=2000)
+    ap.add_argument('--memory', default='100,1000')
+    ap.add_argument('--memory-duration', type=float, default=5.0)
+    ap.add_argument('--skip-memory', action='store_true')
+    args = ap.parse_args(argv)
+    steal = steal_s()
+    lim = limit_ns()
+    loop = batched_loop_ns(args.vehicles, args.steps)
+    print(f'cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}')
+    print(f'passive limit: {lim["limit"]:.0f} ns per vehicle-step = 5 sin+cos pairs '
+          f'{lim["trig"]:.0f} ({lim["pair_ns"]:.1f} ns a pair) + {PASSIVE_FLOPS} flops '
+          f'{lim["flops"]:.0f} ({lim["flop_ns"]:.2f} ns a flop) + {PASSIVE_BYTES} B '
+          f'{lim["memory"]:.0f} ({lim["bandwidth_gbs"]:.1f} GB/s)')
+    print(f'batched passive loop ({args.vehicles} vehicles x {args.steps} steps, no sinks): '
+          f'{loop:.0f} ns per vehicle-step = {loop / lim["limit"]:.2f}x the limit (target <= 3)')
+    for c in ('passive', 'pid', 'ipid', 'mfaflc'):
+        b, a = run_ns(c, args.vehicles // 4, 2.0)
+        print(f'{c}: run_batch of {args.vehicles // 4} x 2 s with metrics {b:.0f} ns per '
+              f'vehicle-step, one run each {a:.0f} ns: ratio {b / a:.3f}')
+    print(f'CPU stolen by the hypervisor meanwhile: {steal_s() - steal:.2f} s (both cores)')
+    if not args.skip_memory:
+        sizes = [int(v) for v in args.memory.split(',')]
+        got = {n: memory(n, args.memory_duration) for n in sizes}
+        for n, m in got.items():
+            print(f'memory, {n} passive x {args.memory_duration:g} s: base {m["base_kb"] / 1024:.0f}'
+                  f' MB, peak {m["peak_kb"] / 1024:.0f} MB, added {m["added_kb"] / 1024:.1f} MB ='
+                  f' {m["per_vehicle_kb"]:.1f} kB per vehicle')
+        lo, hi = got[sizes[0]], got[sizes[-1]]
+        print(f'per vehicle, {sizes[-1]} against {sizes[0]}: '
+              f'{hi["per_vehicle_kb"] / lo["per_vehicle_kb"]:.2f} (target <= 2)')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
