@@ -326,12 +326,14 @@ def task_size(n_points: int, workers: int) -> int:
 def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None = None,
               resume: bool = False, bags: bool = False,
               progress: Callable[[int, int], None] | None = None,
-              should_stop: Callable[[], bool] | None = None) -> ResultsFile:
+              should_stop: Callable[[], bool] | None = None,
+              batch: int | None = None) -> ResultsFile:
     """Run every point of `study` not yet in ``out/results.csv``; returns the results.
 
     The executor comes first (a scheduler that cannot be had leaves no `out`); then
     `out` is locked for the whole study and its ``study.json`` checked (``--resume``)
-    or written. Points are drawn as workers free up: nothing is listed up front.
+    or written. Points are drawn as workers free up: nothing is listed up front. A task is
+    one batch (`run_points`) of `batch` points (default `task_size`).
 
     Raises
     ------
@@ -355,9 +357,9 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
         task = partial(run_points, study, bags=bag_dir, should_stop=should_stop if local else None)
         if progress:
             progress(done, total)
+        size = batch or task_size(total - done, executor.workers)
         try:
-            for _, rows in executor.map_unordered(
-                    task, chunks(todo, task_size(total - done, executor.workers)), stopped):
+            for _, rows in executor.map_unordered(task, chunks(todo, size), stopped):
                 if rows:
                     results.append(rows)
                 done += len(rows)
