@@ -152,7 +152,7 @@ print(json.dumps({'base_kb': base, 'peak_kb': peak}))
 
 
 def memory(n: int, duration: float) -> dict:
-    """Peak RSS (VmHWM) a batch of `n` passive runs adds to a child process [kB], and per vehicle."""
+    """Peak RSS (VmHWM) `n` passive runs in one batch add to a child process [kB]; per vehicle."""
     out = subprocess.run([sys.executable, '-c', MEMORY_CHILD, str(n), str(duration)],
                          capture_output=True, text=True, check=True).stdout
     m = json.loads(out)
@@ -188,9 +188,9 @@ def main(argv=None) -> int:
         sizes = [int(v) for v in args.memory.split(',')]
         got = {n: memory(n, args.memory_duration) for n in sizes}
         for n, m in got.items():
-            print(f'memory, {n} passive x {args.memory_duration:g} s: base {m["base_kb"] / 1024:.0f}'
-                  f' MB, peak {m["peak_kb"] / 1024:.0f} MB, added {m["added_kb"] / 1024:.1f} MB ='
-                  f' {m["per_vehicle_kb"]:.1f} kB per vehicle')
+            print(f'memory, {n} passive x {args.memory_duration:g} s: base '
+                  f'{m["base_kb"] / 1024:.0f} MB, peak {m["peak_kb"] / 1024:.0f} MB, added '
+                  f'{m["added_kb"] / 1024:.1f} MB = {m["per_vehicle_kb"]:.1f} kB per vehicle')
         lo, hi = got[sizes[0]], got[sizes[-1]]
         print(f'per vehicle, {sizes[-1]} against {sizes[0]}: '
               f'{hi["per_vehicle_kb"] / lo["per_vehicle_kb"]:.2f} (target <= 2)')

@@ -67,8 +67,9 @@ def main(argv=None) -> int:
                     assert rows == len(points)
                 tasks = -(-len(points) // size)
                 extra = (walls['dask'] - walls['threads']) / tasks
-                print(f'batch {size:3d} ({tasks} tasks): dask {walls["dask"] / len(points) * 1e3:.2f}'
-                      f' ms a run, threads {walls["threads"] / len(points) * 1e3:.2f} ms a run; '
+                ms = {k: v / len(points) * 1e3 for k, v in walls.items()}
+                print(f'batch {size:3d} ({tasks} tasks): dask {ms["dask"]:.2f} ms a run, '
+                      f'threads {ms["threads"]:.2f} ms a run; '
                       f'dask - threads {extra * 1e3:.2f} ms a task')
     print(f'CPU stolen by the hypervisor meanwhile: {steal_s() - steal:.2f} s (both cores)')
     return 0
