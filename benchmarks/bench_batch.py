@@ -4,11 +4,14 @@ step of each controller batched and alone, and peak memory against the batch siz
     python benchmarks/bench_batch.py [--vehicles 64] [--steps 2000] [--memory 100,1000]
         [--memory-duration 5] [--skip-memory]
 
-* Limit (docs/kernels.md, "The batched loop"): a passive vehicle-step is 10 libm calls
-  (sin and cos at the outputs and at each of RK4's four stages), ~330 other flops and ~440
-  bytes of memory traffic.  Measured here, in the same minutes as the loop: the throughput
-  of independent sin + cos pairs, of the scalar flops (a dependent-free multiply-add
-  stream), and the write bandwidth of numpy; the limit is the sum of the three shares.
+* Limit (docs/kernels.md, "The batched loop"): a passive vehicle-step of the loop is 10 libm
+  calls (sin and cos at the outputs and at each of RK4's four stages), 20 divisions, ~305
+  other flops and 280 bytes of memory traffic (the record row written, the road row read).
+  Measured here, in the same minutes as the loop: the throughput of independent sin + cos
+  pairs, of independent divisions, of the other scalar flops (independent multiply-add
+  chains), and numpy's copy bandwidth beyond the caches; the limit is the sum of the shares
+  (no overlap assumed between them: an upper bound of the limit, so a lower bound of how far
+  the loop is from it).
 * Batched step: `graph.run_block` on `--vehicles` passive vehicles (no sinks, the road's rows
   given), ns per vehicle-step; then `runner.run_batch` of the same with the metrics (the
   whole per-vehicle cost) and, for each controller, a batch of `--vehicles` against the same
@@ -32,12 +35,14 @@ import numpy as np
 
 from bench_runpath import steal_s
 
-PASSIVE_FLOPS = 330
-"""Flops of a passive vehicle-step besides its 10 libm calls (docs/kernels.md)."""
-PASSIVE_BYTES = 440
-"""Bytes of memory traffic of a passive vehicle-step: the record row written (248) and the
-metrics' reads of it (~80), the road rows written and read (64), the FFT copies (16), the
-state and work arrays (~30, cached)."""
+PASSIVE_FLOPS = 305
+"""Flops of a passive vehicle-step besides its 10 libm calls and 20 divisions: outputs 59,
+RK4 4 x 37 + 98 (docs/kernels.md)."""
+PASSIVE_DIVS = 20
+"""Divisions of a passive vehicle-step: four per evaluation of the accelerations, five."""
+PASSIVE_BYTES = 280
+"""Bytes of memory traffic of a passive vehicle-step of the loop: the record row written
+(31 x 8) and the road row read (4 x 8); the state and work arrays stay in L1."""
 PASSIVE_TRIG_PAIRS = 5
 
 
@@ -71,21 +76,30 @@ def limit_ns() -> dict:
             s3 = s3 * 0.999 + a[i + 3] * b[i + 3]
         return s0 + s1 + s2 + s3
 
+    @numba.njit
+    def divs(a, b):
+        acc = 0.0
+        for i in range(a.size):   # independent quotients, summed
+            acc += a[i] / b[i]
+        return acc
+
     rng = np.random.default_rng(0)
     th = rng.uniform(-0.05, 0.05, 1 << 16)   # the pitch angles of a run: a few degrees
-    a, b = rng.random(1 << 16), rng.random(1 << 16)
+    a, b = rng.random(1 << 16), rng.random(1 << 16) + 0.5
     trig(th[:8])
     flops(a[:8], b[:8])
+    divs(a[:8], b[:8])
     pair = _best(lambda: trig(th)) / th.size * 1e9
     flop = _best(lambda: flops(a, b)) / (3 * a.size) * 1e9   # 3 flops per element
+    div = _best(lambda: divs(a, b)) / a.size * 1e9
     big = np.empty(1 << 24)   # 128 MiB: beyond every cache
     src = np.ones_like(big)
     np.copyto(big, src)
     bw = 2 * big.nbytes / _best(lambda: np.copyto(big, src), 3)   # read + write [B/s]
-    parts = {'trig': PASSIVE_TRIG_PAIRS * pair, 'flops': PASSIVE_FLOPS * flop,
-             'memory': PASSIVE_BYTES / bw * 1e9}
+    parts = {'trig': PASSIVE_TRIG_PAIRS * pair, 'divisions': PASSIVE_DIVS * div,
+             'flops': PASSIVE_FLOPS * flop, 'memory': PASSIVE_BYTES / bw * 1e9}
     parts['limit'] = sum(parts.values())
-    parts.update(pair_ns=pair, flop_ns=flop, bandwidth_gbs=bw / 1e9)
+    parts.update(pair_ns=pair, div_ns=div, flop_ns=flop, bandwidth_gbs=bw / 1e9)
     return parts
 
 
@@ -174,7 +188,8 @@ def main(argv=None) -> int:
     loop = batched_loop_ns(args.vehicles, args.steps)
     print(f'cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}')
     print(f'passive limit: {lim["limit"]:.0f} ns per vehicle-step = 5 sin+cos pairs '
-          f'{lim["trig"]:.0f} ({lim["pair_ns"]:.1f} ns a pair) + {PASSIVE_FLOPS} flops '
+          f'{lim["trig"]:.0f} ({lim["pair_ns"]:.1f} ns a pair) + {PASSIVE_DIVS} divisions '
+          f'{lim["divisions"]:.0f} ({lim["div_ns"]:.2f} ns each) + {PASSIVE_FLOPS} flops '
           f'{lim["flops"]:.0f} ({lim["flop_ns"]:.2f} ns a flop) + {PASSIVE_BYTES} B '
           f'{lim["memory"]:.0f} ({lim["bandwidth_gbs"]:.1f} GB/s)')
     print(f'batched passive loop ({args.vehicles} vehicles x {args.steps} steps, no sinks): '

@@ -8,6 +8,7 @@ steps). Per-corner keys end in ``_front`` / ``_rear``.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -98,6 +99,15 @@ def wk_weighted(x, dt: float) -> np.ndarray:
     return np.fft.irfft(spec * np.abs(wk_response(f)), n)
 
 
+@functools.lru_cache(maxsize=8)
+def _hann(n: int) -> tuple[np.ndarray, float]:
+    """``np.hanning(n)`` (read-only) and its sum: the same numbers for every record of n
+    samples (a batch's runs share one; 1.4 ms each for 10 s records)."""
+    win = np.hanning(n)
+    win.setflags(write=False)
+    return win, win.sum()
+
+
 def fft_peak(signal, dt: float, f_lo: float, f_hi: float) -> tuple[float, float]:
     """Frequency and amplitude of the largest spectral line in ``[f_lo, f_hi]``.
 
@@ -121,8 +131,8 @@ def fft_peak(signal, dt: float, f_lo: float, f_hi: float) -> tuple[float, float]
     n = x.size
     if n < 2:
         return math.nan, math.nan
-    win = np.hanning(n)
-    amp = 2 * np.abs(np.fft.rfft((x - x.mean()) * win)) / win.sum()
+    win, total = _hann(n)
+    amp = 2 * np.abs(np.fft.rfft((x - x.mean()) * win)) / total
     f = np.fft.rfftfreq(n, dt)
     band = np.flatnonzero((f >= f_lo) & (f <= f_hi))
     if band.size == 0:
