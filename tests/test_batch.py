@@ -21,7 +21,7 @@ from halfcar_plant.rundata import RunBuffer, RunData
 
 from halfcar_bringup.run import graph
 from halfcar_bringup.run.graph import Lane, run_graphs
-from halfcar_bringup.run.runner import Sinks, run, run_batch
+from halfcar_bringup.run.runner import Sinks, batches, run, run_batch
 from halfcar_bringup.run.spec import RunSpec
 
 ROADS = ('bump', 'sine', 'random')
@@ -202,3 +202,16 @@ def test_the_batched_loop_runs_uncompiled_with_the_same_numbers():
             assert (np.abs(a - b) / scale).max() <= 1e-12
         else:
             np.testing.assert_array_equal(a, b)
+
+
+def test_batches_group_by_controller_and_size_keeping_order():
+    specs = [RunSpec.from_sources(c, 'bump', 0.01, road_params={'bump_height': h})
+             for h in (0.01, 0.02, 0.03) for c in ('pid', 'mfaflc')]
+    got = list(batches(specs, 2))
+    assert [[s.controller for s in b] for b in got] == [['pid', 'pid'], ['mfaflc', 'mfaflc'],
+                                                         ['pid'], ['mfaflc']]
+    assert sorted(id(s) for b in got for s in b) == sorted(id(s) for s in specs)
+    assert [s.road_values['bump_height'] for b in got for s in b if s.controller == 'pid'] == [
+        0.01, 0.02, 0.03]
+    with pytest.raises(ValueError, match='batch size 0'):
+        list(batches(specs, 0))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
 
 from halfcar_bags.target import check_target
 from halfcar_bags.writer import BagRecorder
@@ -29,6 +29,8 @@ from halfcar_bringup.run.graph import BLOCK_STEPS, GraphStats, Lane, as_sinks, r
 from halfcar_bringup.run.outcome import run_failure
 from halfcar_bringup.run.progress import RunProgress
 from halfcar_bringup.run.spec import RunSpec
+
+T = TypeVar('T')
 
 STUDY_BLOCK_STEPS = 10_000
 """Steps per block of a run that feeds no bag, live view or buffer: fewer trips through Python
@@ -150,3 +152,19 @@ def run_batch(specs: Sequence[RunSpec], sinks: Sequence[Sinks] | None = None,
             v.open(stack)
         run_graphs([v.lane for v in vehicles], should_stop, block_steps)
     return [v.result() for v in vehicles]
+
+
+def batches(items: Iterable[T], size: int,
+            key: Callable[[T], Any] = lambda spec: spec.controller) -> Iterator[list[T]]:
+    """`items` (specs, or what `key` maps to a controller) as batches of at most `size`, each
+    of one `key`: what an executor hands out (a suite, a tuner; a sweep's points already come
+    grouped by controller). Order is kept within a key; items are drawn as batches are."""
+    if size < 1:
+        raise ValueError(f'batch size {size!r}: expected an integer >= 1')
+    open_: dict[Any, list[T]] = {}
+    for item in items:
+        batch = open_.setdefault(key(item), [])
+        batch.append(item)
+        if len(batch) == size:
+            yield open_.pop(key(item))
+    yield from (b for b in open_.values() if b)
