@@ -9,6 +9,7 @@ it needs the model, and the model needs the parameter tables.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, Mapping
 
@@ -24,13 +25,15 @@ RK4_MARGIN = 0.9
 """Share of RK4's stability radius a mode may use: lambda dt must lie in 0.9 x the region."""
 
 
+@functools.lru_cache(maxsize=4096)
 def rk4_stability_radius(angle: float) -> float:
     """Distance from 0 to the edge of RK4's stability region along ``exp(i angle)``.
 
     The region is ``|R(z)| <= 1`` with ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``;
     it reaches 2.785 on the negative real axis and 2 sqrt(2) on the imaginary
     axis (docs/cli.md).  `angle` is measured from the positive real axis and
-    clipped to [pi/2, pi] (a mode of the passive car does not grow).
+    clipped to [pi/2, pi] (a mode of the passive car does not grow).  Cached: a study builds
+    the same vehicle once per task (0.6 ms of bisection per eigenvalue).
     """
     angle = min(max(abs(angle), math.pi / 2), math.pi)
     d = complex(math.cos(angle), math.sin(angle))
