@@ -101,7 +101,7 @@ def run_case(case: Case, controller: str, base: Sources = (),
              sinks: Sinks = Sinks()) -> RunResult:
     """One case, as a row of the suite has it: the metrics, with the tone fit of a
     frequency-response case added (``fr_*``)."""
-    tone = ToneFit(case.tone_hz, case.steady_state_from) if case.tone_hz else None
+    tone = _tone(case)
     extra = (*sinks.extra, tone) if tone is not None else sinks.extra
     result = run(case.spec(controller, base), replace(sinks, extra=extra), should_stop)
     if tone is not None:
@@ -109,24 +109,39 @@ def run_case(case: Case, controller: str, base: Sources = (),
     return result
 
 
+def _tone(case: Case) -> ToneFit | None:
+    return ToneFit(case.tone_hz, case.steady_state_from) if case.tone_hz else None
+
+
 def run_points(study: SuiteStudy, points: Sequence[SuitePoint], bags: str | None = None,
                should_stop: Callable[[], bool] | None = None) -> list[dict]:
-    """Run `points` (one task): one row each, its status ``ok``, ``limit: ...`` or ``failed``."""
-    rows = []
+    """Run `points` (one task, one batch): one row each, its status ``ok``, ``limit: ...`` or
+    ``failed``; the runs a stop cut short, and those after them, have no row."""
+    rows: list[dict | None] = []
+    todo = []
     for p in points:
-        if should_stop is not None and should_stop():
-            break
         row: dict[str, Any] = dict(zip(study.columns, p.key()))
-        try:
-            result = run_case(p.case, p.controller, p.sources(study.base), should_stop)
-            if result.stats.interrupted:
-                break
-            row['status'] = sweep.status_of(result.metrics, result.stats.nonfinite)
-            row.update(family=p.case.family, suite=study.suite.tag, **result.metrics)
-        except Exception as err:   # noqa: BLE001 - the row carries the reason
-            row.update(status='failed: ' + ' '.join(str(err).split())[:200],
-                       family=p.case.family, suite=study.suite.tag)
+        row.update(family=p.case.family, suite=study.suite.tag)
         rows.append(row)
+        try:
+            tone = _tone(p.case)
+            todo.append((len(rows) - 1, p.case.spec(p.controller, p.sources(study.base)),
+                         Sinks(extra=(tone,) if tone is not None else ()), tone))
+        except Exception as err:   # noqa: BLE001 - the row carries the reason
+            row['status'] = sweep.failed(err)
+    results = sweep.batch_results([t[1] for t in todo], [t[2] for t in todo], should_stop)
+    for (i, _, _, tone), result in zip(todo, results):
+        if isinstance(result, Exception):
+            rows[i]['status'] = sweep.failed(result)
+        elif result.stats.interrupted:
+            rows[i] = None
+        else:
+            rows[i]['status'] = sweep.status_of(result.metrics, result.stats.nonfinite)
+            rows[i].update(result.metrics)
+            if tone is not None:
+                rows[i].update(tone.result())
+    if None in rows:
+        rows = rows[:rows.index(None)]
     return rows
 
 

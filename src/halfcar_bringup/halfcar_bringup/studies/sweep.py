@@ -27,7 +27,7 @@ from halfcar_plant.parameters import ParameterError, parse_value
 
 from halfcar_bringup.run.executors import ExecutorLost, LocalExecutor, open_executor
 from halfcar_bringup.run.presets import PRESETS
-from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.runner import Sinks, run_batch
 from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies.study_dir import (IDENTITY_VERSION, RESULTS, ResultsFile, StudyLock,
                                                check_identity)
@@ -227,36 +227,63 @@ def _describe(values) -> str:
 
 def run_points(study: Study, points: Sequence[Point], bags: str | None = None,
                should_stop: Callable[[], bool] | None = None) -> list[dict]:
-    """Run `points` (one task) and return one results row per point.
+    """Run `points` (one task, one batch: `run_batch`) and return one results row per point.
 
     Points that differ only in their seed share one validated run description.
     A run that fails, goes non-finite or breaks a limit is a row with its
-    status, never an exception: a study does not stop for one vehicle.
+    status, never an exception: a study does not stop for one vehicle (a batch
+    that raises is run again one point at a time, so the row says which).
     `should_stop()` (threads of this process only: it does not pickle) ends the
-    task at the next step: the run it cut short and those after it have no row.
+    task at the next compiled call: the runs it cut short have no row.
     """
-    rows = []
+    rows: list[dict | None] = []
     specs: dict[tuple, RunSpec] = {}
+    todo: list[tuple[int, RunSpec, Sinks]] = []
     for p in points:
-        if should_stop is not None and should_stop():
-            break
         key = p.key()
         row: dict[str, Any] = dict(zip(study.columns, key))
+        rows.append(row)
         try:
             group = (p.controller, key[3:])   # the values as text: a pair (a list) too
             if group not in specs:
                 specs[group] = study.spec(p)
-            spec = specs[group].with_seed(p.seed)
             bag = None if bags is None else Path(bags) / _bag_name(p)
-            result = run(spec, Sinks(bag=bag), should_stop)
-            if result.stats.interrupted:
-                break
-            row['status'] = status_of(result.metrics, result.stats.nonfinite)
-            row.update(result.metrics)
+            todo.append((len(rows) - 1, specs[group].with_seed(p.seed), Sinks(bag=bag)))
         except Exception as err:   # noqa: BLE001 - the row carries the reason
-            row['status'] = 'failed: ' + ' '.join(str(err).split())[:200]
-        rows.append(row)
-    return rows
+            row['status'] = failed(err)
+    results = batch_results([t[1] for t in todo], [t[2] for t in todo], should_stop)
+    for (i, _, _), result in zip(todo, results):
+        if isinstance(result, Exception):
+            rows[i]['status'] = failed(result)
+        elif result.stats.interrupted:
+            rows[i] = None
+        else:
+            rows[i]['status'] = status_of(result.metrics, result.stats.nonfinite)
+            rows[i].update(result.metrics)
+    if any(r is None for r in rows):   # stopped: the rows before the first cut run stand
+        rows = rows[:rows.index(None)]
+    return [r for r in rows if r is not None]
+
+
+def batch_results(specs: Sequence[RunSpec], sinks: Sequence[Sinks],
+                  should_stop: Callable[[], bool] | None = None) -> list:
+    """`run_batch` of `specs`; if the batch raises, each spec alone, so that each gets its
+    `RunResult` or the exception that is its row's reason."""
+    try:
+        return run_batch(specs, sinks, should_stop)
+    except Exception:   # noqa: BLE001 - one point of the batch: find which, row by row
+        results = []
+        for spec, s in zip(specs, sinks):
+            try:
+                results.append(run_batch([spec], [s], should_stop)[0])
+            except Exception as err:   # noqa: BLE001 - the row carries the reason
+                results.append(err)
+        return results
+
+
+def failed(err: Exception) -> str:
+    """A row's status for a run that raised `err` (one line, at most 200 characters)."""
+    return 'failed: ' + ' '.join(str(err).split())[:200]
 
 
 def _bag_name(p: Point) -> str:
@@ -310,7 +337,8 @@ def task_size(n_points: int, workers: int) -> int:
 def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None = None,
               resume: bool = False, bags: bool = False,
               progress: Callable[[int, int], None] | None = None,
-              should_stop: Callable[[], bool] | None = None, runner: Callable = None,
+              should_stop: Callable[[], bool] | None = None,
+              batch: int | None = None, runner: Callable | None = None,
               results_name: str = RESULTS, what: str = 'sweep') -> ResultsFile:
     """Run every point of `study` not yet in ``out/results.csv``; returns the results.
 
@@ -320,7 +348,8 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
 
     The executor comes first (a scheduler that cannot be had leaves no `out`); then
     `out` is locked for the whole study and its ``study.json`` checked (``--resume``)
-    or written. Points are drawn as workers free up: nothing is listed up front.
+    or written. Points are drawn as workers free up: nothing is listed up front. A task is
+    one batch (`run_points`) of `batch` points (default `task_size`).
 
     Raises
     ------
@@ -345,9 +374,9 @@ def run_study(study: Study, out: Path, workers: int = 0, scheduler: str | None =
                        should_stop=should_stop if local else None)
         if progress:
             progress(done, total)
+        size = batch or task_size(total - done, executor.workers)
         try:
-            for _, rows in executor.map_unordered(
-                    task, chunks(todo, task_size(total - done, executor.workers)), stopped):
+            for _, rows in executor.map_unordered(task, chunks(todo, size), stopped):
                 if rows:
                     results.append(rows)
                 done += len(rows)
