@@ -23,6 +23,7 @@ import numpy as np
 from halfcar_controller.ipid import ipid_step
 from halfcar_controller.mfaflc import mfaflc_step
 from halfcar_controller.pid import pid_step
+from halfcar_controller.statespace import statespace_step
 from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
 from halfcar_plant.model import (NOUTPUTS, NSTATES, OUTPUT_NAMES, STATE_NAMES, Outputs,
@@ -61,13 +62,16 @@ class GraphStats:
 
 @kernel
 def controller_step(kind, p, s, m, dt, u):
-    """Dispatch to the controller kernel of `kind` (0 passive, 1 PID, 2 iPID, 3 MFAFLC)."""
+    """Dispatch to the controller kernel of `kind` (0 passive, 1 PID, 2 iPID, 3 MFAFLC,
+    4 linear state-space: LQR, LQG)."""
     if kind == 1:
         pid_step(p, s, m, dt, u)
     elif kind == 2:
         ipid_step(p, s, m, dt, u)
     elif kind == 3:
         mfaflc_step(p, s, m, dt, u)
+    elif kind == 4:
+        statespace_step(p, s, m, dt, u)
     else:
         u[0] = 0.0
         u[1] = 0.0
