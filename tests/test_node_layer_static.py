@@ -53,7 +53,10 @@ NODE_MODULES = {
     'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
-    'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed', 'halfcar_bringup.record',
+    'halfcar_controller.mfaflc_node', 'halfcar_controller.skyhook_node',
+    'halfcar_controller.groundhook_node', 'halfcar_controller.hybrid_node',
+    'halfcar_controller.lqr_node', 'halfcar_controller.lqg_node',
+    'halfcar_bringup.composed', 'halfcar_bringup.record',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
 
@@ -185,7 +188,8 @@ def test_controller_node_declares_the_registry_table():
     assert call.args[1].attr == 'parameters'  # self.entry.parameters: the registry table
     assert _arg_names(call) == ['self', 'CONTROLLER_NODE_PARAMETERS']
     assert _calls(tree, 'get') and _calls(tree, 'create'), 'registry.get(name).create(values)'
-    for name in ('passive', 'pid', 'ipid', 'mfaflc'):
+    for name in ('passive', 'pid', 'ipid', 'mfaflc', 'skyhook', 'groundhook', 'hybrid', 'lqr',
+                 'lqg'):
         mod = parse(module_file(f'halfcar_controller.{name}_node'))
         consts = {n.targets[0].id: n.value.value for n in mod.body
                   if isinstance(n, ast.Assign) and isinstance(n.value, ast.Constant)}
@@ -310,8 +314,8 @@ def test_run_parameters_take_a_params_file(composed, tmp_path):
     with pytest.raises(ParameterError, match='sprung_mas'):
         composed['run_parameters']('pid', 'bump', None, str(unknown))
     other = tmp_path / 'other.yaml'
-    other.write_text('lqr_node:\n  ros__parameters:\n    kp: 1.0\n')
-    with pytest.raises(ParameterError, match='lqr_node is not a node of this graph'):
+    other.write_text('mpc9_node:\n  ros__parameters:\n    kp: 1.0\n')
+    with pytest.raises(ParameterError, match='mpc9_node is not a node of this graph'):
         composed['run_parameters']('pid', 'bump', None, str(other))
     shared = tmp_path / 'shared.yaml'  # one file tuning every controller serves any of them
     shared.write_text('ipid_node:\n  ros__parameters:\n    force_limit: 2000.0\n')
@@ -343,7 +347,9 @@ def _console_scripts(setup_py: Path) -> list[str]:
 
 EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
-    'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node'},
+    'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node',
+                           'skyhook_node', 'groundhook_node', 'hybrid_node', 'lqr_node',
+                           'lqg_node'},
     'halfcar_bags': set(),
     'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
 }

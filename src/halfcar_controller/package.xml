@@ -3,7 +3,7 @@
 <package format="3">
   <name>halfcar_controller</name>
   <version>0.1.0</version>
-  <description>Suspension controllers (passive, PID, iPID, MFAFLC) and their interchangeable nodes.</description>
+  <description>Suspension controllers (passive, PID, iPID, MFAFLC, skyhook, groundhook, hybrid, LQR, LQG) and their interchangeable nodes.</description>
   <maintainer email="halfcar@example.org">halfcar maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,6 +13,8 @@
   <exec_depend>halfcar_plant</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <!-- pip (no rosdep key; pip install -r requirements.txt): control slycot -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -15,7 +15,8 @@ setup(
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
     description=(
-        'Suspension controllers (passive, PID, iPID, MFAFLC) and their interchangeable nodes.'
+        'Suspension controllers (passive, PID, iPID, MFAFLC, skyhook, groundhook, hybrid, LQR, '
+        'LQG) and their interchangeable nodes.'
     ),
     license='Apache-2.0',
     entry_points={
@@ -24,6 +25,11 @@ setup(
             'pid_node = halfcar_controller.pid_node:main',
             'ipid_node = halfcar_controller.ipid_node:main',
             'mfaflc_node = halfcar_controller.mfaflc_node:main',
+            'skyhook_node = halfcar_controller.skyhook_node:main',
+            'groundhook_node = halfcar_controller.groundhook_node:main',
+            'hybrid_node = halfcar_controller.hybrid_node:main',
+            'lqr_node = halfcar_controller.lqr_node:main',
+            'lqg_node = halfcar_controller.lqg_node:main',
         ],
     },
 )

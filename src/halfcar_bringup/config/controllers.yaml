@@ -96,3 +96,84 @@ mfaflc_node:
     travel_start: 0.07
     # travel protection gain [1/s]: the excess deflection is taken back in about 1/rate = 50 ms
     travel_rate: 20.0
+
+skyhook_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # skyhook c_sky [N s/m]: u = -c_sky y (body corner velocity); 0.63 of a body corner's critical damping
+    sky_damping: 2000.0
+    # true: a controllable damper only (u d' <= 0, coefficient in [damping_min, damping_max])
+    semi_active: false
+    # semi-active damper's least coefficient [N s/m], in parallel with the passive damper
+    damping_min: 0.0
+    # semi-active damper's largest coefficient [N s/m]
+    damping_max: 3000.0
+
+groundhook_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # groundhook c_gnd [N s/m]: u = +c_gnd (y - d'), the wheel velocity; 0.28 of the wheel's critical damping
+    ground_damping: 1000.0
+    # true: a controllable damper only (u d' <= 0, coefficient in [damping_min, damping_max])
+    semi_active: false
+    # semi-active damper's least coefficient [N s/m], in parallel with the passive damper
+    damping_min: 0.0
+    # semi-active damper's largest coefficient [N s/m]
+    damping_max: 3000.0
+
+hybrid_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # skyhook share c_sky [N s/m] on the body corner velocity
+    sky_damping: 2000.0
+    # groundhook share c_gnd [N s/m] on the wheel velocity
+    ground_damping: 500.0
+    # true: a controllable damper only (u d' <= 0, coefficient in [damping_min, damping_max])
+    semi_active: false
+    # semi-active damper's least coefficient [N s/m], in parallel with the passive damper
+    damping_min: 0.0
+    # semi-active damper's largest coefficient [N s/m]
+    damping_max: 3000.0
+
+lqr_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # weight on zc''^2 [s^4/m^2]: Bryson's rule, 1 m/s^2 acceptable
+    heave_weight: 1.0
+    # weight on theta''^2 [s^4/rad^2]: Bryson's rule, 1 rad/s^2 acceptable
+    pitch_weight: 1.0
+    # weight on each deflection^2 [1/m^2]: Bryson's rule, the 0.1 m travel limit
+    travel_weight: 100.0
+    # weight on each tyre deflection^2 [1/m^2]: Bryson's rule, 0.025 m (the static tyre deflection: lift-off)
+    tyre_weight: 1600.0
+    # weight on each force^2 [1/N^2]: Bryson's rule, the 2500 N force limit
+    force_weight: 1.6e-07
+
+lqg_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # weight on zc''^2 [s^4/m^2]: Bryson's rule, 1 m/s^2 acceptable (LQR's)
+    heave_weight: 1.0
+    # weight on theta''^2 [s^4/rad^2]: Bryson's rule, 1 rad/s^2 acceptable
+    pitch_weight: 1.0
+    # weight on each deflection^2 [1/m^2]: Bryson's rule, the 0.1 m travel limit
+    travel_weight: 100.0
+    # weight on each tyre deflection^2 [1/m^2]: Bryson's rule, 0.025 m (the static tyre deflection: lift-off)
+    tyre_weight: 1600.0
+    # weight on each force^2 [1/N^2]: Bryson's rule, the 2500 N force limit
+    force_weight: 1.6e-07
+    # Kalman process noise: std of each road height per 1 ms sample [m]
+    road_sigma: 0.0001
+    # Kalman sensor noise std of the corner velocities [m/s]
+    velocity_sigma: 0.001
+    # Kalman sensor noise std of the corner accelerations [m/s^2]
+    acceleration_sigma: 0.01
+    # Kalman sensor noise std of the deflections [m]
+    deflection_sigma: 0.0001
+    # Kalman sensor noise std of the deflection rates [m/s]
+    deflection_rate_sigma: 0.001

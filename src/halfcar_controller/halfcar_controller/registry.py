@@ -10,12 +10,16 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Mapping
 
-from halfcar_plant.parameters import BOOL, ParamSpec, resolve
+import numpy as np
+
+from halfcar_plant.parameters import BOOL, ParameterError, ParamSpec, resolve
 
 from halfcar_controller.base import PassiveController
 from halfcar_controller.ipid import IPIDController
+from halfcar_controller.lqr import LQGController, LQRController, lqr_gain
 from halfcar_controller.mfaflc import MFAFLCController
 from halfcar_controller.pid import PIDController, TravelReference
+from halfcar_controller.skyhook import SkyhookController
 
 FORCE_LIMIT = ParamSpec('force_limit', 2500.0,
                         'saturation of the commanded force |u| [N], eq. (10)', low=0.0, high=1.0e6)
@@ -108,6 +112,56 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
 )
 
 
+# --- skyhook, groundhook, hybrid (docs/controllers.md, "Skyhook, groundhook and hybrid")
+_SKY = ParamSpec('sky_damping', 2000.0, 'skyhook coefficient c_sky [N s/m]: u = -c_sky times '
+                 'the body corner velocity (0.63 of the body corner\'s critical 3162)',
+                 low=0.0, high=1.0e5)
+_GND = ParamSpec('ground_damping', 1000.0, 'groundhook coefficient c_gnd [N s/m]: u = +c_gnd '
+                 'times the wheel velocity (0.28 of the wheel\'s critical 3633)',
+                 low=0.0, high=1.0e5)
+_SEMI = (
+    ParamSpec('semi_active', False, 'true: only the force of a controllable damper in '
+              '[damping_min, damping_max] (u d\' <= 0); false: an active actuator', BOOL),
+    ParamSpec('damping_min', 0.0, 'semi-active damper: least coefficient c_min [N s/m], in '
+              'parallel with the passive damper', low=0.0, high=1.0e5),
+    ParamSpec('damping_max', 3000.0, 'semi-active damper: largest coefficient c_max [N s/m] '
+              '(>= damping_min)', low=0.0, high=1.0e5),
+)
+SKYHOOK_PARAMETERS: tuple[ParamSpec, ...] = _tunable(FORCE_LIMIT, _SKY, *_SEMI)
+GROUNDHOOK_PARAMETERS: tuple[ParamSpec, ...] = _tunable(FORCE_LIMIT, _GND, *_SEMI)
+HYBRID_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
+    FORCE_LIMIT, _SKY, replace(_GND, default=500.0, description=_GND.description.replace(
+        '0.28', '0.14')), *_SEMI)
+
+# --- LQR / LQG (docs/controllers.md, "LQR" and "LQG"): weights of the quadratic cost
+_LQR_WEIGHTS = (
+    ParamSpec('heave_weight', 1.0, 'LQR weight q_h on zc\'\'^2 [s^4/m^2]', low=0.0, high=1.0e3),
+    ParamSpec('pitch_weight', 1.0, 'LQR weight q_p on theta\'\'^2 [s^4/rad^2]', low=0.0,
+              high=1.0e3),
+    ParamSpec('travel_weight', 100.0, 'LQR weight q_d on each deflection^2 [1/m^2]', low=0.0,
+              high=1.0e5),
+    ParamSpec('tyre_weight', 1600.0, 'LQR weight q_t on each tyre deflection^2 [1/m^2] '
+              '(road held at zero in the design)', low=0.0, high=1.0e6),
+    ParamSpec('force_weight', 1.6e-7, 'LQR weight r on each force^2 [1/N^2]; > 0',
+              low=1.0e-10, high=1.0e-4),
+)
+LQR_PARAMETERS: tuple[ParamSpec, ...] = _tunable(FORCE_LIMIT, *_LQR_WEIGHTS)
+
+LQG_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
+    FORCE_LIMIT, *_LQR_WEIGHTS,
+    ParamSpec('road_sigma', 1.0e-4, 'Kalman process noise: std of each road height per '
+              'sample [m] (white, entering through the tyres)', low=1.0e-7, high=1.0e-1),
+    ParamSpec('velocity_sigma', 1.0e-3, 'Kalman noise std of the corner velocities [m/s]',
+              low=1.0e-6, high=1.0),
+    ParamSpec('acceleration_sigma', 1.0e-2, 'Kalman noise std of the corner accelerations '
+              '[m/s^2]', low=1.0e-5, high=10.0),
+    ParamSpec('deflection_sigma', 1.0e-4, 'Kalman noise std of the deflections [m]',
+              low=1.0e-7, high=1.0e-1),
+    ParamSpec('deflection_rate_sigma', 1.0e-3, 'Kalman noise std of the deflection rates '
+              '[m/s]', low=1.0e-6, high=1.0),
+)
+
+
 @dataclass(frozen=True)
 class ControllerEntry:
     """A controller: its node name, ROS parameters and a factory from validated values."""
@@ -157,11 +211,58 @@ def _mfaflc(values):
         v['fuzzy_input_hz'])
 
 
+def _hook(name):
+    def factory(v):
+        if v['semi_active'] and v['damping_min'] > v['damping_max']:
+            raise ParameterError(f'{name}_node.damping_min = {v["damping_min"]:g} is above '
+                                 f'damping_max = {v["damping_max"]:g}: expected damping_min '
+                                 '<= damping_max [N s/m]')
+        return SkyhookController(v.get('sky_damping', 0.0), v.get('ground_damping', 0.0),
+                                 v['semi_active'], v['damping_min'], v['damping_max'],
+                                 v['force_limit'])
+    return factory
+
+
+def _designed(node, v, design):
+    """`design()`, or one line naming every value of `v` when the Riccati solution fails."""
+    try:
+        return design()
+    except Exception as err:   # python-control / slycot / numpy: many kinds, one message
+        given = ', '.join(f'{k} = {x:g}' for k, x in v.items() if isinstance(x, float))
+        raise ParameterError(f'{node}: no stabilising design for {given} ({type(err).__name__}'
+                             f': {" ".join(str(err).split())[:120]}); expected weights and '
+                             'noise levels nearer the defaults') from None
+
+
+def _lqr_gain(v):
+    return lqr_gain(v['heave_weight'], v['pitch_weight'], v['travel_weight'], v['tyre_weight'],
+                    v['force_weight'])[0]
+
+
+def _lqr(v):
+    K = _designed('lqr_node', v, lambda: _lqr_gain(v))
+    return LQRController(K, force_limit=v['force_limit'])
+
+
+def _lqg(v):
+    sigma = np.repeat([v['velocity_sigma'], v['acceleration_sigma'], v['deflection_sigma'],
+                       v['deflection_rate_sigma']], 2)
+    K = _designed('lqg_node', v, lambda: _lqr_gain(v))
+    core = LQGController(K, v['road_sigma'], sigma, force_limit=v['force_limit'])
+    _designed('lqg_node', v, lambda: core.design(1.0e-3))   # the filter at the nominal 1 ms
+    return core
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     'passive': ControllerEntry('passive', PASSIVE_PARAMETERS, _passive),
     'pid': ControllerEntry('pid', PID_PARAMETERS, _pid),
     'ipid': ControllerEntry('ipid', IPID_PARAMETERS, _ipid),
     'mfaflc': ControllerEntry('mfaflc', MFAFLC_PARAMETERS, _mfaflc),
+    'skyhook': ControllerEntry('skyhook', SKYHOOK_PARAMETERS, _hook('skyhook')),
+    'groundhook': ControllerEntry('groundhook', GROUNDHOOK_PARAMETERS, _hook('groundhook')),
+    'hybrid': ControllerEntry('hybrid', HYBRID_PARAMETERS, _hook('hybrid')),
+    'lqr': ControllerEntry('lqr', LQR_PARAMETERS, _lqr),
+    'lqg': ControllerEntry('lqg', LQG_PARAMETERS, _lqg),
 }
 
 

@@ -22,8 +22,15 @@ STYLE = {
     'pid': dict(color='tab:blue', lw=1.0),
     'ipid': dict(color='tab:green', lw=1.0),
     'mfaflc': dict(color='tab:red', lw=1.4),
+    'skyhook': dict(color='tab:purple', lw=1.0),
+    'groundhook': dict(color='tab:brown', lw=1.0),
+    'hybrid': dict(color='tab:pink', lw=1.0),
+    'lqr': dict(color='black', lw=1.0, ls=':'),
+    'lqg': dict(color='tab:olive', lw=1.0),
 }
-LABEL = {'passive': 'passive', 'pid': 'PID', 'ipid': 'iPID', 'mfaflc': 'MFAFLC'}
+LABEL = {'passive': 'passive', 'pid': 'PID', 'ipid': 'iPID', 'mfaflc': 'MFAFLC',
+         'skyhook': 'skyhook', 'groundhook': 'groundhook', 'hybrid': 'hybrid', 'lqr': 'LQR',
+         'lqg': 'LQG'}
 
 
 def _pyplot():

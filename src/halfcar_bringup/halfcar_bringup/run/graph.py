@@ -23,6 +23,7 @@ import numpy as np
 from halfcar_controller.ipid import ipid_step
 from halfcar_controller.mfaflc import mfaflc_step
 from halfcar_controller.pid import pid_step
+from halfcar_controller.skyhook import sky_step
 from halfcar_controller.statespace import statespace_step
 from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
@@ -63,7 +64,7 @@ class GraphStats:
 @kernel
 def controller_step(kind, p, s, m, dt, u):
     """Dispatch to the controller kernel of `kind` (0 passive, 1 PID, 2 iPID, 3 MFAFLC,
-    4 linear state-space: LQR, LQG)."""
+    4 linear state-space: LQR, LQG; 5 skyhook, groundhook, hybrid)."""
     if kind == 1:
         pid_step(p, s, m, dt, u)
     elif kind == 2:
@@ -72,6 +73,8 @@ def controller_step(kind, p, s, m, dt, u):
         mfaflc_step(p, s, m, dt, u)
     elif kind == 4:
         statespace_step(p, s, m, dt, u)
+    elif kind == 5:
+        sky_step(p, s, m, dt, u)
     else:
         u[0] = 0.0
         u[1] = 0.0
