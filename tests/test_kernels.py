@@ -24,7 +24,8 @@ from halfcar_bringup.run.spec import RunSpec
 from halfcar_plant import jit
 
 ROADS = ('bump', 'sine', 'random')
-CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc', 'skyhook', 'groundhook', 'hybrid', 'lqr',
+               'lqg')
 
 
 def simulate(spec):

@@ -141,7 +141,8 @@ def assert_equal_to_embedded(graph, spec):
 
 
 ROADS = ('bump', 'sine', 'random')
-CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc', 'skyhook', 'groundhook', 'hybrid', 'lqr',
+               'lqg')
 
 
 @pytest.mark.parametrize('road', ROADS)

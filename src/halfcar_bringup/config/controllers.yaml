@@ -167,8 +167,8 @@ lqg_node:
     tyre_weight: 1600.0
     # weight on each force^2 [1/N^2]: Bryson's rule, the 2500 N force limit
     force_weight: 1.6e-07
-    # Kalman process noise: std of each road height per 1 ms sample [m]
-    road_sigma: 0.0001
+    # Kalman process noise: std of each road height per 1 ms sample [m] (class D at 5 m/s: 1.4 mm)
+    road_sigma: 0.001
     # Kalman sensor noise std of the corner velocities [m/s]
     velocity_sigma: 0.001
     # Kalman sensor noise std of the corner accelerations [m/s^2]

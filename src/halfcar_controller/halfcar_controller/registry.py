@@ -149,8 +149,9 @@ LQR_PARAMETERS: tuple[ParamSpec, ...] = _tunable(FORCE_LIMIT, *_LQR_WEIGHTS)
 
 LQG_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
     FORCE_LIMIT, *_LQR_WEIGHTS,
-    ParamSpec('road_sigma', 1.0e-4, 'Kalman process noise: std of each road height per '
-              'sample [m] (white, entering through the tyres)', low=1.0e-7, high=1.0e-1),
+    ParamSpec('road_sigma', 1.0e-3, 'Kalman process noise: std of each road height per '
+              'sample [m] (white, entering through the tyres); class D at 5 m/s moves '
+              '1.4 mm a sample', low=1.0e-7, high=1.0e-1),
     ParamSpec('velocity_sigma', 1.0e-3, 'Kalman noise std of the corner velocities [m/s]',
               low=1.0e-6, high=1.0),
     ParamSpec('acceleration_sigma', 1.0e-2, 'Kalman noise std of the corner accelerations '
