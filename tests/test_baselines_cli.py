@@ -1,6 +1,7 @@
 """The field's baselines (skyhook, groundhook, hybrid, LQR, LQG) through the command line."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -53,3 +54,14 @@ def test_a_bad_parameter_is_one_line_naming_it_and_its_range(controller, param, 
     assert status == 2 and len(err) == 1, err
     for w in words:
         assert w in err[0], (w, err[0])
+
+
+def test_the_ros_entry_points_accept_every_registered_controller():
+    """run_graph.sh and the launch file list the controllers by name: none may be missing."""
+    bringup = Path(__file__).resolve().parents[1] / 'src' / 'halfcar_bringup'
+    script = (bringup / 'scripts' / 'run_graph.sh').read_text()
+    launch = (bringup / 'launch' / 'halfcar.launch.py').read_text()
+    case = next(line for line in script.splitlines() if line.startswith('case "$controller"'))
+    assert set(case.split(' in ')[1].split(')')[0].split('|')) == set(registry.CONTROLLERS)
+    for name in registry.CONTROLLERS:
+        assert f"'{name}'" in launch, name
