@@ -14,7 +14,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <!-- pip (no rosdep key; pip install -r requirements.txt): control slycot -->
+  <!-- pip (no rosdep key; pip install -r requirements.txt): control -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -42,7 +42,7 @@ def lqr_gain(q_heave, q_pitch, q_travel, q_tyre, r_force, p: VehicleParams | Non
     N = Cz.T @ W @ Dz
     R = Dz.T @ W @ Dz + r_force * np.eye(2)
     Q, R = (Q + Q.T) / 2, (R + R.T) / 2   # symmetric to the last bit (python-control checks)
-    K, _, poles = control.lqr(A, B, Q, R, N)
+    K, _, poles = control.lqr(A, B, Q, R, N, method='scipy')   # the same with or without slycot
     return np.asarray(K), np.asarray(poles)
 
 
@@ -68,7 +68,7 @@ def kalman_gain(p: VehicleParams | None, dt: float, road_sigma: float, sensor_si
     G = Bd[:, list(lm.ROAD)]
     Qd = road_sigma**2 * G @ G.T
     Rn = np.diag(np.asarray(sensor_sigma, dtype=float) ** 2)
-    P, _, _ = control.dare(Ad.T, Cs.T, (Qd + Qd.T) / 2, Rn, method='scipy')
+    P, _, _ = control.dare(Ad.T, Cs.T, (Qd + Qd.T) / 2, Rn, method='scipy')   # as lqr_gain
     P = np.asarray(P)
     return P @ Cs.T @ np.linalg.inv(Cs @ P @ Cs.T + Rn)
 
