@@ -102,3 +102,16 @@ def test_static_gains_are_those_of_the_springs():
     # the actuator only pushes body and wheel apart: tyre loads unchanged, deflections u / k
     np.testing.assert_allclose(o[14:16], 0.0, atol=1e-9)
     np.testing.assert_allclose(o[8:10], u / np.asarray(p.k), rtol=1e-9)
+
+
+def test_ss_is_the_selected_system_with_its_names():
+    sys = lm.linear_halfcar()
+    ss = sys.ss(lm.FORCE, lm.PERFORMANCE)
+    A, B, C, D = sys.select(lm.FORCE, lm.PERFORMANCE)
+    for got, want in zip((ss.A, ss.B, ss.C, ss.D), (A, B, C, D)):
+        np.testing.assert_array_equal(np.asarray(got), want)
+    assert ss.input_labels == ['u1', 'u2']
+    assert ss.output_labels[0] == 'heave_acc' and ss.state_labels[1] == 'theta'
+    # a level road lift of 1 m: the front corner rises 1 m, its tyre load does not change
+    road = sys.ss(lm.ROAD, [2, 14])
+    np.testing.assert_allclose(np.asarray(road.dcgain()) @ [1.0, 1.0], [1.0, 0.0], atol=1e-9)
