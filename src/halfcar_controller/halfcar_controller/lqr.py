@@ -78,10 +78,11 @@ class LQRController(StateSpaceController):
 
     def __init__(self, K, p: VehicleParams | None = None, force_limit: float = 2500.0):
         self.K = np.asarray(K, dtype=float)
-        D = -self.K @ lm.state_from_measurement(p)
-        empty = np.zeros((0, 0)), np.zeros((0, 10)), np.zeros((2, 0))
-        super().__init__(lambda dt: (empty[0], empty[1], empty[2], D, np.zeros((0, 2))),
-                         force_limit, 'LQR')
+        self.gain = -self.K @ lm.state_from_measurement(p)
+        super().__init__(self._design, force_limit, 'LQR')
+
+    def _design(self, dt: float):
+        return np.zeros((0, 0)), np.zeros((0, 10)), np.zeros((2, 0)), self.gain, np.zeros((0, 2))
 
 
 class LQGController(StateSpaceController):
