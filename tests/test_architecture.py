@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / 'src'
 PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags',
             'halfcar_bringup')
 HEAVY = {'matplotlib', 'distributed', 'rosbags', 'foxglove', 'tqdm', 'zstandard', 'lz4', 'zlib_ng',
-         'argcomplete', 'yaml', 'importlib', 'control'}
+         'argcomplete', 'yaml', 'importlib', 'control', 'slycot', 'osqp', 'scipy'}
 """Modules that may be imported inside a function: loaded only by the commands that need them
 (importlib: ``importlib.metadata`` costs 40 ms of every command; only ``--version`` reads it)."""
 MAX_MODULE_LINES = 450

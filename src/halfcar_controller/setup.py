@@ -24,6 +24,8 @@ setup(
             'pid_node = halfcar_controller.pid_node:main',
             'ipid_node = halfcar_controller.ipid_node:main',
             'mfaflc_node = halfcar_controller.mfaflc_node:main',
+            'hinf_node = halfcar_controller.hinf_node:main',
+            'mpc_node = halfcar_controller.mpc_node:main',
         ],
     },
 )

@@ -96,3 +96,20 @@ mfaflc_node:
     travel_start: 0.07
     # travel protection gain [1/s]: the excess deflection is taken back in about 1/rate = 50 ms
     travel_rate: 20.0
+
+hinf_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # comfort: weight on the heave acceleration below 8 Hz [s^2/m] (docs/controllers.md, H-infinity)
+    heave_weight: 1.0
+    # comfort: weight on the pitch acceleration below 8 Hz [s^2/rad]
+    pitch_weight: 1.0
+    # road holding: weight on each tyre deflection below 20 Hz [1/m]; 20 = 1 per 5 cm
+    tyre_weight: 20.0
+    # travel: weight on each suspension deflection [1/m]; 10 = 1 per 10 cm (the limit)
+    travel_weight: 10.0
+    # actuator: weight on each force below its bandwidth [1/N]; 4e-4 = 1 per 2500 N (the limit)
+    force_weight: 0.0004
+    # actuator bandwidth [Hz]: forces above it cost up to 100 times more
+    actuator_hz: 5.0

@@ -13,6 +13,7 @@ from typing import Any, Callable, Mapping
 from halfcar_plant.parameters import BOOL, ParamSpec, resolve
 
 from halfcar_controller.base import PassiveController
+from halfcar_controller.hinf import HinfController, HinfWeights
 from halfcar_controller.ipid import IPIDController
 from halfcar_controller.mfaflc import MFAFLCController
 from halfcar_controller.pid import PIDController, TravelReference
@@ -108,6 +109,24 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
 )
 
 
+# --- H-infinity (docs/controllers.md, "H-infinity"): the weights of the generalised plant
+HINF_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
+    FORCE_LIMIT,
+    ParamSpec('heave_weight', 1.0, 'comfort weight Wc on zc\'\' below 8 Hz [s^2/m]',
+              low=0.0, high=10.0),
+    ParamSpec('pitch_weight', 1.0, 'comfort weight Wp on theta\'\' below 8 Hz [s^2/rad]',
+              low=0.0, high=10.0),
+    ParamSpec('tyre_weight', 20.0, 'road-holding weight Wt on each tyre deflection below '
+              '20 Hz [1/m]', low=0.0, high=1000.0),
+    ParamSpec('travel_weight', 10.0, 'weight kd on each suspension deflection [1/m]',
+              low=0.0, high=1000.0),
+    ParamSpec('force_weight', 4.0e-4, 'actuator weight ku on each force below the actuator '
+              'bandwidth [1/N], 100 ku far above it', low=1.0e-4, high=1.0e-2),
+    ParamSpec('actuator_hz', 5.0, 'actuator bandwidth [Hz]: the zero of the actuator weight '
+              'Wu = ku (1 + s/wb) / (1 + s/(100 wb))', low=0.5, high=50.0),
+)
+
+
 @dataclass(frozen=True)
 class ControllerEntry:
     """A controller: its node name, ROS parameters and a factory from validated values."""
@@ -157,11 +176,18 @@ def _mfaflc(values):
         v['fuzzy_input_hz'])
 
 
+def _hinf(values):
+    names = [s.name for s in HINF_PARAMETERS if s is not FORCE_LIMIT]
+    return HinfController(HinfWeights(**{n: float(values[n]) for n in names}),
+                          force_limit=values['force_limit'])
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     'passive': ControllerEntry('passive', PASSIVE_PARAMETERS, _passive),
     'pid': ControllerEntry('pid', PID_PARAMETERS, _pid),
     'ipid': ControllerEntry('ipid', IPID_PARAMETERS, _ipid),
     'mfaflc': ControllerEntry('mfaflc', MFAFLC_PARAMETERS, _mfaflc),
+    'hinf': ControllerEntry('hinf', HINF_PARAMETERS, _hinf),
 }
 
 
