@@ -332,7 +332,7 @@ def test_batched_update_equals_unbatched(name):
 # --------------------------------------------------------------------- registry and config
 
 def test_registry_lists_the_four_controllers_with_a_shared_force_limit():
-    assert {'passive', 'pid', 'ipid', 'mfaflc', 'hinf'} <= set(registry.CONTROLLERS)
+    assert {'passive', 'pid', 'ipid', 'mfaflc', 'hinf', 'mpc'} <= set(registry.CONTROLLERS)
     for entry in registry.CONTROLLERS.values():
         assert registry.FORCE_LIMIT in entry.parameters
         for spec in entry.parameters:

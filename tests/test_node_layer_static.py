@@ -53,7 +53,8 @@ NODE_MODULES = {
     'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
-    'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed', 'halfcar_bringup.record',
+    'halfcar_controller.mfaflc_node', 'halfcar_controller.hinf_node',
+    'halfcar_controller.mpc_node', 'halfcar_bringup.composed', 'halfcar_bringup.record',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
 
@@ -185,7 +186,7 @@ def test_controller_node_declares_the_registry_table():
     assert call.args[1].attr == 'parameters'  # self.entry.parameters: the registry table
     assert _arg_names(call) == ['self', 'CONTROLLER_NODE_PARAMETERS']
     assert _calls(tree, 'get') and _calls(tree, 'create'), 'registry.get(name).create(values)'
-    for name in ('passive', 'pid', 'ipid', 'mfaflc'):
+    for name in ('passive', 'pid', 'ipid', 'mfaflc', 'hinf', 'mpc'):
         mod = parse(module_file(f'halfcar_controller.{name}_node'))
         consts = {n.targets[0].id: n.value.value for n in mod.body
                   if isinstance(n, ast.Assign) and isinstance(n.value, ast.Constant)}
@@ -343,7 +344,8 @@ def _console_scripts(setup_py: Path) -> list[str]:
 
 EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
-    'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node'},
+    'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node', 'hinf_node',
+                           'mpc_node'},
     'halfcar_bags': set(),
     'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
 }

@@ -13,6 +13,7 @@
   <exec_depend>halfcar_plant</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- pip (no rosdep key; pip install -r requirements.txt): control slycot osqp scipy -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -113,3 +113,44 @@ hinf_node:
     force_weight: 0.0004
     # actuator bandwidth [Hz]: forces above it cost up to 100 times more
     actuator_hz: 5.0
+
+mpc_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; a hard constraint of the QP
+    force_limit: 2500.0
+    # stage weight on the heave acceleration^2 [s^4/m^2]: the LQR's cost (docs/controllers.md, Preview MPC)
+    heave_weight: 1.0
+    # stage weight on the pitch acceleration^2 [s^4/rad^2]
+    pitch_weight: 1.0
+    # stage weight on each suspension deflection^2 [1/m^2]
+    travel_weight: 100.0
+    # stage weight on each tyre deflection^2 [1/m^2]
+    tyre_weight: 1600.0
+    # stage weight on each force^2 [1/N^2]
+    force_weight: 1.6e-07
+    # soft travel constraint on the prediction [m]: 80 % of the 0.1 m limit
+    travel_limit: 0.08
+    # soft tyre-load constraint on the prediction: dynamic load within 90 % of the static
+    tyre_load_ratio: 0.9
+    # cost of a constraint's slack, linear and quadratic [per unit of the limit]
+    slack_weight: 10000.0
+    # horizon N [MPC steps]: 20 x 10 ms = 0.2 s, the rear wheel's preview at 15 m/s
+    horizon: 20
+    # plant steps between solves, the force held between: 10 = 100 Hz (a solve does not fit 1 ms)
+    hold_steps: 10
+    # the rear wheel's road from the front wheel's, one wheelbase / speed later
+    preview: true
+    # vehicle speed [m/s]; a run takes road_node.speed
+    speed: 15.0
+    # axle distance of the preview delay [m]; a run takes road_node.wheelbase
+    wheelbase: 3.0
+    # estimator: ISO 8608 Gq(n0) of the expected road [m^3]: class D
+    road_gq: 0.001024
+    # estimator: noise std of the corner velocities [m/s]
+    velocity_sigma: 0.001
+    # estimator: noise std of the corner accelerations [m/s^2]
+    acceleration_sigma: 0.01
+    # estimator: noise std of the deflections [m]
+    deflection_sigma: 0.0001
+    # estimator: noise std of the deflection rates [m/s]
+    deflection_rate_sigma: 0.001

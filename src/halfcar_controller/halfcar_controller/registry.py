@@ -8,14 +8,16 @@ one place is available everywhere.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from dataclasses import fields as dataclass_fields
 from typing import Any, Callable, Mapping
 
-from halfcar_plant.parameters import BOOL, ParamSpec, resolve
+from halfcar_plant.parameters import BOOL, INTEGER, ParamSpec, resolve
 
 from halfcar_controller.base import PassiveController
 from halfcar_controller.hinf import HinfController, HinfWeights
 from halfcar_controller.ipid import IPIDController
 from halfcar_controller.mfaflc import MFAFLCController
+from halfcar_controller.mpc import MPCSettings, PreviewMPC, sensor_sigma
 from halfcar_controller.pid import PIDController, TravelReference
 
 FORCE_LIMIT = ParamSpec('force_limit', 2500.0,
@@ -127,6 +129,49 @@ HINF_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
 )
 
 
+# --- preview MPC (docs/controllers.md, "Preview MPC"): the LQR's stage cost, constraints,
+# the rate and horizon, the road preview and the estimator's noise
+MPC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
+    FORCE_LIMIT,
+    ParamSpec('heave_weight', 1.0, 'stage weight on zc\'\'^2 [s^4/m^2]', low=0.0, high=1.0e6),
+    ParamSpec('pitch_weight', 1.0, 'stage weight on theta\'\'^2 [s^4/rad^2]', low=0.0,
+              high=1.0e6),
+    ParamSpec('travel_weight', 100.0, 'stage weight on each deflection^2 [1/m^2]', low=0.0,
+              high=1.0e9),
+    ParamSpec('tyre_weight', 1600.0, 'stage weight on each tyre deflection^2 [1/m^2]',
+              low=0.0, high=1.0e9),
+    ParamSpec('force_weight', 1.6e-7, 'stage weight on each force^2 [1/N^2]; > 0',
+              low=1.0e-12, high=1.0e-3),
+    ParamSpec('travel_limit', 0.08, 'soft constraint |deflection| <= travel_limit on the '
+              'prediction [m] (plant limit 0.1)', low=0.001, high=1.0),
+    ParamSpec('tyre_load_ratio', 0.9, 'soft constraint |dynamic tyre load| <= ratio x '
+              'static load on the prediction [no unit] (1 = the wheel lifts)', low=0.01,
+              high=10.0),
+    ParamSpec('slack_weight', 1.0e4, 'cost of the slack of a soft constraint, linear and '
+              'quadratic [per unit of the limit]', low=1.0, high=1.0e8),
+    ParamSpec('horizon', 20, 'prediction horizon N [MPC steps of hold_steps x dt]',
+              INTEGER, low=2, high=60),
+    ParamSpec('hold_steps', 10, 'plant steps between two solves, the force held between '
+              '[steps]: 10 = 100 Hz at 1 kHz', INTEGER, low=1, high=100),
+    ParamSpec('preview', True, 'use the front wheel\'s road for the rear wheel, one '
+              'wheelbase / speed later; false = every road held at its estimate', BOOL),
+    ParamSpec('speed', 15.0, 'vehicle speed V [m/s] (an ECU reads it from the vehicle bus; '
+              'a run takes road_node.speed)', low=0.5, high=60.0),
+    ParamSpec('wheelbase', 3.0, 'axle distance [m] of the preview delay wheelbase / V (a '
+              'run takes road_node.wheelbase)', low=0.4, high=10.0),
+    ParamSpec('road_gq', 1024.0e-6, 'estimator: ISO 8608 Gq(n0) of the expected road '
+              '[m^3]; class D = 1024e-6', low=1.0e-9, high=1.0),
+    ParamSpec('velocity_sigma', 1.0e-3, 'estimator: noise std of the corner velocities '
+              '[m/s]', low=1.0e-9, high=10.0),
+    ParamSpec('acceleration_sigma', 1.0e-2, 'estimator: noise std of the corner '
+              'accelerations [m/s^2]', low=1.0e-9, high=100.0),
+    ParamSpec('deflection_sigma', 1.0e-4, 'estimator: noise std of the deflections [m]',
+              low=1.0e-9, high=1.0),
+    ParamSpec('deflection_rate_sigma', 1.0e-3, 'estimator: noise std of the deflection '
+              'rates [m/s]', low=1.0e-9, high=10.0),
+)
+
+
 @dataclass(frozen=True)
 class ControllerEntry:
     """A controller: its node name, ROS parameters and a factory from validated values."""
@@ -182,12 +227,21 @@ def _hinf(values):
                           force_limit=values['force_limit'])
 
 
+def _mpc(v):
+    names = [f.name for f in dataclass_fields(MPCSettings)]
+    settings = MPCSettings(**{n: v[n] for n in names if n in v})
+    return PreviewMPC(settings, sensor_sigma(v['velocity_sigma'], v['acceleration_sigma'],
+                                             v['deflection_sigma'],
+                                             v['deflection_rate_sigma']))
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     'passive': ControllerEntry('passive', PASSIVE_PARAMETERS, _passive),
     'pid': ControllerEntry('pid', PID_PARAMETERS, _pid),
     'ipid': ControllerEntry('ipid', IPID_PARAMETERS, _ipid),
     'mfaflc': ControllerEntry('mfaflc', MFAFLC_PARAMETERS, _mfaflc),
     'hinf': ControllerEntry('hinf', HINF_PARAMETERS, _hinf),
+    'mpc': ControllerEntry('mpc', MPC_PARAMETERS, _mpc),
 }
 
 

@@ -147,6 +147,10 @@ class RunSpec:
                 defaults['road_node']['wheelbase'] = p['a'] + p['b']
                 defaults[ctrl_node].update(force_limit=p['force_limit'],
                                            sample_time=1.0 / p['rate_hz'])
+            elif node == 'road_node':   # a controller that previews the road knows V
+                own = {s.name for s in entry.parameters}
+                defaults[ctrl_node].update({k: resolved[node][k] for k in ('speed', 'wheelbase')
+                                            if k in own})
         plant_node, ctrl = resolved['plant_node'], resolved[ctrl_node]
         check_integrable({s.name: plant_node[s.name] for s in PLANT_PARAMETERS})
         duration, rate_hz = plant_node['duration'], plant_node['rate_hz']
