@@ -53,6 +53,9 @@ setup() {
     quietly "upgrading pip, setuptools and wheel" "${pip[@]}" install --upgrade pip setuptools wheel
     quietly "installing the requirements (numpy, rosbags, mcap, matplotlib, dask, foxglove-sdk, pytest ...)" \
         "${pip[@]}" install -r requirements.txt -r requirements-test.txt "${constraints[@]}"
+    # slycot's wheels declare numpy>=2 yet run on numpy 1.26 (requirements.txt says why)
+    quietly "installing slycot (SLICOT, for the linear designs) without its dependency list" \
+        "${pip[@]}" install --no-deps "slycot>=0.7"
     quietly "installing the five packages in editable mode (src/*)" \
         "${pip[@]}" install --no-deps --no-build-isolation \
         -e src/road_profile -e src/halfcar_plant -e src/halfcar_bags -e src/halfcar_controller -e src/halfcar_bringup

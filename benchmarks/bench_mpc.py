@@ -50,11 +50,12 @@ def main(argv=None) -> None:
         k = np.arange(1, len(timed.ns))
         solve, held = us[k % hold == 0], us[k % hold != 0]
         it = np.array(core.solve_iterations)
+        held_text = (f'held steps median {np.median(held):.1f} us, p99 '
+                     f'{np.percentile(held, 99):.1f} us' if held.size else 'no held steps')
         print(f'mpc {road}: {len(us)} updates, hold_steps {hold} '
-              f'(solves at {1000.0 / hold / (spec.dt * 1000.0):.0f} Hz); solve steps '
+              f'(solves at {1.0 / (hold * spec.dt):.0f} Hz); solve steps '
               f'median {np.median(solve):.1f} us, p99 {np.percentile(solve, 99):.1f} us, '
-              f'max {solve.max():.1f} us; held steps median {np.median(held):.1f} us, '
-              f'p99 {np.percentile(held, 99):.1f} us; OSQP iterations median '
+              f'max {solve.max():.1f} us; {held_text}; OSQP iterations median '
               f'{np.median(it):.0f}, p99 {np.percentile(it, 99):.0f}, max {it.max()}')
 
 

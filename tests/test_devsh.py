@@ -54,9 +54,9 @@ def test_first_setup_says_what_it_does_in_a_few_lines(tmp_path):
     assert all(line.startswith('dev.sh: ') for line in before), before
     assert not any('Warning' in line or '!!' in line for line in lines)
     assert r.stdout.strip() == 'FIRST RUN STARTS compare --out bags --force --roads bump'
-    assert (venv / 'setup.log').read_text().count('BuildBackendWarning') == 3 * 40
+    assert (venv / 'setup.log').read_text().count('BuildBackendWarning') == 4 * 40
     calls = (venv / 'pip-calls').read_text().splitlines()
-    assert len(calls) == 3 and calls[-1].count(' -e src/') == 5
+    assert len(calls) == 4 and calls[-1].count(' -e src/') == 5   # slycot: its own step
     # set up already: straight to the run
     again = demo(venv)
     assert again.returncode == 0 and again.stderr == ''

@@ -67,7 +67,9 @@ def _measured_gain(f, amplitude=1e-3, duration=14.0, settle=8.0):
     in phase with it), the last whole periods fitted."""
     road = {'sine_frequency': f, 'sine_amplitude': amplitude, 'speed': 3.0 * f}
     spec = RunSpec.from_sources('hinf', 'sine', duration, [{'road_node': road}])
-    data = run(spec, Sinks(keep_data=True)).data
+    result = run(spec, Sinks(keep_data=True))
+    assert result.metrics['hinf_norm'] <= result.metrics['hinf_gamma']   # reported per run
+    data = result.data
     t = np.asarray(data.t)
     periods = math.floor((duration - settle) * f)
     keep = t >= duration - periods / f - 1e-9

@@ -141,7 +141,7 @@ def assert_equal_to_embedded(graph, spec):
 
 
 ROADS = ('bump', 'sine', 'random')
-CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc', 'hinf', 'mpc')
 
 
 @pytest.mark.parametrize('road', ROADS)

@@ -159,7 +159,7 @@ def assert_messages_equal_embedded(rec, data):
 
 
 @pytest.mark.parametrize('road', ['bump', 'sine', 'random'])
-@pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc'])
+@pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc', 'hinf', 'mpc'])
 def test_lockstep_in_one_process_equals_the_embedded_graph(ros, controller, road):
     ros(run_parameters(controller, road, duration=0.3, record=True))
     plant, rec = run_in_process(None, controller)

@@ -130,8 +130,9 @@ mpc_node:
     force_weight: 1.6e-07
     # soft travel constraint on the prediction [m]: 80 % of the 0.1 m limit
     travel_limit: 0.08
-    # soft tyre-load constraint on the prediction: dynamic load within 90 % of the static
-    tyre_load_ratio: 0.9
+    # soft tyre-load constraint on the prediction: dynamic load within 60 % of the static
+    # (0.9 let the front wheel lift on the bump: 1.03; the front meets it unannounced)
+    tyre_load_ratio: 0.6
     # cost of a constraint's slack, linear and quadratic [per unit of the limit]
     slack_weight: 10000.0
     # horizon N [MPC steps]: 20 x 10 ms = 0.2 s, the rear wheel's preview at 15 m/s

@@ -240,6 +240,11 @@ class HinfController(StateSpaceController):
         self.gamma, self.norm = self.hinf.gamma, self.hinf.norm
         super().__init__(self._design, force_limit=force_limit, name='H-infinity')
 
+    def design_metrics(self) -> dict:
+        """The design's numbers, for a run's metrics: gamma, the achieved norm, its peak."""
+        return {'hinf_gamma': self.gamma, 'hinf_norm': self.norm,
+                'hinf_peak_hz': self.hinf.peak_hz}
+
     def _design(self, dt: float):
         Ad, Bd, Cd, Dd = tustin(self.hinf, dt)
         n = Ad.shape[0]

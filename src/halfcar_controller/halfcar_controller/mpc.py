@@ -65,7 +65,7 @@ class MPCSettings:
     tyre_weight: float = 1600.0
     force_weight: float = 1.6e-7
     travel_limit: float = 0.08
-    tyre_load_ratio: float = 0.9
+    tyre_load_ratio: float = 0.6
     horizon: int = 20
     hold_steps: int = 10
     preview: bool = True

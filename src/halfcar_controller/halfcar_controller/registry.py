@@ -144,7 +144,7 @@ MPC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
               low=1.0e-12, high=1.0e-3),
     ParamSpec('travel_limit', 0.08, 'soft constraint |deflection| <= travel_limit on the '
               'prediction [m] (plant limit 0.1)', low=0.001, high=1.0),
-    ParamSpec('tyre_load_ratio', 0.9, 'soft constraint |dynamic tyre load| <= ratio x '
+    ParamSpec('tyre_load_ratio', 0.6, 'soft constraint |dynamic tyre load| <= ratio x '
               'static load on the prediction [no unit] (1 = the wheel lifts)', low=0.01,
               high=10.0),
     ParamSpec('slack_weight', 1.0e4, 'cost of the slack of a soft constraint, linear and '

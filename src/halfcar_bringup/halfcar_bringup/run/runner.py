@@ -108,5 +108,7 @@ def run(spec: RunSpec, sinks: Sinks = Sinks(),
         write_layout(sinks.bag, vehicle=plant.params)
     if stats.steps == 0:
         raise ValueError('the run recorded no samples')
-    return RunResult(spec, acc.result(), stats, sinks.bag,
+    design = getattr(controller, 'design_metrics', None)   # what a design achieved (H-inf)
+    metrics = {**acc.result(), **(design() if design is not None else {})}
+    return RunResult(spec, metrics, stats, sinks.bag,
                      buffer.data() if buffer is not None else None)
