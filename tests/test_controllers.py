@@ -333,7 +333,7 @@ def test_batched_update_equals_unbatched(name):
 
 def test_registry_lists_the_controllers_with_a_shared_force_limit():
     assert set(registry.CONTROLLERS) == {'passive', 'pid', 'ipid', 'mfaflc', 'skyhook',
-                                         'groundhook', 'hybrid', 'lqr', 'lqg'}
+                                         'groundhook', 'hybrid', 'lqr', 'lqg', 'hinf', 'mpc'}
     for entry in registry.CONTROLLERS.values():
         assert registry.FORCE_LIMIT in entry.parameters
         for spec in entry.parameters:

@@ -56,6 +56,7 @@ NODE_MODULES = {
     'halfcar_controller.mfaflc_node', 'halfcar_controller.skyhook_node',
     'halfcar_controller.groundhook_node', 'halfcar_controller.hybrid_node',
     'halfcar_controller.lqr_node', 'halfcar_controller.lqg_node',
+    'halfcar_controller.hinf_node', 'halfcar_controller.mpc_node',
     'halfcar_bringup.composed', 'halfcar_bringup.record',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
@@ -189,7 +190,7 @@ def test_controller_node_declares_the_registry_table():
     assert _arg_names(call) == ['self', 'CONTROLLER_NODE_PARAMETERS']
     assert _calls(tree, 'get') and _calls(tree, 'create'), 'registry.get(name).create(values)'
     for name in ('passive', 'pid', 'ipid', 'mfaflc', 'skyhook', 'groundhook', 'hybrid', 'lqr',
-                 'lqg'):
+                 'lqg', 'hinf', 'mpc'):
         mod = parse(module_file(f'halfcar_controller.{name}_node'))
         consts = {n.targets[0].id: n.value.value for n in mod.body
                   if isinstance(n, ast.Assign) and isinstance(n.value, ast.Constant)}
@@ -349,7 +350,7 @@ EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
     'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node',
                            'skyhook_node', 'groundhook_node', 'hybrid_node', 'lqr_node',
-                           'lqg_node'},
+                           'lqg_node', 'hinf_node', 'mpc_node'},
     'halfcar_bags': set(),
     'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
 }

@@ -142,7 +142,7 @@ def assert_equal_to_embedded(graph, spec):
 
 ROADS = ('bump', 'sine', 'random')
 CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc', 'skyhook', 'groundhook', 'hybrid', 'lqr',
-               'lqg')
+               'lqg', 'hinf', 'mpc')
 
 
 @pytest.mark.parametrize('road', ROADS)

@@ -30,6 +30,8 @@ setup(
             'hybrid_node = halfcar_controller.hybrid_node:main',
             'lqr_node = halfcar_controller.lqr_node:main',
             'lqg_node = halfcar_controller.lqg_node:main',
+            'hinf_node = halfcar_controller.hinf_node:main',
+            'mpc_node = halfcar_controller.mpc_node:main',
         ],
     },
 )

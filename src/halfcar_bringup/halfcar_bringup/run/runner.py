@@ -122,7 +122,9 @@ class _Vehicle:
     def result(self) -> RunResult:
         if self.sinks.bag is not None:
             write_layout(self.sinks.bag, vehicle=self.plant.params)
-        return RunResult(self.spec, self.acc.result(), self.lane.stats, self.sinks.bag,
+        design = getattr(self.lane.controller, 'design_metrics', None)   # what a design
+        metrics = {**self.acc.result(), **(design() if design is not None else {})}  # (H-inf)
+        return RunResult(self.spec, metrics, self.lane.stats, self.sinks.bag,
                          self.buffer.data() if self.buffer is not None else None)
 
 
