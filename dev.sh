@@ -53,9 +53,9 @@ setup() {
     quietly "upgrading pip, setuptools and wheel" "${pip[@]}" install --upgrade pip setuptools wheel
     quietly "installing the requirements (numpy, rosbags, mcap, matplotlib, dask, foxglove-sdk, pytest ...)" \
         "${pip[@]}" install -r requirements.txt -r requirements-test.txt "${constraints[@]}"
-    quietly "installing the five packages in editable mode (src/*)" \
+    quietly "installing the six packages in editable mode (src/*)" \
         "${pip[@]}" install --no-deps --no-build-isolation \
-        -e src/road_profile -e src/halfcar_plant -e src/halfcar_bags -e src/halfcar_controller -e src/halfcar_bringup
+        -e src/road_profile -e src/halfcar_plant -e src/halfcar_bags -e src/halfcar_controller -e src/halfcar_bringup -e src/halfcar_gym
     echo "$want" > "$stamp"
     say "ready in $((SECONDS - start)) s: $venv (log: $log)"
 }

@@ -19,7 +19,7 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
 PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags',
-            'halfcar_bringup')
+            'halfcar_bringup', 'halfcar_gym')
 HEAVY = {'matplotlib', 'distributed', 'rosbags', 'foxglove', 'tqdm', 'zstandard', 'lz4', 'zlib_ng',
          'argcomplete', 'yaml', 'importlib'}
 """Modules that may be imported inside a function: loaded only by the commands that need them

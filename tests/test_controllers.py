@@ -331,8 +331,8 @@ def test_batched_update_equals_unbatched(name):
 
 # --------------------------------------------------------------------- registry and config
 
-def test_registry_lists_the_four_controllers_with_a_shared_force_limit():
-    assert set(registry.CONTROLLERS) == {'passive', 'pid', 'ipid', 'mfaflc'}
+def test_registry_lists_the_five_controllers_with_a_shared_force_limit():
+    assert set(registry.CONTROLLERS) == {'passive', 'pid', 'ipid', 'mfaflc', 'policy'}
     for entry in registry.CONTROLLERS.values():
         assert registry.FORCE_LIMIT in entry.parameters
         for spec in entry.parameters:

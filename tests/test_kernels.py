@@ -24,7 +24,7 @@ from halfcar_bringup.run.spec import RunSpec
 from halfcar_plant import jit
 
 ROADS = ('bump', 'sine', 'random')
-CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc', 'policy')
 
 
 def simulate(spec):

@@ -43,7 +43,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
 PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags',
-            'halfcar_bringup')
+            'halfcar_bringup', 'halfcar_gym')
 SCRIPT = SRC / 'halfcar_bringup' / 'scripts' / 'run_graph.sh'
 LAUNCH = SRC / 'halfcar_bringup' / 'launch'
 
@@ -53,7 +53,8 @@ NODE_MODULES = {
     'road_profile.road_node',
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
-    'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed', 'halfcar_bringup.record',
+    'halfcar_controller.mfaflc_node', 'halfcar_controller.policy_node',
+    'halfcar_bringup.composed', 'halfcar_bringup.record',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
 
@@ -343,9 +344,10 @@ def _console_scripts(setup_py: Path) -> list[str]:
 
 EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
-    'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node'},
+    'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node', 'policy_node'},
     'halfcar_bags': set(),
     'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
+    'halfcar_gym': set(),
 }
 
 

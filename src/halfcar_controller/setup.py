@@ -10,12 +10,14 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
+    package_data={package_name: ['policies/*.npz']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
     description=(
-        'Suspension controllers (passive, PID, iPID, MFAFLC) and their interchangeable nodes.'
+        'Suspension controllers (passive, PID, iPID, MFAFLC, a policy file) and their '
+        'interchangeable nodes.'
     ),
     license='Apache-2.0',
     entry_points={
@@ -24,6 +26,7 @@ setup(
             'pid_node = halfcar_controller.pid_node:main',
             'ipid_node = halfcar_controller.ipid_node:main',
             'mfaflc_node = halfcar_controller.mfaflc_node:main',
+            'policy_node = halfcar_controller.policy_node:main',
         ],
     },
 )

@@ -96,3 +96,10 @@ mfaflc_node:
     travel_start: 0.07
     # travel protection gain [1/s]: the excess deflection is taken back in about 1/rate = 50 ms
     travel_rate: 20.0
+
+policy_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # policy .npz (linear or small tanh MLP on the normalised measurement, docs/gym.md); empty = the committed linear_v0
+    policy_file: ''

@@ -131,7 +131,7 @@ def generate_launch_description():
     """Declare the arguments; the nodes are built once they are known."""
     return LaunchDescription([
         DeclareLaunchArgument('controller', default_value='pid',
-                              choices=['passive', 'pid', 'ipid', 'mfaflc'],
+                              choices=['passive', 'pid', 'ipid', 'mfaflc', 'policy'],
                               description='controller node to run'),
         DeclareLaunchArgument('road', default_value='sine', choices=['bump', 'sine', 'random'],
                               description='road preset (SPEC section 4)'),

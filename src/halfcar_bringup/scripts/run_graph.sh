@@ -24,7 +24,7 @@ TOPICS=(road/profile body/accel body/corners suspension/deflection tyre/load sta
 NODE_PYTHON_PROBE='import importlib.util, sys, rclpy; sys.exit(importlib.util.find_spec("numba") is None)'
 
 usage() {
-    echo "usage: run_graph.sh --controller {passive,pid,ipid,mfaflc} --road {bump,sine,random}" \
+    echo "usage: run_graph.sh --controller {passive,pid,ipid,mfaflc,policy} --road {bump,sine,random}" \
          "[--duration S] [--params YAML] [--out DIR]"
 }
 
@@ -56,7 +56,7 @@ while [ $# -gt 0 ]; do
 done
 [ -n "$controller" ] || { usage >&2; die "--controller is required"; }
 [ -n "$road" ] || { usage >&2; die "--road is required"; }
-case "$controller" in passive|pid|ipid|mfaflc) ;; *) die "unknown controller: $controller" ;; esac
+case "$controller" in passive|pid|ipid|mfaflc|policy) ;; *) die "unknown controller: $controller" ;; esac
 case "$road" in bump|sine|random) ;; *) die "unknown road: $road" ;; esac
 [ -z "$params" ] || [ -r "$params" ] || die "--params $params: cannot read the file"
 command -v ros2 >/dev/null 2>&1 || die "ros2 not found: source /opt/ros/jazzy/setup.bash and install/setup.bash"

@@ -16,6 +16,7 @@ from halfcar_controller.base import PassiveController
 from halfcar_controller.ipid import IPIDController
 from halfcar_controller.mfaflc import MFAFLCController
 from halfcar_controller.pid import PIDController, TravelReference
+from halfcar_controller.policy import PolicyController
 
 FORCE_LIMIT = ParamSpec('force_limit', 2500.0,
                         'saturation of the commanded force |u| [N], eq. (10)', low=0.0, high=1.0e6)
@@ -107,6 +108,16 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
     *_TRAVEL,
 )
 
+POLICY_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
+    FORCE_LIMIT,
+    ParamSpec('policy_file', '', 'policy .npz (a linear or small tanh MLP policy on the '
+              'normalised measurement, docs/gym.md); empty = the policy trained in the '
+              'repository (halfcar_controller/policies/linear_v0.npz)', kind='string'),
+)
+
+PAPER_CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+"""The paper's four controllers (what compare runs by default); `CONTROLLERS` has more."""
+
 
 @dataclass(frozen=True)
 class ControllerEntry:
@@ -157,11 +168,16 @@ def _mfaflc(values):
         v['fuzzy_input_hz'])
 
 
+def _policy(values):
+    return PolicyController(values['policy_file'], values['force_limit'])
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     'passive': ControllerEntry('passive', PASSIVE_PARAMETERS, _passive),
     'pid': ControllerEntry('pid', PID_PARAMETERS, _pid),
     'ipid': ControllerEntry('ipid', IPID_PARAMETERS, _ipid),
     'mfaflc': ControllerEntry('mfaflc', MFAFLC_PARAMETERS, _mfaflc),
+    'policy': ControllerEntry('policy', POLICY_PARAMETERS, _policy),
 }
 
 

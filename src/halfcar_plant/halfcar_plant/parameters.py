@@ -21,6 +21,8 @@ DOUBLE = 'double'
 DOUBLE_PAIR = 'double_pair'
 INTEGER = 'integer'
 STRING = 'string'
+MAX_TEXT = 4096
+"""Longest free-text value (a string parameter without choices: a file path)."""
 BOOL = 'bool'
 
 
@@ -89,6 +91,8 @@ class ParamSpec:
     def allowed(self) -> str:
         """Human-readable allowed range, used in every error message."""
         if self.kind == STRING:
+            if not self.choices:
+                return f'a text of 0 to {MAX_TEXT} characters (no NUL)'
             return 'one of ' + ', '.join(self.choices)
         if self.kind == BOOL:
             return 'true or false'
@@ -123,7 +127,8 @@ class ParamSpec:
     def validate(self, value: Any, node: str = '') -> Any:
         """Return `value` normalised to the spec's kind, or raise `ParameterError`."""
         if self.kind == STRING:
-            if not isinstance(value, str) or value not in self.choices:
+            if not isinstance(value, str) or (value not in self.choices if self.choices else (
+                    len(value) > MAX_TEXT or '\0' in value)):
                 raise self._fail(node, value)
             return value
         if self.kind == BOOL:

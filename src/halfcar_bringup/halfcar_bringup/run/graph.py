@@ -23,6 +23,7 @@ import numpy as np
 from halfcar_controller.ipid import ipid_step
 from halfcar_controller.mfaflc import mfaflc_step
 from halfcar_controller.pid import pid_step
+from halfcar_controller.policy import policy_step
 from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
 from halfcar_plant.model import (NOUTPUTS, NSTATES, OUTPUT_NAMES, STATE_NAMES, Outputs,
@@ -68,6 +69,8 @@ def controller_step(kind, p, s, m, dt, u):
         ipid_step(p, s, m, dt, u)
     elif kind == 3:
         mfaflc_step(p, s, m, dt, u)
+    elif kind == 4:   # a policy file (halfcar_controller.policy)
+        policy_step(p, s, m, dt, u)
     else:
         u[0] = 0.0
         u[1] = 0.0
