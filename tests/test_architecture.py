@@ -21,9 +21,10 @@ SRC = Path(__file__).resolve().parents[1] / 'src'
 PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags',
             'halfcar_bringup', 'halfcar_gym')
 HEAVY = {'matplotlib', 'distributed', 'rosbags', 'foxglove', 'tqdm', 'zstandard', 'lz4', 'zlib_ng',
-         'argcomplete', 'yaml', 'importlib'}
+         'argcomplete', 'yaml', 'importlib', 'optuna'}
 """Modules that may be imported inside a function: loaded only by the commands that need them
-(importlib: ``importlib.metadata`` costs 40 ms of every command; only ``--version`` reads it)."""
+(importlib: ``importlib.metadata`` costs 40 ms of every command; only ``--version`` reads it;
+optuna: 0.4 s, only ``halfcar tune``)."""
 MAX_MODULE_LINES = 450
 MAX_PACKAGE_SHARE = 0.45
 

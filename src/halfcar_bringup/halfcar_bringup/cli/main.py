@@ -19,7 +19,7 @@ from halfcar_bags.target import BagWriteError
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError
 
-from halfcar_bringup.cli import end_of_loading
+from halfcar_bringup.cli import end_of_loading, tune_cmd
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
                                           cmd_regress, cmd_replay, cmd_run, cmd_sweep)
 from halfcar_bringup.cli.streams import outlive_readers
@@ -190,6 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--quiet', action='store_true', help='no progress lines')
     add_params(q)
     q.set_defaults(func=cmd_sweep)
+
+    tune_cmd.add_parser(sub, controllers, add_params)
 
     q = sub.add_parser('metrics', help='the metrics of any bag with the SPEC topics')
     q.add_argument('bag')
