@@ -33,10 +33,8 @@ from halfcar_bringup.run.presets import PRESETS, VEHICLE_GRID
 from halfcar_bringup.run.spec import RunSpec
 
 OBS_SLICE = slice(2, 12)
-"""The measurement (SPEC section 2, `Measurement`) inside the flat outputs."""
-
-DEFLECTION = slice(8, 10)
-TYRE_LOAD = slice(14, 16)
+"""The measurement (SPEC section 2, `Measurement`) inside the flat outputs (the deflections
+at 8:10, the dynamic tyre loads at 14:16: `model.OUTPUT_NAMES`)."""
 
 
 @kernel
@@ -82,19 +80,44 @@ def first_outputs(x, u_applied, c, road, out, w):
     outputs_into(x, w, c, out)
 
 
+@kernel
+def limit_ratios(out, static, deflection_limit):
+    """(worst |deflection| / limit, worst |dynamic tyre load| / static load) of `out`."""
+    d = max(abs(out[8]), abs(out[9])) / deflection_limit
+    f = max(abs(out[14]) / static[0], abs(out[15]) / static[1])
+    return d, f
+
+
 @kernel(nogil=True)
-def cars_step(x, u_applied, g, c, road, k, dt, timeout, lim, action, out, force, sos, zi,
-              scratch, wk, w, xn, stages):
-    """`env_step` of every car i with ``k[i] >= 0`` (the others are left alone), and the
-    Wk-weighted heave acceleration of its new outputs into ``wk[i]``."""
+def cars_step(x, u_applied, g, c, road, k, n, dt, timeout, lim, action, out, force, sos, zi,
+              scratch, static, dlim, penalty, skip, obs, reward, terminated, truncated,
+              ratios, w, xn, stages):
+    """`env_step` of every car i but those with ``skip[i]`` (left alone, reward 0): its
+    step count ``k[i]`` advanced, its observation, reward, termination, truncation and
+    limit ratios written (the rules of `env.HalfCarEnv.step`, in one compiled pass)."""
     for i in range(x.shape[0]):
-        if k[i] < 0:
+        terminated[i] = False
+        truncated[i] = False
+        reward[i] = 0.0
+        if skip[i]:
             continue
         u1, u2 = env_step(x[i], u_applied[i], g[i], c[i], road[i], k[i], dt, timeout[i],
                           lim[i], action[i], out[i], w, xn, stages)
+        k[i] += 1
         force[i, 0] = u1
         force[i, 1] = u2
-        wk[i] = wk_sample(sos, zi[i], out[i, 0], scratch)
+        a_w = wk_sample(sos, zi[i], out[i, 0], scratch)
+        d, f = limit_ratios(out[i], static[i], dlim[i])
+        ratios[i, 0] = d
+        ratios[i, 1] = f
+        reward[i] = -a_w * a_w
+        if d > 1.0 or f > 1.0:
+            terminated[i] = True
+            reward[i] -= penalty * (n[i] - k[i])
+        elif k[i] >= n[i]:
+            truncated[i] = True
+        for j in range(obs.shape[1]):
+            obs[i, j] = out[i, 2 + j]
 
 
 @dataclass(frozen=True)
@@ -176,6 +199,4 @@ class CarState:
 
     def limits(self) -> tuple[float, float]:
         """(deflection ratio, tyre load ratio) of the current outputs: worst corner."""
-        d = float(np.max(np.abs(self.out[DEFLECTION]))) / self.deflection_limit
-        f = float(np.max(np.abs(self.out[TYRE_LOAD]) / self.static))
-        return d, f
+        return limit_ratios(self.out, self.static, self.deflection_limit)

@@ -100,9 +100,11 @@ class HalfCarEnv(gym.Env):
     def _obs(self) -> np.ndarray:
         return self.car.out[OBS_SLICE].copy()
 
-    def _info(self, u1: float, u2: float, a_w: float) -> dict[str, Any]:
+    def _info(self, u1: float, u2: float, a_w: float, d: float | None = None,
+              f: float | None = None) -> dict[str, Any]:
         car = self.car
-        d, f = car.limits()
+        if d is None:
+            d, f = car.limits()
         return {'case': car.case.name, 't': car.k * car.dt, 'force': np.array([u1, u2]),
                 'heave_acc': float(car.out[0]), 'pitch_acc': float(car.out[1]),
                 'wk_heave_acc': float(a_w), 'deflection_ratio': d, 'tyre_load_ratio': f}
@@ -122,4 +124,4 @@ class HalfCarEnv(gym.Env):
         if terminated:
             car.n = car.k   # no step after a broken limit
         return self._obs(), float(reward), bool(terminated), bool(truncated), \
-            self._info(u1, u2, a_w)
+            self._info(u1, u2, a_w, d, f)

@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 
 from halfcar_plant.model import NOUTPUTS, NSTATES
 
-from halfcar_gym.core import DEFLECTION, OBS_SLICE, TYRE_LOAD, CarState, cars_step
+from halfcar_gym.core import OBS_SLICE, CarState, cars_step
 from halfcar_gym.env import LIMIT_PENALTY, HalfCarEnv
 
 MAX_CARS = 100_000
@@ -61,11 +61,15 @@ class HalfCarVectorEnv(VectorEnv):
         self._zi = np.empty((n,) + car.zi.shape)
         self._out = np.empty((n, NOUTPUTS))
         self._force = np.zeros((n, 2))
-        self._wk = np.zeros(n)
         self._timeout = np.empty(n)
         self._lim = np.empty(n)
         self._static = np.empty((n, 2))
         self._dlim = np.empty(n)
+        self._ratios = np.zeros((n, 2))
+        self._obs = np.empty((n, OBS_SLICE.stop - OBS_SLICE.start))
+        self._reward = np.zeros(n)
+        self._term = np.zeros(n, dtype=np.bool_)
+        self._trunc = np.zeros(n, dtype=np.bool_)
         self._sos = car.sos
         self._scratch = np.empty(2)
         self._w = np.empty(4)
@@ -102,27 +106,22 @@ class HalfCarVectorEnv(VectorEnv):
         for i, car in enumerate(cars):
             self._load(i, car)
         self._autoreset[:] = False
-        return self._out[:, OBS_SLICE].copy(), {}
+        self._obs[:] = self._out[:, OBS_SLICE]
+        return self._obs.copy(), {}
 
     def step(self, actions):
         """One control step of every car (a car whose episode ended is reset instead)."""
         actions = np.ascontiguousarray(actions, dtype=float).reshape(self.num_envs, 2)
-        k = self._k.copy()
         again = np.flatnonzero(self._autoreset)
-        k[again] = -1
-        cars_step(self._x, self._u, self._g, self._c, self._road, k, self._cars[0].dt,
-                  self._timeout, self._lim, actions, self._out, self._force, self._sos,
-                  self._zi, self._scratch, self._wk, self._w, self._xn, self._stages)
-        stepped = k >= 0
-        self._k[stepped] += 1
-        rewards = np.where(stepped, -self._wk * self._wk, 0.0)
-        d = np.max(np.abs(self._out[:, DEFLECTION]), axis=1) / self._dlim
-        f = np.max(np.abs(self._out[:, TYRE_LOAD]) / self._static, axis=1)
-        terminated = stepped & ((d > 1.0) | (f > 1.0))
-        rewards = rewards - np.where(terminated, self.limit_penalty * (self._n - self._k), 0.0)
-        truncated = stepped & ~terminated & (self._k >= self._n)
+        cars_step(self._x, self._u, self._g, self._c, self._road, self._k, self._n,
+                  self._cars[0].dt, self._timeout, self._lim, actions, self._out, self._force,
+                  self._sos, self._zi, self._scratch, self._static, self._dlim,
+                  self.limit_penalty, self._autoreset, self._obs, self._reward, self._term,
+                  self._trunc, self._ratios, self._w, self._xn, self._stages)
         for i in again.tolist():
             self._load(i, self._new_car(i))
-        self._autoreset = terminated | truncated
-        return (self._out[:, OBS_SLICE].copy(), rewards, terminated, truncated,
-                {'deflection_ratio': d, 'tyre_load_ratio': f, 'force': self._force.copy()})
+            self._obs[i] = self._out[i, OBS_SLICE]
+        np.logical_or(self._term, self._trunc, out=self._autoreset)
+        return (self._obs.copy(), self._reward.copy(), self._term.copy(), self._trunc.copy(),
+                {'deflection_ratio': self._ratios[:, 0].copy(),
+                 'tyre_load_ratio': self._ratios[:, 1].copy(), 'force': self._force.copy()})
