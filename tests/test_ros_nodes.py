@@ -159,7 +159,7 @@ def assert_messages_equal_embedded(rec, data):
 
 
 @pytest.mark.parametrize('road', ['bump', 'sine', 'random'])
-@pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc'])
+@pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc', 'policy'])
 def test_lockstep_in_one_process_equals_the_embedded_graph(ros, controller, road):
     ros(run_parameters(controller, road, duration=0.3, record=True))
     plant, rec = run_in_process(None, controller)
@@ -355,7 +355,7 @@ def only_bag(out: Path) -> Path:
     return bags[0]
 
 
-@pytest.mark.parametrize('controller,road,busy', [('pid', 'bump', 2)])
+@pytest.mark.parametrize('controller,road,busy', [('pid', 'bump', 2), ('policy', 'random', 0)])
 def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, controller,
                                                          road, busy):
     loops = busy_loops(busy)

@@ -6,7 +6,7 @@ candidate is written as a policy file and run, as ``halfcar run --controller pol
 would run it, on every training case (the preset roads on the given cars); its fitness is
 
     f = mean over cases of  WkRMS(policy) / WkRMS(passive)           if every limit holds
-    f = 1 + max over cases and limits of (ratio - 1) + 1             otherwise
+    f = 2 + (max over cases and limits of ratio) - 1                  otherwise
 
 (lexicographic: any infeasible candidate ranks behind every feasible one, and among
 infeasible ones the smaller violation ranks first; the comfort never trades against a
@@ -15,12 +15,14 @@ through the executor of ``halfcar sweep`` (threads of this process).
 
     python -m halfcar_gym.train --out src/halfcar_controller/policies/linear_v0.npz
 
-is the command that made the committed policy (docs/gym.md has its numbers).
+then ``--grid --init`` that file (the six cars) is how the committed policy was made
+(docs/gym.md has the commands and the numbers).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -34,7 +36,7 @@ from halfcar_bringup.run.presets import PRESETS, VEHICLE_GRID
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec
 from halfcar_controller.base import MEASUREMENT_SIZE
-from halfcar_controller.policy import save_policy
+from halfcar_controller.policy import load_policy, save_policy
 
 SCALE = np.array([0.05, 0.05, 0.5, 0.5, 5.0, 5.0, 0.05, 0.05, 0.5, 0.5])
 """Normalisation of the measurement: 5 cm, 0.5 m/s, 5 m/s^2 (the order of the bump's
@@ -76,15 +78,34 @@ def evaluate(policy_file: str, cases, executor) -> list[dict]:
     return [got[i] for i in range(len(specs))]
 
 
+def initial(path: str | None) -> np.ndarray:
+    """The flat parameters of linear policy file `path` (None: zeros, the passive car)."""
+    if path is None:
+        return np.zeros(NPARAM)
+    arrays = load_policy(path)
+    if 'W' not in arrays or not np.array_equal(arrays['scale'], SCALE) or np.any(
+            arrays['mean'] != 0.0):
+        raise ValueError(f'--init {path}: expected a linear policy of this trainer '
+                         '(mean 0, its SCALE)')
+    return np.concatenate([arrays['W'].ravel(), arrays['b']])
+
+
 def train(out: Path, generations: int, popsize: int, sigma: float, seed: int,
-          vehicles: Sequence[dict], workers: int = 2, log=print) -> tuple[np.ndarray, float]:
-    """Run CMA-ES; write the best feasible policy seen to `out`; ``(theta, fitness)``."""
+          vehicles: Sequence[dict], workers: int = 2, init: str | None = None,
+          log=print) -> tuple[np.ndarray, float]:
+    """Run CMA-ES from `init` (a policy file, or zeros); write the best feasible policy
+    seen to `out` (`init` itself if none is better); ``(theta, fitness)``."""
     cases = training_cases(vehicles)
-    best, best_f = np.zeros(NPARAM), 1.0   # the passive car: ratio 1 on every case
+    x0 = initial(init)
+    best, best_f = x0, math.inf
     with open_executor(workers) as executor, tempfile.TemporaryDirectory() as tmp:
         passive = [run(RunSpec.from_sources('passive', road, None, [{'plant_node': dict(v)}]),
                        Sinks()).metrics for road, v in cases]
-        es = cma.CMAEvolutionStrategy(np.zeros(NPARAM), sigma,
+        with tempfile.NamedTemporaryFile(suffix='.npz', dir=tmp, delete=False) as f:
+            save_policy(f.name, np.zeros(MEASUREMENT_SIZE), SCALE, *unpack(x0))
+            best_f = fitness(evaluate(f.name, cases, executor), passive)
+        log(f'start: fitness {best_f:.4f}')
+        es = cma.CMAEvolutionStrategy(x0, sigma,
                                       {'popsize': popsize, 'seed': seed, 'verbose': -9})
         for g in range(generations):
             thetas = es.ask()
@@ -110,7 +131,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--out', required=True, help='policy file to write (.npz)')
     p.add_argument('--generations', type=int, default=30)
     p.add_argument('--popsize', type=int, default=12)
-    p.add_argument('--sigma', type=float, default=300.0, help='initial step [N per unit]')
+    p.add_argument('--sigma', type=float, default=100.0, help='initial step [N per unit]')
+    p.add_argument('--init', help='start from this linear policy file (default: zeros)')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--grid', action='store_true', help='train on the six-car mass grid '
                    '(default: the nominal car)')
@@ -119,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.generations < 1 or a.popsize < 2 or not a.sigma > 0:
         p.error('expected --generations >= 1, --popsize >= 2, --sigma > 0')
     _, f = train(Path(a.out), a.generations, a.popsize, a.sigma, a.seed,
-                 VEHICLE_GRID if a.grid else ({},), a.workers)
+                 VEHICLE_GRID if a.grid else ({},), a.workers, a.init)
     print(f'{a.out}: fitness {f:.4f} (mean Wk RMS heave acceleration / passive)')
     return 0
 
