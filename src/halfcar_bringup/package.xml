@@ -26,7 +26,7 @@
   <exec_depend>ros2run</exec_depend>
   <exec_depend>ros2launch</exec_depend>
   <!-- pip (no rosdep key; pip install -r requirements.txt): rosbags mcap backports zstandard distributed
-       zlib_ng foxglove tqdm argcomplete -->
+       zlib_ng foxglove tqdm argcomplete optuna -->
 
   <test_depend>python3-pytest</test_depend>
 
