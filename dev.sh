@@ -56,9 +56,9 @@ setup() {
     # slycot's wheels declare numpy>=2 yet run on numpy 1.26 (requirements.txt says why)
     quietly "installing slycot (SLICOT, for the linear designs) without its dependency list" \
         "${pip[@]}" install --no-deps "slycot>=0.7"
-    quietly "installing the five packages in editable mode (src/*)" \
+    quietly "installing the six packages in editable mode (src/*)" \
         "${pip[@]}" install --no-deps --no-build-isolation \
-        -e src/road_profile -e src/halfcar_plant -e src/halfcar_bags -e src/halfcar_controller -e src/halfcar_bringup
+        -e src/road_profile -e src/halfcar_plant -e src/halfcar_bags -e src/halfcar_controller -e src/halfcar_bringup -e src/halfcar_gym
     echo "$want" > "$stamp"
     say "ready in $((SECONDS - start)) s: $venv (log: $log)"
 }

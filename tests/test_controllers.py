@@ -333,7 +333,8 @@ def test_batched_update_equals_unbatched(name):
 
 def test_registry_lists_the_controllers_with_a_shared_force_limit():
     assert set(registry.CONTROLLERS) == {'passive', 'pid', 'ipid', 'mfaflc', 'skyhook',
-                                         'groundhook', 'hybrid', 'lqr', 'lqg', 'hinf', 'mpc'}
+                                         'groundhook', 'hybrid', 'lqr', 'lqg', 'hinf', 'mpc',
+                                         'policy'}
     for entry in registry.CONTROLLERS.values():
         assert registry.FORCE_LIMIT in entry.parameters
         for spec in entry.parameters:

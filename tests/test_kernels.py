@@ -25,7 +25,7 @@ from halfcar_plant import jit
 
 ROADS = ('bump', 'sine', 'random')
 CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc', 'skyhook', 'groundhook', 'hybrid', 'lqr',
-               'lqg')
+               'lqg', 'policy')
 
 
 def simulate(spec):

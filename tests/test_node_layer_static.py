@@ -43,7 +43,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'src'
 PACKAGES = ('road_profile', 'halfcar_plant', 'halfcar_controller', 'halfcar_bags',
-            'halfcar_bringup')
+            'halfcar_bringup', 'halfcar_gym')
 SCRIPT = SRC / 'halfcar_bringup' / 'scripts' / 'run_graph.sh'
 LAUNCH = SRC / 'halfcar_bringup' / 'launch'
 
@@ -57,6 +57,7 @@ NODE_MODULES = {
     'halfcar_controller.groundhook_node', 'halfcar_controller.hybrid_node',
     'halfcar_controller.lqr_node', 'halfcar_controller.lqg_node',
     'halfcar_controller.hinf_node', 'halfcar_controller.mpc_node',
+    'halfcar_controller.policy_node',
     'halfcar_bringup.composed', 'halfcar_bringup.record',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
@@ -350,9 +351,10 @@ EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
     'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node',
                            'skyhook_node', 'groundhook_node', 'hybrid_node', 'lqr_node',
-                           'lqg_node', 'hinf_node', 'mpc_node'},
+                           'lqg_node', 'hinf_node', 'mpc_node', 'policy_node'},
     'halfcar_bags': set(),
     'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
+    'halfcar_gym': set(),
 }
 
 

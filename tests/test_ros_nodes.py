@@ -160,7 +160,8 @@ def assert_messages_equal_embedded(rec, data):
 
 @pytest.mark.parametrize('road', ['bump', 'sine', 'random'])
 @pytest.mark.parametrize('controller', ['passive', 'pid', 'ipid', 'mfaflc', 'skyhook',
-                                        'groundhook', 'hybrid', 'lqr', 'lqg', 'hinf', 'mpc'])
+                                        'groundhook', 'hybrid', 'lqr', 'lqg', 'hinf', 'mpc',
+                                        'policy'])
 def test_lockstep_in_one_process_equals_the_embedded_graph(ros, controller, road):
     ros(run_parameters(controller, road, duration=0.3, record=True))
     plant, rec = run_in_process(None, controller)
@@ -357,7 +358,8 @@ def only_bag(out: Path) -> Path:
 
 
 @pytest.mark.parametrize('controller,road,busy', [('pid', 'bump', 2), ('lqg', 'random', 0),
-                                                  ('hybrid', 'sine', 0)])
+                                                  ('hybrid', 'sine', 0),
+                                                  ('policy', 'random', 0)])
 def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, controller,
                                                          road, busy):
     loops = busy_loops(busy)

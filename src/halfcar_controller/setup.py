@@ -10,13 +10,14 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
+    package_data={package_name: ['policies/*.npz']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='halfcar maintainers',
     maintainer_email='halfcar@example.org',
     description=(
         'Suspension controllers (passive, PID, iPID, MFAFLC, skyhook, groundhook, hybrid, LQR, '
-        'LQG) and their interchangeable nodes.'
+        'LQG, H-infinity, preview MPC, a policy file) and their interchangeable nodes.'
     ),
     license='Apache-2.0',
     entry_points={
@@ -32,6 +33,7 @@ setup(
             'lqg_node = halfcar_controller.lqg_node:main',
             'hinf_node = halfcar_controller.hinf_node:main',
             'mpc_node = halfcar_controller.mpc_node:main',
+            'policy_node = halfcar_controller.policy_node:main',
         ],
     },
 )

@@ -236,3 +236,10 @@ mpc_node:
     deflection_sigma: 0.0001
     # estimator: noise std of the deflection rates [m/s]
     deflection_rate_sigma: 0.001
+
+policy_node:
+  ros__parameters:
+    # actuator limit u_max of eq. (10) and Table 1 [N]; every controller saturates here itself
+    force_limit: 2500.0
+    # policy .npz (linear or small tanh MLP on the normalised measurement, docs/gym.md); empty = the committed linear_v0
+    policy_file: ''

@@ -132,7 +132,8 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('controller', default_value='pid',
                               choices=['passive', 'pid', 'ipid', 'mfaflc', 'skyhook',
-                                       'groundhook', 'hybrid', 'lqr', 'lqg'],
+                                       'groundhook', 'hybrid', 'lqr', 'lqg', 'hinf', 'mpc',
+                                       'policy'],
                               description='controller node to run'),
         DeclareLaunchArgument('road', default_value='sine', choices=['bump', 'sine', 'random'],
                               description='road preset (SPEC section 4)'),

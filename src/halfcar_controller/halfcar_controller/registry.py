@@ -22,6 +22,7 @@ from halfcar_controller.lqr import LQGController, LQRController, lqr_gain
 from halfcar_controller.mfaflc import MFAFLCController
 from halfcar_controller.mpc import MPCSettings, PreviewMPC, sensor_sigma
 from halfcar_controller.pid import PIDController, TravelReference
+from halfcar_controller.policy import PolicyController
 from halfcar_controller.skyhook import SkyhookController
 
 FORCE_LIMIT = ParamSpec('force_limit', 2500.0,
@@ -113,6 +114,16 @@ MFAFLC_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
               low=1.0e-3, high=60.0),
     *_TRAVEL,
 )
+
+POLICY_PARAMETERS: tuple[ParamSpec, ...] = _tunable(
+    FORCE_LIMIT,
+    ParamSpec('policy_file', '', 'policy .npz (a linear or small tanh MLP policy on the '
+              'normalised measurement, docs/gym.md); empty = the policy trained in the '
+              'repository (halfcar_controller/policies/linear_v0.npz)', kind='string'),
+)
+
+PAPER_CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
+"""The paper's four controllers (what compare runs by default); `CONTROLLERS` has more."""
 
 
 # --- skyhook, groundhook, hybrid (docs/controllers.md, "Skyhook, groundhook and hybrid")
@@ -332,6 +343,10 @@ def _mpc(v):
                                              v['deflection_rate_sigma']))
 
 
+def _policy(values):
+    return PolicyController(values['policy_file'], values['force_limit'])
+
+
 CONTROLLERS: dict[str, ControllerEntry] = {
     'passive': ControllerEntry('passive', PASSIVE_PARAMETERS, _passive),
     'pid': ControllerEntry('pid', PID_PARAMETERS, _pid),
@@ -344,6 +359,7 @@ CONTROLLERS: dict[str, ControllerEntry] = {
     'lqg': ControllerEntry('lqg', LQG_PARAMETERS, _lqg),
     'hinf': ControllerEntry('hinf', HINF_PARAMETERS, _hinf),
     'mpc': ControllerEntry('mpc', MPC_PARAMETERS, _mpc),
+    'policy': ControllerEntry('policy', POLICY_PARAMETERS, _policy),
 }
 
 

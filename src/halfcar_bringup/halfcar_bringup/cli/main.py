@@ -19,7 +19,7 @@ from halfcar_bags.target import BagWriteError
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError
 
-from halfcar_bringup.cli import end_of_loading
+from halfcar_bringup.cli import end_of_loading, tune_cmd
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
                                           cmd_regress, cmd_replay, cmd_run, cmd_sweep)
 from halfcar_bringup.cli.streams import outlive_readers
@@ -138,7 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     q = sub.add_parser('compare', help='every controller on every road: bags, tables, figures')
     q.add_argument('--roads', nargs='+', default=roads, metavar='ROAD')
-    q.add_argument('--controllers', nargs='+', default=controllers, metavar='CONTROLLER')
+    q.add_argument('--controllers', nargs='+', default=list(registry.PAPER_CONTROLLERS),
+                   metavar='CONTROLLER', choices=controllers)
     q.add_argument('--out', default=DEFAULT_OUT)
     q.add_argument('--jobs', type=int, help='parallel runs, 1 to the number of cores '
                    '(default 2, or 1 on one core)')
@@ -235,6 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--quiet', action='store_true', help='no progress lines')
     add_params(q)
     q.set_defaults(func=cmd_frontier)
+
+    tune_cmd.add_parser(sub, controllers, add_params)
 
     q = sub.add_parser('metrics', help='the metrics of any bag with the SPEC topics')
     q.add_argument('bag')
