@@ -54,11 +54,12 @@ NODE_MODULES = {
     'halfcar_controller.controller_node', 'halfcar_controller.passive_node',
     'halfcar_controller.pid_node', 'halfcar_controller.ipid_node',
     'halfcar_controller.mfaflc_node', 'halfcar_bringup.composed', 'halfcar_bringup.record',
+    'halfcar_plant.diagnostics', 'halfcar_bringup.swap',
 }
 """Modules that import rclpy (the node layer); everything else is a ROS-free core."""
 
 ROS_MODULES = ('rclpy', 'rcl_interfaces', 'sensor_msgs', 'geometry_msgs', 'rosgraph_msgs',
-               'builtin_interfaces', 'launch', 'launch_ros')
+               'builtin_interfaces', 'launch', 'launch_ros', 'diagnostic_msgs', 'lifecycle_msgs')
 
 
 def module_file(module: str) -> Path:
@@ -345,7 +346,7 @@ EXPECTED_SCRIPTS = {
     'road_profile': {'road_node'}, 'halfcar_plant': {'plant_node'},
     'halfcar_controller': {'passive_node', 'pid_node', 'ipid_node', 'mfaflc_node'},
     'halfcar_bags': set(),
-    'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record'},
+    'halfcar_bringup': {'halfcar', 'halfcar_composed', 'halfcar_record', 'halfcar_swap'},
 }
 
 
@@ -422,7 +423,7 @@ def test_launch_files_and_composed_compile():
                for n in tree.body)
     declared = {c.args[0].value for c in _calls(tree, 'DeclareLaunchArgument')}
     assert declared == {'controller', 'road', 'duration', 'params_file', 'record', 'bag',
-                        'composed', 'namespace'}
+                        'composed', 'namespace', 'standby'}
     recorder = [c for c in _calls(tree, 'Node')
                 if any(k.arg == 'executable' and getattr(k.value, 'value', None) == 'halfcar_record'
                        for k in c.keywords)]
@@ -491,6 +492,9 @@ trap 'echo "INT $what" >> "$log"; exit 0' INT
 if [ "$3" = "$STUB_END" ]; then
   sleep "$STUB_SECONDS"; echo "end $what" >> "$log"; exit "$STUB_RC"
 fi
+if [ "$3" = "${STUB_LATER:-}" ]; then   # a second process that ends, later
+  sleep "$STUB_LATER_SECONDS"; echo "end $what" >> "$log"; exit 0
+fi
 while :; do sleep 0.05; done
 '''
 
@@ -510,8 +514,11 @@ def _stand_in(tmp_path, end, seconds, rc):
     return argv, env, log
 
 
-def _run_script(tmp_path, end='plant_node', seconds='0.5', rc='0', interrupt_after=None):
+def _run_script(tmp_path, end='plant_node', seconds='0.5', rc='0', interrupt_after=None,
+                later=None):
     argv, env, log = _stand_in(tmp_path, end, seconds, rc)
+    if later is not None:
+        env.update(STUB_LATER=later[0], STUB_LATER_SECONDS=later[1])
     # SIGINT to the script's own process group (kill -INT from another shell; a terminal's
     # Ctrl-C is the pty test below).
     proc = subprocess.Popen(argv, env=env, start_new_session=True,
@@ -604,9 +611,22 @@ def test_run_graph_script_second_ctrl_c_still_stops_everything(tmp_path):
 
 @pytest.mark.skipif(sys.platform != 'linux', reason='process groups as on Linux')
 def test_run_graph_script_reports_a_failed_node(tmp_path):
-    rc, out, err, events = _run_script(tmp_path, end='pid_node', seconds='0.3', rc='2')
+    rc, out, err, events = _run_script(tmp_path, end='road_node', seconds='0.3', rc='2')
     assert rc == 1
-    assert 'pid_node exited early' in err
+    assert 'road_node exited early' in err
+    assert _stops(events)[0] == 'road_profile road_node'
+    assert _stops(events)[1:] == ['halfcar_plant plant_node', 'halfcar_controller pid_node',
+                                  'record -s']
+
+
+def test_run_graph_script_runs_on_when_a_controller_leaves(tmp_path):
+    """A controller may leave (a swap by hand): the graph ends when the plant does."""
+    rc, out, err, events = _run_script(tmp_path, end='pid_node', seconds='0.3', rc='2',
+                                       later=('plant_node', '1.5'))
+    assert rc == 0, err
+    assert 'pid_node left; the graph runs on' in err and 'exited early' not in err
+    assert events.index('end halfcar_controller pid_node') < events.index(
+        'end halfcar_plant plant_node')
     assert _stops(events)[0] == 'halfcar_controller pid_node'
     assert _stops(events)[1:] == ['halfcar_plant plant_node', 'road_profile road_node',
                                   'record -s']

@@ -33,6 +33,7 @@ setup(
             'halfcar = halfcar_bringup.cli.main:entry',
             'halfcar_composed = halfcar_bringup.composed:main',
             'halfcar_record = halfcar_bringup.record:main',
+            'halfcar_swap = halfcar_bringup.swap:main',
         ],
     },
 )

@@ -68,12 +68,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--namespace', help=f'node namespace (default {DEFAULT_NAMESPACE})')
     p.add_argument('--record', action='store_true', default=None,
                    help='the plant waits for a recorder before step 0')
+    p.add_argument('--standby', action='append', default=[], metavar='CONTROLLER',
+                   choices=sorted(registry.CONTROLLERS),
+                   help='with --write-params: also the section of a standby controller '
+                   '(repeatable; started with --inactive, swapped in by halfcar_swap)')
     return p
 
 
 def _run_parameters(opts) -> dict:
     return run_parameters(opts.controller, opts.road or 'sine', opts.duration, opts.params,
-                          bool(opts.record))
+                          bool(opts.record), standby=opts.standby)
 
 
 def main(args=None):

@@ -18,6 +18,12 @@
     ros2 launch halfcar_bringup halfcar.launch.py controller:=mfaflc road:=random \\
         duration:=5 params_file:=my.yaml record:=true bag:=bags/mfaflc_random
     ros2 launch halfcar_bringup halfcar.launch.py controller:=pid composed:=true
+    ros2 launch halfcar_bringup halfcar.launch.py controller:=mfaflc standby:=pid \
+        namespace:=/car2
+
+``standby:=`` starts more controller nodes (comma-separated) inactive, to be swapped
+in by ``ros2 run halfcar_bringup halfcar_swap --to pid --namespace /car2`` (two
+lifecycle transitions); a controller that leaves does not end the launch.
 
 The nodes' parameters come from one generated file (the road preset, the
 duration, then ``params_file``), written by the same code as run_graph.sh
@@ -92,9 +98,11 @@ def _setup(context):
     composed = _truthy(LaunchConfiguration('composed').perform(context))
     namespace = LaunchConfiguration('namespace').perform(context)
     bag = LaunchConfiguration('bag').perform(context).strip()
+    standby = [c.strip() for c in LaunchConfiguration('standby').perform(context).split(',')
+               if c.strip()]
 
     params = run_parameters(controller, road, float(duration) if duration else None,
-                            params_file or None, record)
+                            params_file or None, record, standby=standby)
     fd, path = tempfile.mkstemp(prefix=f'halfcar_{controller}_{road}_', suffix='.params.yaml')
     os.close(fd)
     write_parameters_file(path, params, namespace)
@@ -103,25 +111,30 @@ def _setup(context):
     if composed:
         actions.append(Node(
             package='halfcar_bringup', executable='halfcar_composed', namespace=namespace,
+            exec_name='halfcar_composed',
             arguments=['--controller', controller], parameters=[path], output='screen',
             prefix=prefix['plant'], on_exit=Shutdown(reason='halfcar_composed stopped')))
     else:
         actions += [
             Node(package='road_profile', executable='road_node', namespace=namespace,
-                 parameters=[path], output='screen', prefix=prefix['road']),
+                 exec_name='road_node', parameters=[path], output='screen',
+                 prefix=prefix['road']),
             Node(package='halfcar_controller', executable=f'{controller}_node',
-                 namespace=namespace, parameters=[path], output='screen',
-                 prefix=prefix['controller']),
+                 namespace=namespace, exec_name=f'{controller}_node', parameters=[path],
+                 output='screen', prefix=prefix['controller']),
+            *[Node(package='halfcar_controller', executable=f'{c}_node', namespace=namespace,
+                   exec_name=f'{c}_node', arguments=['--inactive'], parameters=[path],
+                   output='screen', prefix=prefix['controller']) for c in standby],
             Node(package='halfcar_plant', executable='plant_node', namespace=namespace,
-                 parameters=[path], output='screen', prefix=prefix['plant'],
-                 on_exit=Shutdown(reason='plant_node stopped')),
+                 exec_name='plant_node', parameters=[path], output='screen',
+                 prefix=prefix['plant'], on_exit=Shutdown(reason='plant_node stopped')),
         ]
     if not bag:
         bag = f'halfcar_{controller}_{road}_{time.strftime("%Y%m%d-%H%M%S")}'
     if record:
         # halfcar_record outlives the nodes (the launch stops everything at once): complete bag.
         actions.append(Node(
-            package='halfcar_bringup', executable='halfcar_record',
+            package='halfcar_bringup', executable='halfcar_record', exec_name='halfcar_record',
             arguments=['--out', bag, '--namespace', namespace], output='screen',
             prefix=prefix['recorder'], sigterm_timeout='40', sigkill_timeout='10'))
     return actions
@@ -146,6 +159,9 @@ def generate_launch_description():
         DeclareLaunchArgument('composed', default_value='false', choices=['true', 'false'],
                               description='run road, plant and controller in one process'),
         DeclareLaunchArgument('namespace', default_value='/halfcar',
-                              description='namespace of the nodes and topics'),
+                              description='namespace of the nodes, their topics and clock'),
+        DeclareLaunchArgument('standby', default_value='',
+                              description='controllers started inactive beside `controller` '
+                              '(comma-separated), swapped in by halfcar_swap'),
         OpaqueFunction(function=_setup),
     ])

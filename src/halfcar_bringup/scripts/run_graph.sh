@@ -4,19 +4,22 @@
 # Run the halfcar graph with ros2 run and record it with ros2 bag record -s mcap (SPEC section 5):
 #
 #   run_graph.sh --controller C --road R [--duration S] [--params YAML] [--out DIR]
+#                [--namespace NS] [--standby C2 ...] [--diagnostics]
 #
-# Starts road_node, the controller node C and plant_node (each with
-# --ros-args -r __ns:=/halfcar --params-file), and ros2 bag record of the seven
-# SPEC topics.  The plant waits until the recorder is subscribed, runs the
-# duration (default: the road preset's) and exits; then the controller and the
-# road are stopped and, last, the recorder, so the bag holds every step.  Ctrl-C
-# stops the plant first, at a step boundary, and then the rest in the same order.
+# Starts road_node, the controller node C, a standby (lifecycle state inactive) node of
+# every --standby controller, and plant_node (each with --ros-args -r __ns:=NS, default
+# /halfcar, --params-file), and ros2 bag record of the seven SPEC topics (and /diagnostics
+# with --diagnostics).  The plant waits until the recorder is subscribed, runs the
+# duration (default: the road preset's) and exits; then the controllers and the road are
+# stopped and, last, the recorder, so the bag holds every step.  A controller may leave
+# (a swap: ros2 run halfcar_bringup halfcar_swap --to C2, or kill it and start another):
+# the graph ends when the plant does.  Ctrl-C stops the plant first, at a step boundary,
+# and then the rest in the same order.
 # Every process gets SIGINT in its own process group (set -m; SPEC section 9).
 # Needs a sourced ROS 2 Jazzy and workspace (source install/setup.bash).
 set -euo pipefail
 set -m
 
-NAMESPACE=/halfcar
 QUEUE_DEPTH=2000   # halfcar_plant.qos.QUEUE_DEPTH (tests check it)
 # The seven recorded topics: halfcar_bringup.composed.RECORDED_TOPICS (tests check it).
 TOPICS=(road/profile body/accel body/corners suspension/deflection tyre/load state actuator/force)
@@ -25,7 +28,8 @@ NODE_PYTHON_PROBE='import importlib.util, sys, rclpy; sys.exit(importlib.util.fi
 
 usage() {
     echo "usage: run_graph.sh --controller {passive,pid,ipid,mfaflc} --road {bump,sine,random}" \
-         "[--duration S] [--params YAML] [--out DIR]"
+         "[--duration S] [--params YAML] [--out DIR] [--namespace NS] [--standby C ...]" \
+         "[--diagnostics]"
 }
 
 die() {
@@ -38,6 +42,9 @@ road=''
 duration=''
 params=''
 out='bags'
+namespace=/halfcar
+standby=()
+diagnostics=0
 while [ $# -gt 0 ]; do
     case "$1" in
         --controller) [ $# -ge 2 ] || die "--controller needs a value"; controller=$2; shift 2 ;;
@@ -45,18 +52,30 @@ while [ $# -gt 0 ]; do
         --duration) [ $# -ge 2 ] || die "--duration needs a value"; duration=$2; shift 2 ;;
         --params) [ $# -ge 2 ] || die "--params needs a value"; params=$2; shift 2 ;;
         --out) [ $# -ge 2 ] || die "--out needs a value"; out=$2; shift 2 ;;
+        --namespace) [ $# -ge 2 ] || die "--namespace needs a value"; namespace=$2; shift 2 ;;
+        --standby) [ $# -ge 2 ] || die "--standby needs a value"; standby+=("$2"); shift 2 ;;
+        --diagnostics) diagnostics=1; shift ;;
         --controller=*) controller=${1#*=}; shift ;;
         --road=*) road=${1#*=}; shift ;;
         --duration=*) duration=${1#*=}; shift ;;
         --params=*) params=${1#*=}; shift ;;
         --out=*) out=${1#*=}; shift ;;
+        --namespace=*) namespace=${1#*=}; shift ;;
+        --standby=*) standby+=("${1#*=}"); shift ;;
         -h|--help) usage; exit 0 ;;
         *) usage >&2; die "unknown argument: $1" ;;
     esac
 done
 [ -n "$controller" ] || { usage >&2; die "--controller is required"; }
 [ -n "$road" ] || { usage >&2; die "--road is required"; }
-case "$controller" in passive|pid|ipid|mfaflc) ;; *) die "unknown controller: $controller" ;; esac
+# The controllers: every registry entry has an executable NAME_node in halfcar_controller
+# (halfcar_composed --write-params checks the names again).
+for c in "$controller" "${standby[@]}"; do
+    [[ "$c" =~ ^[a-z][a-z0-9_]*$ ]] || die "unknown controller: $c"
+done
+[[ "$namespace" =~ ^(/[A-Za-z][A-Za-z0-9_]*)+$ ]] \
+    || die "--namespace $namespace: expected /NAME[/NAME...] (letters, digits, _)"
+NAMESPACE=${namespace%/}
 case "$road" in bump|sine|random) ;; *) die "unknown road: $road" ;; esac
 [ -z "$params" ] || [ -r "$params" ] || die "--params $params: cannot read the file"
 command -v ros2 >/dev/null 2>&1 || die "ros2 not found: source /opt/ros/jazzy/setup.bash and install/setup.bash"
@@ -71,6 +90,7 @@ gen=(ros2 run halfcar_bringup halfcar_composed --write-params "$params_file"
      --controller "$controller" --road "$road" --namespace "$NAMESPACE" --record)
 [ -z "$duration" ] || gen+=(--duration "$duration")
 [ -z "$params" ] || gen+=(--params "$params")
+for c in "${standby[@]}"; do gen+=(--standby "$c"); done
 "${gen[@]}" >/dev/null || exit 2
 
 ros_args=(--ros-args -r "__ns:=$NAMESPACE" --params-file "$params_file")
@@ -110,6 +130,9 @@ for topic in "${TOPICS[@]}"; do
     printf '%s:\n  history: keep_last\n  depth: %d\n  reliability: reliable\n  durability: volatile\n' \
         "$NAMESPACE/$topic" "$QUEUE_DEPTH" >> "$qos_file"
 done
+# /diagnostics: the standard channel, shared by every graph of the domain (the statuses
+# are named by node, halfcar_plant.diagnostics); the recorder takes the publishers' QoS.
+[ "$diagnostics" -eq 0 ] || record_topics+=(/diagnostics)
 
 pids=()
 names=()
@@ -150,8 +173,7 @@ shutdown_all() {  # plant first (it ends at a step boundary), then controller an
     # A second Ctrl-C must not cut the ordered stop short (the recorder last closes the bag).
     trap '' INT
     set +e
-    for i in 3 2 1 0; do
-        [ "$i" -lt "${#pids[@]}" ] || continue
+    for ((i = ${#pids[@]} - 1; i >= 0; i--)); do
         [ "$i" -ne 0 ] || sleep 0.5   # let the recorder take the last messages
         stop_group "${pids[$i]}" "${names[$i]}"
     done
@@ -163,15 +185,28 @@ start 'ros2 bag record' "${rt_recorder[@]}" ros2 bag record -s mcap -o "$bag" --
     --topics "${record_topics[@]}"
 start road_node "${rt_road[@]}" ros2 run "${node_python[@]}" road_profile road_node "${ros_args[@]}"
 start "${controller}_node" "${rt_controller[@]}" ros2 run "${node_python[@]}" halfcar_controller "${controller}_node" "${ros_args[@]}"
+for c in "${standby[@]}"; do
+    start "${c}_node" "${rt_controller[@]}" ros2 run "${node_python[@]}" halfcar_controller "${c}_node" \
+        "${ros_args[@]}" -- --inactive
+done
 start plant_node "${rt_plant[@]}" ros2 run "${node_python[@]}" halfcar_plant plant_node "${ros_args[@]}"
+plant=$((${#pids[@]} - 1))
 
 failed=''
+left=()
 while [ "$interrupted" -eq 0 ]; do
-    alive "${pids[3]}" || break
-    for i in 0 1 2; do
+    alive "${pids[$plant]}" || break
+    for i in 0 1; do   # the recorder and the road must stay
         if ! alive "${pids[$i]}"; then
             failed=${names[$i]}
             break 2
+        fi
+    done
+    for ((i = 2; i < plant; i++)); do   # a controller may leave: a swap, by hand
+        if ! alive "${pids[$i]}" && [[ " ${left[*]} " != *" $i "* ]]; then
+            left+=("$i")
+            echo "run_graph.sh: ${names[$i]} left; the graph runs on (lockstep waits for" \
+                 "a controller, realtime falls back to u = 0 after command_timeout)" >&2
         fi
     done
     # Sleep in the background and wait for it: a trapped SIGINT or SIGTERM interrupts the wait
@@ -183,7 +218,7 @@ done
 
 plant_rc=0
 if [ "$interrupted" -eq 0 ] && [ -z "$failed" ]; then
-    wait "${pids[3]}" || plant_rc=$?
+    wait "${pids[$plant]}" || plant_rc=$?
 fi
 shutdown_all
 trap - EXIT

@@ -35,6 +35,18 @@ controller factory; a new value is applied between two samples by building a
 fresh core (its state starts again from zero); a value set to itself changes
 nothing.  Runs on `LeanLoop`; messages come in and go out as serialized CDR
 (`halfcar_plant.ros_wire`): the same bytes, without rclpy's message conversion.
+
+A managed (lifecycle) node, so that a controller swap is two standard service
+calls (``<node>/change_state``: deactivate one, activate another) with no step
+left unanswered:
+
+* the executable configures and activates itself at start-up; with
+  ``--inactive`` it stops at *inactive*: a standby that pairs its inputs and
+  watches ``actuator/force`` for the last stamp another controller answered;
+* ``activate`` starts the core from zero and answers the newest sample no
+  controller answered yet (the plant may be waiting for it), then every later
+  one; ``deactivate`` stops answering and returns once the answers already
+  published are acknowledged (a standby watching the topic then knows them).
 """
 
 from __future__ import annotations
@@ -44,12 +56,13 @@ import math
 import sys
 
 import numpy as np
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
-from halfcar_plant.lean_loop import serve, topic_qos
-from halfcar_plant.node_main import run_node
+from halfcar_plant.diagnostics import OK, WARN, Diagnostics
+from halfcar_plant.lean_loop import flush_publishers, serve, topic_qos
+from halfcar_plant.node_main import node_options, parse_node_args, run_node
 from halfcar_plant.plant import ns_step, step_ns
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.rundata import Measurement
@@ -59,18 +72,20 @@ from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_controller.pairing import InputPairing
 
-class ControllerNode(Node):
+class ControllerNode(LifecycleNode):
     """Serve the controller `controller` of the registry on the graph's topics.
 
     Parameters
     ----------
     controller : str
         Registry name: ``passive``, ``pid``, ``ipid`` or ``mfaflc``.
+    active : bool
+        Configure and activate at once (True), or stop at *inactive*: a standby.
     """
 
-    def __init__(self, controller: str = 'passive'):
+    def __init__(self, controller: str = 'passive', active: bool = True):
         self.entry = registry.get(controller)
-        super().__init__(self.entry.node_name)
+        super().__init__(self.entry.node_name, **node_options())
         self.core_names = tuple(s.name for s in self.entry.parameters)
         self.params = SpecParameters(self, self.entry.parameters,
                                      CONTROLLER_NODE_PARAMETERS,
@@ -81,7 +96,8 @@ class ControllerNode(Node):
         self._warm_up()
         self.rate_hz = int(round(1.0 / self.dt))
         qos = topic_qos()
-        self.pub = self.create_publisher(JointState, 'actuator/force', qos)
+        self.qos = qos
+        self.pub = self.create_lifecycle_publisher(JointState, 'actuator/force', qos)
         self.sub_corners = self.create_subscription(
             JointState, 'body/corners', self.corners_callback, qos, raw=True)
         self.sub_deflection = self.create_subscription(
@@ -92,7 +108,85 @@ class ControllerNode(Node):
         self.pairs = InputPairing()
         self.rejected = 0
         self.bad_outputs = 0
+        self.active = False
+        self.standby_pair = None
+        """The newest complete (ns, corners, deflection) seen while inactive."""
+        self.answered_ns = None
+        """The newest actuator/force stamp seen while inactive (any controller's)."""
+        self.sub_force = None
+        self.answers = 0
+        self.diagnostics = Diagnostics(self, self.diagnostic_status)
         self.get_logger().info(f'{controller} controller, sample time {self.dt:g} s')
+        self.trigger_configure()
+        if active:
+            self.trigger_activate()
+        else:
+            self.get_logger().info('inactive (standby): activate through '
+                                   f'{self.get_fully_qualified_name()}/change_state')
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Watch actuator/force: while inactive, the node learns what was answered."""
+        self._watch_forces(True)
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start the core from zero; answer the newest sample no controller has answered."""
+        ret = super().on_activate(state)
+        self._watch_forces(False)
+        self.core.reset()
+        self.active = True
+        pending, self.standby_pair = self.standby_pair, None
+        if pending is not None and (self.answered_ns is None or pending[0] > self.answered_ns):
+            self._answer(*pending)
+        at = 'before step 0' if pending is None else f'at t = {pending[0] * 1e-9:.3f} s'
+        self.get_logger().info(f'active {at}: answering body/corners')
+        return ret
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop answering; return once the answers published so far are acknowledged."""
+        self.active = False
+        flush_publishers([self.pub], timeout=1.0)
+        self._watch_forces(True)
+        self.answered_ns = self.pairs.last_ns
+        self.get_logger().info(f'inactive after {self._last_answer()}: standby')
+        return super().on_deactivate(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.active = False
+        return super().on_shutdown(state)
+
+    def diagnostic_status(self) -> tuple[int, str, dict]:
+        """``/diagnostics``: lifecycle state, answers, rejected and repeated inputs."""
+        bad = self.rejected + self.bad_outputs
+        values = {'controller': self.entry.name, 'state': 'active' if self.active else 'inactive',
+                  'answers': self.answers, 'last_answer': self._last_answer(),
+                  'rejected_inputs': self.rejected, 'repeated_inputs': self.pairs.repeated,
+                  'bad_outputs': self.bad_outputs}
+        return (WARN if bad else OK,
+                f'{values["state"]}, {self.answers} answers, last {values["last_answer"]}'
+                + (f'; {self.rejected} rejected inputs, {self.bad_outputs} bad outputs'
+                   if bad else ''), values)
+
+    def _last_answer(self) -> str:
+        last = self.pairs.last_ns
+        return 'no answer' if last is None else f't = {last * 1e-9:.3f} s'
+
+    def _watch_forces(self, on: bool) -> None:
+        if on and self.sub_force is None:
+            self.sub_force = self.create_subscription(
+                JointState, 'actuator/force', self.force_callback, self.qos, raw=True)
+        elif not on and self.sub_force is not None:
+            self.destroy_subscription(self.sub_force)
+            self.sub_force = None
+
+    def force_callback(self, data: bytes) -> None:
+        """While inactive: the newest stamp another controller answered."""
+        got = self.wire_force.decode(data)
+        ns = (stamp_ns(ros_wire.deserialize_message(data, JointState).header.stamp)
+              if got is None else got[0])
+        if self.answered_ns is None or ns > self.answered_ns:
+            self.answered_ns = ns
 
     # -- parameters -----------------------------------------------------------------------
     def _core_values(self, values: dict) -> dict:
@@ -161,9 +255,14 @@ class ControllerNode(Node):
                                       'restarted? controller reset')
             self.core.reset()
             self.pairs.reset()
+            self.answered_ns = None
         pair = put(ns, sample)
-        if pair is not None:
+        if pair is None:
+            return
+        if self.active:
             self._answer(ns, *pair)
+        else:
+            self.standby_pair = (ns, *pair)
 
     def _answer(self, ns: int, c: tuple, d: tuple) -> None:
         meas = Measurement(np.array(c[0], dtype=float), np.array(c[1], dtype=float),
@@ -180,12 +279,24 @@ class ControllerNode(Node):
                                         'in lockstep, fails safe in realtime)')
             return
         self.pub.publish(self.wire_force.encode(ns, u.tolist()))
+        self.answers += 1
 
 
 def main(args=None, controller: str = 'passive'):
-    """Run the controller node `controller` until SIGINT/SIGTERM; exit 2 on a bad parameter."""
-    return run_node(f'{controller}_node', [functools.partial(ControllerNode, controller)],
-                    serve, args)
+    """Run the controller node `controller` until SIGINT/SIGTERM; exit 2 on a bad parameter.
+
+    ``--inactive`` starts it as a standby (lifecycle state *inactive*); ``--help`` says so.
+    """
+    entry = registry.get(controller)
+    name = entry.node_name
+    opts = parse_node_args(
+        name, f'The {controller} controller as a managed (lifecycle) node: answers '
+        'body/corners + suspension/deflection with actuator/force.', args,
+        [('--inactive', 'start as a standby (lifecycle state inactive): activate it through '
+          f'<namespace>/{name}/change_state to take over from the active controller')],
+        (*entry.parameters, *CONTROLLER_NODE_PARAMETERS))
+    return run_node(name, [functools.partial(ControllerNode, controller,
+                                             active=not opts.inactive)], serve, args)
 
 
 if __name__ == '__main__':

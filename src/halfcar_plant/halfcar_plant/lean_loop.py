@@ -26,6 +26,7 @@ from rclpy.duration import Duration
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from halfcar_plant.diagnostics import poll_diagnostics, publish_final
 from halfcar_plant.qos import QUEUE_DEPTH
 from halfcar_plant.stop import StopFlag
 
@@ -135,12 +136,15 @@ def settle_memory() -> None:
 
 
 def serve(nodes, stop: StopFlag) -> int:
-    """Run `nodes` on one `LeanLoop` until `stop` or the context's end, then flush their
-    publishers; the exit status (0)."""
+    """Run `nodes` on one `LeanLoop` (and their ``/diagnostics``) until `stop` or the
+    context's end, then publish their last status and flush their publishers; status 0."""
     loop = LeanLoop(nodes)
     settle_memory()
     while not stop() and rclpy.ok():
         loop.spin_once(0.1)
+        poll_diagnostics(nodes, time.monotonic())
+    if rclpy.ok():
+        publish_final(nodes)
     for node in nodes:
         flush_publishers(node.publishers)
     return 0

@@ -8,22 +8,61 @@ exit status.  Two project choices on top: rclpy's signal handlers are off
 between steps, and the process asks for SIGTERM when its parent dies), and a
 bad parameter is one fatal log line and exit status 2, not a traceback.
 plant_node, road_node, the controller nodes and ``halfcar_composed`` (several
-nodes on one loop) all run through `run_node`.
+nodes on one loop) all run through `run_node`; `parse_node_args` gives each
+executable its ``--help`` (answered before rclpy starts), `node_options` the
+remapping that keeps a graph's clock in its namespace.
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
+import textwrap
 from typing import Callable, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
 from halfcar_plant.stop import StopFlag, stop_with_parent
 
 EXIT_BAD_PARAMETER = 2
 """Exit status of a process whose parameters were refused at start-up."""
+
+CLOCK_REMAP = ('--ros-args', '-r', '/clock:=clock')
+"""Node arguments of every node of the graph: rclpy's time source (``use_sim_time``)
+listens to the clock of the node's namespace, the one its plant publishes (``clock``,
+relative): N graphs in N namespaces share a domain without sharing a clock."""
+
+ROS_USAGE = ('ROS arguments follow --ros-args, e.g. --ros-args -r __ns:=/halfcar '
+             '--params-file FILE (keys /halfcar/NODE: or /**:) -p NAME:=VALUE.')
+
+
+def node_options() -> dict:
+    """Keyword arguments of every graph node's ``Node.__init__`` (`CLOCK_REMAP`)."""
+    return {'cli_args': list(CLOCK_REMAP)}
+
+
+def parse_node_args(prog: str, description: str, args=None, flags=(), specs=()):
+    """The executable's own options (`flags`: ``(option, help)`` pairs of store_true flags),
+    parsed from the command line without its ROS arguments; ``--help`` lists them and the
+    node's parameters (`specs`: ParamSpecs), then exits 0 before anything starts."""
+    epilog = [ROS_USAGE]
+    if specs:
+        epilog.append('\nparameters (ros2 param describe shows the same):')
+        for spec in specs:
+            epilog.append(f'  {spec.name} = {spec.default!r}: {spec.allowed()}')
+            epilog += textwrap.wrap(spec.description, 88, initial_indent=' ' * 6,
+                                    subsequent_indent=' ' * 6)
+    parser = argparse.ArgumentParser(prog=prog, description=description,
+                                     epilog='\n'.join(epilog),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    for option, text in flags:
+        parser.add_argument(option, action='store_true', help=text)
+    argv = list(sys.argv if args is None else args)
+    return parser.parse_args(remove_ros_args(args=argv)[1:])
 
 
 def run_node(name: str, makers: Sequence[Callable], serve: Callable, args=None) -> int:

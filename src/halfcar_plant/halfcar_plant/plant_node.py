@@ -17,8 +17,9 @@
 A thin adapter: the protocol is `lockstep.Lockstep` (default) or
 `realtime.Realtime` (ROS-free, tested without ROS); this node turns
 ``road/profile`` and ``actuator/force`` messages into their calls and their
-`Port` calls into ``/clock`` and the five output topics.  It runs on
-`LeanLoop` (subscriptions and parameter services, no executor tasks).
+`Port` calls into ``clock`` (relative: ``/halfcar/clock``, one clock per
+graph), the five output topics and ``/diagnostics``.  It runs on `LeanLoop`
+(subscriptions and parameter services, no executor tasks).
 Messages go out and come in as serialized CDR (`ros_wire`): the same bytes,
 without rclpy's message conversion.
 
@@ -42,12 +43,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
+from halfcar_plant.diagnostics import ERROR, OK, WARN, Diagnostics, poll_diagnostics, publish_final
 from halfcar_plant.lean_loop import LeanLoop, flush_publishers, settle_memory, topic_qos
 from halfcar_plant.lockstep import Lockstep
 from halfcar_plant.model import VehicleParams
-from halfcar_plant.node_main import run_node
+from halfcar_plant.node_main import node_options, parse_node_args, run_node
 from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS
-from halfcar_plant.plant import CommandGate, Plant
+from halfcar_plant.plant import CommandGate, Plant, step_ns
 from halfcar_plant.realtime import Realtime
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.start_gate import StartGate
@@ -58,7 +60,7 @@ class PlantNode(Node):
     """The half-car plant: a `Lockstep` or `Realtime` protocol behind ROS topics."""
 
     def __init__(self):
-        super().__init__('plant_node')
+        super().__init__('plant_node', **node_options())
         self.params = SpecParameters(self, PLANT_PARAMETERS, PLANT_NODE_PARAMETERS)
         v = self.params.values
         self.rate_hz = int(v['rate_hz'])
@@ -77,7 +79,7 @@ class PlantNode(Node):
         self.wait_for_recorder = bool(v['wait_for_recorder'])
         self.report_period = float(v['report_period'])
         qos = topic_qos()
-        self.pub_clock = self.create_publisher(ClockMsg, '/clock', qos)
+        self.pub_clock = self.create_publisher(ClockMsg, 'clock', qos)
         self.pub_accel = self.create_publisher(AccelStamped, 'body/accel', qos)
         self.pub_corners = self.create_publisher(JointState, 'body/corners', qos)
         self.pub_deflection = self.create_publisher(JointState, 'suspension/deflection', qos)
@@ -91,6 +93,8 @@ class PlantNode(Node):
             '/clock', 'body/accel', 'body/corners', 'suspension/deflection', 'tyre/load',
             'state', 'road/profile', 'actuator/force')}
         self.start_gate = StartGate(self.protocol, self.missing, prime=not self.lockstep)
+        self.diagnostics = Diagnostics(self, self.diagnostic_status,
+                                       lambda: step_ns(self.plant.k, self.rate_hz))
         self._said_stop = False
         self._reported_at = time.monotonic()
         self.get_logger().info(
@@ -218,6 +222,24 @@ class PlantNode(Node):
                 + (', WATCHDOG ON (u = 0)' if self.gate.tripped else '')
                 + (f'; {bad}' if bad else '; no rejected, late or missed messages'))
 
+    def diagnostic_status(self) -> tuple[int, str, dict]:
+        """``/diagnostics``: the summary line, the counters, watchdog and (realtime) lateness."""
+        counts = self.counts()
+        level = (ERROR if self.failed else
+                 WARN if self.gate.tripped or any(counts.values()) else OK)
+        state = ('waiting for ' + '; '.join(self.missing()) if not self.start_gate.started
+                 else self.protocol.reason if self.done else 'stepping')
+        values = {'state': state, 't': f'{self.plant.t:.3f}', 'steps': self.plant.k,
+                  'mode': 'lockstep' if self.lockstep else 'realtime',
+                  'watchdog': 'TRIPPED (u = 0)' if self.gate.tripped else 'ok', **counts}
+        late = None if self.lockstep else self.protocol.lateness
+        if late is not None and len(late):
+            values.update({'lateness_median_us': f'{late.quantile(0.5) * 1e6:.0f}',
+                           'lateness_p99_us': f'{late.quantile(0.99) * 1e6:.0f}',
+                           'lateness_max_us': f'{late.max * 1e6:.0f}',
+                           'ticks_over_1ms': late.over(1e-3), 'ticks': len(late)})
+        return level, self.summary(), values
+
     def stop(self, reason: str) -> None:
         """Stop stepping (at a step boundary) and say why, once."""
         if not self.done:
@@ -260,7 +282,9 @@ def spin_plant(loop: LeanLoop, plant: PlantNode, stop: StopFlag) -> str:
     """Run `loop` until the plant is done, a stop was requested or the context ended."""
     settle_memory()
     while not stop() and not plant.done and rclpy.ok():
-        timeout = plant.poll(time.monotonic())
+        now = time.monotonic()
+        poll_diagnostics(loop.nodes, now)
+        timeout = plant.poll(now)
         if plant.done:
             break
         loop.spin_once(timeout)
@@ -274,6 +298,7 @@ def serve_plant(nodes, stop: StopFlag) -> int:
     `stop`; flush every publisher; exit status 1 when the run failed, else 0."""
     plant = nodes[-1]
     plant.stop(spin_plant(LeanLoop(nodes), plant, stop))
+    publish_final(nodes)
     plant.flush()
     for node in nodes[:-1]:
         flush_publishers(node.publishers)
@@ -282,6 +307,9 @@ def serve_plant(nodes, stop: StopFlag) -> int:
 
 def main(args=None):
     """Run plant_node until its duration ends or SIGINT/SIGTERM; exit 2 on a bad parameter."""
+    parse_node_args('plant_node', 'The half-car plant and the clock of the graph: publishes '
+                    'clock and the plant topics, steps on road/profile + actuator/force.',
+                    args, specs=(*PLANT_PARAMETERS, *PLANT_NODE_PARAMETERS))
     return run_node('plant_node', [PlantNode], serve_plant, args)
 
 

@@ -32,9 +32,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
+from halfcar_plant.diagnostics import OK, WARN, Diagnostics
 from halfcar_plant.lean_loop import serve, topic_qos
 from halfcar_plant.lockstep import RoadAhead
-from halfcar_plant.node_main import run_node
+from halfcar_plant.node_main import node_options, parse_node_args, run_node
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import stamp_ns
 
@@ -46,7 +47,7 @@ class RoadNode(Node):
     """Publish ``road/profile``: [front, rear] heights (position) and rates (velocity)."""
 
     def __init__(self):
-        super().__init__('road_node')
+        super().__init__('road_node', **node_options())
         self.params = SpecParameters(self, ROAD_PARAMETERS, ROAD_NODE_PARAMETERS,
                                      check=self._check, on_change=self._rebuild)
         v = self.params.values
@@ -58,10 +59,12 @@ class RoadNode(Node):
         make_road(self._road_values(v), 1.0 / self.rate_hz).sample(0.0)
         qos = topic_qos()
         self.pub = self.create_publisher(JointState, 'road/profile', qos)
-        self.sub = self.create_subscription(ClockMsg, '/clock', self.clock_callback, qos,
+        self.sub = self.create_subscription(ClockMsg, 'clock', self.clock_callback, qos,
                                             raw=True)
         self.wire_clock = ros_wire.layout('/clock')
         self.wire_road = ros_wire.layout('road/profile')
+        self.samples = 0
+        self.diagnostics = Diagnostics(self, self.diagnostic_status)
         self.get_logger().info(f'{v["profile"]} road at {v["speed"]:g} m/s, '
                                f'{self.ahead.window} samples ahead of /clock')
 
@@ -77,6 +80,15 @@ class RoadNode(Node):
                                self.rate_hz, n_steps=self.n_steps)
         self.get_logger().info(f'road rebuilt ({", ".join(sorted(changed))} changed)')
 
+    def diagnostic_status(self) -> tuple[int, str, dict]:
+        """``/diagnostics``: samples published, off-grid clocks and non-finite samples."""
+        bad = self.ahead.off_grid + self.ahead.bad_samples
+        values = {'samples': self.samples, 'off_grid_clock': self.ahead.off_grid,
+                  'bad_samples': self.ahead.bad_samples}
+        return (WARN if bad else OK, f'{self.samples} samples published'
+                + (f'; {self.ahead.off_grid} off-grid clocks, {self.ahead.bad_samples} '
+                   'non-finite samples' if bad else ''), values)
+
     def clock_callback(self, data: bytes) -> None:
         """Publish the samples the plant's clock time asks for."""
         got = self.wire_clock.decode(data)
@@ -86,6 +98,7 @@ class RoadNode(Node):
         encode, publish = self.wire_road.encode, self.pub.publish
         for ns, z, z_rate in self.ahead.clock(now_ns):
             publish(encode(ns, (*z, *z_rate)))
+            self.samples += 1
         if self.ahead.off_grid and not off_grid:
             self.get_logger().warning(f'/clock {now_ns} ns is not on the '
                                       f'{self.rate_hz} Hz grid: road_node.rate_hz must equal '
@@ -96,6 +109,9 @@ class RoadNode(Node):
 
 def main(args=None):
     """Run road_node until SIGINT/SIGTERM; exit 2 on a bad parameter."""
+    parse_node_args('road_node', 'The road under the wheels: answers the clock of its '
+                    'namespace with road/profile samples up to 0.2 s ahead.', args,
+                    specs=(*ROAD_PARAMETERS, *ROAD_NODE_PARAMETERS))
     return run_node('road_node', [RoadNode], serve, args)
 
 

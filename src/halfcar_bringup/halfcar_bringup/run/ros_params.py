@@ -13,6 +13,7 @@ from typing import Sequence
 
 import yaml
 
+from halfcar_controller import registry
 from halfcar_plant.qos import recorder_overrides
 from halfcar_plant.topics import TOPICS
 
@@ -27,17 +28,31 @@ RECORDED_TOPICS: tuple[str, ...] = tuple(TOPICS)
 
 def run_parameters(controller: str, road: str, duration: float | None = None,
                    params_file: str | None = None, record: bool = False,
-                   sources: Sequence[dict[str, dict]] = ()) -> dict[str, dict]:
+                   sources: Sequence[dict[str, dict]] = (),
+                   standby: Sequence[str] = ()) -> dict[str, dict]:
     """Every node's parameters for one run, validated: ``{node_name: {param: value}}``.
 
     `params_file` (a ROS 2 parameter file) overrides the preset, then `sources`
     (per-node override mappings, e.g. from ``--set``); `record` makes the plant
-    wait for a recorder.  Raises `ParameterError` (a `ValueError`) as
-    `RunSpec.from_sources` does.
+    wait for a recorder.  `standby` names controllers started beside `controller`
+    to take over by a lifecycle swap: each gets its section, validated as if it
+    ran the graph (the file may address every one of them).  Raises
+    `ParameterError` (a `ValueError`) as `RunSpec.from_sources` does.
     """
-    files = [load_params_file(params_file)] if params_file else []
-    return RunSpec.from_sources(controller, road, duration, [*files, *sources],
-                                record=record).node_parameters()
+    everyone = [*([load_params_file(params_file)] if params_file else []), *sources]
+    controllers = list(dict.fromkeys((controller, *standby)))
+    nodes = {c: registry.get(c).node_name for c in controllers}
+
+    def addressed_to(c):   # the sources without the other controllers' sections
+        drop = set(nodes.values()) - {nodes[c]}
+        return [{n: v for n, v in src.items() if n not in drop} for src in everyone]
+
+    params = RunSpec.from_sources(controller, road, duration, addressed_to(controller),
+                                  record=record).node_parameters()
+    for c in controllers[1:]:
+        params[nodes[c]] = RunSpec.from_sources(c, road, duration, addressed_to(c),
+                                                record=record).node_parameters()[nodes[c]]
+    return params
 
 
 def write_parameters_file(path: str | Path, params: dict[str, dict],

@@ -1,0 +1,144 @@
+# Copyright 2026 halfcar maintainers
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""halfcar_swap: hand the graph from the active controller to another, by lifecycle transitions.
+
+    ros2 run halfcar_bringup halfcar_swap --to pid [--namespace /halfcar]
+
+The controller nodes are managed nodes (`halfcar_controller.controller_node`).
+This is the two standard ``lifecycle_msgs/srv/ChangeState`` calls a ROS
+developer could make with ``ros2 service call``, back to back: *deactivate*
+every active controller of the namespace (each returns once its published
+answers are acknowledged), then *configure* (if needed) and *activate* the
+node of ``--to``, which answers the newest sample nobody answered.  Between the
+two the plant waits a few milliseconds (lockstep) or holds the last command
+(realtime, well inside ``command_timeout``).  Exit status 0 swapped, 1 a
+transition refused or unanswered, 2 bad input (an unknown controller, or no
+such node in the namespace).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+import rclpy
+from rclpy.utilities import remove_ros_args
+
+from halfcar_controller import registry
+
+from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='halfcar_swap', description=__doc__.splitlines()[0])
+    p.add_argument('--to', required=True, choices=sorted(registry.CONTROLLERS),
+                   help='controller to activate (its node must be running, e.g. --inactive)')
+    p.add_argument('--namespace', default=DEFAULT_NAMESPACE, help='the graph\'s namespace')
+    p.add_argument('--timeout', type=float, default=10.0,
+                   help='longest wait [s] for a node\'s lifecycle services')
+    return p
+
+
+class Swapper:
+    """Lifecycle clients of the controller nodes of one namespace."""
+
+    def __init__(self, node, namespace: str, timeout: float):
+        self.node = node
+        self.ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
+        self.timeout = timeout
+        self._clients = {}
+
+    def _call(self, name: str, srv_type, service: str, request):
+        key = (name, service)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(srv_type, f'{self.ns}/{name}/{service}')
+        client = self._clients[key]
+        if not client.wait_for_service(timeout_sec=self.timeout):
+            return None
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(self.node, future, timeout_sec=self.timeout)
+        return future.result()
+
+    def state(self, name: str) -> int | None:
+        """Primary state id of node `name`, or None when it does not answer."""
+        got = self._call(name, GetState, 'get_state', GetState.Request())
+        return None if got is None else got.current_state.id
+
+    def transition(self, name: str, transition: int) -> bool:
+        got = self._call(name, ChangeState, 'change_state',
+                         ChangeState.Request(transition=Transition(id=transition)))
+        return got is not None and got.success
+
+    def running_controllers(self) -> list[str]:
+        """Node names of the registry's controllers that have lifecycle services here."""
+        names = {e.node_name for e in registry.CONTROLLERS.values()}
+        deadline = time.monotonic() + min(self.timeout, 2.0)
+        found = []
+        while time.monotonic() < deadline:   # discovery takes a moment after start-up
+            found = sorted(n for n, ns in self.node.get_node_names_and_namespaces()
+                           if n in names and ns == (self.ns or '/'))
+            if found:
+                break
+            time.sleep(0.1)
+        return found
+
+
+def swap(swapper: Swapper, target: str) -> tuple[int, str]:
+    """Deactivate every other active controller, activate `target`; (exit status, message)."""
+    if swapper.state(target) is None:
+        return 2, f'{swapper.ns}/{target} does not answer (start it, e.g. with --inactive)'
+    start = time.monotonic()
+    left = []
+    for name in swapper.running_controllers():
+        if name != target and swapper.state(name) == State.PRIMARY_STATE_ACTIVE:
+            if not swapper.transition(name, Transition.TRANSITION_DEACTIVATE):
+                return 1, f'{swapper.ns}/{name} refused to deactivate'
+            left.append(name)
+    state = swapper.state(target)
+    if state == State.PRIMARY_STATE_UNCONFIGURED and not swapper.transition(
+            target, Transition.TRANSITION_CONFIGURE):
+        return 1, f'{swapper.ns}/{target} refused to configure'
+    if state != State.PRIMARY_STATE_ACTIVE and not swapper.transition(
+            target, Transition.TRANSITION_ACTIVATE):
+        return 1, f'{swapper.ns}/{target} refused to activate'
+    took = (time.monotonic() - start) * 1e3
+    was = ', '.join(f'{swapper.ns}/{n}' for n in left) or 'no active controller'
+    return 0, f'{was} deactivated, {swapper.ns}/{target} active ({took:.0f} ms)'
+
+
+def main(args=None) -> int:
+    """Swap the controller of a running graph; the exit status."""
+    argv = list(sys.argv if args is None else args)
+    opts = _parser().parse_args(remove_ros_args(args=argv)[1:])
+    if not opts.timeout > 0:
+        print(f'halfcar_swap: --timeout {opts.timeout} must be above 0 s', file=sys.stderr)
+        return 2
+    rclpy.init(args=argv)
+    node = rclpy.create_node('halfcar_swap')
+    try:
+        code, text = swap(Swapper(node, opts.namespace, opts.timeout),
+                          registry.get(opts.to).node_name)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f'halfcar_swap: {text}', file=sys.stderr if code else sys.stdout)
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
