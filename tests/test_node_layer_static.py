@@ -423,13 +423,14 @@ def test_launch_files_and_composed_compile():
                for n in tree.body)
     declared = {c.args[0].value for c in _calls(tree, 'DeclareLaunchArgument')}
     assert declared == {'controller', 'road', 'duration', 'params_file', 'record', 'bag',
-                        'composed', 'namespace', 'standby'}
+                        'composed', 'namespace', 'standby', 'diagnostics'}
     recorder = [c for c in _calls(tree, 'Node')
                 if any(k.arg == 'executable' and getattr(k.value, 'value', None) == 'halfcar_record'
                        for k in c.keywords)]
     assert recorder, 'the launch file records through halfcar_record'
     choices = {c.args[0].value: c for c in _calls(tree, 'DeclareLaunchArgument')}
-    for flag in ('record', 'composed'):  # _setup reads them as exactly 'true' / 'false'
+    # _setup reads them as exactly 'true' / 'false'
+    for flag in ('record', 'composed', 'diagnostics'):
         kw = {k.arg: k.value for k in choices[flag].keywords}
         assert [e.value for e in kw['choices'].elts] == ['true', 'false']
     composed_launch = parse(LAUNCH / 'halfcar_composed.launch.py')

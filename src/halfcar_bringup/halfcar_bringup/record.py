@@ -34,6 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='halfcar_record', description=__doc__.splitlines()[0])
     p.add_argument('--out', required=True, help='bag directory to write')
     p.add_argument('--namespace', default=DEFAULT_NAMESPACE)
+    p.add_argument('--diagnostics', action='store_true',
+                   help='record /diagnostics too (every node\'s live status)')
     p.add_argument('--grace', type=float, default=10.0,
                    help='longest wait [s] for the publishers to leave after a stop request')
     return p
@@ -51,7 +53,8 @@ def main(args=None) -> int:
         node = rclpy.create_node('halfcar_record_watch')
         qos = write_recorder_qos(f'{tmp}/qos.yaml', opts.namespace)
         rec = subprocess.Popen(['ros2', 'bag', 'record', '-s', 'mcap', '-o', opts.out,
-                                '--qos-profile-overrides-path', str(qos), '--topics', *topics],
+                                '--qos-profile-overrides-path', str(qos), '--topics', *topics,
+                                *(['/diagnostics'] if opts.diagnostics else [])],
                                start_new_session=True)
         try:
             while not stop() and rec.poll() is None:

@@ -31,23 +31,25 @@ such node in the namespace).
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.utilities import remove_ros_args
 
-from halfcar_controller import registry
-
-from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE
+DEFAULT_NAMESPACE = '/halfcar'
+"""halfcar_bringup.run.ros_params.DEFAULT_NAMESPACE (not imported: that loads every kernel)."""
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='halfcar_swap', description=__doc__.splitlines()[0])
-    p.add_argument('--to', required=True, choices=sorted(registry.CONTROLLERS),
-                   help='controller to activate (its node must be running, e.g. --inactive)')
+    p.add_argument('--to', required=True, metavar='CONTROLLER',
+                   help='controller to activate, e.g. pid: its node CONTROLLER_node must be '
+                   'running (e.g. started with --inactive)')
     p.add_argument('--namespace', default=DEFAULT_NAMESPACE, help='the graph\'s namespace')
     p.add_argument('--timeout', type=float, default=10.0,
                    help='longest wait [s] for a node\'s lifecycle services')
@@ -85,13 +87,14 @@ class Swapper:
         return got is not None and got.success
 
     def running_controllers(self) -> list[str]:
-        """Node names of the registry's controllers that have lifecycle services here."""
-        names = {e.node_name for e in registry.CONTROLLERS.values()}
+        """Names of the managed nodes of the namespace (in this graph: the controllers)."""
         deadline = time.monotonic() + min(self.timeout, 2.0)
         found = []
         while time.monotonic() < deadline:   # discovery takes a moment after start-up
-            found = sorted(n for n, ns in self.node.get_node_names_and_namespaces()
-                           if n in names and ns == (self.ns or '/'))
+            found = sorted({name.rsplit('/', 2)[-2] for name, _ in
+                            self.node.get_service_names_and_types()
+                            if name.endswith('/change_state')
+                            and name.rsplit('/', 2)[0] == self.ns})
             if found:
                 break
             time.sleep(0.1)
@@ -128,11 +131,16 @@ def main(args=None) -> int:
     if not opts.timeout > 0:
         print(f'halfcar_swap: --timeout {opts.timeout} must be above 0 s', file=sys.stderr)
         return 2
+    if not re.fullmatch(r'[a-z][a-z0-9_]*', opts.to):
+        print(f'halfcar_swap: --to {opts.to}: expected a controller name such as pid',
+              file=sys.stderr)
+        return 2
     rclpy.init(args=argv)
     node = rclpy.create_node('halfcar_swap')
     try:
-        code, text = swap(Swapper(node, opts.namespace, opts.timeout),
-                          registry.get(opts.to).node_name)
+        code, text = swap(Swapper(node, opts.namespace, opts.timeout), f'{opts.to}_node')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code, text = 1, 'interrupted'
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

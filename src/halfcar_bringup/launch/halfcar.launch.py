@@ -98,6 +98,7 @@ def _setup(context):
     composed = _truthy(LaunchConfiguration('composed').perform(context))
     namespace = LaunchConfiguration('namespace').perform(context)
     bag = LaunchConfiguration('bag').perform(context).strip()
+    diagnostics = _truthy(LaunchConfiguration('diagnostics').perform(context))
     standby = [c.strip() for c in LaunchConfiguration('standby').perform(context).split(',')
                if c.strip()]
 
@@ -135,7 +136,8 @@ def _setup(context):
         # halfcar_record outlives the nodes (the launch stops everything at once): complete bag.
         actions.append(Node(
             package='halfcar_bringup', executable='halfcar_record', exec_name='halfcar_record',
-            arguments=['--out', bag, '--namespace', namespace], output='screen',
+            arguments=['--out', bag, '--namespace', namespace,
+                       *(['--diagnostics'] if diagnostics else [])], output='screen',
             prefix=prefix['recorder'], sigterm_timeout='40', sigkill_timeout='10'))
     return actions
 
@@ -160,6 +162,8 @@ def generate_launch_description():
                               description='run road, plant and controller in one process'),
         DeclareLaunchArgument('namespace', default_value='/halfcar',
                               description='namespace of the nodes, their topics and clock'),
+        DeclareLaunchArgument('diagnostics', default_value='false', choices=['true', 'false'],
+                              description='with record:=true, record /diagnostics too'),
         DeclareLaunchArgument('standby', default_value='',
                               description='controllers started inactive beside `controller` '
                               '(comma-separated), swapped in by halfcar_swap'),

@@ -97,7 +97,7 @@ class ControllerNode(LifecycleNode):
         self.rate_hz = int(round(1.0 / self.dt))
         qos = topic_qos()
         self.qos = qos
-        self.pub = self.create_lifecycle_publisher(JointState, 'actuator/force', qos)
+        self.pub = None   # made at the first activation: the plant starts on a publisher
         self.sub_corners = self.create_subscription(
             JointState, 'body/corners', self.corners_callback, qos, raw=True)
         self.sub_deflection = self.create_subscription(
@@ -132,6 +132,8 @@ class ControllerNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start the core from zero; answer the newest sample no controller has answered."""
+        if self.pub is None:   # a standby is no actuator/force publisher the plant could count
+            self.pub = self.create_lifecycle_publisher(JointState, 'actuator/force', self.qos)
         ret = super().on_activate(state)
         self._watch_forces(False)
         self.core.reset()
@@ -146,7 +148,7 @@ class ControllerNode(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop answering; return once the answers published so far are acknowledged."""
         self.active = False
-        flush_publishers([self.pub], timeout=1.0)
+        flush_publishers([self.pub] if self.pub is not None else [], timeout=1.0)
         self._watch_forces(True)
         self.answered_ns = self.pairs.last_ns
         self.get_logger().info(f'inactive after {self._last_answer()}: standby')

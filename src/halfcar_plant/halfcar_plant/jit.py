@@ -94,7 +94,9 @@ def kernel(func=None, *, nogil: bool = False, reassociate: bool = False):
         return lambda f: kernel(f, nogil=nogil, reassociate=reassociate)
     if numba is None:
         _warn_once('numba', 'halfcar: numba is not importable; the kernels run as plain '
-                            'Python (correct, but about 100x slower)')
+                            'Python (correct, but about 100x slower): start the node on a '
+                            'Python with numba (ros2 run --prefix PYTHON, or set '
+                            'HALFCAR_NODE_PYTHON)')
         return func
     options = dict(nogil=nogil, fastmath={'reassoc'} if reassociate else False)
     try:

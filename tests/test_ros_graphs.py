@@ -1,0 +1,231 @@
+"""The graph as ROS developers run it (issue 22): managed controller swaps, graphs side by side.
+
+Needs what tests/test_ros_nodes.py needs (a sourced Jazzy and this workspace), and skips
+or fails the same way.  Every check is on stamps, bytes and counts, never on timing:
+
+* a lockstep run with mfaflc active and pid on standby, swapped mfaflc -> pid -> mfaflc
+  by lifecycle transitions (``halfcar_swap``, then the same calls from this process),
+  under run_graph.sh and under the launch file: every stamp of every topic once, no
+  watchdog; before the first swap every message equals ``halfcar run``'s; each
+  controller's forces after a swap are its core, started from zero, on the bag's
+  inputs; ``/diagnostics`` of every node in the bag, the answers of the two
+  controllers summing to the steps and every node compiled;
+* two run_graph.sh graphs in two namespaces of one domain at once: both bags
+  byte-identical to ``halfcar run``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip(
+    'rclpy', reason='rclpy is not importable: these tests need a sourced ROS 2 Jazzy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+from test_ros_nodes import graph_env, only_bag, wait_for_text  # noqa: E402, F401
+
+from halfcar_bringup.run.ros_params import RECORDED_TOPICS  # noqa: E402
+from halfcar_bringup.run.spec import RunSpec  # noqa: E402
+from halfcar_bringup.swap import Swapper, swap  # noqa: E402
+from halfcar_plant import ros_wire  # noqa: E402
+from halfcar_plant.plant import step_ns  # noqa: E402
+from halfcar_plant.rundata import Measurement  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+DURATION = 30   # s of sim time: two swaps fit in it however fast the machine steps
+
+
+def read_bag(bag: Path):
+    """(payloads by topic and stamp, every /diagnostics status as (name, values dict))."""
+    from mcap.reader import make_reader
+    payloads, statuses = {}, []
+    for f in sorted(Path(bag).glob('*.mcap')):
+        with open(f, 'rb') as fh:
+            for _, channel, message in make_reader(fh).iter_messages():
+                if channel.topic == '/diagnostics':
+                    for st in deserialize_message(message.data, DiagnosticArray).status:
+                        statuses.append((st.name, {kv.key: kv.value for kv in st.values}))
+                    continue
+                topic = payloads.setdefault(channel.topic, {})
+                sec = int.from_bytes(message.data[4:8], 'little', signed=True)
+                nsec = int.from_bytes(message.data[8:12], 'little')
+                key = sec * 1_000_000_000 + nsec
+                assert key not in topic, f'duplicate {channel.topic} at {key} ns'
+                topic[key] = bytes(message.data)
+    return payloads, statuses
+
+
+def embedded_payloads(tmp_path, controller, road, duration):
+    out = tmp_path / f'emb_{controller}'
+    subprocess.run([sys.executable, '-m', 'halfcar_bringup.cli.main', 'run', '--controller',
+                    controller, '--road', road, '--duration', str(duration), '--out', str(out),
+                    '--quiet'], check=True, capture_output=True, timeout=300)
+    return read_bag(out / f'{controller}_{road}')[0]
+
+
+def relative(payloads, namespace):
+    return {t[len(namespace) + 1:]: msgs for t, msgs in payloads.items()}
+
+
+def replay(controller, k0, inputs, forces, dt=1e-3):
+    """Steps from `k0` on where `controller`'s core, fresh at `k0`, gives the bag's force."""
+    spec = RunSpec.from_sources(controller, 'sine', DURATION)
+    core = spec.entry.factory(spec.controller_values)
+    corners, deflection = inputs
+    k = k0
+    while k < len(forces):
+        c, d = corners[k], deflection[k]
+        meas = Measurement(np.array(c[0:2]), np.array(c[2:4]), np.array(c[4:6]),
+                           np.array(d[0:2]), np.array(d[2:4]))
+        u = np.asarray(core.update(k * dt, meas, dt), dtype=float).tolist()
+        if u != list(forces[k]):
+            break
+        k += 1
+    return k
+
+
+def check_swapped(bag: Path, tmp_path) -> list:
+    """The bag of a mfaflc -> pid -> mfaflc run: complete, equal to halfcar run before the
+    first swap, each side of a swap its controller's core; the /diagnostics statuses."""
+    n = DURATION * 1000
+    payloads, statuses = read_bag(bag)
+    got = relative(payloads, '/halfcar')
+    stamps = [step_ns(k, 1000) for k in range(n)]
+    for topic in RECORDED_TOPICS:
+        assert sorted(got[topic]) == stamps, f'{topic}: missing or extra stamps'
+    emb = relative(embedded_payloads(tmp_path, 'mfaflc', 'sine', DURATION), '/halfcar')
+    assert got['road/profile'] == emb['road/profile']
+
+    def values(topic):
+        lay = ros_wire.layout(topic)
+        return [lay.decode(got[topic][ns])[1] for ns in stamps]
+
+    forces = values('actuator/force')
+    inputs = (values('body/corners'), values('suspension/deflection'))
+    k1 = next(k for k in range(n) if got['actuator/force'][stamps[k]]
+              != emb['actuator/force'][stamps[k]])
+    assert k1 > 0
+    for topic in RECORDED_TOPICS:   # before the swap: halfcar run's, byte for byte
+        last = k1 if topic == 'actuator/force' else k1 + 1
+        assert all(got[topic][ns] == emb[topic][ns] for ns in stamps[:last]), topic
+    k2 = replay('pid', k1, inputs, forces)
+    assert k1 < k2 < n, (k1, k2)
+    assert replay('mfaflc', k2, inputs, forces) == n, 'mfaflc again, from zero, to the end'
+    return statuses
+
+
+def final_statuses(statuses) -> dict:
+    last = {}
+    for name, values in statuses:
+        last[name] = values
+    return last
+
+
+def check_diagnostics(statuses, text: str) -> None:
+    last = final_statuses(statuses)
+    nodes = {f'/halfcar/{n}' for n in ('plant_node', 'road_node', 'mfaflc_node', 'pid_node')}
+    assert nodes <= set(last), sorted(last)
+    plant = last['/halfcar/plant_node']
+    n = DURATION * 1000
+    assert plant['steps'] == str(n) and plant['watchdog'] == 'ok', plant
+    for key in ('late_commands', 'rejected_commands', 'rejected_road', 'late_road'):
+        assert plant[key] == '0', (key, plant)
+    # the end-of-run report says the same
+    assert f't = {DURATION:.3f} s, {n} steps' in text
+    assert 'no rejected, late or missed messages' in text.split('stopped (')[-1]
+    answers = [int(last[f'/halfcar/{c}_node']['answers']) for c in ('mfaflc', 'pid')]
+    assert sum(answers) == n and min(answers) > 0, answers
+    assert last['/halfcar/mfaflc_node']['state'] == 'active'
+    for name in nodes:
+        assert last[name]['compiled'].startswith('compiled'), (name, last[name]['compiled'])
+    per_node = {}
+    for name, _ in statuses:
+        per_node[name] = per_node.get(name, 0) + 1
+    assert min(per_node[name] for name in nodes) >= 2, 'live statuses, not only the last'
+
+
+def stop(proc) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+@pytest.mark.parametrize('how', ['run_graph', 'launch'])
+def test_lockstep_swap_by_lifecycle_transitions(graph_env, tmp_path, how):
+    out = tmp_path / 'out'
+    if how == 'run_graph':
+        cmd = ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'mfaflc',
+               '--standby', 'pid', '--road', 'sine', '--duration', str(DURATION),
+               '--diagnostics', '--out', str(out)]
+    else:
+        cmd = ['ros2', 'launch', 'halfcar_bringup', 'halfcar.launch.py', 'controller:=mfaflc',
+               'standby:=pid', 'road:=sine', f'duration:={DURATION}', 'record:=true',
+               'diagnostics:=true', f'bag:={out / "bag"}']
+    log = tmp_path / 'log.txt'
+    with open(log, 'w') as fh:
+        proc = subprocess.Popen(cmd, env=graph_env, stdout=fh, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    try:
+        wait_for_text(proc, log, 'connected: stepping', timeout=180)
+        time.sleep(1.0)
+        cli = subprocess.run(['ros2', 'run', 'halfcar_bringup', 'halfcar_swap', '--to', 'pid'],
+                             env=graph_env, capture_output=True, text=True, timeout=60)
+        assert cli.returncode == 0, cli.stderr
+        assert '/halfcar/mfaflc_node deactivated, /halfcar/pid_node active' in cli.stdout
+        time.sleep(1.0)
+        rclpy.init(domain_id=int(graph_env['ROS_DOMAIN_ID']))
+        node = rclpy.create_node('test_swap')
+        try:
+            code, text = swap(Swapper(node, '/halfcar', 10.0), 'mfaflc_node')
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+        assert code == 0, text
+        proc.wait(timeout=600)
+    finally:
+        stop(proc)
+    text = log.read_text()
+    assert proc.returncode == 0, text[-3000:]
+    assert 'WATCHDOG' not in text and 'exited early' not in text, text[-3000:]
+    statuses = check_swapped(out / 'bag' if how == 'launch' else only_bag(out), tmp_path)
+    check_diagnostics(statuses, text)
+
+
+def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):
+    """Each graph has its clock in its namespace: both bags are halfcar run's, at once."""
+    procs, logs = [], []
+    for car in ('car1', 'car2'):
+        logs.append(open(tmp_path / f'{car}.log', 'w'))
+        procs.append(subprocess.Popen(
+            ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'pid', '--road',
+             'bump', '--duration', '1', '--namespace', f'/{car}', '--out', str(tmp_path / car)],
+            env=graph_env, stdout=logs[-1], stderr=subprocess.STDOUT, start_new_session=True))
+    try:
+        for proc in procs:
+            proc.wait(timeout=300)
+    finally:
+        for proc, fh in zip(procs, logs):
+            stop(proc)
+            fh.close()
+    emb = relative(embedded_payloads(tmp_path, 'pid', 'bump', 1), '/halfcar')
+    assert sorted(emb) == sorted(RECORDED_TOPICS)
+    for car, proc in zip(('car1', 'car2'), procs):
+        text = (tmp_path / f'{car}.log').read_text()
+        assert proc.returncode == 0, text[-3000:]
+        assert 'no rejected, late or missed messages' in text, text[-3000:]
+        got = relative(read_bag(only_bag(tmp_path / car))[0], f'/{car}')
+        assert got == emb, f'{car}: not byte-identical to halfcar run'
