@@ -165,7 +165,7 @@ def stop(proc) -> None:
 
 
 @pytest.mark.parametrize('how', ['run_graph', 'launch'])
-def test_lockstep_swap_by_lifecycle_transitions(graph_env, tmp_path, how):
+def test_lockstep_swap_by_lifecycle_transitions(graph_env, tmp_path, how):  # noqa: F811
     out = tmp_path / 'out'
     if how == 'run_graph':
         cmd = ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'mfaflc',
@@ -205,7 +205,7 @@ def test_lockstep_swap_by_lifecycle_transitions(graph_env, tmp_path, how):
     check_diagnostics(statuses, text)
 
 
-def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):
+def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):  # noqa: F811
     """Each graph has its clock in its namespace: both bags are halfcar run's, at once."""
     procs, logs = [], []
     for car in ('car1', 'car2'):
