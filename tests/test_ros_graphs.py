@@ -229,3 +229,47 @@ def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):  # noq
         assert 'no rejected, late or missed messages' in text, text[-3000:]
         got = relative(read_bag(only_bag(tmp_path / car))[0], f'/{car}')
         assert got == emb, f'{car}: not byte-identical to halfcar run'
+
+
+@pytest.mark.parametrize('exe', [('halfcar_plant', 'plant_node'), ('road_profile', 'road_node'),
+                                 ('halfcar_controller', 'pid_node')])
+def test_every_node_executable_answers_help_without_starting(graph_env, exe):  # noqa: F811
+    out = subprocess.run(['ros2', 'run', *exe, '--help'], env=graph_env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(f'usage: {exe[1]}') and '--ros-args' in out.stdout
+    assert 'parameters (ros2 param describe shows the same):' in out.stdout
+    assert 'numba is not importable' not in out.stderr, 'it moved to a Python with numba'
+    assert '[INFO]' not in out.stdout + out.stderr, 'no node was started'
+
+
+def test_parameter_file_keys_are_matched_as_rcl_does():
+    from halfcar_plant.node_main import key_matches, params_files
+    assert key_matches('/**', '/car2/pid_node') and key_matches('/car2/pid_node', '/car2/pid_node')
+    assert key_matches('/**/pid_node', '/car2/pid_node') and key_matches('/*/pid_node',
+                                                                         '/car2/pid_node')
+    assert not key_matches('/halfcar/pid_node', '/car2/pid_node')
+    assert not key_matches('/*/pid_node', '/a/b/pid_node') and not key_matches('pid_node',
+                                                                                '/car2/pid_node')
+    assert key_matches('pid_node', '/pid_node')
+    argv = ['x', '--params-file', 'no', '--ros-args', '-r', '__ns:=/a', '--params-file', 'f.yaml',
+            '--', '--params-file', 'no']
+    assert params_files(argv) == ['f.yaml']
+
+
+def test_a_parameter_file_for_another_namespace_is_named(graph_env, tmp_path):  # noqa: F811
+    """Keys /halfcar/... for a node in /car2: one warning line naming the file and the node."""
+    params = tmp_path / 'p.yaml'
+    params.write_text('/halfcar/pid_node:\n  ros__parameters:\n    kp: 20.0\n')
+    log = tmp_path / 'log.txt'
+    with open(log, 'w') as fh:
+        proc = subprocess.Popen(['ros2', 'run', 'halfcar_controller', 'pid_node', '--ros-args',
+                                 '-r', '__ns:=/car2', '--params-file', str(params)],
+                                env=graph_env, stdout=fh, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    try:
+        wait_for_text(proc, log, 'its values are not applied')
+    finally:
+        stop(proc)
+    assert (f'parameter file {params}: none of its keys (/halfcar/pid_node) matches '
+            '/car2/pid_node: its values are not applied') in log.read_text()

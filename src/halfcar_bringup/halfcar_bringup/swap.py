@@ -77,9 +77,18 @@ class Swapper:
         return future.result()
 
     def state(self, name: str) -> int | None:
-        """Primary state id of node `name`, or None when it does not answer."""
+        """Primary state id of node `name`, or None when it does not answer (its
+        change_state service is looked up as well, so that a transition waits for nothing)."""
         got = self._call(name, GetState, 'get_state', GetState.Request())
-        return None if got is None else got.current_state.id
+        if got is None:
+            return None
+        key = (name, 'change_state')
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(
+                ChangeState, f'{self.ns}/{name}/change_state')
+        if not self._clients[key].wait_for_service(timeout_sec=self.timeout):
+            return None
+        return got.current_state.id
 
     def transition(self, name: str, transition: int) -> bool:
         got = self._call(name, ChangeState, 'change_state',
@@ -102,25 +111,31 @@ class Swapper:
 
 
 def swap(swapper: Swapper, target: str) -> tuple[int, str]:
-    """Deactivate every other active controller, activate `target`; (exit status, message)."""
-    if swapper.state(target) is None:
-        return 2, f'{swapper.ns}/{target} does not answer (start it, e.g. with --inactive)'
-    start = time.monotonic()
-    left = []
-    for name in swapper.running_controllers():
-        if name != target and swapper.state(name) == State.PRIMARY_STATE_ACTIVE:
-            if not swapper.transition(name, Transition.TRANSITION_DEACTIVATE):
-                return 1, f'{swapper.ns}/{name} refused to deactivate'
-            left.append(name)
+    """Deactivate every other active controller, activate `target`; (exit status, message).
+
+    Everything that can wait is done first (service discovery, states, configuring the
+    target), so that between the deactivation and the activation there is one service
+    round trip: milliseconds, inside the realtime watchdog's ``command_timeout``.
+    """
     state = swapper.state(target)
+    if state is None:
+        return 2, f'{swapper.ns}/{target} does not answer (start it, e.g. with --inactive)'
     if state == State.PRIMARY_STATE_UNCONFIGURED and not swapper.transition(
             target, Transition.TRANSITION_CONFIGURE):
         return 1, f'{swapper.ns}/{target} refused to configure'
+    active = [n for n in swapper.running_controllers()
+              if n != target and swapper.state(n) == State.PRIMARY_STATE_ACTIVE]
+    for name in active:   # discovery of each change_state service, before the swap
+        swapper.state(name)
+    start = time.monotonic()
+    for name in active:
+        if not swapper.transition(name, Transition.TRANSITION_DEACTIVATE):
+            return 1, f'{swapper.ns}/{name} refused to deactivate'
     if state != State.PRIMARY_STATE_ACTIVE and not swapper.transition(
             target, Transition.TRANSITION_ACTIVATE):
         return 1, f'{swapper.ns}/{target} refused to activate'
     took = (time.monotonic() - start) * 1e3
-    was = ', '.join(f'{swapper.ns}/{n}' for n in left) or 'no active controller'
+    was = ', '.join(f'{swapper.ns}/{n}' for n in active) or 'no active controller'
     return 0, f'{was} deactivated, {swapper.ns}/{target} active ({took:.0f} ms)'
 
 

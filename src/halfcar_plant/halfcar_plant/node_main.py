@@ -16,6 +16,8 @@ remapping that keeps a graph's clock in its namespace.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 import textwrap
 from typing import Callable, Sequence
@@ -25,6 +27,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
+import yaml
 
 from halfcar_plant.stop import StopFlag, stop_with_parent
 
@@ -38,6 +41,64 @@ relative): N graphs in N namespaces share a domain without sharing a clock."""
 
 ROS_USAGE = ('ROS arguments follow --ros-args, e.g. --ros-args -r __ns:=/halfcar '
              '--params-file FILE (keys /halfcar/NODE: or /**:) -p NAME:=VALUE.')
+
+
+def params_files(argv) -> list[str]:
+    """The ``--params-file`` arguments of the ROS part of `argv`."""
+    files, ros = [], False
+    for i, arg in enumerate(argv):
+        if arg == '--ros-args':
+            ros = True
+        elif arg == '--':
+            ros = False
+        elif ros and arg == '--params-file' and i + 1 < len(argv):
+            files.append(argv[i + 1])
+    return files
+
+
+def key_matches(key: str, fq_name: str) -> bool:
+    """Would rcl apply a parameter file's top-level `key` to node `fq_name` (``/ns/name``)?
+
+    A key is a node name with its namespace, ``*`` standing for one name and ``**`` for
+    any number; a key without a leading slash is taken from the root.
+    """
+    rx = ''
+    for token in key.strip('/').split('/'):
+        if token == '**':
+            rx += '(/[^/]+)*'
+        else:
+            rx += '/' + re.escape(token).replace(r'\*', '[^/]*')
+    return re.fullmatch(rx, fq_name) is not None
+
+
+def warn_unmatched_params(node, argv) -> None:
+    """Warn once per file whose keys match no node of this name and namespace (its values
+    would be silently ignored, e.g. keys ``/halfcar/...`` for a node in ``/car2``)."""
+    fq = node.get_fully_qualified_name()
+    for path in params_files(argv):
+        try:
+            with open(os.path.expanduser(path)) as fh:
+                keys = list(yaml.safe_load(fh) or {})
+        except (OSError, yaml.YAMLError, TypeError):
+            continue   # rcl has already refused an unreadable file
+        if keys and not any(key_matches(str(k), fq) for k in keys):
+            node.get_logger().warning(
+                f'parameter file {path}: none of its keys ({", ".join(map(str, keys[:4]))}'
+                f'{", ..." if len(keys) > 4 else ""}) matches {fq}: its values are not applied '
+                f'(key them {fq}: or /**:)')
+
+
+def ask_realtime(priority: int, logger) -> None:
+    """SCHED_FIFO at `priority` for this thread (the node's loop), or one line saying why not."""
+    if os.sched_getscheduler(0) == os.SCHED_FIFO:
+        return   # started under chrt -f (run_graph.sh, the launch file)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        logger.info(f'realtime: SCHED_FIFO priority {priority}')
+    except (PermissionError, OSError) as exc:
+        logger.warning(f'realtime without SCHED_FIFO ({exc.strerror or exc}): normal priority, '
+                       'so ticks run late whenever other processes take the cores; allow it '
+                       '(root, CAP_SYS_NICE, or an rtprio limit in /etc/security/limits.conf)')
 
 
 def node_options() -> dict:
@@ -89,6 +150,7 @@ def run_node(name: str, makers: Sequence[Callable], serve: Callable, args=None) 
         try:
             for make in makers:
                 nodes.append(make())
+                warn_unmatched_params(nodes[-1], list(sys.argv if args is None else args))
         except ValueError as exc:
             get_logger(name).fatal(str(exc))
             for node in nodes:

@@ -47,7 +47,7 @@ from halfcar_plant.diagnostics import ERROR, OK, WARN, Diagnostics, poll_diagnos
 from halfcar_plant.lean_loop import LeanLoop, flush_publishers, settle_memory, topic_qos
 from halfcar_plant.lockstep import Lockstep
 from halfcar_plant.model import VehicleParams
-from halfcar_plant.node_main import node_options, parse_node_args, run_node
+from halfcar_plant.node_main import ask_realtime, node_options, parse_node_args, run_node
 from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS
 from halfcar_plant.plant import CommandGate, Plant, step_ns
 from halfcar_plant.realtime import Realtime
@@ -55,6 +55,15 @@ from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.start_gate import StartGate
 from halfcar_plant.stamps import stamp_ns
 from halfcar_plant.stop import StopFlag
+
+RECORDER_PACE = 500
+"""In lockstep with a recorder, every RECORDER_PACE steps the plant waits (at most
+`RECORDER_WAIT` s) until every reader acknowledged what it published: a recorder starved of
+CPU then lags at most this many samples, never the QUEUE_DEPTH after which a reliable
+keep-last writer overwrites what the recorder has not taken (a bag with holes)."""
+
+RECORDER_WAIT = 2.0
+
 
 class PlantNode(Node):
     """The half-car plant: a `Lockstep` or `Realtime` protocol behind ROS topics."""
@@ -76,7 +85,10 @@ class PlantNode(Node):
             self.protocol = Realtime(self.plant, self.gate, n_steps, self,
                                      hold=v['realtime_hold'])
         warm_up(self.plant, self.gate)
+        if not self.lockstep:   # the clock of the graph, above controller (25) and road (20)
+            ask_realtime(30, self.get_logger())
         self.wait_for_recorder = bool(v['wait_for_recorder'])
+        self.pace_recorder = self.wait_for_recorder and self.lockstep
         self.report_period = float(v['report_period'])
         qos = topic_qos()
         self.pub_clock = self.create_publisher(ClockMsg, 'clock', qos)
@@ -118,6 +130,8 @@ class PlantNode(Node):
         self.pub_tyre.publish(w['tyre/load'].encode(ns, np.concatenate(
             (out.tyre_deflection, out.tyre_load)).tolist()))
         self.pub_state.publish(w['state'].encode(ns, x.tolist()))
+        if self.pace_recorder and self.plant.k % RECORDER_PACE == RECORDER_PACE - 1:
+            flush_publishers(self.publishers, RECORDER_WAIT)
 
     def log(self, level: str, text: str) -> None:
         # One call site per severity: rclpy refuses a second severity from the same line.
