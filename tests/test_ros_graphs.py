@@ -10,8 +10,10 @@ or fails the same way.  Every check is on stamps, bytes and counts, never on tim
   controller's forces after a swap are its core, started from zero, on the bag's
   inputs; ``/diagnostics`` of every node in the bag, the answers of the two
   controllers summing to the steps and every node compiled;
-* two run_graph.sh graphs in two namespaces of one domain at once: both bags
-  byte-identical to ``halfcar run``.
+* two graphs in two namespaces of one domain at once (run_graph.sh ``--namespace`` and the
+  launch file's ``namespace:=``): both bags byte-identical to ``halfcar run``;
+* every node executable answers ``--help`` without starting, on a Python with numba; a
+  parameter file whose keys address another namespace is named in one warning line.
 """
 
 from __future__ import annotations
@@ -206,14 +208,19 @@ def test_lockstep_swap_by_lifecycle_transitions(graph_env, tmp_path, how):  # no
 
 
 def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):  # noqa: F811
-    """Each graph has its clock in its namespace: both bags are halfcar run's, at once."""
+    """run_graph.sh --namespace /car1 and the launch file's namespace:=/car2 at once, each with
+    its clock in its namespace: both bags are halfcar run's, byte for byte."""
+    cmds = {'car1': ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'pid',
+                     '--road', 'bump', '--duration', '1', '--namespace', '/car1', '--out',
+                     str(tmp_path / 'car1')],
+            'car2': ['ros2', 'launch', 'halfcar_bringup', 'halfcar.launch.py', 'controller:=pid',
+                     'road:=bump', 'duration:=1', 'namespace:=/car2', 'record:=true',
+                     f'bag:={tmp_path / "car2" / "bag"}']}
     procs, logs = [], []
-    for car in ('car1', 'car2'):
+    for car, cmd in cmds.items():
         logs.append(open(tmp_path / f'{car}.log', 'w'))
-        procs.append(subprocess.Popen(
-            ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'pid', '--road',
-             'bump', '--duration', '1', '--namespace', f'/{car}', '--out', str(tmp_path / car)],
-            env=graph_env, stdout=logs[-1], stderr=subprocess.STDOUT, start_new_session=True))
+        procs.append(subprocess.Popen(cmd, env=graph_env, stdout=logs[-1],
+                                      stderr=subprocess.STDOUT, start_new_session=True))
     try:
         for proc in procs:
             proc.wait(timeout=300)
@@ -223,7 +230,7 @@ def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):  # noq
             fh.close()
     emb = relative(embedded_payloads(tmp_path, 'pid', 'bump', 1), '/halfcar')
     assert sorted(emb) == sorted(RECORDED_TOPICS)
-    for car, proc in zip(('car1', 'car2'), procs):
+    for car, proc in zip(cmds, procs):
         text = (tmp_path / f'{car}.log').read_text()
         assert proc.returncode == 0, text[-3000:]
         assert 'no rejected, late or missed messages' in text, text[-3000:]
@@ -243,15 +250,8 @@ def test_every_node_executable_answers_help_without_starting(graph_env, exe):  #
     assert '[INFO]' not in out.stdout + out.stderr, 'no node was started'
 
 
-def test_parameter_file_keys_are_matched_as_rcl_does():
-    from halfcar_plant.node_main import key_matches, params_files
-    assert key_matches('/**', '/car2/pid_node') and key_matches('/car2/pid_node', '/car2/pid_node')
-    assert key_matches('/**/pid_node', '/car2/pid_node') and key_matches('/*/pid_node',
-                                                                         '/car2/pid_node')
-    assert not key_matches('/halfcar/pid_node', '/car2/pid_node')
-    assert not key_matches('/*/pid_node', '/a/b/pid_node') and not key_matches('pid_node',
-                                                                                '/car2/pid_node')
-    assert key_matches('pid_node', '/pid_node')
+def test_only_the_ros_part_of_the_command_line_names_parameter_files():
+    from halfcar_plant.node_main import params_files
     argv = ['x', '--params-file', 'no', '--ros-args', '-r', '__ns:=/a', '--params-file', 'f.yaml',
             '--', '--params-file', 'no']
     assert params_files(argv) == ['f.yaml']

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import sys
 import textwrap
 from typing import Callable, Sequence
@@ -29,6 +28,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 import yaml
 
+from halfcar_plant.param_keys import key_matches
 from halfcar_plant.stop import StopFlag, stop_with_parent
 
 EXIT_BAD_PARAMETER = 2
@@ -54,21 +54,6 @@ def params_files(argv) -> list[str]:
         elif ros and arg == '--params-file' and i + 1 < len(argv):
             files.append(argv[i + 1])
     return files
-
-
-def key_matches(key: str, fq_name: str) -> bool:
-    """Would rcl apply a parameter file's top-level `key` to node `fq_name` (``/ns/name``)?
-
-    A key is a node name with its namespace, ``*`` standing for one name and ``**`` for
-    any number; a key without a leading slash is taken from the root.
-    """
-    rx = ''
-    for token in key.strip('/').split('/'):
-        if token == '**':
-            rx += '(/[^/]+)*'
-        else:
-            rx += '/' + re.escape(token).replace(r'\*', '[^/]*')
-    return re.fullmatch(rx, fq_name) is not None
 
 
 def warn_unmatched_params(node, argv) -> None:

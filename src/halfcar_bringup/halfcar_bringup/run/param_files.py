@@ -25,6 +25,7 @@ from typing import Any, Iterable
 
 import yaml
 
+from halfcar_plant.param_keys import glob_match
 from halfcar_plant.parameters import ParameterError, parse_value, shown
 
 NAMESPACE = '/halfcar'
@@ -125,16 +126,6 @@ def path_text(path: str | Path) -> str:
     return text if len(text) <= 200 else f'{text[:160]}... ({len(text)} characters)'
 
 
-def _match(pattern: list[str], names: list[str]) -> bool:
-    """rcl's node-name glob: ``*`` one name, ``**`` any number of names."""
-    if not pattern:
-        return not names
-    head, rest = pattern[0], pattern[1:]
-    if head == '**':
-        return any(_match(rest, names[k:]) for k in range(len(names) + 1))
-    return bool(names) and head in ('*', names[0]) and _match(rest, names[1:])
-
-
 def node_of(key: str, namespace: str = NAMESPACE) -> str | None:
     """The node that parameter-file key `key` addresses in `namespace`.
 
@@ -150,9 +141,9 @@ def node_of(key: str, namespace: str = NAMESPACE) -> str | None:
     ns = [p for p in namespace.split('/') if p]
     head, last = parts[:-1], parts[-1]
     if last == '**':
-        hit = any(_match(head, ns[:k]) for k in range(len(ns) + 1))
+        hit = any(glob_match(head, ns[:k]) for k in range(len(ns) + 1))
         return '/**' if hit else None
-    if not _match(head, ns):
+    if not glob_match(head, ns):
         return None
     return '/**' if last == '*' else last
 
