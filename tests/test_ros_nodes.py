@@ -550,5 +550,7 @@ def test_readme_ros_section(graph_env):
         # run_graph.sh's metrics and the launch bag's: settling times (a bump) for both
         assert len(re.findall(r'^settling_time_s ', text, re.M)) == 2
         assert text.count('stopped (duration reached: 1000 steps') == 5   # replay included
+        # every node compiled, the replay's nodes started by plain ros2 run included
+        assert 'numba is not importable' not in text, text[-4000:]
     finally:
         subprocess.run(['rm', '-rf', str(out), str(out.parent / 'ros_readme.log')], check=True)

@@ -20,6 +20,7 @@ with the old one's layout).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import os
@@ -73,6 +74,22 @@ def _warn_once(key: str, message: str) -> None:
         warnings.warn(message, RuntimeWarning, stacklevel=3)
 
 
+def _uncompiled(func):
+    """`func` itself, saying once per process, at the first call of any kernel, that the
+    kernels run uncompiled: a process that only defines them (a launch file, a parameter
+    writer) says nothing it does not do."""
+
+    @functools.wraps(func)
+    def first_call(*args, **kwargs):
+        _warn_once('numba', 'halfcar: numba is not importable; the kernels run as plain '
+                            'Python (correct, but about 100x slower); a node executable moves '
+                            'to a Python with numba by itself when it finds one '
+                            '($HALFCAR_NODE_PYTHON, python3 on PATH, the workspace\'s .venv-ros)')
+        return func(*args, **kwargs)
+
+    return first_call
+
+
 def kernel(func=None, *, nogil: bool = False, reassociate: bool = False):
     """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
 
@@ -87,17 +104,14 @@ def kernel(func=None, *, nogil: bool = False, reassociate: bool = False):
     become SIMD partial sums.  Only for a kernel whose result is a long sum (the GL
     derivative); it then differs from the uncompiled reference in the last bits.
 
-    No numba: `func` itself (pure Python, one warning for the process).  No
-    writable cache location: compiled without the disk cache (one warning).
+    No numba: `func` (pure Python) behind a wrapper that warns, once for the process, at
+    the first call.  No writable cache location: compiled without the disk cache (one
+    warning).
     """
     if func is None:
         return lambda f: kernel(f, nogil=nogil, reassociate=reassociate)
     if numba is None:
-        _warn_once('numba', 'halfcar: numba is not importable; the kernels run as plain '
-                            'Python (correct, but about 100x slower): start the node on a '
-                            'Python with numba (ros2 run --prefix PYTHON, or set '
-                            'HALFCAR_NODE_PYTHON)')
-        return func
+        return _uncompiled(func)
     options = dict(nogil=nogil, fastmath={'reassoc'} if reassociate else False)
     try:
         return numba.njit(cache=True, **options)(func)
