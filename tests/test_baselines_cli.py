@@ -61,7 +61,9 @@ def test_the_ros_entry_points_accept_every_registered_controller():
     bringup = Path(__file__).resolve().parents[1] / 'src' / 'halfcar_bringup'
     script = (bringup / 'scripts' / 'run_graph.sh').read_text()
     launch = (bringup / 'launch' / 'halfcar.launch.py').read_text()
-    case = next(line for line in script.splitlines() if line.startswith('case "$controller"'))
-    assert set(case.split(' in ')[1].split(')')[0].split('|')) == set(registry.CONTROLLERS)
+    usage = next(line for line in script.splitlines() if 'usage: run_graph.sh --controller {'
+                 in line)
+    assert set(usage.split('--controller {')[1].split('}')[0].split(',')) == set(
+        registry.CONTROLLERS)
     for name in registry.CONTROLLERS:
         assert f"'{name}'" in launch, name
