@@ -5,11 +5,16 @@
 The run (MFAFLC, the random preset, `--seconds` long) is simulated once by this
 tree and its record rows saved; each tree then feeds the same rows, as the
 graph hands them over (`RunData.from_record` views of `--block` rows), to its
-own accumulator (``samples`` known, as every run gives it), best of
-`--repeats`, the trees alternating `--rounds` times.  Printed: each tree's
-time per round and the ratio this / older of the best times (issue 17 asked
+own accumulator (``samples`` known, as every run gives it), CPU time (the
+process's: a shared machine's waits do not count), best of `--repeats`, the
+trees alternating `--rounds` times.  Printed: each tree's best per round and
+the ratio this / older of the best times (issue 17 asked
 for the ISO 2631 dose, road-holding and effort keys at under 1.5x the old
-cost).  Only the accumulator is timed, not the simulation.
+cost).  On a loaded machine the trees' times scatter by tens of per cent, so
+the same process also times the new parts alone on the same blocks (the We
+filter and `dose.DoseWindow`) against the whole accumulator: whole / (whole -
+parts) is the ratio without the scatter between processes.  Only the
+accumulator is timed, not the simulation.
 """
 
 from __future__ import annotations
@@ -20,10 +25,20 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
+from halfcar_bringup.metrics.accumulator import MetricsAccumulator
+from halfcar_bringup.metrics.compute import WE_PARAMS
+from halfcar_bringup.metrics.dose import DoseWindow
+from halfcar_bringup.metrics.stream import WkFilter
+from halfcar_bringup.run import runner
+from halfcar_bringup.run.runner import Sinks
+from halfcar_bringup.run.spec import RunSpec
+from halfcar_plant.model import VehicleParams
+from halfcar_plant.rundata import RunData, record_rows
 from old_commit import env_for, worktree
 
 TIMER = '''
@@ -37,11 +52,11 @@ block, repeats = int(sys.argv[2]), int(sys.argv[3])
 blocks = [RunData.from_record(rows[i:i + block], copy=False) for i in range(0, len(rows), block)]
 def once(parts, n):
     acc = MetricsAccumulator(VehicleParams(), 1e-3, samples=n)
-    t = time.perf_counter()
+    t = time.process_time()   # CPU time: waiting for a busy core does not count
     for b in parts:
         acc.write_block(b)
     acc.result()
-    return time.perf_counter() - t, len(acc.result())
+    return time.process_time() - t, len(acc.result())
 once(blocks[:3], 3 * block)   # compile or load the kernels
 times = [once(blocks, len(rows)) for _ in range(repeats)]
 print(json.dumps({'best': min(t for t, _ in times), 'keys': times[0][1]}))
@@ -54,19 +69,39 @@ def _time(env, rows: Path, block: int, repeats: int) -> dict:
     return json.loads(out.stdout)
 
 
+def _new_parts_share(rows: np.ndarray, block: int, repeats: int) -> tuple[float, float]:
+    """Best CPU times of the whole accumulator and of its new parts on the same blocks."""
+    blocks = [RunData.from_record(rows[i:i + block], copy=False)
+              for i in range(0, len(rows), block)]
+
+    def whole():
+        acc = MetricsAccumulator(VehicleParams(), 1e-3, samples=len(rows))
+        t = time.process_time()
+        for b in blocks:
+            acc.write_block(b)
+        acc.result()
+        return time.process_time() - t
+
+    def parts():
+        we, dose = WkFilter(1e-3, WE_PARAMS), DoseWindow(1e-3, VehicleParams().static_tyre_load)
+        t = time.process_time()
+        for b in blocks:
+            y = we.filter(b.pitch_acc)
+            dose.add(y, y, b)
+        return time.process_time() - t
+
+    times = [(whole(), parts()) for _ in range(repeats + 1)][1:]   # the first compiles
+    return min(w for w, _ in times), min(p for _, p in times)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--against', default='main', help='older commit (default main)')
     ap.add_argument('--seconds', type=float, default=600.0)
     ap.add_argument('--block', type=int, default=1000)
-    ap.add_argument('--repeats', type=int, default=3)
-    ap.add_argument('--rounds', type=int, default=2)
+    ap.add_argument('--repeats', type=int, default=5)
+    ap.add_argument('--rounds', type=int, default=3)
     a = ap.parse_args()
-
-    from halfcar_bringup.run import runner
-    from halfcar_bringup.run.runner import Sinks
-    from halfcar_bringup.run.spec import RunSpec
-    from halfcar_plant.rundata import record_rows
 
     data = runner.run(RunSpec.from_sources('mfaflc', 'random', a.seconds),
                       Sinks(keep_data=True)).data
@@ -84,9 +119,12 @@ def main() -> None:
                     best[name].append(got['best'])
                     print(f'round {r + 1}: {name:5s} {got["best"]:.3f} s '
                           f'({got["keys"]} keys)', flush=True)
+        whole, parts = _new_parts_share(np.load(rows), a.block, a.repeats)
     ratio = min(best['this']) / min(best['older'])
     print(f'{a.seconds:g} s run, blocks of {a.block}: this / {a.against} = {ratio:.2f}x '
           f'(best {min(best["this"]):.3f} s against {min(best["older"]):.3f} s)')
+    print(f'in one process: the whole accumulator {whole:.3f} s, its new parts {parts:.3f} s: '
+          f'whole / (whole - new) = {whole / (whole - parts):.2f}x')
 
 
 if __name__ == '__main__':
