@@ -96,6 +96,12 @@ def test_a_limit_breaking_run_is_a_row_with_its_status():
         'nonfinite')
     assert sweep.status_of({'settling_time_s': float('nan')}) == 'ok'
     assert sweep.status_of({}, 'state zc at t = 0.065 s') == 'nonfinite: state zc at t = 0.065 s'
+    # with the lift-off share the peak ratio alone does not flag: a compression beyond the
+    # static load keeps the wheel on the road; one step off the road does
+    exact = {**metrics, 'tyre_liftoff_share_rear': 0.0, 'tyre_liftoff_share_front': 0.0}
+    assert sweep.status_of(exact) == 'limit: deflection_front'
+    assert sweep.status_of({**exact, 'tyre_liftoff_share_front': 1.7e-6}) == \
+        'limit: deflection_front tyre_lift_front'
 
 
 STUDY = ['--road', 'random', '--grid', 'plant_node.sprung_mass=450,550',

@@ -298,6 +298,19 @@ LIMIT_KEYS = {
 }
 """Metrics whose value above 1 breaks a limit of SPEC section 7 (travel; tyre lift-off)."""
 
+LIFTOFF_KEYS = {'tyre_load_ratio_front': 'tyre_liftoff_share_front',
+                'tyre_load_ratio_rear': 'tyre_liftoff_share_rear'}
+"""The exact lift-off test where the metrics have it: a share of steps > 0 with the dynamic
+load below minus the static one.  A peak |dynamic load| above the static one may also be a
+compression, which keeps the wheel on the road (docs/metrics.md)."""
+
+
+def _broken(metrics: Mapping[str, Any], key: str) -> bool:
+    exact = LIFTOFF_KEYS.get(key)
+    if exact is not None and exact in metrics:
+        return metrics[exact] > 0.0
+    return metrics.get(key, 0.0) > 1.0
+
 
 def status_of(metrics: Mapping[str, Any], nonfinite: str | None = None) -> str:
     """``ok``, ``nonfinite: ...`` or ``limit: deflection_front tyre_lift_rear ...``.
@@ -314,7 +327,7 @@ def status_of(metrics: Mapping[str, Any], nonfinite: str | None = None) -> str:
            and '_fft_peak_' not in k]
     if bad:
         return 'nonfinite: ' + bad[0]
-    broken = [name for key, name in LIMIT_KEYS.items() if metrics.get(key, 0.0) > 1.0]
+    broken = [name for key, name in LIMIT_KEYS.items() if _broken(metrics, key)]
     return 'limit: ' + ' '.join(broken) if broken else STATUS_OK
 
 
