@@ -15,7 +15,8 @@ step of each controller batched and alone, and peak memory against the batch siz
 * Batched step: `graph.run_block` on `--vehicles` passive vehicles (no sinks, the road's rows
   given), ns per vehicle-step; then `runner.run_batch` of the same with the metrics (the
   whole per-vehicle cost) and, for each controller, a batch of `--vehicles` against the same
-  runs one `run` each.  Ratios are same-run figures; absolute ones follow the load.
+  runs one `run` each.  Times are this thread's CPU time (best of several); ratios are
+  same-run figures; absolute ones still follow the load (shared caches and cores).
 * Memory: in one child process per size, the peak RSS a batch of N passive runs of
   `--memory-duration` s adds to the process (after a warm-up run), per vehicle: issue 20's
   target is 1,000 vehicles <= 2x the per-vehicle figure of 100.
@@ -47,11 +48,13 @@ PASSIVE_TRIG_PAIRS = 5
 
 
 def _best(fn, repeat: int = 5) -> float:
+    """Least CPU time of this thread [s] over `repeat` calls of `fn` (CPU, not wall: on a
+    machine shared with other sessions the wall time counts their turns too)."""
     best = math.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.thread_time() - t0)
     return best
 
 
