@@ -21,7 +21,8 @@ from halfcar_plant.rundata import RunBuffer, RunData
 
 from halfcar_bringup.run import graph
 from halfcar_bringup.run.graph import Lane, run_graphs
-from halfcar_bringup.run.runner import Sinks, batches, run, run_batch
+from halfcar_bringup.run.executors import LocalExecutor
+from halfcar_bringup.run.runner import Sinks, batches, run, run_batch, run_batches
 from halfcar_bringup.run.spec import RunSpec
 
 ROADS = ('bump', 'sine', 'random')
@@ -215,3 +216,21 @@ def test_batches_group_by_controller_and_size_keeping_order():
         0.01, 0.02, 0.03]
     with pytest.raises(ValueError, match='batch size 0'):
         list(batches(specs, 0))
+
+
+def test_run_batches_hands_batches_to_an_executor():
+    """A suite's or a tuner's way: mixed specs in batches of one controller on the threads,
+    each result its run alone's metrics."""
+    specs = [RunSpec.from_sources(c, 'bump', 0.1, road_params={'bump_height': h})
+             for h in (0.02, 0.04, 0.06) for c in ('passive', 'ipid')]
+    with LocalExecutor(2) as ex:
+        done = list(run_batches(ex, specs, 2))
+    assert sorted(len(b) for b, _ in done) == [1, 1, 2, 2]
+    for batch, results in done:
+        assert len({s.controller for s in batch}) == 1
+        for spec, got in zip(batch, results):
+            assert got.spec is spec
+            want = run(spec).metrics
+            assert got.metrics.keys() == want.keys()
+            for k, v in want.items():
+                assert got.metrics[k] == v or (math.isnan(v) and math.isnan(got.metrics[k])), k

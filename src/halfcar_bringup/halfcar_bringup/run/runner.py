@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence, TypeVar
 
@@ -25,6 +26,7 @@ from halfcar_plant.rundata import RunBuffer, RunData
 
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
 from halfcar_bringup.report.foxglove import write_layout
+from halfcar_bringup.run.executors import LocalExecutor
 from halfcar_bringup.run.graph import BLOCK_STEPS, GraphStats, Lane, as_sinks, run_graphs
 from halfcar_bringup.run.outcome import run_failure
 from halfcar_bringup.run.progress import RunProgress
@@ -168,3 +170,17 @@ def batches(items: Iterable[T], size: int,
         if len(batch) == size:
             yield open_.pop(key(item))
     yield from (b for b in open_.values() if b)
+
+
+def run_batches(executor, specs: Iterable[RunSpec], size: int,
+                should_stop: Callable[[], bool] | None = None
+                ) -> Iterator[tuple[list[RunSpec], list[RunResult]]]:
+    """``(batch, its results)`` as each batch of `specs` (`batches`: one controller, at most
+    `size`) finishes on `executor` (`run.executors`), metrics only.
+
+    On a `LocalExecutor` the running batches see `should_stop` too (it does not pickle: a
+    Dask task is stopped by cancelling it); no batch starts once it is true.
+    """
+    local = isinstance(executor, LocalExecutor)
+    task = partial(run_batch, sinks=None, should_stop=should_stop if local else None)
+    yield from executor.map_unordered(task, batches(specs, size), should_stop)
