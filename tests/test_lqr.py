@@ -9,6 +9,10 @@ before, z02 = z01 delayed by L / V (the spatial road).  LQR is also checked agai
 continuous closed loop A - B K of its design: the sampled law is the designed one.
 """
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -132,3 +136,25 @@ def test_lqg_filter_is_stable_and_uses_no_height(cores):
     assert np.abs(np.linalg.eigvals(A[:8, :8])).max() < 1.0
     # the corner heights (m[0:2]) reach neither the filter nor the force
     assert np.all(B[:, 0:2] == 0.0) and np.all(D[:, 0:2] == 0.0)
+
+
+_DESIGN_HASH = '''
+import hashlib
+import numpy as np
+from halfcar_controller import registry
+mats = registry.get('lqg').create().design(1e-3)
+print(hashlib.sha256(b''.join(np.ascontiguousarray(m).tobytes() for m in mats)).hexdigest())
+'''
+
+
+def test_the_design_is_the_same_bits_whatever_the_blas_threads():
+    """The ROS node and `halfcar run` (which keeps OpenBLAS to one thread) must design the same
+    filter to the bit, or their bags differ: np.linalg.inv did not (1 vs 2 threads)."""
+    got = set()
+    for threads in ('1', '2'):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads)
+        res = subprocess.run([sys.executable, '-c', _DESIGN_HASH], env=env, capture_output=True,
+                             text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        got.add(res.stdout.strip())
+    assert len(got) == 1, got

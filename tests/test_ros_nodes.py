@@ -32,6 +32,7 @@ import signal
 import struct
 import subprocess
 import sys
+import sysconfig
 import time
 import uuid
 from pathlib import Path
@@ -360,6 +361,12 @@ def only_bag(out: Path) -> Path:
                                                   ('hybrid', 'sine', 0)])
 def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, controller,
                                                          road, busy):
+    if controller in ('lqr', 'lqg'):
+        # their factories design with python-control; the nodes run on the interpreter colcon
+        # built them for (Jazzy's), which may lack it: lend it this venv's packages, after its own
+        extra = sysconfig.get_paths()['purelib']
+        graph_env['PYTHONPATH'] = os.pathsep.join(
+            p for p in (graph_env.get('PYTHONPATH', ''), extra) if p)
     loops = busy_loops(busy)
     try:
         proc = run_graph(graph_env, tmp_path / 'ros', '--controller', controller, '--road', road,

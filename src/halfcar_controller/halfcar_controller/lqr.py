@@ -32,15 +32,41 @@ _Z = (0, 1, 8, 9, 12, 13)
 """Output rows of the cost: zc'', theta'', d_f, d_r, t_f, t_r (`linear_model.OUTPUTS`)."""
 
 
+def _dot(*mats):
+    """The matrix product of `mats`, summed elementwise (no BLAS): the same bits whatever
+    OpenBLAS's thread count (``np.linalg.inv`` of the same 8 x 8 matrix differed in the last
+    bits between 1 and 2 threads, so the ROS node and ``halfcar run`` designed different
+    filters)."""
+    out = np.asarray(mats[0], dtype=float)
+    for m in mats[1:]:
+        out = (out[:, :, None] * np.asarray(m, dtype=float)[None, :, :]).sum(axis=1)
+    return out
+
+
+def _solve(A, B):
+    """X with A X = B by Gauss-Jordan elimination with partial pivoting, in elementwise
+    numpy (no LAPACK, for the reason of `_dot`)."""
+    n = A.shape[0]
+    T = np.hstack([np.array(A, dtype=float), np.array(B, dtype=float)])
+    for i in range(n):
+        k = i + int(np.argmax(np.abs(T[i:, i])))
+        T[[i, k]] = T[[k, i]]
+        T[i] = T[i] / T[i, i]
+        for j in range(n):
+            if j != i:
+                T[j] = T[j] - T[j, i] * T[i]
+    return T[:, n:]
+
+
 def lqr_gain(q_heave, q_pitch, q_travel, q_tyre, r_force, p: VehicleParams | None = None):
     """K (2, 8) of the continuous LQR of the module docstring, and the closed-loop poles."""
     import control
 
     A, B, Cz, Dz = lm.linear_halfcar(p).select(lm.FORCE, _Z)
     W = np.diag([q_heave, q_pitch, q_travel, q_travel, q_tyre, q_tyre])
-    Q = Cz.T @ W @ Cz
-    N = Cz.T @ W @ Dz
-    R = Dz.T @ W @ Dz + r_force * np.eye(2)
+    Q = _dot(Cz.T, W, Cz)
+    N = _dot(Cz.T, W, Dz)
+    R = _dot(Dz.T, W, Dz) + r_force * np.eye(2)
     Q, R = (Q + Q.T) / 2, (R + R.T) / 2   # symmetric to the last bit (python-control checks)
     K, _, poles = control.lqr(A, B, Q, R, N, method='scipy')   # the same with or without slycot
     return np.asarray(K), np.asarray(poles)
@@ -66,11 +92,12 @@ def kalman_gain(p: VehicleParams | None, dt: float, road_sigma: float, sensor_si
     Ad, Bd = zoh(p, dt)
     Cs = lm.linear_halfcar(p).C[list(lm.SENSORS)]
     G = Bd[:, list(lm.ROAD)]
-    Qd = road_sigma**2 * G @ G.T
+    Qd = road_sigma**2 * _dot(G, G.T)
     Rn = np.diag(np.asarray(sensor_sigma, dtype=float) ** 2)
     P, _, _ = control.dare(Ad.T, Cs.T, (Qd + Qd.T) / 2, Rn, method='scipy')   # as lqr_gain
     P = np.asarray(P)
-    return P @ Cs.T @ np.linalg.inv(Cs @ P @ Cs.T + Rn)
+    S = _dot(Cs, P, Cs.T) + Rn
+    return _solve((S + S.T) / 2, _dot(Cs, P.T)).T    # P Cs' S^-1, S symmetric
 
 
 class LQRController(StateSpaceController):
@@ -78,7 +105,7 @@ class LQRController(StateSpaceController):
 
     def __init__(self, K, p: VehicleParams | None = None, force_limit: float = 2500.0):
         self.K = np.asarray(K, dtype=float)
-        self.gain = -self.K @ lm.state_from_measurement(p)
+        self.gain = -_dot(self.K, lm.state_from_measurement(p))
         super().__init__(self._design, force_limit, 'LQR')
 
     def _design(self, dt: float):
@@ -110,12 +137,12 @@ class LQGController(StateSpaceController):
         Cs, Ds = sys.C[rows], sys.D[rows][:, list(lm.FORCE)]
         S = np.eye(10)[[r - lm.MEASUREMENT[0] for r in rows]]   # sensors of m
         M = kalman_gain(p, dt, self.road_sigma, self.sensor_sigma)
-        F = np.eye(8) - M @ Cs                # x_f = F x_hat - M Ds u_prev + M S m
+        F = np.eye(8) - _dot(M, Cs)           # x_f = F x_hat - M Ds u_prev + M S m
         A = np.zeros((10, 10))
-        A[:8, :8] = Ad @ F
-        A[:8, 8:] = -Ad @ M @ Ds
-        B = np.vstack([Ad @ M @ S, np.zeros((2, 10))])
+        A[:8, :8] = _dot(Ad, F)
+        A[:8, 8:] = -_dot(Ad, M, Ds)
+        B = np.vstack([_dot(Ad, M, S), np.zeros((2, 10))])
         E = np.vstack([Bu, np.eye(2)])
-        C = np.hstack([-K @ F, K @ M @ Ds])
-        D = -K @ M @ S
+        C = np.hstack([-_dot(K, F), _dot(K, M, Ds)])
+        D = -_dot(K, M, S)
         return A, B, C, D, E

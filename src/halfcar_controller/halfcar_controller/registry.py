@@ -228,7 +228,10 @@ def _designed(node, v, design):
     """`design()`, or one line naming every value of `v` when the Riccati solution fails."""
     try:
         return design()
-    except Exception as err:   # python-control / slycot / numpy: many kinds, one message
+    except ImportError as err:
+        raise ParameterError(f'{node} designs its law with python-control, which this Python '
+                             f'cannot import ({err}): pip install control') from None
+    except Exception as err:   # python-control / scipy / numpy: many kinds, one message
         given = ', '.join(f'{k} = {x:g}' for k, x in v.items() if isinstance(x, float))
         raise ParameterError(f'{node}: no stabilising design for {given} ({type(err).__name__}'
                              f': {" ".join(str(err).split())[:120]}); expected weights and '
