@@ -158,3 +158,17 @@ def test_the_design_is_the_same_bits_whatever_the_blas_threads():
         assert res.returncode == 0, res.stderr[-2000:]
         got.add(res.stdout.strip())
     assert len(got) == 1, got
+
+
+def test_the_blas_free_product_and_solve_are_the_linear_algebra():
+    from halfcar_controller.lqr import _dot, _solve
+
+    rng = np.random.default_rng(3)
+    a, b, c = rng.normal(size=(8, 6)), rng.normal(size=(6, 10)), rng.normal(size=(10, 3))
+    np.testing.assert_allclose(_dot(a, b, c), a @ b @ c, rtol=1e-12, atol=1e-12)
+    S = rng.normal(size=(8, 8))
+    S = S @ S.T + 0.1 * np.eye(8)
+    B = rng.normal(size=(8, 4))
+    np.testing.assert_allclose(S @ _solve(S, B), B, atol=1e-10)
+    P = np.eye(3)[[2, 0, 1]] * [1e-9, 1.0, 5.0]       # needs the pivoting
+    np.testing.assert_allclose(_solve(P, np.eye(3)), np.linalg.inv(P), rtol=1e-12)
