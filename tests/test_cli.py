@@ -48,7 +48,7 @@ def test_run_then_metrics_gives_the_same_numbers(tmp_path):
 
 @pytest.mark.parametrize('args, needle', [
     (['--road', 'gravel'], "'gravel'"),
-    (['--controller', 'lqr'], "'lqr'"),
+    (['--controller', 'mpc9'], "'mpc9'"),
     (['--set', 'plant_node.sprung_mass=-500'], 'plant_node.sprung_mass = -500'),
     (['--set', 'plant_node.a=nan'], 'plant_node.a = nan'),
     (['--set', 'road_node.speed=1e9'], 'road_node.speed'),
