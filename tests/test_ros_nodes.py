@@ -359,8 +359,8 @@ def only_bag(out: Path) -> Path:
 
 
 @pytest.mark.parametrize('controller,road,busy', [('pid', 'bump', 2), ('lqg', 'random', 0),
-                                                  ('hybrid', 'sine', 0),
-                                                  ('policy', 'random', 0)])
+                                                  ('hybrid', 'sine', 0), ('hinf', 'sine', 0),
+                                                  ('mpc', 'bump', 0), ('policy', 'random', 0)])
 def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, controller,
                                                          road, busy):
     if controller in ('lqr', 'lqg'):
