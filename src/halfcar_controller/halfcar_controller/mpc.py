@@ -26,7 +26,6 @@ on demand.  OSQP's settings keep its answer a function of its inputs only
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -265,7 +264,3 @@ def sensor_sigma(velocity, acceleration, deflection, deflection_rate):
     return tuple(float(v) for v in np.repeat([velocity, acceleration, deflection,
                                               deflection_rate], 2))
 
-
-def preview_delay(s: MPCSettings) -> float:
-    """wheelbase / V [s]: when the rear wheel meets the front wheel's road."""
-    return s.wheelbase / s.speed if s.speed > 0 else math.inf
