@@ -363,9 +363,10 @@ def only_bag(out: Path) -> Path:
                                                   ('mpc', 'bump', 0), ('policy', 'random', 0)])
 def test_run_graph_bag_is_byte_identical_to_halfcar_run(graph_env, tmp_path, controller,
                                                          road, busy):
-    if controller in ('lqr', 'lqg'):
-        # their factories design with python-control; the nodes run on the interpreter colcon
-        # built them for (Jazzy's), which may lack it: lend it this venv's packages, after its own
+    if controller in ('lqr', 'lqg', 'hinf', 'mpc'):
+        # their factories design with python-control (hinf: and slycot; mpc: scipy and osqp);
+        # the nodes run on the interpreter colcon built them for (Jazzy's), which may lack
+        # them: lend it this venv's packages, after its own
         extra = sysconfig.get_paths()['purelib']
         graph_env['PYTHONPATH'] = os.pathsep.join(
             p for p in (graph_env.get('PYTHONPATH', ''), extra) if p)

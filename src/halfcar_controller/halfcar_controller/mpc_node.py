@@ -14,9 +14,14 @@
 
 """mpc_node: the preview MPC (OSQP), served by the shared ControllerNode."""
 
+import os
 import sys
 
-from halfcar_controller import controller_node
+# One BLAS thread, as `halfcar run` has (halfcar_bringup.cli): the design's LAPACK calls and the
+# per-step products then give the same bits here, so the bag is halfcar run's byte for byte.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
+from halfcar_controller import controller_node  # noqa: E402
 
 CONTROLLER = 'mpc'
 """Registry name of the controller this executable runs."""
