@@ -3,6 +3,8 @@
 Runs go through the graph's Python path (OSQP per solve): short, 0.6-1 s of the bump.
 """
 
+import sys
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,7 @@ from halfcar_bringup.run.graph import run_graph  # noqa: E402
 from halfcar_bringup.run.spec import RunSpec  # noqa: E402
 from halfcar_controller import registry  # noqa: E402
 from halfcar_controller.preview import FrontRoadPreview  # noqa: E402
+from halfcar_plant.parameters import ParameterError  # noqa: E402
 from halfcar_plant.rundata import Measurement, RunBuffer  # noqa: E402
 
 
@@ -106,3 +109,10 @@ def test_bad_values_are_one_line_naming_the_parameter():
     with pytest.raises(ValueError, match='one vehicle'):
         z = np.zeros((2, 3))
         registry.get('mpc').create().update(0.0, Measurement(z, z, z, z, z), 1e-3)
+
+
+def test_a_missing_solver_is_one_line_naming_the_node(monkeypatch):
+    monkeypatch.setitem(sys.modules, 'osqp', None)
+    with pytest.raises(ParameterError, match='mpc_node needs osqp') as err:
+        registry.get('mpc').create()
+    assert '\n' not in str(err.value)

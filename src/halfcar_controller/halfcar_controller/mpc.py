@@ -181,6 +181,8 @@ class PreviewMPC:
         self.settings = settings
         self.force_limit = settings.force_limit
         self.sensor_sigma = tuple(sensor_sigma)
+        import osqp  # noqa: F401 - refused here, with the factory's one line, when missing
+        import scipy  # noqa: F401
         self._dt = None
         self.reset()
 

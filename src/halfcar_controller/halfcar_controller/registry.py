@@ -332,18 +332,33 @@ def _lqg(v):
     return core
 
 
+def _needs(node, what, build):
+    """`build()`, or one line naming the packages a missing import of it needs."""
+    try:
+        return build()
+    except ImportError as err:
+        raise ParameterError(f'{node} needs {what}, which this Python cannot import ({err}): '
+                             'see requirements.txt and dev.sh') from None
+
+
 def _hinf(values):
     names = [s.name for s in HINF_PARAMETERS if s is not FORCE_LIMIT]
-    return HinfController(HinfWeights(**{n: float(values[n]) for n in names}),
-                          force_limit=values['force_limit'])
+    weights = HinfWeights(**{n: float(values[n]) for n in names})
+    try:
+        return _needs('hinf_node', 'python-control and slycot', lambda: HinfController(
+            weights, force_limit=values['force_limit']))
+    except ParameterError:
+        raise
+    except ValueError as err:
+        raise ParameterError(f'hinf_node: {err}') from None
 
 
 def _mpc(v):
     names = [f.name for f in dataclass_fields(MPCSettings)]
     settings = MPCSettings(**{n: v[n] for n in names if n in v})
-    return PreviewMPC(settings, sensor_sigma(v['velocity_sigma'], v['acceleration_sigma'],
-                                             v['deflection_sigma'],
-                                             v['deflection_rate_sigma']))
+    return _needs('mpc_node', 'osqp and scipy', lambda: PreviewMPC(settings, sensor_sigma(
+        v['velocity_sigma'], v['acceleration_sigma'], v['deflection_sigma'],
+        v['deflection_rate_sigma'])))
 
 
 def _policy(values):
