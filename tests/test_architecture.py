@@ -30,7 +30,7 @@ MAX_PACKAGE_SHARE = 0.45
 
 
 def modules() -> dict[str, Path]:
-    """Every module of the five packages: dotted name -> file."""
+    """Every module of the six packages: dotted name -> file."""
     out = {}
     for pkg in PACKAGES:
         for path in sorted((SRC / pkg / pkg).rglob('*.py')):

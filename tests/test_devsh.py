@@ -56,7 +56,7 @@ def test_first_setup_says_what_it_does_in_a_few_lines(tmp_path):
     assert r.stdout.strip() == 'FIRST RUN STARTS compare --out bags --force --roads bump'
     assert (venv / 'setup.log').read_text().count('BuildBackendWarning') == 3 * 40
     calls = (venv / 'pip-calls').read_text().splitlines()
-    assert len(calls) == 3 and calls[-1].count(' -e src/') == 5
+    assert len(calls) == 3 and calls[-1].count(' -e src/') == 6
     # set up already: straight to the run
     again = demo(venv)
     assert again.returncode == 0 and again.stderr == ''
@@ -67,7 +67,7 @@ def test_a_failed_step_names_itself_and_shows_the_logs_tail(tmp_path):
     r = demo(venv, STUB_PIP_FAIL='1')
     assert r.returncode == 1
     assert 'FIRST RUN STARTS' not in r.stdout
-    assert 'dev.sh: failed: installing the five packages' in r.stderr
+    assert 'dev.sh: failed: installing the six packages' in r.stderr
     assert 'ERROR: stub failure' in r.stderr
     assert len(r.stderr.splitlines()) <= 30
     assert not (venv / '.halfcar-installed').exists()
