@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -153,16 +152,19 @@ def test_sigkill_mid_study_then_the_same_command_loses_and_repeats_nothing(tmp_p
 
 
 def test_two_workers_share_one_study(tmp_path):
+    """Two processes of the same command: trials of 18 cases (the six cars), so each
+    takes long enough that both are at work before the budget is spent."""
     cmd = [*COMMAND, '--out', str(tmp_path)]
-    cmd[cmd.index('7')] = '10'
-    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              env={**os.environ, 'PYTHONHASHSEED': str(i)}) for i in range(2)]
+    cmd[cmd.index('sine')] = 'grid'
+    cmd[cmd.index('7')] = '4'
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for _ in range(2)]
     for p in procs:
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err[-2000:]
     trials = load(tmp_path)
     final = [t for t in trials if counted(t)]
-    assert 10 <= len(final) <= 11
+    assert 4 <= len(final) <= 5                                   # at most one over
     assert len({t.user_attrs['worker'] for t in final}) == 2      # both did trials
     points = [tuple(sorted(t.params.items())) for t in final]
     assert len(set(points)) == len(points)

@@ -2,23 +2,27 @@
 
 Storage: Optuna's journal file (``OUT/study.journal``, `JournalFileBackend`), chosen
 over SQLite because it is one append-only file whose every write is a whole line,
-fsync'd under a lock file (a kill can at most cut the last line, which `repair` drops
-before the storage is opened), and it needs no database engine: two workers on one
-machine (or one shared filesystem) append to it side by side, where SQLite under
-concurrent writers raises "database is locked".
+fsync'd under a lock (`FlockLock`: a kill cannot leave it held, and can at most cut
+the last line, which `repair` drops before the storage is opened), and it needs no
+database engine: two workers on one machine (or one shared filesystem) append to it
+side by side, where SQLite under concurrent writers raises "database is locked".
 
 A killed worker leaves its trial RUNNING.  Every trial records its worker (host, pid,
 the process's start time); before each trial a worker looks at the RUNNING trials of
 its host, and one whose process is gone is marked FAIL (``killed``) and its parameters
-queued again (``retry_of``), so the point is evaluated once more and none is lost; a
-completed trial is never run again.  The budget counts completed trials and trials
-that failed on their own (a run that went non-finite), not killed ones, so the same
-command after a kill ends with exactly ``--trials`` trials (two workers can each
-overshoot by the trial they started in the same instant).
+queued again (``retry_of``), so the point is evaluated once more and none is lost (a
+trial killed before it named its worker is a dead one's when no other worker holds its
+`Presence`, else `UNNAMED_S` after its start); a completed trial is never run again.
+The budget counts completed trials and trials that failed on their own (a run that
+went non-finite), not killed ones, so the same command after a kill ends with exactly
+``--trials`` trials (two workers can each overshoot by the trial they started in the
+same instant).
 """
 
 from __future__ import annotations
 
+import datetime
+import fcntl
 import os
 import socket
 import time
@@ -39,17 +43,42 @@ JOURNAL = 'study.journal'
 STUDY_NAME = 'halfcar-tune'
 NSGA_POPULATION = 20
 """NSGA-II population (several objectives)."""
+UNNAMED_S = 60.0
+"""A RUNNING trial that names no worker this long after its start is a killed one [s] (a
+live worker names itself within milliseconds of `ask`); at once when no other worker lives."""
+WORKERS = '.tune-workers'
+"""The directory of the workers' `Presence` files."""
+
+
+class FlockLock:
+    """The journal's lock: a ``flock(2)`` on ``study.journal.lock`` (the interface of
+    Optuna's ``BaseJournalFileLock``).  Optuna's own locks are files a holder removes, so a
+    holder killed with one leaves it, and the others wait out a 30 s grace period before
+    they break it; the kernel drops a flock with its process."""
+
+    def __init__(self, journal: Path):
+        self.path = Path(str(journal) + '.lock')
+        self._file = None
+
+    def acquire(self) -> bool:
+        """Block until this process holds the lock."""
+        self._file = open(self.path, 'a')
+        fcntl.flock(self._file, fcntl.LOCK_EX)
+        return True
+
+    def release(self) -> None:
+        """Let go of the lock."""
+        fcntl.flock(self._file, fcntl.LOCK_UN)
+        self._file.close()
+        self._file = None
 
 
 def repair(path: Path) -> None:
-    """Drop a line a killed writer cut short (under the journal's own lock)."""
-    from optuna.storages.journal import JournalFileSymlinkLock   # heavy: tune only
-
+    """Drop a line a killed writer cut short (under the journal's lock)."""
     if not path.exists():
         return
-    lock = JournalFileSymlinkLock(str(path))
-    if not lock.acquire():
-        return
+    lock = FlockLock(path)
+    lock.acquire()
     try:
         data = path.read_bytes()
         if data and not data.endswith(b'\n'):
@@ -67,7 +96,7 @@ def open_study(out: Path, study: TuneStudy, seed_offset: int | None = None) -> o
 
     path = out / JOURNAL
     repair(path)
-    storage = JournalStorage(JournalFileBackend(str(path)))
+    storage = JournalStorage(JournalFileBackend(str(path), lock_obj=FlockLock(path)))
     existing = optuna.load_study(study_name=STUDY_NAME, storage=storage) if any(
         s.study_name == STUDY_NAME for s in storage.get_all_studies()) else None
     n_before = 0 if existing is None else len(existing.trials)
@@ -141,15 +170,56 @@ def counted(t: FrozenTrial) -> bool:
                                               and 'killed' not in t.user_attrs)
 
 
-def requeue_dead(s: optuna.Study) -> list[int]:
+class Presence:
+    """This worker's presence in a study directory: a flock on ``OUT/.tune-workers/HOST-PID``
+    held for the process's life (a kill releases it), so a worker can tell whether any other
+    is alive."""
+
+    def __init__(self, out: Path):
+        self.dir = Path(out) / WORKERS
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.path = self.dir / f'{socket.gethostname()}-{os.getpid()}'
+        self._file = open(self.path, 'w')
+        fcntl.flock(self._file, fcntl.LOCK_EX)
+
+    def others(self) -> bool:
+        """Whether another worker holds its presence (the files of dead ones are removed)."""
+        found = False
+        for path in self.dir.iterdir():
+            if path == self.path:
+                continue
+            try:
+                with open(path, 'a') as f:
+                    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    path.unlink(missing_ok=True)   # a dead worker's: ours to remove
+            except BlockingIOError:
+                found = True
+            except OSError:
+                pass
+        return found
+
+    def close(self) -> None:
+        """Leave the directory."""
+        self.path.unlink(missing_ok=True)
+        self._file.close()
+
+
+def requeue_dead(s: optuna.Study, alone: bool = False) -> list[int]:
     """FAIL every RUNNING trial of a dead worker of this host and queue its parameters
-    again; the numbers of those trials."""
+    again; the numbers of those trials.  `alone`: no other worker is alive, so a RUNNING
+    trial that names no worker is a dead one's too."""
     from optuna.trial import TrialState
 
     found = []
+    now = datetime.datetime.now()
     for t in s.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         worker = t.user_attrs.get('worker')
-        if worker is None or alive(worker) is not False:
+        if worker is None:   # killed between ask and naming its worker
+            young = t.datetime_start is not None and (
+                now - t.datetime_start).total_seconds() < UNNAMED_S
+            if young and not alone:
+                continue
+        elif alive(worker) is not False:
             continue
         try:
             s._storage.set_trial_user_attr(t._trial_id, 'killed', 'worker gone')
@@ -174,7 +244,8 @@ def suggest(trial: optuna.Trial, study: TuneStudy) -> dict[str, Any]:
 
 def work(s: optuna.Study, study: TuneStudy, n_trials: int, executor, passive,
          should_stop: Callable[[], bool] | None = None,
-         progress: Callable[[int, int], None] | None = None) -> bool:
+         progress: Callable[[int, int], None] | None = None,
+         presence: Presence | None = None) -> bool:
     """Run trials until `n_trials` count (True) or a stop (False: the trial it cut is
     queued again)."""
     from optuna.trial import TrialState
@@ -182,7 +253,7 @@ def work(s: optuna.Study, study: TuneStudy, n_trials: int, executor, passive,
     stopped = should_stop or (lambda: False)
     me = worker_id()
     while not stopped():
-        requeue_dead(s)
+        requeue_dead(s, presence is not None and not presence.others())
         trials = s.get_trials(deepcopy=False)
         done = sum(counted(t) for t in trials)
         running = sum(t.state == TrialState.RUNNING for t in trials)
@@ -273,8 +344,12 @@ def run_tune(study: TuneStudy, out: Path, n_trials: int, workers: int = 1,
         finally:
             lock.__exit__(None, None, None)
         passive = Passive(study, executor)
-        finished = work(s, study, n_trials, executor, passive(study.part), should_stop,
-                        progress)
+        presence = Presence(out)
+        try:
+            finished = work(s, study, n_trials, executor, passive(study.part), should_stop,
+                            progress, presence)
+        finally:
+            presence.close()
         best = None
         if finished:
             lock = locked(out, 'tune')
