@@ -14,8 +14,8 @@
 
 """ControllerNode: one node class that runs any controller of the registry.
 
-``passive_node``, ``pid_node``, ``ipid_node`` and ``mfaflc_node`` are this
-class with another registry name, so they share topics and behaviour and any
+``passive_node``, ``pid_node``, ``ipid_node``, ``mfaflc_node`` and ``policy_node``
+are this class with another registry name, so they share topics and behaviour and any
 one can replace another while road and plant keep running:
 
 * subscribes ``body/corners`` and ``suspension/deflection``, pairs them by
@@ -65,7 +65,7 @@ class ControllerNode(Node):
     Parameters
     ----------
     controller : str
-        Registry name: ``passive``, ``pid``, ``ipid`` or ``mfaflc``.
+        Registry name: ``passive``, ``pid``, ``ipid``, ``mfaflc`` or ``policy``.
     """
 
     def __init__(self, controller: str = 'passive'):

@@ -74,7 +74,8 @@ class ParamSpec:
     low, high : float, optional
         Inclusive numeric bounds (for pairs, of each element).
     choices : tuple of str, optional
-        Allowed values of a string parameter.
+        Allowed values of a string parameter; none: any text of up to `MAX_TEXT`
+        characters without NUL (a file path).
     read_only : bool
         True when the value may not change while the node runs.
     """
