@@ -54,9 +54,19 @@ def unpack(theta) -> tuple[np.ndarray, np.ndarray]:
     return theta[:2 * MEASUREMENT_SIZE].reshape(2, MEASUREMENT_SIZE), theta[-2:]
 
 
-def training_cases(vehicles: Sequence[dict]) -> list[tuple[str, dict]]:
-    """(road, plant overrides) of every preset on every car of `vehicles`."""
-    return [(road, v) for road in PRESETS for v in vehicles]
+def training_cases(vehicles: Sequence[dict], seeds: Sequence[int] = (1,)
+                   ) -> list[tuple[str, dict, int | None]]:
+    """(road, plant overrides, road seed) of every preset on every car of `vehicles`, the
+    random road once per seed of `seeds`."""
+    return [(road, v, seed) for road in PRESETS for v in vehicles
+            for seed in (seeds if road == 'random' else (None,))]
+
+
+def case_spec(controller: str, case, extra: Sequence = ()) -> RunSpec:
+    """The run of `controller` on training case `case` (`training_cases`)."""
+    road, v, seed = case
+    spec = RunSpec.from_sources(controller, road, None, [{'plant_node': dict(v)}, *extra])
+    return spec if seed is None else spec.with_seed(seed)
 
 
 def fitness(metrics: list[dict], passive: list[dict]) -> float:
@@ -69,10 +79,8 @@ def fitness(metrics: list[dict], passive: list[dict]) -> float:
 
 def evaluate(policy_file: str, cases, executor) -> list[dict]:
     """The metrics of the policy file on every case (in case order)."""
-    specs = [RunSpec.from_sources('policy', road, None,
-                                  [{'plant_node': dict(v), 'policy_node':
-                                    {'policy_file': policy_file}}])
-             for road, v in cases]
+    specs = [case_spec('policy', c, [{'policy_node': {'policy_file': policy_file}}])
+             for c in cases]
     got = dict(executor.map_unordered(lambda i: run(specs[i], Sinks()).metrics,
                                       range(len(specs))))
     return [got[i] for i in range(len(specs))]
@@ -92,15 +100,14 @@ def initial(path: str | None) -> np.ndarray:
 
 def train(out: Path, generations: int, popsize: int, sigma: float, seed: int,
           vehicles: Sequence[dict], workers: int = 2, init: str | None = None,
-          log=print) -> tuple[np.ndarray, float]:
+          seeds: Sequence[int] = (1,), log=print) -> tuple[np.ndarray, float]:
     """Run CMA-ES from `init` (a policy file, or zeros); write the best feasible policy
     seen to `out` (`init` itself if none is better); ``(theta, fitness)``."""
-    cases = training_cases(vehicles)
+    cases = training_cases(vehicles, seeds)
     x0 = initial(init)
     best, best_f = x0, math.inf
     with open_executor(workers) as executor, tempfile.TemporaryDirectory() as tmp:
-        passive = [run(RunSpec.from_sources('passive', road, None, [{'plant_node': dict(v)}]),
-                       Sinks()).metrics for road, v in cases]
+        passive = [run(case_spec('passive', c), Sinks()).metrics for c in cases]
         with tempfile.NamedTemporaryFile(suffix='.npz', dir=tmp, delete=False) as f:
             save_policy(f.name, np.zeros(MEASUREMENT_SIZE), SCALE, *unpack(x0))
             best_f = fitness(evaluate(f.name, cases, executor), passive)
@@ -136,12 +143,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--grid', action='store_true', help='train on the six-car mass grid '
                    '(default: the nominal car)')
+    p.add_argument('--seeds', type=int, default=1, help='random-road seeds 1 to N '
+                   '(default 1: the preset)')
     p.add_argument('--workers', type=int, default=2)
     a = p.parse_args(argv)
-    if a.generations < 1 or a.popsize < 2 or not a.sigma > 0:
-        p.error('expected --generations >= 1, --popsize >= 2, --sigma > 0')
+    if a.generations < 1 or a.popsize < 2 or not a.sigma > 0 or a.seeds < 1:
+        p.error('expected --generations >= 1, --popsize >= 2, --sigma > 0, --seeds >= 1')
     _, f = train(Path(a.out), a.generations, a.popsize, a.sigma, a.seed,
-                 VEHICLE_GRID if a.grid else ({},), a.workers, a.init)
+                 VEHICLE_GRID if a.grid else ({},), a.workers, a.init, range(1, a.seeds + 1))
     print(f'{a.out}: fitness {f:.4f} (mean Wk RMS heave acceleration / passive)')
     return 0
 
