@@ -6,17 +6,14 @@ candidate is written as a policy file and run, as ``halfcar run --controller pol
 would run it, on every training case (the preset roads on the given cars); its fitness is
 
     f = mean over cases of  WkRMS(policy) / WkRMS(passive)           if every limit holds
-    f = 2 + (max over cases and limits of ratio) - 1                  otherwise
+    f = 2 + (max over cases and limits of ratio) - margin             otherwise
 
 (lexicographic: any infeasible candidate ranks behind every feasible one, and among
 infeasible ones the smaller violation ranks first; the comfort never trades against a
-limit).  The limits are tyre_load_ratio < 1, deflection_ratio < 1 per corner.  Runs go
-through the executor of ``halfcar sweep`` (threads of this process).
-
-    python -m halfcar_gym.train --out src/halfcar_controller/policies/linear_v0.npz
-
-then ``--grid --init`` that file (the six cars) is how the committed policy was made
-(docs/gym.md has the commands and the numbers).
+limit).  The limits are tyre_load_ratio < margin, deflection_ratio < margin per corner
+(``--margin``, default 1); ``--seeds N`` runs the random road on seeds 1..N.  Runs go
+through the executor of ``halfcar sweep`` (threads of this process).  docs/gym.md has
+the four commands that made the committed policy, each from the last, and its numbers.
 """
 
 from __future__ import annotations
@@ -69,11 +66,12 @@ def case_spec(controller: str, case, extra: Sequence = ()) -> RunSpec:
     return spec if seed is None else spec.with_seed(seed)
 
 
-def fitness(metrics: list[dict], passive: list[dict]) -> float:
-    """The lexicographic fitness of the module docstring (lower is better)."""
+def fitness(metrics: list[dict], passive: list[dict], margin: float = 1.0) -> float:
+    """The lexicographic fitness of the module docstring (lower is better); `margin` < 1
+    asks every limit ratio to stay below it (a margin for roads not trained on)."""
     worst = max(m[k] for m in metrics for k in LIMITS)
-    if worst >= 1.0 or not np.isfinite(worst):
-        return 2.0 + (worst - 1.0 if np.isfinite(worst) else 1e9)
+    if worst >= margin or not np.isfinite(worst):
+        return 2.0 + (worst - margin if np.isfinite(worst) else 1e9)
     return float(np.mean([m[COMFORT] / p[COMFORT] for m, p in zip(metrics, passive)]))
 
 
@@ -100,7 +98,8 @@ def initial(path: str | None) -> np.ndarray:
 
 def train(out: Path, generations: int, popsize: int, sigma: float, seed: int,
           vehicles: Sequence[dict], workers: int = 2, init: str | None = None,
-          seeds: Sequence[int] = (1,), log=print) -> tuple[np.ndarray, float]:
+          seeds: Sequence[int] = (1,), margin: float = 1.0,
+          log=print) -> tuple[np.ndarray, float]:
     """Run CMA-ES from `init` (a policy file, or zeros); write the best feasible policy
     seen to `out` (`init` itself if none is better); ``(theta, fitness)``."""
     cases = training_cases(vehicles, seeds)
@@ -110,7 +109,7 @@ def train(out: Path, generations: int, popsize: int, sigma: float, seed: int,
         passive = [run(case_spec('passive', c), Sinks()).metrics for c in cases]
         with tempfile.NamedTemporaryFile(suffix='.npz', dir=tmp, delete=False) as f:
             save_policy(f.name, np.zeros(MEASUREMENT_SIZE), SCALE, *unpack(x0))
-            best_f = fitness(evaluate(f.name, cases, executor), passive)
+            best_f = fitness(evaluate(f.name, cases, executor), passive, margin)
         log(f'start: fitness {best_f:.4f}')
         es = cma.CMAEvolutionStrategy(x0, sigma,
                                       {'popsize': popsize, 'seed': seed, 'verbose': -9})
@@ -120,7 +119,7 @@ def train(out: Path, generations: int, popsize: int, sigma: float, seed: int,
             for j, theta in enumerate(thetas):
                 path = Path(tmp) / f'c{j}.npz'
                 save_policy(path, np.zeros(MEASUREMENT_SIZE), SCALE, *unpack(theta))
-                fs.append(fitness(evaluate(str(path), cases, executor), passive))
+                fs.append(fitness(evaluate(str(path), cases, executor), passive, margin))
             es.tell(thetas, fs)
             j = int(np.argmin(fs))
             if fs[j] < best_f:
@@ -145,12 +144,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                    '(default: the nominal car)')
     p.add_argument('--seeds', type=int, default=1, help='random-road seeds 1 to N '
                    '(default 1: the preset)')
+    p.add_argument('--margin', type=float, default=1.0, help='limit ratios must stay below '
+                   'this (default 1: the limits themselves)')
     p.add_argument('--workers', type=int, default=2)
     a = p.parse_args(argv)
-    if a.generations < 1 or a.popsize < 2 or not a.sigma > 0 or a.seeds < 1:
-        p.error('expected --generations >= 1, --popsize >= 2, --sigma > 0, --seeds >= 1')
+    if a.generations < 1 or a.popsize < 2 or not a.sigma > 0 or a.seeds < 1 or not (
+            0.0 < a.margin <= 1.0):
+        p.error('expected --generations >= 1, --popsize >= 2, --sigma > 0, --seeds >= 1, '
+                '0 < --margin <= 1')
     _, f = train(Path(a.out), a.generations, a.popsize, a.sigma, a.seed,
-                 VEHICLE_GRID if a.grid else ({},), a.workers, a.init, range(1, a.seeds + 1))
+                 VEHICLE_GRID if a.grid else ({},), a.workers, a.init, range(1, a.seeds + 1),
+                 a.margin)
     print(f'{a.out}: fitness {f:.4f} (mean Wk RMS heave acceleration / passive)')
     return 0
 
