@@ -25,10 +25,6 @@ from halfcar_bringup.studies.leaderboard import REFERENCE, flagged, leaderboard,
 from halfcar_bringup.studies.suite import SUITE_CSV, SuiteStudy, run_suite
 from halfcar_bringup.studies.suite_cases import load_suite
 
-PAPER_CONTROLLERS = ('passive', 'pid', 'ipid', 'mfaflc')
-"""The default controllers: the paper's four."""
-
-
 def list_cases(suite) -> int:
     print(f'{suite.tag}  ({suite.path})')
     for c in suite.cases:
@@ -50,7 +46,7 @@ def cmd_suite(args) -> int:
                        '(the cores of this machine; use --scheduler for more)')
     if args.scheduler is not None:
         check_address(args.scheduler)
-    controllers = tuple(args.controllers or PAPER_CONTROLLERS)
+    controllers = tuple(args.controllers or registry.PAPER_CONTROLLERS)
     if REFERENCE not in controllers:   # every entry of the leaderboard is against it
         controllers = (REFERENCE, *controllers)
     study = SuiteStudy(suite, controllers, suite.select(args.family, args.case),
