@@ -324,3 +324,17 @@ def test_frontier_sweeps_each_main_gain_and_its_default_is_the_suite_row(tmp_pat
         assert max(wk) > 1.01 * min(wk)
     page = (tmp_path / 'f' / 'report.html').read_text()
     assert page.count('<img ') == 1 and 'Frontier on paper_bump' in page
+
+
+def test_tune_takes_the_suite_or_one_family_of_it_as_its_cases():
+    from halfcar_bringup.studies import tune
+
+    suite = load_suite()
+    got = tune.case_specs('suite:paper', 'pid', [{'pid_node': {'kp': 30.0}}])
+    assert [n for n, _ in got] == ['paper_bump', 'paper_sine', 'paper_random']
+    assert got[0][1] == suite.case('paper_bump').spec('pid', [{'pid_node': {'kp': 30.0}}])
+    assert len(tune.case_specs('suite', 'passive', [])) == len(suite.cases)
+    with pytest.raises(SuiteError, match="--family 'nope'"):
+        tune.case_specs('suite:nope', 'pid', [])
+    with pytest.raises(tune.TuneError, match='suite or suite:FAMILY'):
+        tune.case_specs('gravel', 'pid', [])

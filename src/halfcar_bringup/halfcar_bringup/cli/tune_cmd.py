@@ -29,10 +29,12 @@ def add_parser(sub, controllers, add_params) -> None:
                    help=f'a metric to minimise (default {tune.DEFAULT_OBJECTIVE}) reduced over '
                         'the cases by ratio (mean of metric / the passive car\'s, the '
                         'default), mean or max; several: NSGA-II')
-    q.add_argument('--part', default='presets', choices=tune.PARTS,
-                   help='the cases tuned on (default presets; grid: the six-car mass grid)')
-    q.add_argument('--check-part', default='grid', choices=tune.PARTS,
-                   help='the cases of the tuned-against-default table (default grid)')
+    q.add_argument('--part', default='presets', metavar='PART',
+                   help=f'the cases tuned on: {", ".join(tune.PARTS)}, suite or suite:FAMILY '
+                        '(default presets; grid: the presets on the six-car mass grid)')
+    q.add_argument('--check-part', default='grid', metavar='PART',
+                   help='the cases of the tuned-against-default table (default grid; as '
+                        '--part)')
     q.add_argument('--trials', type=int, required=True, help='trials of the study (its budget)')
     q.add_argument('--sampler', default='auto', choices=SAMPLERS,
                    help='auto: TPE for one objective, NSGA-II for several')

@@ -27,10 +27,12 @@ from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 from halfcar_bringup.run.presets import PRESETS, VEHICLE_GRID
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec, Sources
+from halfcar_bringup.studies.suite_cases import load_suite
 
 PARTS = ('presets', 'grid', *PRESETS)
 """Named parts of the cases: the preset roads on the nominal car; the presets on the
-paper's six-car mass grid; one preset road."""
+paper's six-car mass grid; one preset road.  Besides these, ``suite`` (every case of the
+benchmark suite) and ``suite:FAMILY`` (one family of it, `halfcar suite --list`)."""
 
 REDUCTIONS = ('ratio', 'mean', 'max')
 """ratio: mean over cases of metric / the passive car's on the same case (default);
@@ -53,10 +55,16 @@ class TuneError(ValueError):
 def case_specs(part: str, controller: str, sources: Sources) -> list[tuple[str, RunSpec]]:
     """The cases of `part` for `controller` with `sources` (a trial's values last).
 
-    The one place that says what the cases are: the lead's suite replaces it.
+    The one place that says what the cases are: the presets (`PARTS`), or the benchmark
+    suite's cases (``suite``, ``suite:FAMILY``), each named as in suite.csv.
     """
+    if part == 'suite' or part.startswith('suite:'):
+        family = part.partition(':')[2]
+        cases = load_suite().select([family] if family else None)
+        return [(c.name, c.spec(controller, sources)) for c in cases]
     if part not in PARTS:
-        raise TuneError(f'--part {part!r} is not known: expected one of {", ".join(PARTS)}')
+        raise TuneError(f'--part {part!r} is not known: expected one of {", ".join(PARTS)}, '
+                        'suite or suite:FAMILY')
     roads = list(PRESETS) if part in ('presets', 'grid') else [part]
     cars = list(enumerate(VEHICLE_GRID)) if part == 'grid' else [(None, {})]
     out = []
