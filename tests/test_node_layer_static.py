@@ -378,7 +378,8 @@ def test_console_scripts_exist(pkg):
 
 
 IMPORT_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml',
-               'matplotlib': 'python3-matplotlib', 'lz4': 'python3-lz4', 'numba': 'python3-numba'}
+               'matplotlib': 'python3-matplotlib', 'lz4': 'python3-lz4', 'numba': 'python3-numba',
+               'scipy': 'python3-scipy'}
 EXTRA_STDLIB = {'compression'}  # Python 3.14's zstd, imported behind a version check
 
 

@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     q = sub.add_parser('compare', help='every controller on every road: bags, tables, figures')
     q.add_argument('--roads', nargs='+', default=roads, metavar='ROAD')
-    q.add_argument('--controllers', nargs='+', default=list(registry.PAPER_CONTROLLERS),
+    q.add_argument('--controllers', nargs='+', default=controllers,
                    metavar='CONTROLLER', choices=controllers)
     q.add_argument('--out', default=DEFAULT_OUT)
     q.add_argument('--jobs', type=int, help='parallel runs, 1 to the number of cores '

@@ -27,10 +27,13 @@ STYLE = {
     'hybrid': dict(color='tab:pink', lw=1.0),
     'lqr': dict(color='black', lw=1.0, ls=':'),
     'lqg': dict(color='tab:olive', lw=1.0),
+    'hinf': dict(color='tab:cyan', lw=1.0),
+    'mpc': dict(color='tab:orange', lw=1.2),
+    'policy': dict(color='goldenrod', lw=1.0, ls='-.'),
 }
 LABEL = {'passive': 'passive', 'pid': 'PID', 'ipid': 'iPID', 'mfaflc': 'MFAFLC',
          'skyhook': 'skyhook', 'groundhook': 'groundhook', 'hybrid': 'hybrid', 'lqr': 'LQR',
-         'lqg': 'LQG'}
+         'lqg': 'LQG', 'hinf': 'H∞', 'mpc': 'preview MPC', 'policy': 'policy'}
 
 
 def _pyplot():
@@ -53,6 +56,15 @@ def amplitude_spectrum(signal: np.ndarray, dt: float) -> tuple[np.ndarray, np.nd
     return np.fft.rfftfreq(len(x), dt), spec
 
 
+def _legend(ax, n: int) -> None:
+    """The controllers' legend: one row inside the axes for the paper's four, a column beside
+    them for more (twelve in one row would run off the figure)."""
+    if n <= 4:
+        ax.legend(ncol=n, fontsize=8, loc='upper right')
+    else:
+        ax.legend(fontsize=7, loc='center left', bbox_to_anchor=(1.01, 0.5), frameon=False)
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -72,7 +84,7 @@ def time_figure(runs: Mapping[str, RunData], road: str, title: str, ylabel: str,
             ax.axhline(s * limit, color='k', lw=0.8, ls=':')
     ax.set(title=f'{title} ({road} road)', xlabel='time [s]', ylabel=ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(ncol=len(runs), fontsize=8, loc='upper right')
+    _legend(ax, len(runs))
     return _save(fig, path)
 
 
@@ -90,7 +102,7 @@ def pair_figure(runs: Mapping[str, RunData], road: str, title: str, ylabel: str,
         ax.set(ylabel=f'{corner}: {ylabel}')
         ax.grid(alpha=0.3)
     axes[0].set_title(f'{title} ({road} road)')
-    axes[0].legend(ncol=len(runs), fontsize=8, loc='upper right')
+    _legend(axes[0], len(runs))
     axes[1].set_xlabel('time [s]')
     return _save(fig, path)
 
@@ -107,7 +119,7 @@ def spectrum_figure(runs: Mapping[str, RunData], road: str, title: str, ylabel: 
     ax.axvspan(0.5, 2.0, color='tab:orange', alpha=0.08, lw=0)
     ax.set(title=f'{title} ({road} road)', xlabel='frequency [Hz]', ylabel=ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(ncol=len(runs), fontsize=8, loc='upper right')
+    _legend(ax, len(runs))
     return _save(fig, path)
 
 
