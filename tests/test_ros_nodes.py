@@ -16,8 +16,8 @@ ROS leg).  Every check is on counts, stamps and bytes, never on timing:
   ``halfcar metrics`` of it equals the embedded run's;
 * SIGINT and SIGTERM of run_graph.sh and of the launch file leave finalised bags and
   no process behind;
-* a realtime controller swap: the watchdog trips, the new controller takes over, the
-  bag shows the gap and the handover.
+* a realtime controller leaving: the watchdog trips, a standby activated after it takes
+  over, the bag shows the gap and the handover.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ rclpy = pytest.importorskip(
     '(the node layer is checked without ROS in test_node_layer_static.py)')
 
 from geometry_msgs.msg import AccelStamped  # noqa: E402
+from lifecycle_msgs.msg import Transition  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
@@ -55,6 +56,7 @@ from halfcar_bringup.run.ros_params import RECORDED_TOPICS, run_parameters  # no
 from halfcar_bringup.run.ros_params import write_parameters_file  # noqa: E402
 from halfcar_bringup.run.runner import Sinks, run  # noqa: E402
 from halfcar_bringup.run.spec import RunSpec  # noqa: E402
+from halfcar_bringup.swap import Swapper  # noqa: E402
 from halfcar_controller.controller_node import ControllerNode  # noqa: E402
 from halfcar_plant import ros_wire  # noqa: E402
 from halfcar_plant.lean_loop import LeanLoop, topic_qos  # noqa: E402
@@ -488,16 +490,28 @@ def test_realtime_controller_swap_trips_the_watchdog_and_hands_over(graph_env, t
                            '--qos-profile-overrides-path', str(qos), '--topics',
                            *[f'/halfcar/{t}' for t in RECORDED_TOPICS]]),
              start('road', ['ros2', 'run', 'road_profile', 'road_node', *args]),
-             start('pid', ['ros2', 'run', 'halfcar_controller', 'pid_node', *args])]
+             start('pid', ['ros2', 'run', 'halfcar_controller', 'pid_node', *args]),
+             # the next controller, up (compiled kernels loaded) but inactive: the handover
+             # below does not wait for a process to start
+             start('passive', ['ros2', 'run', 'halfcar_controller', 'passive_node',
+                               '--ros-args', '-r', '__ns:=/halfcar', '--', '--inactive'])]
     try:
+        wait_for_text(procs[3], tmp_path / 'passive.log', 'inactive (standby)')
         plant = start('plant', ['ros2', 'run', 'halfcar_plant', 'plant_node', *args])
         procs.append(plant)
         wait_for_text(plant, tmp_path / 'plant.log', 'connected: stepping')
         time.sleep(1.0)
-        os.killpg(procs[2].pid, signal.SIGINT)
+        os.killpg(procs[2].pid, signal.SIGINT)   # the controller leaves ...
         procs[2].wait(timeout=30)
-        procs.append(start('passive', ['ros2', 'run', 'halfcar_controller', 'passive_node',
-                                       '--ros-args', '-r', '__ns:=/halfcar']))
+        time.sleep(0.1)                          # ... the watchdog trips (20 ms) ...
+        rclpy.init(domain_id=int(graph_env['ROS_DOMAIN_ID']))
+        node = rclpy.create_node('test_handover')
+        try:                                     # ... and another takes over
+            assert Swapper(node, '/halfcar', 30.0).transition(
+                'passive_node', Transition.TRANSITION_ACTIVATE)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
         plant.wait(timeout=120)
     finally:
         for p in reversed(procs):

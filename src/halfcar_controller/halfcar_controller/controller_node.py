@@ -83,6 +83,10 @@ class ControllerNode(LifecycleNode):
         Configure and activate at once (True), or stop at *inactive*: a standby.
     """
 
+    REALTIME_PRIORITY = 25
+    """SCHED_FIFO priority in a realtime graph (the plant's mode in the node's parameter
+    files): below the plant (30), above the road (20)."""
+
     def __init__(self, controller: str = 'passive', active: bool = True):
         self.entry = registry.get(controller)
         super().__init__(self.entry.node_name, **node_options())

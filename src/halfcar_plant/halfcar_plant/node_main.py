@@ -73,6 +73,26 @@ def warn_unmatched_params(node, argv) -> None:
                 f'(key them {fq}: or /**:)')
 
 
+def graph_mode(node, argv) -> str:
+    """``lockstep`` or ``realtime``: the node's own ``mode`` parameter (plant, road), else
+    the plant's in the node's parameter files (a controller has no mode of its own)."""
+    own = getattr(getattr(node, 'params', None), 'values', {}).get('mode')
+    if own is not None:
+        return own
+    plant = node.get_namespace().rstrip('/') + '/plant_node'
+    mode = 'lockstep'
+    for path in params_files(argv):
+        try:
+            with open(os.path.expanduser(path)) as fh:
+                doc = yaml.safe_load(fh) or {}
+        except (OSError, yaml.YAMLError):
+            continue
+        for key, entry in doc.items() if isinstance(doc, dict) else ():
+            if key_matches(str(key), plant) and isinstance(entry, dict):
+                mode = (entry.get('ros__parameters') or {}).get('mode', mode)
+    return mode
+
+
 def ask_realtime(priority: int, logger) -> None:
     """SCHED_FIFO at `priority` for this thread (the node's loop), or one line saying why not."""
     if os.sched_getscheduler(0) == os.SCHED_FIFO:
@@ -135,7 +155,11 @@ def run_node(name: str, makers: Sequence[Callable], serve: Callable, args=None) 
         try:
             for make in makers:
                 nodes.append(make())
-                warn_unmatched_params(nodes[-1], list(sys.argv if args is None else args))
+                argv = list(sys.argv if args is None else args)
+                warn_unmatched_params(nodes[-1], argv)
+                priority = getattr(nodes[-1], 'REALTIME_PRIORITY', None)
+                if priority and graph_mode(nodes[-1], argv) == 'realtime':
+                    ask_realtime(priority, nodes[-1].get_logger())
         except ValueError as exc:
             get_logger(name).fatal(str(exc))
             for node in nodes:

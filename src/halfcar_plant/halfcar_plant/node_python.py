@@ -8,7 +8,8 @@ Python, about 100 times slower.  Before any kernel is defined (this runs from
 ``halfcar_composed``) whose interpreter lacks numba re-executes itself, as
 ``ros2 run --prefix PYTHON`` would, on the first of: ``$HALFCAR_NODE_PYTHON``,
 the ``python3`` first on PATH, the workspace's ``.venv-ros`` (the README's),
-that has numba and rclpy.  With none, the kernels' one warning says so.
+that is a venv of this Python version with numba.  With none, the kernels'
+one warning says so, at their first call.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -25,9 +25,6 @@ PACKAGES = ('halfcar_plant', 'road_profile', 'halfcar_controller', 'halfcar_brin
 
 CHECKED = 'HALFCAR_NODE_PYTHON_CHECKED'
 """Set in the environment of the re-executed process: it never moves again."""
-
-PROBE = 'import importlib.util, sys, rclpy; sys.exit(importlib.util.find_spec("numba") is None)'
-
 
 def is_node_executable(argv0: str) -> bool:
     """True for an installed node executable: ``.../lib/<pkg>/NAME_node`` or halfcar_composed."""
@@ -51,6 +48,22 @@ def candidates(argv0: str) -> list[str]:
     return keep
 
 
+def has_numba(exe: str) -> bool:
+    """Is `exe` a venv of this interpreter's version with numba installed?  Read from its
+    files, not by starting it (a probe costs a second on a busy machine); the venv sees
+    rclpy through the same PYTHONPATH as this process."""
+    root = Path(exe).parent.parent
+    try:
+        cfg = (root / 'pyvenv.cfg').read_text()
+    except OSError:
+        return False
+    version = {k.strip(): v.strip() for k, _, v in
+               (ln.partition('=') for ln in cfg.splitlines())}.get('version', '')
+    want = f'{sys.version_info.major}.{sys.version_info.minor}'
+    return ((version == want or version.startswith(want + '.'))
+            and any(root.glob(f'lib/python{want}/site-packages/numba/__init__.py')))
+
+
 def move_to_numba() -> None:
     """Re-execute this node executable on an interpreter with numba, if it needs one."""
     argv0 = sys.argv[0] if sys.argv else ''
@@ -58,10 +71,6 @@ def move_to_numba() -> None:
             or importlib.util.find_spec('numba') is not None):
         return
     for exe in candidates(argv0):
-        try:
-            ok = subprocess.run([exe, '-c', PROBE], capture_output=True, timeout=60).returncode == 0
-        except (OSError, subprocess.TimeoutExpired):
-            ok = False
-        if ok:
+        if has_numba(exe):
             os.execve(exe, [exe, argv0, *sys.argv[1:]], {**os.environ, CHECKED: exe})
     os.environ[CHECKED] = 'none'

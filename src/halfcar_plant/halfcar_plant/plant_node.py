@@ -47,7 +47,7 @@ from halfcar_plant.diagnostics import ERROR, OK, WARN, Diagnostics, poll_diagnos
 from halfcar_plant.lean_loop import LeanLoop, flush_publishers, settle_memory, topic_qos
 from halfcar_plant.lockstep import Lockstep
 from halfcar_plant.model import VehicleParams
-from halfcar_plant.node_main import ask_realtime, node_options, parse_node_args, run_node
+from halfcar_plant.node_main import node_options, parse_node_args, run_node
 from halfcar_plant.parameters import PLANT_NODE_PARAMETERS, PLANT_PARAMETERS
 from halfcar_plant.plant import CommandGate, Plant, step_ns
 from halfcar_plant.realtime import Realtime
@@ -68,6 +68,11 @@ RECORDER_WAIT = 2.0
 class PlantNode(Node):
     """The half-car plant: a `Lockstep` or `Realtime` protocol behind ROS topics."""
 
+    REALTIME_PRIORITY = 30
+    """SCHED_FIFO priority asked for in realtime (`node_main.run_node`): the clock of the
+    graph, above the controller (25), whose answer is due within the tick, and the road (20),
+    which runs ahead; run_graph.sh and the launch file give the same under ``chrt``."""
+
     def __init__(self):
         super().__init__('plant_node', **node_options())
         self.params = SpecParameters(self, PLANT_PARAMETERS, PLANT_NODE_PARAMETERS)
@@ -85,8 +90,6 @@ class PlantNode(Node):
             self.protocol = Realtime(self.plant, self.gate, n_steps, self,
                                      hold=v['realtime_hold'])
         warm_up(self.plant, self.gate)
-        if not self.lockstep:   # the clock of the graph, above controller (25) and road (20)
-            ask_realtime(30, self.get_logger())
         self.wait_for_recorder = bool(v['wait_for_recorder'])
         self.pace_recorder = self.wait_for_recorder and self.lockstep
         self.report_period = float(v['report_period'])

@@ -35,7 +35,7 @@ from halfcar_plant import ros_wire
 from halfcar_plant.diagnostics import OK, WARN, Diagnostics
 from halfcar_plant.lean_loop import serve, topic_qos
 from halfcar_plant.lockstep import RoadAhead
-from halfcar_plant.node_main import ask_realtime, node_options, parse_node_args, run_node
+from halfcar_plant.node_main import node_options, parse_node_args, run_node
 from halfcar_plant.ros_parameters import SpecParameters
 from halfcar_plant.stamps import stamp_ns
 
@@ -45,6 +45,9 @@ from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 class RoadNode(Node):
     """Publish ``road/profile``: [front, rear] heights (position) and rates (velocity)."""
+
+    REALTIME_PRIORITY = 20
+    """SCHED_FIFO priority in realtime: below plant (30) and controller (25), it runs ahead."""
 
     def __init__(self):
         super().__init__('road_node', **node_options())
@@ -57,8 +60,6 @@ class RoadNode(Node):
                                n_steps=self.n_steps)
         # numba compiles or loads the road's kernels at their first call: here, not in a tick.
         make_road(self._road_values(v), 1.0 / self.rate_hz).sample(0.0)
-        if v['mode'] == 'realtime':   # below plant (30) and controller (25): it runs ahead
-            ask_realtime(20, self.get_logger())
         qos = topic_qos()
         self.pub = self.create_publisher(JointState, 'road/profile', qos)
         self.sub = self.create_subscription(ClockMsg, 'clock', self.clock_callback, qos,
