@@ -273,3 +273,32 @@ def test_a_parameter_file_for_another_namespace_is_named(graph_env, tmp_path):  
         stop(proc)
     assert (f'parameter file {params}: none of its keys (/halfcar/pid_node) matches '
             '/car2/pid_node: its values are not applied') in log.read_text()
+
+
+def test_docs_swap_recipe(graph_env):  # noqa: F811
+    """docs/ros2.md's swap block, as it stands, in the repository root: two swaps, the bag
+    complete, no watchdog, every node compiled."""
+    root = Path(__file__).resolve().parents[1]
+    text = (root / 'docs' / 'ros2.md').read_text()
+    section = text.split('## Swapping the controller', 1)[1]
+    script = section.split('```bash\n', 1)[1].split('```', 1)[0]
+    out = root / 'bags' / 'swap'
+    subprocess.run(['rm', '-rf', str(out)], check=True)
+    log = root / 'bags' / 'swap_recipe.log'
+    try:
+        with open(log, 'w') as fh:
+            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=root,
+                                  env=graph_env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
+        got = log.read_text()
+        assert proc.returncode == 0, got[-3000:]
+        assert got.count('halfcar_swap: /halfcar/') == 2 and 'WATCHDOG' not in got, got[-3000:]
+        assert 'stopped (duration reached: 20000 steps' in got
+        payloads, statuses = read_bag(only_bag(out))
+        for topic in RECORDED_TOPICS:
+            assert sorted(payloads[f'/halfcar/{topic}']) == [step_ns(k, 1000)
+                                                             for k in range(20000)], topic
+        last = final_statuses(statuses)
+        assert sum(int(last[f'/halfcar/{c}_node']['answers']) for c in ('mfaflc', 'pid')) == 20000
+        assert all(v['compiled'].startswith('compiled') for v in last.values()), last
+    finally:
+        subprocess.run(['rm', '-rf', str(out), str(log)], check=True)
