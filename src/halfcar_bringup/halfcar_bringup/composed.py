@@ -85,6 +85,11 @@ def main(args=None):
     argv = list(sys.argv if args is None else args)
     opts = _parser().parse_args(remove_ros_args(args=argv)[1:])
     namespace = opts.namespace or DEFAULT_NAMESPACE
+    if opts.standby and not opts.write_params:
+        print('halfcar_composed: --standby only with --write-params (the composed process runs '
+              'one controller; start standbys with run_graph.sh --standby or launch standby:=)',
+              file=sys.stderr)
+        return 2
     own = opts.write_params or any(getattr(opts, o) is not None for o in RUN_OPTIONS)
     if own:
         try:

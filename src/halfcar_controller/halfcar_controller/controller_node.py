@@ -70,7 +70,7 @@ from halfcar_plant.stamps import finite_pair, pair_names_ok, stamp_ns
 
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
-from halfcar_controller.pairing import InputPairing
+from halfcar_controller.pairing import InputPairing, Standby
 
 class ControllerNode(LifecycleNode):
     """Serve the controller `controller` of the registry on the graph's topics.
@@ -113,10 +113,7 @@ class ControllerNode(LifecycleNode):
         self.rejected = 0
         self.bad_outputs = 0
         self.active = False
-        self.standby_pair = None
-        """The newest complete (ns, corners, deflection) seen while inactive."""
-        self.answered_ns = None
-        """The newest actuator/force stamp seen while inactive (any controller's)."""
+        self.standby = Standby()
         self.sub_force = None
         self.answers = 0
         self.diagnostics = Diagnostics(self, self.diagnostic_status)
@@ -142,8 +139,8 @@ class ControllerNode(LifecycleNode):
         self._watch_forces(False)
         self.core.reset()
         self.active = True
-        pending, self.standby_pair = self.standby_pair, None
-        if pending is not None and (self.answered_ns is None or pending[0] > self.answered_ns):
+        pending = self.standby.take_over()
+        if pending is not None:
             self._answer(*pending)
         at = 'before step 0' if pending is None else f'at t = {pending[0] * 1e-9:.3f} s'
         self.get_logger().info(f'active {at}: answering body/corners')
@@ -154,7 +151,8 @@ class ControllerNode(LifecycleNode):
         self.active = False
         flush_publishers([self.pub] if self.pub is not None else [], timeout=1.0)
         self._watch_forces(True)
-        self.answered_ns = self.pairs.last_ns
+        if self.pairs.last_ns is not None:
+            self.standby.answered(self.pairs.last_ns)
         self.get_logger().info(f'inactive after {self._last_answer()}: standby')
         return super().on_deactivate(state)
 
@@ -189,10 +187,8 @@ class ControllerNode(LifecycleNode):
     def force_callback(self, data: bytes) -> None:
         """While inactive: the newest stamp another controller answered."""
         got = self.wire_force.decode(data)
-        ns = (stamp_ns(ros_wire.deserialize_message(data, JointState).header.stamp)
-              if got is None else got[0])
-        if self.answered_ns is None or ns > self.answered_ns:
-            self.answered_ns = ns
+        self.standby.answered(stamp_ns(ros_wire.deserialize_message(
+            data, JointState).header.stamp) if got is None else got[0])
 
     # -- parameters -----------------------------------------------------------------------
     def _core_values(self, values: dict) -> dict:
@@ -261,14 +257,14 @@ class ControllerNode(LifecycleNode):
                                       'restarted? controller reset')
             self.core.reset()
             self.pairs.reset()
-            self.answered_ns = None
+            self.standby.reset()
         pair = put(ns, sample)
         if pair is None:
             return
         if self.active:
             self._answer(ns, *pair)
         else:
-            self.standby_pair = (ns, *pair)
+            self.standby.sample(ns, *pair)
 
     def _answer(self, ns: int, c: tuple, d: tuple) -> None:
         meas = Measurement(np.array(c[0], dtype=float), np.array(c[1], dtype=float),

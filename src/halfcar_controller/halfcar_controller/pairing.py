@@ -67,3 +67,40 @@ class InputPairing:
                 del side[old]
         self.last_ns = ns
         return c, d
+
+
+class Standby:
+    """What an inactive (standby) controller keeps to take over without a gap, ROS-free.
+
+    While inactive the node pairs its inputs as usual and gives every complete pair to
+    `sample` (the newest is kept) and every ``actuator/force`` stamp it sees, any
+    controller's, to `answered`.  At activation `take_over` returns the pair to answer
+    first: the newest one nobody answered (the plant may be waiting for it), or None.
+    """
+
+    def __init__(self):
+        self.pair = None
+        self.answered_ns = None
+
+    def sample(self, ns: int, corners: tuple, deflection: tuple) -> None:
+        """A complete pair of stamp `ns` seen while inactive (the newest is kept)."""
+        if self.pair is None or ns > self.pair[0]:
+            self.pair = (ns, corners, deflection)
+
+    def answered(self, ns: int) -> None:
+        """A force stamped `ns` was published (by another controller, or before deactivating)."""
+        if self.answered_ns is None or ns > self.answered_ns:
+            self.answered_ns = ns
+
+    def take_over(self):
+        """``(ns, corners, deflection)`` to answer first at activation, or None; forgets both."""
+        pending, self.pair = self.pair, None
+        answered, self.answered_ns = self.answered_ns, None
+        if pending is None or (answered is not None and pending[0] <= answered):
+            return None
+        return pending
+
+    def reset(self) -> None:
+        """The plant restarted: nothing kept is valid."""
+        self.pair = None
+        self.answered_ns = None
