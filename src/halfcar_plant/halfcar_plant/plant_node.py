@@ -56,11 +56,12 @@ from halfcar_plant.start_gate import StartGate
 from halfcar_plant.stamps import stamp_ns
 from halfcar_plant.stop import StopFlag
 
-RECORDER_PACE = 500
+RECORDER_PACE = 1000
 """In lockstep with a recorder, every RECORDER_PACE steps the plant waits (at most
 `RECORDER_WAIT` s) until every reader acknowledged what it published: a recorder starved of
-CPU then lags at most this many samples, never the QUEUE_DEPTH after which a reliable
-keep-last writer overwrites what the recorder has not taken (a bag with holes)."""
+CPU then lags at most this many samples (the road 200 more), never the QUEUE_DEPTH after
+which a reliable keep-last writer overwrites what the recorder has not taken (a bag with
+holes).  Costs about 18 % of the lockstep rate (docs/ros2.md)."""
 
 RECORDER_WAIT = 2.0
 
