@@ -22,8 +22,8 @@ developer could make with ``ros2 service call``, back to back: *deactivate*
 every active controller of the namespace (each returns once its published
 answers are acknowledged), then *configure* (if needed) and *activate* the
 node of ``--to``, which answers the newest sample nobody answered.  Between the
-two the plant waits a few milliseconds (lockstep) or holds the last command
-(realtime, well inside ``command_timeout``).  Exit status 0 swapped, 1 a
+two the plant waits (lockstep: a pause, nothing else) or holds the last command
+(realtime: the watchdog trips after ``command_timeout`` and control resumes).  Exit status 0 swapped, 1 a
 transition refused or unanswered, 2 bad input (an unknown controller, or no
 such node in the namespace).
 """
@@ -114,8 +114,9 @@ def swap(swapper: Swapper, target: str) -> tuple[int, str]:
     """Deactivate every other active controller, activate `target`; (exit status, message).
 
     Everything that can wait is done first (service discovery, states, configuring the
-    target), so that between the deactivation and the activation there is one service
-    round trip: milliseconds, inside the realtime watchdog's ``command_timeout``.
+    target), so that between the deactivation and the activation there is only the old
+    controller's wait for the acknowledgement of its answers (0.2-0.4 s measured under load:
+    a pause in lockstep, a watchdog trip and resumption in realtime).
     """
     state = swapper.state(target)
     if state is None:
