@@ -23,9 +23,9 @@ every active controller of the namespace (each returns once its published
 answers are acknowledged), then *configure* (if needed) and *activate* the
 node of ``--to``, which answers the newest sample nobody answered.  Between the
 two the plant waits (lockstep: a pause, nothing else) or holds the last command
-(realtime: the watchdog trips after ``command_timeout`` and control resumes).  Exit status 0 swapped, 1 a
-transition refused or unanswered, 2 bad input (an unknown controller, or no
-such node in the namespace).
+(realtime: the watchdog trips after ``command_timeout`` and control resumes).
+Exit status 0 swapped, 1 a transition refused or unanswered, 2 bad input (an
+unknown controller, or no such node in the namespace).
 """
 
 from __future__ import annotations
