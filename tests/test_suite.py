@@ -338,3 +338,24 @@ def test_tune_takes_the_suite_or_one_family_of_it_as_its_cases():
         tune.case_specs('suite:nope', 'pid', [])
     with pytest.raises(tune.TuneError, match='suite or suite:FAMILY'):
         tune.case_specs('gravel', 'pid', [])
+
+
+def test_the_state_space_prediction_is_the_mass_matrix_one_and_lqr_follows_its_own():
+    """Two derivations of the passive car agree (linear_model against model.linearised); the
+    simulated LQR meets its state-feedback prediction within 1 dB over the band."""
+    from halfcar_bringup.studies.frequency import closed_loop_response, lqr_feedback
+
+    f = np.geomspace(0.5, 25.0, 9)
+    for ti, sig in (('heave', 'heave_acc'), ('pitch', 'pitch_acc')):
+        a = passive_response(f, ti, dt=1e-3)
+        b = closed_loop_response(f, ti, dt=1e-3)
+        for k in (sig, 'deflection_front', 'tyre_load_rear'):
+            assert b[k] == pytest.approx(a[k], rel=1e-10)
+    suite, K = load_suite(), lqr_feedback()
+    for case in suite.select(['frequency'])[1::6]:
+        m = run_case(case, 'lqr').metrics
+        pred = closed_loop_response(case.tone_hz, case.tone_input, K, dt=1e-3)
+        key, sig = (('fr_heave_acc_mps2_per_m', 'heave_acc') if case.tone_input == 'heave'
+                    else ('fr_pitch_acc_radps2_per_m', 'pitch_acc'))
+        assert abs(db(m[key], pred[sig][0])) < 1.0, case.name
+        assert abs(db(m['fr_deflection_front_m_per_m'], pred['deflection_front'][0])) < 1.0

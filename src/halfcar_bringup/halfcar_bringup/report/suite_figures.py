@@ -15,7 +15,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from halfcar_bringup.studies.frequency import invariant_frequencies, passive_response
+from halfcar_bringup.studies.frequency import (LINEAR_PREDICTIONS, closed_loop_response,
+                                               invariant_frequencies)
 from halfcar_bringup.studies.frontier import main_gain
 from halfcar_bringup.studies.leaderboard import LEADERBOARD, REFERENCE, value
 
@@ -67,14 +68,18 @@ def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path,
     ctrls = list(dict.fromkeys(r['controller'] for r in rows))
     inv = invariant_frequencies()
     fig, axes = plt.subplots(3, 2, figsize=(12, 11), squeeze=False)
+    fl = np.geomspace(0.5, 25.0, 300)
+    gains = {c: LINEAR_PREDICTIONS[c]() for c in ctrls if c in LINEAR_PREDICTIONS}
     for ax, (tone_input, signal, key, ylabel, invariant) in zip(axes.flat, PANELS):
         for ctrl in ctrls:
             f, g = _points(rows, ctrl, tone_input, key)
             if f.size:
-                ax.plot(f, g, 'o-' if ctrl != REFERENCE else 's', ms=4, lw=0.8, label=ctrl)
-        fl = np.geomspace(0.5, 25.0, 300)
-        ax.plot(fl, passive_response(fl, tone_input, dt=dt)[signal], 'k--', lw=1,
-                label='passive, linearised')
+                dots, = ax.plot(f, g, 'o-' if ctrl != REFERENCE else 's', ms=4, lw=0.8,
+                                label=ctrl)
+                if ctrl in gains:
+                    ax.plot(fl, closed_loop_response(fl, tone_input, gains[ctrl], dt=dt)[signal],
+                            '--', lw=1, color='k' if ctrl == REFERENCE else dots.get_color(),
+                            label=f'{ctrl}, linearised')
         if invariant:
             ax.axvline(inv[invariant], color='grey', lw=1, ls=':')
             ax.annotate(f'{invariant.replace("_", " ")} {inv[invariant]:.2f} Hz',
@@ -88,7 +93,7 @@ def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path,
         ax.set_ylabel(ylabel, fontsize=9)
         ax.set_xlabel('road frequency [Hz]', fontsize=9)
         ax.grid(True, which='both', alpha=0.25)
-    axes[0, 0].legend(fontsize=8)
+    axes[2, 0].legend(fontsize=8, loc='lower right')
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.96, wspace=0.22, hspace=0.32)
     out.mkdir(parents=True, exist_ok=True)
     path = out / 'frequency_response.png'

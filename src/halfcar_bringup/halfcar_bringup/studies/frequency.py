@@ -5,8 +5,9 @@ phase ('heave' input) or in anti-phase ('pitch' input): `tone_speed` picks the
 speed that makes the wheelbase delay a whole (or half-odd) number of periods.
 `invariant_frequencies` are where an actuator between body and wheel cannot
 change a response (the invariant points, docs/suite.md), `body_frequencies`
-the passive body modes, and `passive_response` the linearised passive car's
-gains, drawn beside the simulated points.
+the passive body modes, `passive_response` the linearised passive car's gains
+and `closed_loop_response` those of a state feedback (LQR's), drawn beside the
+simulated points.
 """
 
 from __future__ import annotations
@@ -15,7 +16,11 @@ import math
 
 import numpy as np
 
+from halfcar_controller import registry
+from halfcar_controller.linear_model import FORCE, ROAD, linear_halfcar
+from halfcar_controller.lqr import lqr_gain
 from halfcar_plant.model import VehicleParams, linearised
+from halfcar_plant.parameters import resolve
 
 MAX_SPEED = 60.0
 """road_node.speed's upper bound [m/s] (ROAD_PARAMETERS)."""
@@ -94,3 +99,45 @@ def passive_response(f, tone_input: str, p: VehicleParams | None = None,
         out['tyre_load_front'].append(abs(p.kt[0] * (q[2] - z0[0])))
         out['tyre_load_rear'].append(abs(p.kt[1] * (q[3] - z0[1])))
     return {k: np.asarray(v) for k, v in out.items()}
+
+
+def closed_loop_response(f, tone_input: str, K=None, p: VehicleParams | None = None,
+                         dt: float | None = None) -> dict[str, np.ndarray]:
+    """The gains of `passive_response` for the linearised car under a state feedback
+    ``u = -K x`` (K (2, 8) on the plant's state, e.g. LQR's; None: the passive car).
+
+    Built on `halfcar_controller.linear_model`: ``x' = (A - Bu K) x + Bz z0h``, outputs
+    ``(C - Du K) x + Dz z0`` (the road in a tyre load is the sample itself, as in
+    `passive_response`), so with K = None it is `passive_response` in state-space form.
+    """
+    p = p or VehicleParams()
+    car = linear_halfcar(p)
+    A, Bu, Bz = car.A, car.B[:, list(FORCE)], car.B[:, list(ROAD)]
+    C, Du, Dz = car.C, car.D[:, list(FORCE)], car.D[:, list(ROAD)]
+    if K is not None:
+        A, C = A - Bu @ K, C - Du @ K
+    z0 = np.array([1.0, 1.0 if tone_input == 'heave' else -1.0])
+    rows = {'heave_acc': 0, 'pitch_acc': 1, 'deflection_front': 8, 'deflection_rear': 9,
+            'tyre_load_front': 14, 'tyre_load_rear': 15}
+    out: dict[str, list[float]] = {k: [] for k in rows}
+    eye = np.eye(A.shape[0])
+    for fi in np.atleast_1d(np.asarray(f, dtype=float)):
+        w = 2.0 * math.pi * fi
+        hold = 1.0 if dt is None else np.sinc(w * dt / (2.0 * math.pi)) * np.exp(-0.5j * w * dt)
+        x = np.linalg.solve(1j * w * eye - A, Bz @ (z0 * hold))
+        y = C @ x + Dz @ z0 * np.where(np.arange(len(C)) >= 12, 1.0, hold)
+        for k, r in rows.items():
+            out[k].append(abs(y[r]))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def lqr_feedback(p: VehicleParams | None = None) -> np.ndarray:
+    """K (2, 8) of the registry's LQR at its default weights (a reference line of the figure)."""
+    v = resolve(registry.get('lqr').parameters, {}, node='lqr_node')
+    return lqr_gain(v['heave_weight'], v['pitch_weight'], v['travel_weight'], v['tyre_weight'],
+                    v['force_weight'], p)[0]
+
+
+LINEAR_PREDICTIONS = {'passive': lambda: None, 'lqr': lqr_feedback}
+"""Controllers whose closed loop is a state feedback ``u = -K x`` of the linearised car,
+with the function giving their K: the figure draws their prediction beside the points."""

@@ -34,7 +34,7 @@ MAIN_GAIN = {
     'hybrid': 'sky_damping',
     'lqr': 'heave_weight',
     'lqg': 'heave_weight',
-    'hinf': 'comfort_weight',
+    'hinf': 'heave_weight',
 }
 """The gain or weight each controller's frontier moves (a parameter of its registry table);
 a controller not listed (or whose table lacks it) is a single point at its defaults."""
