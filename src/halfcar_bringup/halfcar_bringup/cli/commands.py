@@ -108,6 +108,24 @@ def command_line() -> str:
     return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
 
 
+def _kept(err, path: Path) -> str:
+    return (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
+            if err.finished else f'no run had finished ({path} not written)')
+
+
+def study_interrupted(err, path: Path, what: str, stop) -> int:
+    """The line of a study that a signal stopped (`sweep.SweepStopped`); its exit status."""
+    print(f'interrupted: {_kept(err, path)}; run the same command with --resume to complete '
+          f'the {what}', file=sys.stderr)
+    return stop.status or 130
+
+
+def study_lost(err, path: Path, what: str) -> RunFailed:
+    """The error of a study whose cluster went away (`sweep.SweepLost`)."""
+    return RunFailed(f'{err.reason}: {_kept(err, path)}; run the same command with --resume to '
+                     f'complete the {what} (without --scheduler it runs here)')
+
+
 def _unique(names: Sequence[str], flag: str) -> None:
     seen = set()
     for n in names:
@@ -311,16 +329,9 @@ def cmd_sweep(args) -> int:
                                           bags=args.bags, should_stop=stop,
                                           progress=None if args.quiet else Counter('sweep'))
             except sweep.SweepStopped as err:
-                kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
-                        if err.finished else f'no run had finished ({path} not written)')
-                print(f'interrupted: {kept}; run the same command with --resume to complete '
-                      'the study', file=sys.stderr)
-                return stop.status or 130
+                return study_interrupted(err, path, 'study', stop)
             except sweep.SweepLost as err:
-                kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
-                        if err.finished else f'no run had finished ({path} not written)')
-                raise RunFailed(f'{err.reason}: {kept}; run the same command with --resume to '
-                                'complete the study (without --scheduler it runs here)') from None
+                raise study_lost(err, path, 'study') from None
         wall = time.monotonic() - start
         rows = read_results(results.path)
         title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'

@@ -4,14 +4,14 @@ curves of each controller's main gain on one of its cases (docs/suite.md)."""
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
 from halfcar_controller import registry
 from halfcar_plant.stop import StopFlag
 
-from halfcar_bringup.cli.commands import CliError, command_line, node_sources
+from halfcar_bringup.cli.commands import (CliError, command_line, node_sources, study_interrupted,
+                                          study_lost)
 from halfcar_bringup.report.html import Table, fmt, suite_report, write_report
 from halfcar_bringup.report.suite_figures import (frequency_figure, frontier_figure,
                                                   leaderboard_figure)
@@ -62,16 +62,9 @@ def cmd_suite(args) -> int:
                                 scheduler=args.scheduler, resume=args.resume, should_stop=stop,
                                 progress=None if args.quiet else Counter('suite'))
         except sweep.SweepStopped as err:
-            kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
-                    if err.finished else f'no run had finished ({path} not written)')
-            print(f'interrupted: {kept}; run the same command with --resume to complete '
-                  'the suite', file=sys.stderr)
-            return stop.status or 130
+            return study_interrupted(err, path, 'suite', stop)
         except sweep.SweepLost as err:
-            kept = (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
-                    if err.finished else f'no run had finished ({path} not written)')
-            raise RunFailed(f'{err.reason}: {kept}; run the same command with --resume to '
-                            'complete the suite (without --scheduler it runs here)') from None
+            raise study_lost(err, path, 'suite') from None
     wall, cpu = time.monotonic() - start, time.process_time() - cpu0
     rows = read_results(results.path)
     board, flags = leaderboard(rows), flagged(rows)
@@ -113,9 +106,9 @@ def cmd_frontier(args) -> int:
                                 progress=None if args.quiet else Counter('frontier'),
                                 results_name=FRONTIER_CSV)
         except sweep.SweepStopped as err:
-            print(f'interrupted: {err.finished} of {err.total} runs finished; run the same '
-                  'command with --resume to complete the frontier', file=sys.stderr)
-            return stop.status or 130
+            return study_interrupted(err, out / FRONTIER_CSV, 'frontier', stop)
+        except sweep.SweepLost as err:
+            raise study_lost(err, out / FRONTIER_CSV, 'frontier') from None
     rows = read_results(results.path)
     figures = [] if args.no_figures else [frontier_figure(rows, out / 'figures')]
     tables = [Table(f'Frontier on {args.case}: {suite.tag}',
