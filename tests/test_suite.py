@@ -359,3 +359,40 @@ def test_the_state_space_prediction_is_the_mass_matrix_one_and_lqr_follows_its_o
                     else ('fr_pitch_acc_radps2_per_m', 'pitch_acc'))
         assert abs(db(m[key], pred[sig][0])) < 1.0, case.name
         assert abs(db(m['fr_deflection_front_m_per_m'], pred['deflection_front'][0])) < 1.0
+
+
+def test_an_out_holding_a_users_files_is_refused_and_its_files_are_kept(tmp_path):
+    out = tmp_path / 'mine'
+    out.mkdir()
+    (out / 'report.html').write_text('my own report')
+    (out / 'notes.txt').write_text('my notes')
+    for cmd in (['suite', '--case', 'pothole'], ['frontier', '--controllers', 'pid',
+                                                 '--case', 'pothole']):
+        proc = halfcar(*cmd, '--out', str(out), '--quiet', '--no-figures', check=False)
+        assert proc.returncode == 2 and proc.stderr.count('\n') == 1, proc.stderr
+        assert 'report.html' in proc.stderr and 'choose another --out' in proc.stderr
+    assert (out / 'report.html').read_text() == 'my own report'
+    assert sorted(p.name for p in out.iterdir()) == ['notes.txt', 'report.html']
+    # a suite's own directory is not "a user's": --resume completes it
+    own = tmp_path / 'own'
+    halfcar('suite', '--case', 'pothole', '--out', str(own), '--quiet', '--no-figures')
+    halfcar('suite', '--case', 'pothole', '--out', str(own), '--quiet', '--no-figures',
+            '--resume')
+
+
+def test_two_suites_started_together_into_one_out_one_is_refused(tmp_path):
+    out = tmp_path / 's'
+    argv = [sys.executable, '-m', 'halfcar_bringup.cli', 'suite', '--controllers', 'mfaflc',
+            '--family', 'paper', '--family', 'shapes', '--out', str(out), '--quiet',
+            '--no-figures']
+    procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert sorted(p.returncode for p in procs) == [0, 2], outs
+    refused = next(e for p, (_, e) in zip(procs, outs) if p.returncode == 2)
+    assert refused.count('\n') == 1
+    assert 'another halfcar' in refused or 'holds a study' in refused, refused
+    rows = list(csv.DictReader((out / 'suite.csv').open()))
+    assert sorted((r['controller'], r['case']) for r in rows) == sorted(
+        (c, case.name) for c in ('passive', 'mfaflc')
+        for case in load_suite().select(['paper', 'shapes']))

@@ -23,7 +23,12 @@ from halfcar_bringup.studies import sweep
 from halfcar_bringup.studies.frontier import FRONTIER_CSV, frontier_study
 from halfcar_bringup.studies.leaderboard import REFERENCE, flagged, leaderboard, markdown, value
 from halfcar_bringup.studies.suite import SUITE_CSV, SuiteStudy, run_suite
+from halfcar_bringup.studies.study_dir import check_outputs_free
 from halfcar_bringup.studies.suite_cases import load_suite
+
+SUITE_OUTPUTS = (SUITE_CSV, 'suite.md', 'suite.json', 'report.html', 'figures')
+"""What ``halfcar suite`` writes into --out besides its lock and study.json."""
+FRONTIER_OUTPUTS = (FRONTIER_CSV, 'report.html', 'figures')
 
 def list_cases(suite) -> int:
     print(f'{suite.tag}  ({suite.path})')
@@ -53,6 +58,7 @@ def cmd_suite(args) -> int:
                        tuple(node_sources(args)))
     study.validate()
     out = Path(args.out)
+    check_outputs_free(out, SUITE_OUTPUTS)
     path = out / SUITE_CSV
     start = time.monotonic()
     cpu0 = time.process_time()
@@ -98,6 +104,7 @@ def cmd_frontier(args) -> int:
                            tuple(node_sources(args)))
     study.validate()
     out = Path(args.out)
+    check_outputs_free(out, FRONTIER_OUTPUTS)
     start = time.monotonic()
     with StopFlag() as stop:
         try:

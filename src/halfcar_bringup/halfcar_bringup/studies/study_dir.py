@@ -121,6 +121,19 @@ def check_identity(out: Path, identity: Mapping[str, Any], resume: bool,
     os.replace(tmp, path)
 
 
+def check_outputs_free(out: Path, names: Sequence[str]) -> None:
+    """Refuse an `out` where a study that has not yet written its study.json would write over
+    files it did not make (a user's report.html, say); a study's own directory passes (its
+    identity is checked by `check_identity`)."""
+    out = Path(out)
+    if (out / STUDY).exists():
+        return
+    taken = [n for n in names if (out / n).exists()]
+    if taken:
+        raise StudyDirError(f'--out {out}: holds {", ".join(taken)}, not written by a halfcar '
+                            'study: this one would replace it; choose another --out')
+
+
 def _difference(stored: Mapping[str, Any], now: Mapping[str, Any]) -> str | None:
     """The first input in which `stored` and `now` differ, as words, or None."""
     for key in now:
