@@ -396,3 +396,12 @@ def test_two_suites_started_together_into_one_out_one_is_refused(tmp_path):
     assert sorted((r['controller'], r['case']) for r in rows) == sorted(
         (c, case.name) for c in ('passive', 'mfaflc')
         for case in load_suite().select(['paper', 'shapes']))
+
+
+@pytest.mark.parametrize('cmd', [['suite', '--case', 'pothole'],
+                                 ['frontier', '--controllers', 'pid', '--case', 'pothole']])
+def test_workers_beyond_the_cores_are_one_line_for_the_suite_and_the_frontier(tmp_path, cmd):
+    proc = halfcar(*cmd, '--workers', '999', '--out', str(tmp_path / 'x'), check=False)
+    assert proc.returncode == 2 and proc.stderr.count('\n') == 1, proc.stderr
+    assert '--workers 999 is not allowed: expected 1 to' in proc.stderr
+    assert not (tmp_path / 'x').exists()

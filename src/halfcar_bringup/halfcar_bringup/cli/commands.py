@@ -108,6 +108,18 @@ def command_line() -> str:
     return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
 
 
+def study_workers(args) -> int:
+    """The local worker threads of a study (``--workers``, default every usable core), after
+    checking ``--workers`` and ``--scheduler``: one line for either out of range."""
+    cpus = usable_jobs()
+    if args.workers is not None and not 1 <= args.workers <= cpus:
+        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
+                       '(the cores of this machine; use --scheduler for more)')
+    if args.scheduler is not None:
+        check_address(args.scheduler)
+    return args.workers or cpus
+
+
 def _kept(err, path: Path) -> str:
     return (f'{err.finished} of {err.total} runs finished, their rows are in {path}'
             if err.finished else f'no run had finished ({path} not written)')
@@ -301,12 +313,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    cpus = usable_jobs()
-    if args.workers is not None and not 1 <= args.workers <= cpus:
-        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
-                       '(the cores of this machine; use --scheduler for more)')
-    if args.scheduler is not None:
-        check_address(args.scheduler)
+    workers = study_workers(args)
     grid = sweep.parse_grid(args.grid or [])
     given = param_files.parse_set(args.set or [])
     for name in grid:
@@ -324,7 +331,7 @@ def cmd_sweep(args) -> int:
     with contextlib.nullcontext() if args.no_figures else FigureProcess() as drawer:
         with StopFlag() as stop:
             try:
-                results = sweep.run_study(study, out, workers=args.workers or cpus,
+                results = sweep.run_study(study, out, workers=workers,
                                           scheduler=args.scheduler, resume=args.resume,
                                           bags=args.bags, should_stop=stop,
                                           progress=None if args.quiet else Counter('sweep'))

@@ -10,14 +10,13 @@ from pathlib import Path
 from halfcar_controller import registry
 from halfcar_plant.stop import StopFlag
 
-from halfcar_bringup.cli.commands import (CliError, command_line, node_sources, study_interrupted,
-                                          study_lost)
+from halfcar_bringup.cli.commands import (command_line, node_sources, study_interrupted,
+                                          study_lost, study_workers)
 from halfcar_bringup.report.html import Table, fmt, suite_report, write_report
 from halfcar_bringup.report.suite_figures import (frequency_figure, frontier_figure,
                                                   leaderboard_figure)
 from halfcar_bringup.report.sweep_figures import read_results
-from halfcar_bringup.run.executors import check_address
-from halfcar_bringup.run.outcome import RunFailed, json_safe, usable_jobs
+from halfcar_bringup.run.outcome import RunFailed, json_safe
 from halfcar_bringup.run.progress import Counter
 from halfcar_bringup.studies import sweep
 from halfcar_bringup.studies.frontier import FRONTIER_CSV, frontier_study
@@ -45,12 +44,7 @@ def cmd_suite(args) -> int:
     suite = load_suite(args.file)
     if args.list:
         return list_cases(suite)
-    cpus = usable_jobs()
-    if args.workers is not None and not 1 <= args.workers <= cpus:
-        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus} '
-                       '(the cores of this machine; use --scheduler for more)')
-    if args.scheduler is not None:
-        check_address(args.scheduler)
+    workers = study_workers(args)
     controllers = tuple(args.controllers or registry.PAPER_CONTROLLERS)
     if REFERENCE not in controllers:   # every entry of the leaderboard is against it
         controllers = (REFERENCE, *controllers)
@@ -64,7 +58,7 @@ def cmd_suite(args) -> int:
     cpu0 = time.process_time()
     with StopFlag() as stop:
         try:
-            results = run_suite(study, out, workers=args.workers or cpus,
+            results = run_suite(study, out, workers=workers,
                                 scheduler=args.scheduler, resume=args.resume, should_stop=stop,
                                 progress=None if args.quiet else Counter('suite'))
         except sweep.SweepStopped as err:
@@ -99,6 +93,7 @@ def cmd_suite(args) -> int:
 
 
 def cmd_frontier(args) -> int:
+    workers = study_workers(args)
     suite = load_suite(args.file)
     study = frontier_study(suite, tuple(args.controllers or registry.CONTROLLERS), args.case,
                            tuple(node_sources(args)))
@@ -108,7 +103,7 @@ def cmd_frontier(args) -> int:
     start = time.monotonic()
     with StopFlag() as stop:
         try:
-            results = run_suite(study, out, workers=args.workers or usable_jobs(),
+            results = run_suite(study, out, workers=workers,
                                 scheduler=args.scheduler, resume=args.resume, should_stop=stop,
                                 progress=None if args.quiet else Counter('frontier'),
                                 results_name=FRONTIER_CSV)

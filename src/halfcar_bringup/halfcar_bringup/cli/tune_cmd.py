@@ -8,9 +8,7 @@ from pathlib import Path
 
 from halfcar_plant.stop import StopFlag
 
-from halfcar_bringup.cli.commands import CliError, node_sources
-from halfcar_bringup.run.executors import check_address
-from halfcar_bringup.run.outcome import usable_jobs
+from halfcar_bringup.cli.commands import CliError, node_sources, study_workers
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies import tune
@@ -56,13 +54,9 @@ def _progress(done: int, total: int) -> None:
 
 def cmd_tune(args) -> int:
     """Run, resume or join the study in --out; print where its outputs are."""
-    cpus = usable_jobs()
-    if args.workers is not None and not 1 <= args.workers <= cpus:
-        raise CliError(f'--workers {args.workers} is not allowed: expected 1 to {cpus}')
+    workers = study_workers(args)
     if not 1 <= args.trials <= 100_000:
         raise CliError(f'--trials {args.trials} is not allowed: expected 1 to 100000')
-    if args.scheduler is not None:
-        check_address(args.scheduler)
     ranges = tuple(tune.parse_range(p, args.controller) for p in args.param or [])
     with warnings.catch_warnings():   # a 10-step probe: its spectral metrics are undefined
         warnings.simplefilter('ignore')
@@ -75,7 +69,7 @@ def cmd_tune(args) -> int:
     study.validate()
     out = Path(args.out)
     with StopFlag() as stop:
-        finished, s, best = run_tune(study, out, args.trials, args.workers or cpus,
+        finished, s, best = run_tune(study, out, args.trials, workers,
                                      args.scheduler, stop, None if args.quiet else _progress,
                                      not args.no_figures, args.check_part)
     if not finished:
