@@ -56,7 +56,9 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     short kernel.
 
     With a switch interval far longer than the call, a kernel that holds the GIL lets
-    no tick happen during it.
+    no tick happen during it. The closed loop drives 30 s (tens of ms inside the kernel),
+    so the waiting thread has time to wake on a busy machine: a 2 s drive (2 ms) once
+    ended before the counter was scheduled, and nothing was counted.
     """
     import sys
 
@@ -66,8 +68,8 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     from halfcar_bringup.run.runner import run
     from halfcar_bringup.run.spec import RunSpec
 
-    spec = RunSpec.from_sources('mfaflc', 'random', 2.0)
-    run(spec)   # compiled (or loaded) first
+    run(RunSpec.from_sources('mfaflc', 'random', 2.0))   # compiled (or loaded) first
+    spec = RunSpec.from_sources('mfaflc', 'random', 30.0)
     sos = wk_sos(1e-3, WK_PARAMS)
     x = np.random.default_rng(0).normal(size=2_000_000)
     out = np.empty_like(x)
