@@ -319,3 +319,15 @@ def test_a_scheduler_lost_mid_sweep_is_one_line_and_resume_completes_the_study(t
                              capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
     assert [r['seed'] for r in rows_of(out / 'results.csv')] == [str(s) for s in range(1, 61)]
+
+
+def test_an_out_holding_a_users_report_is_refused_and_kept(tmp_path, capsys):
+    out = tmp_path / 'mine'
+    out.mkdir()
+    (out / 'report.html').write_text('my own report')
+    (out / 'summary.md').write_text('my summary')
+    assert main([*TINY, '--out', str(out)]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert 'report.html' in line and 'summary.md' in line and 'choose another --out' in line
+    assert (out / 'report.html').read_text() == 'my own report'
+    assert sorted(p.name for p in out.iterdir()) == ['report.html', 'summary.md']

@@ -42,7 +42,7 @@ from halfcar_bringup.studies.compare import StudyFailed, StudyStopped, bag_of, r
 from halfcar_bringup.studies.replay import Tolerance, replay_open_loop
 from halfcar_bringup.studies.suite import run_case
 from halfcar_bringup.studies.suite_cases import load_suite
-from halfcar_bringup.studies.study_dir import StudyLock
+from halfcar_bringup.studies.study_dir import StudyLock, check_outputs_free
 
 
 class CliError(Exception):
@@ -312,6 +312,9 @@ def cmd_compare(args) -> int:
     return 0
 
 
+SWEEP_OUTPUTS = (sweep.RESULTS, 'summary.md', 'report.html', 'figures')
+
+
 def cmd_sweep(args) -> int:
     workers = study_workers(args)
     grid = sweep.parse_grid(args.grid or [])
@@ -325,6 +328,7 @@ def cmd_sweep(args) -> int:
                         args.duration, tuple(node_sources(args)))
     study.validate()
     out = Path(args.out)
+    check_outputs_free(out, SWEEP_OUTPUTS)
     path = out / sweep.RESULTS
     command = command_line()
     start = time.monotonic()
