@@ -19,6 +19,7 @@ or fails the same way.  Every check is on stamps, bytes and counts, never on tim
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -205,6 +206,75 @@ def test_lockstep_swap_by_lifecycle_transitions(graph_env, tmp_path, how):  # no
     assert 'WATCHDOG' not in text and 'exited early' not in text, text[-3000:]
     statuses = check_swapped(out / 'bag' if how == 'launch' else only_bag(out), tmp_path)
     check_diagnostics(statuses, text)
+
+
+RT_DURATION = 12   # s of wall time: two in-process swaps fit in it
+
+
+def stepped_with_its_answer(got, spec, k: int) -> bool:
+    """True when the bag's state at step k+1 is the plant's step from its state at k with the
+    force stamped k and the road of k (the tick waited for that answer: no stale command)."""
+    _, plant, _ = spec.build()
+    stamp, nxt = step_ns(k, 1000), step_ns(k + 1, 1000)
+    plant.x = np.array(ros_wire.layout('state').decode(got['state'][stamp])[1])
+    plant.step(ros_wire.layout('actuator/force').decode(got['actuator/force'][stamp])[1],
+               ros_wire.layout('road/profile').decode(got['road/profile'][stamp])[1][0:2])
+    return plant.x.tolist() == list(ros_wire.layout('state').decode(got['state'][nxt])[1])
+
+
+def test_realtime_swap_leaves_no_gap_for_the_watchdog(graph_env, tmp_path):  # noqa: F811
+    """mfaflc -> pid -> mfaflc in a realtime graph (run_graph.sh, mode: realtime): each
+    activation answers the sample after the last one the old controller answered, every
+    stamp is answered once, and every tick around each swap stepped with its own answer
+    (the plant held for it: no stale command, so no watchdog)."""
+    params = tmp_path / 'realtime.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    mode: realtime\n')
+    out = tmp_path / 'out'
+    log = tmp_path / 'log.txt'
+    with open(log, 'w') as fh:
+        proc = subprocess.Popen(
+            ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'mfaflc',
+             '--standby', 'pid', '--road', 'sine', '--duration', str(RT_DURATION),
+             '--params', str(params), '--diagnostics', '--out', str(out)],
+            env=graph_env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        wait_for_text(proc, log, 'connected: stepping', timeout=180)
+        rclpy.init(domain_id=int(graph_env['ROS_DOMAIN_ID']))
+        node = rclpy.create_node('test_rt_swap')
+        try:
+            swapper = Swapper(node, '/halfcar', 10.0)
+            for target in ('pid_node', 'mfaflc_node'):
+                time.sleep(2.0)
+                code, text = swap(swapper, target)
+                assert code == 0, text
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+        proc.wait(timeout=300)
+    finally:
+        stop(proc)
+    text = log.read_text()
+    assert proc.returncode == 0, text[-3000:]
+    last = [float(t) for t in re.findall(r'_node\]: inactive after t = ([0-9.]+) s', text)]
+    first = [float(t) for t in re.findall(r'_node\]: active at t = ([0-9.]+) s', text)]
+    assert len(last) == len(first) == 2, text[-3000:]
+    for a, b in zip(last, first):
+        assert round((b - a) * 1000) == 1, (a, b)   # the next sample, none left unanswered
+    n = RT_DURATION * 1000
+    payloads, statuses = read_bag(only_bag(out))   # no stamp twice
+    got = relative(payloads, '/halfcar')
+    for topic in RECORDED_TOPICS:
+        assert len(got[topic]) == n, topic
+    spec = RunSpec.from_sources('mfaflc', 'sine', RT_DURATION)
+    for a in last:
+        k = round(a * 1000)
+        held = [j for j in range(k - 5, k + 20) if not stepped_with_its_answer(got, spec, j)]
+        assert not held, f'ticks around the swap at {a} s stepped on a stale command: {held}'
+    watchdog = [float(t) for t in re.findall(r'WATCHDOG at t = ([0-9.]+) s', text)]
+    assert not [w for w in watchdog for a in last if a <= w <= a + 0.1], (watchdog, last)
+    answers = {name: int(v['answers']) for name, v in final_statuses(statuses).items()
+               if name.endswith(('/mfaflc_node', '/pid_node'))}
+    assert sum(answers.values()) == n and min(answers.values()) > 0, answers
 
 
 def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):  # noqa: F811

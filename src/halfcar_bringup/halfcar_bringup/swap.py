@@ -19,11 +19,11 @@
 The controller nodes are managed nodes (`halfcar_controller.controller_node`).
 This is the two standard ``lifecycle_msgs/srv/ChangeState`` calls a ROS
 developer could make with ``ros2 service call``, back to back: *deactivate*
-every active controller of the namespace (each returns once its published
-answers are acknowledged), then *configure* (if needed) and *activate* the
-node of ``--to``, which answers the newest sample nobody answered.  Between the
-two the plant waits (lockstep: a pause, nothing else) or holds the last command
-(realtime: the watchdog trips after ``command_timeout`` and control resumes).
+every active controller of the namespace (each stops answering at once), then
+*configure* (if needed) and *activate* the node of ``--to``, which takes the
+answers already delivered to it and answers the newest sample nobody answered.
+Between the two (milliseconds) the plant waits: lockstep pauses, realtime holds
+the tick (``realtime_hold``), so no watchdog trips.
 Exit status 0 swapped, 1 a transition refused or unanswered, 2 bad input (an
 unknown controller, or no such node in the namespace).
 """
@@ -114,9 +114,8 @@ def swap(swapper: Swapper, target: str) -> tuple[int, str]:
     """Deactivate every other active controller, activate `target`; (exit status, message).
 
     Everything that can wait is done first (service discovery, states, configuring the
-    target), so that between the deactivation and the activation there is only the old
-    controller's wait for the acknowledgement of its answers (0.2-0.4 s measured under load:
-    a pause in lockstep, a watchdog trip and resumption in realtime).
+    target), so that between the deactivation and the activation there are only the two
+    service round trips (7-24 ms measured: a pause in lockstep, held ticks in realtime).
     """
     state = swapper.state(target)
     if state is None:

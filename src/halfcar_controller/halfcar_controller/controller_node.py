@@ -43,10 +43,11 @@ left unanswered:
 * the executable configures and activates itself at start-up; with
   ``--inactive`` it stops at *inactive*: a standby that pairs its inputs and
   watches ``actuator/force`` for the last stamp another controller answered;
-* ``activate`` starts the core from zero and answers the newest sample no
-  controller answered yet (the plant may be waiting for it), then every later
-  one; ``deactivate`` stops answering and returns once the answers already
-  published are acknowledged (a standby watching the topic then knows them).
+* ``activate`` takes the ``actuator/force`` messages already delivered, starts
+  the core from zero and answers the newest sample no controller answered yet
+  (the plant may be waiting for it), then every later one; ``deactivate`` stops
+  answering at once (its last answers were published before its response, so a
+  standby activated after it has them).
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
 from halfcar_plant.diagnostics import OK, WARN, Diagnostics
-from halfcar_plant.lean_loop import flush_publishers, serve, topic_qos
+from halfcar_plant.lean_loop import serve, topic_qos
 from halfcar_plant.node_main import node_options, parse_node_args, run_node
 from halfcar_plant.plant import ns_step, step_ns
 from halfcar_plant.ros_parameters import SpecParameters
@@ -136,6 +137,7 @@ class ControllerNode(LifecycleNode):
         if self.pub is None:   # a standby is no actuator/force publisher the plant could count
             self.pub = self.create_lifecycle_publisher(JointState, 'actuator/force', self.qos)
         ret = super().on_activate(state)
+        self._drain_forces()   # answers already delivered count, whatever the executor's order
         self._watch_forces(False)
         self.core.reset()
         self.active = True
@@ -147,9 +149,10 @@ class ControllerNode(LifecycleNode):
         return ret
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Stop answering; return once the answers published so far are acknowledged."""
+        """Stop answering, at once: the answers already published travel ahead of this
+        transition's response (no wait for their acknowledgement, which takes a heartbeat
+        round of the middleware: 0.2-0.4 s, a watchdog trip in realtime)."""
         self.active = False
-        flush_publishers([self.pub] if self.pub is not None else [], timeout=1.0)
         self._watch_forces(True)
         if self.pairs.last_ns is not None:
             self.standby.answered(self.pairs.last_ns)
@@ -183,6 +186,14 @@ class ControllerNode(LifecycleNode):
         elif not on and self.sub_force is not None:
             self.destroy_subscription(self.sub_force)
             self.sub_force = None
+
+    def _drain_forces(self) -> None:
+        """Take every ``actuator/force`` message already delivered to the standby."""
+        if self.sub_force is None:
+            return
+        take = self.sub_force.handle.take_message
+        while (got := take(JointState, True)) is not None:
+            self.force_callback(got[0])
 
     def force_callback(self, data: bytes) -> None:
         """While inactive: the newest stamp another controller answered."""
