@@ -15,6 +15,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from halfcar_bringup.report.figures import LABEL, STYLE
 from halfcar_bringup.studies.frequency import (LINEAR_PREDICTIONS, closed_loop_response,
                                                invariant_frequencies)
 from halfcar_bringup.studies.frontier import main_gain
@@ -35,6 +36,11 @@ PANELS = (
      '  [N/m]', None),
 )
 
+
+
+def _colour(ctrl: str):
+    """The controller's colour in every figure of the project (`figures.STYLE`), or None."""
+    return STYLE.get(ctrl, {}).get('color')
 
 def _pyplot():
     import matplotlib
@@ -75,11 +81,11 @@ def frequency_figure(rows: Sequence[Mapping[str, str]], out: Path,
             f, g = _points(rows, ctrl, tone_input, key)
             if f.size:
                 dots, = ax.plot(f, g, 'o-' if ctrl != REFERENCE else 's', ms=4, lw=0.8,
-                                label=ctrl)
+                                color=_colour(ctrl), label=LABEL.get(ctrl, ctrl))
                 if ctrl in gains:
                     ax.plot(fl, closed_loop_response(fl, tone_input, gains[ctrl], dt=dt)[signal],
-                            '--', lw=1, color='k' if ctrl == REFERENCE else dots.get_color(),
-                            label=f'{ctrl}, linearised')
+                            '-.', lw=0.9, alpha=0.8, color=dots.get_color(),
+                            label=f'{LABEL.get(ctrl, ctrl)}, linearised')
         if invariant:
             ax.axvline(inv[invariant], color='grey', lw=1, ls=':')
             ax.annotate(f'{invariant.replace("_", " ")} {inv[invariant]:.2f} Hz',
@@ -109,7 +115,8 @@ def leaderboard_figure(board: Mapping[str, Mapping[str, Mapping[str, float]]],
     if not fams:
         return None
     plt = _pyplot()
-    fig, axes = plt.subplots(len(fams), 1, figsize=(12, 2.6 * len(fams)), squeeze=False)
+    fig, axes = plt.subplots(len(fams), 1, figsize=(12, 0.6 + 2.6 * len(fams)), squeeze=False,
+                             layout='constrained')
     for ax, fam in zip(axes.flat, fams):
         ctrls = [c for c in board[fam] if c != REFERENCE]
         width = 0.8 / max(1, len(ctrls))
@@ -118,14 +125,13 @@ def leaderboard_figure(board: Mapping[str, Mapping[str, Mapping[str, float]]],
         for i, ctrl in enumerate(ctrls):
             vals = [board[fam][ctrl][k] for k, _ in ranked]
             ax.bar(x + i * width, [v if math.isfinite(v) else 0.0 for v in vals], width,
-                   label=ctrl)
+                   color=_colour(ctrl), label=LABEL.get(ctrl, ctrl))
         ax.axhline(0.0, color='k', lw=0.8)
         ax.set_xticks(x + 0.4 - width / 2, [label for _, label in ranked], fontsize=8)
         ax.set_ylabel('% vs passive', fontsize=9)
         ax.set_title(fam, fontsize=10)
         ax.grid(True, axis='y', alpha=0.3)
     axes.flat[0].legend(fontsize=8, ncol=len(board[fams[0]]))
-    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.06, top=0.95, hspace=0.5)
     out.mkdir(parents=True, exist_ok=True)
     path = out / 'leaderboard.png'
     fig.savefig(path, dpi=100)
@@ -153,7 +159,8 @@ def frontier_figure(rows: Sequence[Mapping[str, str]], out: Path) -> Path | None
             if not pts:
                 continue
             line, = ax.plot([p[1] for p in pts], [p[2] for p in pts],
-                            's' if len(pts) == 1 else '.-', ms=6, lw=1, label=ctrl)
+                            's' if len(pts) == 1 else '.-', ms=6, lw=1, color=_colour(ctrl),
+                            label=LABEL.get(ctrl, ctrl))
             default = [p for p in pts if _is_default(p[3])]
             ax.plot([p[1] for p in default], [p[2] for p in default], 'o', ms=9,
                     mfc='none', color=line.get_color())
