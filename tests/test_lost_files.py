@@ -15,26 +15,8 @@ import pytest
 from halfcar_bags import target as target_mod
 from halfcar_bags.target import BagLockedError, BagTarget, lock_path
 from halfcar_bags.writer import BagRecorder
-from halfcar_bringup.cli import main as cli
 from halfcar_plant.parameters import parse_value
-
-RUN = ['run', '--controller', 'pid', '--road', 'bump', '--duration', '0.05', '--quiet']
-
-
-def halfcar(capsys, *argv):
-    """(status, stdout, stderr) of one in-process call."""
-    status = cli.main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    assert 'Traceback' not in err and 'internal error' not in err, err
-    return status, out, err
-
-
-def one_error(err: str) -> str:
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith('halfcar: error: '), err
-    return lines[0]
-
+from test_cli_errors import RUN, halfcar, one_error
 
 def precious(folder: Path) -> Path:
     (folder / 'deep').mkdir(parents=True)

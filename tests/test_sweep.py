@@ -1,5 +1,6 @@
 """``halfcar sweep``: grids, validation, rows equal to single runs, resume, a real Dask cluster."""
 
+import contextlib
 import csv
 import json
 import os
@@ -213,8 +214,10 @@ def _dask(*args):
                             stderr=subprocess.DEVNULL, start_new_session=True)
 
 
-def test_a_real_distributed_cluster_gives_the_local_rows_even_when_a_worker_dies(tmp_path):
-    """`dask scheduler` and two `dask worker` processes on loopback; one is killed mid-study."""
+@contextlib.contextmanager
+def local_cluster(tmp_path, workers: int):
+    """A `dask scheduler` and `workers` one-thread `dask worker` processes on loopback, every
+    worker connected: yields (address, processes, the scheduler first); stops them all."""
     scheduler_file = tmp_path / 'scheduler.json'
     procs = [_dask('scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
                    '--scheduler-file', str(scheduler_file))]
@@ -224,14 +227,30 @@ def test_a_real_distributed_cluster_gives_the_local_rows_even_when_a_worker_dies
             time.sleep(0.1)
         address = json.loads(scheduler_file.read_text())['address']
         assert address.startswith('tcp://127.0.0.1:')
-        for _ in range(2):
+        for _ in range(workers):
             procs.append(_dask('worker', '--scheduler-file', str(scheduler_file), '--host',
                                '127.0.0.1', '--nthreads', '1', '--nworkers', '1',
                                '--no-dashboard', '--no-nanny'))
         from distributed import Client
 
         with Client(address, timeout='30s') as client:
-            client.wait_for_workers(2, timeout=60)
+            client.wait_for_workers(workers, timeout=60)
+        yield address, procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+def test_a_real_distributed_cluster_gives_the_local_rows_even_when_a_worker_dies(tmp_path):
+    """`dask scheduler` and two `dask worker` processes on loopback; one is killed mid-study."""
+    with local_cluster(tmp_path, 2) as (address, procs):
         local = halfcar('sweep', *BIG, '--out', tmp_path / 'local', '--workers', 2,
                         '--no-figures')
         assert local.returncode == 0, local.stderr
@@ -247,13 +266,3 @@ def test_a_real_distributed_cluster_gives_the_local_rows_even_when_a_worker_dies
         assert proc.returncode == 0, err
         assert (out / 'results.csv').read_text() == (tmp_path / 'local' / 'results.csv'
                                                      ).read_text()
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()

@@ -16,6 +16,7 @@ import pytest
 
 from halfcar_bringup.cli.main import main
 from halfcar_bringup.studies import study_dir, sweep
+from test_sweep import local_cluster
 
 CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
 TINY = ['sweep', '--controllers', 'passive', '--road', 'bump', '--seeds', '1:2', '--duration',
@@ -252,45 +253,13 @@ def test_a_short_run_row_is_ok(tmp_path):
 
 # -- item 9: a scheduler lost mid-sweep ----------------------------------------------------------
 
-def _dask(*args):
-    exe = Path(sys.executable).parent / 'dask'
-    return subprocess.Popen([str(exe), *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-
-
-def _end(procs):
-    for p in procs:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGTERM)
-    for p in procs:
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-
-
 LOST = ['sweep', '--controllers', 'passive', '--road', 'bump', '--seeds', '1:60', '--duration',
         '20', '--no-figures', '--quiet']
 """60 runs of 20 s on one Dask worker thread: the scheduler dies after the first rows."""
 
 
 def test_a_scheduler_lost_mid_sweep_is_one_line_and_resume_completes_the_study(tmp_path):
-    scheduler_file = tmp_path / 'scheduler.json'
-    procs = [_dask('scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
-                   '--scheduler-file', str(scheduler_file))]
-    try:
-        end = time.monotonic() + 60
-        while not scheduler_file.exists() and time.monotonic() < end:
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())['address']
-        procs.append(_dask('worker', '--scheduler-file', str(scheduler_file), '--host',
-                           '127.0.0.1', '--nthreads', '1', '--nworkers', '1', '--no-dashboard',
-                           '--no-nanny'))
-        from distributed import Client
-
-        with Client(address, timeout='30s') as client:
-            client.wait_for_workers(1, timeout=60)
+    with local_cluster(tmp_path, 1) as (address, procs):
         out = tmp_path / 'remote'
         proc = subprocess.Popen(CLI + [*LOST, '--out', str(out), '--scheduler', address],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -313,8 +282,6 @@ def test_a_scheduler_lost_mid_sweep_is_one_line_and_resume_completes_the_study(t
         assert proc.returncode == 1, err
         line = one_line(err)
         assert 'lost the scheduler' in line and '--resume' in line and f'{len(kept)} of 60' in line
-    finally:
-        _end(procs)
     resumed = subprocess.run(CLI + [*LOST, '--out', str(out), '--resume', '--workers', '1'],
                              capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
