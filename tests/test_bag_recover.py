@@ -23,6 +23,7 @@ from halfcar_bags.messages import BagError, BagWarning, TOPICS
 from halfcar_bags.reader import read_bag, read_metadata
 from halfcar_bags.recover import recover
 from halfcar_bags.writer import BagRecorder
+from halfcar_plant.field_table import FIELDS_KEY, fields_json
 from halfcar_plant.rundata import RunData
 
 CLI = [sys.executable, '-m', 'halfcar_bringup.cli.main']
@@ -137,7 +138,7 @@ def test_damaged_chunk_is_named_and_skipped(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter('error')
         _same(read_bag(report.out), run)
-    assert read_metadata(report.out) == {'k': 'v'}
+    assert read_metadata(report.out) == {'k': 'v', FIELDS_KEY: fields_json()}
     assert sum(_rosbags_count(report.out).values()) == 7 * len(run)
     proc = halfcar('metrics', bag)
     lines = proc.stderr.strip().splitlines()

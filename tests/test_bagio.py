@@ -21,6 +21,7 @@ from halfcar_bags import messages as bagio
 from halfcar_bags.reader import iter_blocks, iter_messages, read_bag, read_metadata
 from halfcar_bags.messages import StepLayout
 from halfcar_bags.writer import BagRecorder
+from halfcar_plant.field_table import FIELDS_KEY, fields_json
 from halfcar_plant.rundata import RunBuffer, RunData
 from halfcar_plant.model import VehicleParams
 from halfcar_plant.plant import Plant
@@ -177,7 +178,8 @@ def test_metadata_yaml_consistent(recorded):
         assert md['type_description_hash'] == ts.hash_rihs01(msgtype)
         (qos,) = md['offered_qos_profiles']
         assert (qos['reliability'], qos['history'], qos['depth']) == ('reliable', 'keep_last', 10)
-    assert read_metadata(path) == {'params': '{"sprung_mass": 500}', 'road': 'sine'}
+    assert read_metadata(path) == {'params': '{"sprung_mass": 500}', 'road': 'sine',
+                                   FIELDS_KEY: fields_json()}   # the writer adds its table
 
 
 def test_mcap_summary_channels_and_crcs(recorded):
@@ -455,7 +457,8 @@ def test_hard_kill_leaves_complete_chunks(tmp_path):
     assert 500 < len(run) < 1000  # all but the chunk being filled
     np.testing.assert_array_equal(run.road[:, 0], np.arange(len(run)))
     assert os.path.getsize(bag / 'killed_0.mcap') > 0
-    assert read_metadata(bag) == {'run': 'killed'}  # from the record at the file's start
+    # from the record at the file's start
+    assert read_metadata(bag) == {'run': 'killed', FIELDS_KEY: fields_json()}
 
 
 def test_whole_step_fast_path_equals_message_by_topic_decoding(tmp_path, monkeypatch):
@@ -480,7 +483,8 @@ def test_same_messages_and_metadata_as_the_old_writer(tmp_path):
     (tmp_path / 'old').mkdir()
     (tmp_path / 'new').mkdir()
     custom = {'halfcar.road': 'sine'}
-    with old.BagRecorder(tmp_path / 'old' / 'run', custom_data=custom) as a, \
+    with old.BagRecorder(tmp_path / 'old' / 'run',   # the old writer stores no field table
+                         custom_data={**custom, FIELDS_KEY: fields_json()}) as a, \
             BagRecorder(tmp_path / 'new' / 'run', custom_data=custom) as b:
         _drive(_Tee(a, b, buf), n=1500)
 

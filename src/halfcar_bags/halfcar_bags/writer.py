@@ -23,6 +23,7 @@ import numpy as np
 from halfcar_bags.target import BagTarget, BagWriteError
 from halfcar_bags.bagfile import BagFile
 from halfcar_bags.messages import QOS_TEXT, TOPICS, StepLayout
+from halfcar_plant.field_table import FIELDS_KEY, fields_json
 from halfcar_plant.rundata import RECORD_WIDTH, RunData, record_rows
 
 __all__ = ['BagRecorder']
@@ -46,7 +47,9 @@ class BagRecorder:
         Prefix of the topic names, ``/halfcar`` by default; ``/`` for none.
     custom_data : dict of str to str, optional
         Stored in metadata.yaml ``custom_data`` and, at the start of the file,
-        in an MCAP metadata record ``halfcar`` (so that a killed run keeps it).
+        in an MCAP metadata record ``halfcar`` (so that a killed run keeps it),
+        with the field table (`field_table.FIELDS_KEY`: what each array of each
+        topic holds, its meaning and unit) added, replacing one given.
     force : bool
         Replace an existing bag at `path` (refused with a `BagError` otherwise).
     compress : bool
@@ -63,8 +66,9 @@ class BagRecorder:
         ns = '/' + namespace.strip('/')
         self.namespace = ns
         self.topics = {rel: (ns.rstrip('/') + '/' + rel) for rel in TOPICS}
-        self.custom_data = {str(k): v if isinstance(v, str) else json.dumps(v)
-                            for k, v in (custom_data or {}).items()}
+        self.custom_data = {**{str(k): v if isinstance(v, str) else json.dumps(v)
+                               for k, v in (custom_data or {}).items()},
+                            FIELDS_KEY: fields_json()}   # this writer's table, always
         self.force = force
         self._compress = compress
         self._chunk_size = int(chunk_size)
@@ -81,8 +85,7 @@ class BagRecorder:
             bag = BagFile(tmp, self.path.name, self._chunk_size, self._compress)
             ids = {rel: bag.add_topic(self.topics[rel], TOPICS[rel], qos_text=QOS_TEXT)
                    for rel in TOPICS}
-            if self.custom_data:
-                bag.add_metadata('halfcar', self.custom_data)
+            bag.add_metadata('halfcar', self.custom_data)
         except OSError as exc:
             self._target.discard()
             raise BagWriteError(f'{self.path}: cannot write the bag: '

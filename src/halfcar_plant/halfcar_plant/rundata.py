@@ -34,39 +34,45 @@ class Measurement(NamedTuple):
 class RunData:
     """Signals of one run, sample-major (row = sample, column = corner or coordinate).
 
-    Every pair is ``[front, rear]``; all rows share the stamps `t`.
+    Every pair is ``[front, rear]``; all rows share the stamps `t`.  Each field's docstring
+    is its `halfcar_plant.field_table.SIGNALS` entry (meaning, columns, SI units; a test
+    keeps them equal), the text of a bag's field table.
     """
 
     t: np.ndarray
-    """sample times [s], shape (n,)"""
+    """sample time, the header.stamp of every topic [s], (n,)"""
     road: np.ndarray
-    """road heights z01, z02 [m], (n, 2)"""
+    """road height under the wheel: z01, z02 [m], (n, 2)"""
     road_rate: np.ndarray
-    """their rates [m/s], (n, 2)"""
+    """rate of the road height under the wheel: z01', z02' [m/s], (n, 2)"""
     heave_acc: np.ndarray
-    """body heave acceleration [m/s^2], (n,)"""
+    """body heave acceleration at the centre of mass, positive up [m/s^2], (n,)"""
     pitch_acc: np.ndarray
-    """body pitch acceleration [rad/s^2], (n,)"""
+    """body pitch acceleration, positive front up [rad/s^2], (n,)"""
     corner_pos: np.ndarray
-    """body corner heights [m], (n, 2)"""
+    """body corner height, positive up: z1 (zc + a sin theta), z2 (zc - b sin theta) [m], (n, 2)"""
     corner_vel: np.ndarray
-    """body corner velocities [m/s], (n, 2)"""
+    """body corner velocity, the controllers' measured output y: z1', z2' [m/s], (n, 2)"""
     corner_acc: np.ndarray
-    """body corner accelerations [m/s^2], (n, 2)"""
+    """body corner acceleration: z1'', z2'' [m/s^2], (n, 2)"""
     deflection: np.ndarray
-    """suspension deflections [m], (n, 2)"""
+    """suspension deflection, positive in extension: z1 - zf, z2 - zr [m], (n, 2)"""
     deflection_rate: np.ndarray
-    """[m/s], (n, 2)"""
+    """suspension deflection rate: z1' - zf', z2' - zr' [m/s], (n, 2)"""
     tyre_deflection: np.ndarray
-    """zf - z01, zr - z02 [m], (n, 2)"""
+    """tyre deflection: zf - z01, zr - z02 [m], (n, 2)"""
     tyre_load: np.ndarray
-    """dynamic tyre loads [N], (n, 2)"""
+    """dynamic tyre load, positive adds to the static load: kt (z01 - zf), kt (z02 - zr)
+    [N], (n, 2)"""
     position: np.ndarray
-    """zc, theta, zf, zr [m, rad, m, m], (n, 4)"""
+    """displacement from static equilibrium: zc body heave (up), theta body pitch (front up),
+    zf front wheel (up), zr rear wheel (up) [m, rad, m, m], (n, 4)"""
     velocity: np.ndarray
-    """their rates, (n, 4)"""
+    """rate of the displacement: zc' heave rate, theta' pitch rate, zf' front wheel rate,
+    zr' rear wheel rate [m/s, rad/s, m/s, m/s], (n, 4)"""
     force: np.ndarray
-    """applied actuator forces u1, u2 [N], (n, 2)"""
+    """actuator force as applied (saturated), positive pushes the body up and the wheel down:
+    u1, u2 [N], (n, 2)"""
 
     rows = None
     """The record rows (n, RECORD_WIDTH) the fields are views of, when made by

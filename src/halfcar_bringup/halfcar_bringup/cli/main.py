@@ -19,7 +19,7 @@ from halfcar_bags.target import BagWriteError
 from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError
 
-from halfcar_bringup.cli import end_of_loading, tune_cmd
+from halfcar_bringup.cli import end_of_loading, fields_cmd, tune_cmd
 from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
                                           cmd_regress, cmd_replay, cmd_run, cmd_sweep)
 from halfcar_bringup.cli.streams import outlive_readers
@@ -245,6 +245,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--params',
                    help='parameter file giving the vehicle (for bags from ros2 bag record)')
     q.set_defaults(func=cmd_metrics)
+
+    fields_cmd.add_parser(sub)
 
     q = sub.add_parser('recover', help='rewrite the good chunks of a killed or damaged bag')
     q.add_argument('bag', help='bag directory, .mcap file, or the target of a killed run')
