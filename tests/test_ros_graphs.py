@@ -11,7 +11,8 @@ or fails the same way.  Every check is on stamps, bytes and counts, never on tim
   inputs; ``/diagnostics`` of every node in the bag, the answers of the two
   controllers summing to the steps and every node compiled;
 * two graphs in two namespaces of one domain at once (run_graph.sh ``--namespace`` and the
-  launch file's ``namespace:=``): both bags byte-identical to ``halfcar run``;
+  launch file's ``namespace:=``): both bags byte-identical to ``halfcar run``, with its
+  field table in their custom data (``ros2 bag record --custom-data``);
 * every node executable answers ``--help`` without starting, on a Python with numba; a
   parameter file whose keys address another namespace is named in one warning line.
 """
@@ -36,10 +37,12 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from test_ros_nodes import graph_env, only_bag, wait_for_text  # noqa: E402, F401
 
+from halfcar_bags.reader import read_metadata  # noqa: E402
 from halfcar_bringup.run.ros_params import RECORDED_TOPICS  # noqa: E402
 from halfcar_bringup.run.spec import RunSpec  # noqa: E402
 from halfcar_bringup.swap import Swapper, swap  # noqa: E402
 from halfcar_plant import ros_wire  # noqa: E402
+from halfcar_plant.field_table import FIELDS_KEY, fields_json  # noqa: E402
 from halfcar_plant.plant import step_ns  # noqa: E402
 from halfcar_plant.rundata import Measurement  # noqa: E402
 
@@ -279,7 +282,8 @@ def test_realtime_swap_leaves_no_gap_for_the_watchdog(graph_env, tmp_path):  # n
 
 def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):  # noqa: F811
     """run_graph.sh --namespace /car1 and the launch file's namespace:=/car2 at once, each with
-    its clock in its namespace: both bags are halfcar run's, byte for byte."""
+    its clock in its namespace: both bags are halfcar run's, byte for byte, and carry its field
+    table."""
     cmds = {'car1': ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'pid',
                      '--road', 'bump', '--duration', '1', '--namespace', '/car1', '--out',
                      str(tmp_path / 'car1')],
@@ -306,6 +310,8 @@ def test_two_graphs_in_two_namespaces_of_one_domain(graph_env, tmp_path):  # noq
         assert 'no rejected, late or missed messages' in text, text[-3000:]
         got = relative(read_bag(only_bag(tmp_path / car))[0], f'/{car}')
         assert got == emb, f'{car}: not byte-identical to halfcar run'
+        # ros2 bag record --custom-data: the field table, as halfcar run's bags carry it
+        assert read_metadata(only_bag(tmp_path / car)).get(FIELDS_KEY) == fields_json(), car
 
 
 @pytest.mark.parametrize('exe', [('halfcar_plant', 'plant_node'), ('road_profile', 'road_node'),

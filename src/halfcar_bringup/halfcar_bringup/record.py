@@ -6,7 +6,8 @@ the controller still flush their last messages.  This wrapper runs the recorder 
 its own session (the launch's SIGINT does not reach it) and, on SIGINT or SIGTERM,
 waits until no node publishes any recorded topic any more (every node of the graph
 flushed and left; at most `--grace` s), then stops the recorder with SIGINT and
-waits for it to finalise the bag.
+waits for it to finalise the bag.  The bag's custom data carries the field table
+(`halfcar_plant.field_table`), as ``halfcar run``'s bags do.
 
     ros2 run halfcar_bringup halfcar_record --out BAG [--namespace /halfcar]
 """
@@ -25,6 +26,7 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from halfcar_plant.field_table import FIELDS_KEY, fields_json
 from halfcar_plant.stop import StopFlag, stop_with_parent
 
 from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE, RECORDED_TOPICS, write_recorder_qos
@@ -53,7 +55,8 @@ def main(args=None) -> int:
         node = rclpy.create_node('halfcar_record_watch')
         qos = write_recorder_qos(f'{tmp}/qos.yaml', opts.namespace)
         rec = subprocess.Popen(['ros2', 'bag', 'record', '-s', 'mcap', '-o', opts.out,
-                                '--qos-profile-overrides-path', str(qos), '--topics', *topics,
+                                '--qos-profile-overrides-path', str(qos), '--custom-data',
+                                f'{FIELDS_KEY}={fields_json()}', '--topics', *topics,
                                 *(['/diagnostics'] if opts.diagnostics else [])],
                                start_new_session=True)
         try:

@@ -134,6 +134,13 @@ done
 # are named by node, halfcar_plant.diagnostics); the recorder takes the publishers' QoS.
 [ "$diagnostics" -eq 0 ] || record_topics+=(/diagnostics)
 
+# The field table (what each array of each topic holds, its meaning and unit) in the bag's
+# custom data, as halfcar run's bags carry it: halfcar fields BAG prints it.  Compact JSON
+# without "=" (ros2 bag record keeps a value only up to a second "=").
+FIELDS_KEY=halfcar.fields   # halfcar_plant.field_table.FIELDS_KEY (tests check it)
+fields_json=$(python3 -c 'from halfcar_plant.field_table import fields_json; print(fields_json())') \
+    || die "cannot read the field table (halfcar_plant.field_table): source install/setup.bash"
+
 pids=()
 names=()
 start() {  # start NAME COMMAND...: in the background, in its own process group (set -m)
@@ -182,7 +189,7 @@ trap 'interrupted=1' INT TERM
 trap 'shutdown_all' EXIT
 
 start 'ros2 bag record' "${rt_recorder[@]}" ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
-    --topics "${record_topics[@]}"
+    --custom-data "$FIELDS_KEY=$fields_json" --topics "${record_topics[@]}"
 start road_node "${rt_road[@]}" ros2 run "${node_python[@]}" road_profile road_node "${ros_args[@]}"
 start "${controller}_node" "${rt_controller[@]}" ros2 run "${node_python[@]}" halfcar_controller "${controller}_node" "${ros_args[@]}"
 for c in "${standby[@]}"; do
