@@ -15,11 +15,13 @@ from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import fields
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
 
 from halfcar_bags.reader import read_metadata
+from halfcar_bags.writer import BagRecorder
 from halfcar_bringup.cli import main as cli
 from halfcar_bringup.cli.fields_cmd import render
 from halfcar_plant import field_table
@@ -138,6 +140,15 @@ def test_a_bag_of_halfcar_run_carries_the_table_in_both_places(run_bag):
     with (run_bag / 'passive_bump_0.mcap').open('rb') as f:
         records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     assert records['halfcar'][FIELDS_KEY] == fields_json()   # what Foxglove shows
+
+
+def test_the_writer_stores_its_own_table_over_one_given(tmp_path):
+    """A replay copies its source bag's custom data: a stale table there is not kept."""
+    rows = np.zeros((3, RECORD_WIDTH))
+    rows[:, 0] = [0.0, 1e-3, 2e-3]
+    with BagRecorder(tmp_path / 'b', custom_data={FIELDS_KEY: 'stale', 'k': 'v'}) as rec:
+        rec.write_block(RunData.from_record(rows))
+    assert read_metadata(tmp_path / 'b') == {'k': 'v', FIELDS_KEY: fields_json()}
 
 
 def test_halfcar_fields_prints_the_bags_table(run_bag):
