@@ -519,8 +519,12 @@ def _stand_in(tmp_path, end, seconds, rc):
     stub.chmod(0o755)
     log = tmp_path / 'log'
     log.write_text('')
+    # the workspace's packages importable, as a sourced install/setup.bash makes them: the
+    # script reads the field table (halfcar_plant.field_table, standard library only)
+    path = os.pathsep.join(p for p in (str(SRC / 'halfcar_plant'), os.environ.get('PYTHONPATH'))
+                           if p)
     env = dict(os.environ, PATH=f'{bindir}:{os.environ["PATH"]}', STUB_LOG=str(log),
-               STUB_END=end, STUB_SECONDS=seconds, STUB_RC=rc)
+               STUB_END=end, STUB_SECONDS=seconds, STUB_RC=rc, PYTHONPATH=path)
     argv = [str(SCRIPT), '--controller', 'pid', '--road', 'bump', '--out', str(tmp_path / 'out')]
     return argv, env, log
 
