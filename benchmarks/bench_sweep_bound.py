@@ -1,0 +1,147 @@
+"""How fast issue 9's sweep could be at best on this machine (issue 20's 5e6 vehicle-steps/s).
+
+    python benchmarks/bench_sweep_bound.py [--cores 2] [--sweep]
+
+A lower bound of the whole command's wall time, from floors measured in the same minutes:
+
+* every vehicle-step integrates the plant: at least the passive step's derived *throughput*
+  limit (`bench_batch.limit_ns`: 10 libm sin/cos, 20 divisions, ~305 flops, 280 bytes; the
+  batched loop runs at 2.3-2.5x it, bound by the latency of each vehicle's dependent chain);
+* every MFAFLC vehicle-step adds at least its fractional sum (`fractional.gl_push`, 2 orders
+  x 2 corners x L = 1000 samples, already SIMD: measured alone) and its 20 Gaussian grades'
+  `exp` and 2 `pow` (libm, independent calls: throughput);
+* the process starts at least as slowly as `import numba` (serial, before any step).
+
+Nothing else is counted: no PID law, no road, no metrics, no per-run set-up, no results, no
+figures, no executor. The bound is wall >= start-up + (N * plant + N_mfaflc * mfaflc) /
+cores, the best rate N / wall. With ``--sweep`` the real command (`bench_sweep`) runs too,
+and the speed-up each bound allows over it is printed beside the one 5e6 needs: same-run
+ratios, which hold while this VM's speed moves (its absolute figures moved 1.6x in a day).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+import numba
+import numpy as np
+
+from bench_batch import _best, batched_loop_ns, limit_ns
+from bench_runpath import steal_s
+from halfcar_controller.fractional import gl_push
+
+STEPS = 1200 * 10_000
+"""Issue 9's sweep: 1,200 runs x 10 s at 1 kHz."""
+MFAFLC_STEPS = STEPS // 2
+"""Half of its runs are MFAFLC (controllers pid and mfaflc)."""
+GRADE_EXPS = 20
+"""exp calls of an MFAFLC step: 5 Gaussian grades x 2 inputs x 2 corners (fuzzy.py)."""
+SLIDING_POWS = 2
+"""pow calls of an MFAFLC step: |e|^a of the surface, per corner (mfaflc.py)."""
+GL_WINDOW = 1000
+"""MFAFLC's GL window L at 1 kHz (controllers.yaml)."""
+
+
+@numba.njit
+def _gl_steps(wrev, buf, f, out, n):
+    pos = 0
+    for i in range(n):
+        f[0] = 1e-3 * (i % 17)
+        f[1] = -1e-3 * (i % 13)
+        pos = gl_push(wrev, buf, pos, f, out)
+    return out[0, 0] + out[1, 1]
+
+
+@numba.njit
+def _exps(d):
+    acc = 0.0
+    for i in range(d.size):   # independent calls: throughput
+        acc += math.exp(-(d[i] * d[i]))
+    return acc
+
+
+@numba.njit
+def _pows(e, a):
+    acc = 0.0
+    for i in range(e.size):
+        acc += abs(e[i]) ** a
+    return acc
+
+
+def mfaflc_floor_ns() -> dict:
+    """The MFAFLC shares [ns a vehicle-step] that no loop order removes, measured now."""
+    rng = np.random.default_rng(1)
+    wrev = rng.normal(size=(2, GL_WINDOW)) * 1e-3
+    buf = np.zeros((2, 2 * GL_WINDOW))
+    f, out = np.zeros(2), np.zeros((2, 2))
+    n = 20_000
+    _gl_steps(wrev, buf, f, out, 10)
+    gl = _best(lambda: _gl_steps(wrev, buf, f, out, n)) / n * 1e9
+    d = rng.uniform(-3.0, 3.0, 1 << 16)
+    e = rng.normal(size=1 << 16) * 1e-2
+    _exps(d[:8])
+    _pows(e[:8], 0.7)
+    ex = _best(lambda: _exps(d)) / d.size * 1e9
+    pw = _best(lambda: _pows(e, 0.7)) / e.size * 1e9
+    parts = {'gl': gl, 'exp': GRADE_EXPS * ex, 'pow': SLIDING_POWS * pw}
+    parts['floor'] = sum(parts.values())
+    parts.update(exp_ns=ex, pow_ns=pw)
+    return parts
+
+
+def startup_s(repeat: int = 3) -> float:
+    """Median wall time [s] of ``python -c 'import numba'``: before a sweep's first step."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, '-c', 'import numba'], check=True)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--cores', type=int, default=os.cpu_count())
+    ap.add_argument('--sweep', action='store_true', help='run the real command too')
+    args = ap.parse_args(argv)
+    steal = steal_s()
+    plant = limit_ns()
+    mf = mfaflc_floor_ns()
+    loop = batched_loop_ns(64, 2000)
+    start = startup_s()
+
+    def bound(plant_ns):
+        cpu = (STEPS * plant_ns + MFAFLC_STEPS * mf['floor']) * 1e-9
+        return cpu, start + cpu / args.cores
+    print(f'cores: {args.cores}, load average: {os.getloadavg()[0]:.2f}')
+    print(f'plant floor: {plant["limit"]:.0f} ns a vehicle-step (the passive limit); the batched '
+          f'passive loop: {loop:.0f} ns ({loop / plant["limit"]:.2f}x)')
+    print(f'MFAFLC floor: {mf["floor"]:.0f} ns a vehicle-step = GL sum {mf["gl"]:.0f} + '
+          f'{GRADE_EXPS} exp {mf["exp"]:.0f} ({mf["exp_ns"]:.1f} ns each) + {SLIDING_POWS} pow '
+          f'{mf["pow"]:.0f} ({mf["pow_ns"]:.1f} ns each)')
+    print(f'start-up floor (import numba): {start:.2f} s')
+    for what, plant_ns in (('the plant at its limit', plant['limit']),
+                           ('the plant as the batched loop runs it', loop)):
+        cpu, wall = bound(plant_ns)
+        print(f'issue 9 sweep ({STEPS:.2g} vehicle-steps, half MFAFLC), {what}: CPU >= '
+              f'{cpu:.2f} s, wall >= {wall:.2f} s on {args.cores} cores: at best '
+              f'{STEPS / wall:.3g} vehicle-steps/s ({STEPS / wall / 5e6:.2f} of 5e6)')
+    if args.sweep:
+        from bench_sweep import timed_sweep_cpu
+        got, got_cpu = timed_sweep_cpu('1:50', 10.0)
+        best = bound(plant['limit'])[1]
+        print(f'the command itself: {got:.2f} s wall, {got_cpu:.2f} s CPU: '
+              f'{STEPS / got:.3g} vehicle-steps/s; the bounds allow {got / best:.2f}x / '
+              f'{got / wall:.2f}x its speed, 5e6 needs {5e6 * got / STEPS:.2f}x')
+    print(f'CPU stolen by the hypervisor meanwhile: {steal_s() - steal:.2f} s (both cores)')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
