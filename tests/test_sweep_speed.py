@@ -88,6 +88,8 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     def count():
         while not done.is_set():
             ticks[0] += 1
+            if ticks[0] % 1000 == 0:   # hand the GIL back at once when asked (not after 0.5 s)
+                time.sleep(0)
 
     monkeypatch.setattr(graph, 'run_block', timed)
     old = sys.getswitchinterval()
