@@ -351,6 +351,37 @@ def test_a_parameter_file_for_another_namespace_is_named(graph_env, tmp_path):  
             '/car2/pid_node: its values are not applied') in log.read_text()
 
 
+def test_docs_by_hand_swap_recipe(graph_env):  # noqa: F811
+    """docs/ros2.md's by-hand block, as it stands, in the repository root: a launch graph, a
+    standby started by ``ros2 run``, the swap as two ``ros2 service call``s; both succeed, the bag
+    is complete, no watchdog, and every node (the by-hand one too) reports itself compiled."""
+    root = Path(__file__).resolve().parents[1]
+    section = (root / 'docs' / 'ros2.md').read_text().split('## Swapping the controller', 1)[1]
+    script = section.split('```bash\n')[2].split('```', 1)[0]
+    assert 'ros2 service call /halfcar/pid_node/change_state' in script
+    out, params = root / 'bags' / 'by_hand', root / 'bags' / 'by_hand.yaml'
+    log = root / 'bags' / 'by_hand_recipe.log'
+    subprocess.run(['rm', '-rf', str(out), str(params)], check=True)
+    try:
+        with open(log, 'w') as fh:
+            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=root,
+                                  env=graph_env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
+        got = log.read_text()
+        assert proc.returncode == 0, got[-3000:]
+        assert got.count('ChangeState_Response(success=True)') == 2, got[-3000:]
+        assert 'WATCHDOG' not in got and 'stopped (duration reached: 5000 steps' in got
+        payloads, statuses = read_bag(out)
+        for topic in RECORDED_TOPICS:
+            assert sorted(payloads[f'/halfcar/{topic}']) == [step_ns(k, 1000)
+                                                             for k in range(5000)], topic
+        last = final_statuses(statuses)
+        assert {'/halfcar/pid_node', '/halfcar/mfaflc_node', '/halfcar/plant_node'} <= set(last)
+        assert sum(int(last[f'/halfcar/{c}_node']['answers']) for c in ('mfaflc', 'pid')) == 5000
+        assert all(v['compiled'].startswith('compiled') for v in last.values()), last
+    finally:
+        subprocess.run(['rm', '-rf', str(out), str(params), str(log)], check=True)
+
+
 def test_docs_swap_recipe(graph_env):  # noqa: F811
     """docs/ros2.md's swap block, as it stands, in the repository root: two swaps, the bag
     complete, no watchdog, every node compiled."""
