@@ -351,6 +351,33 @@ def test_a_parameter_file_for_another_namespace_is_named(graph_env, tmp_path):  
             '/car2/pid_node: its values are not applied') in log.read_text()
 
 
+def test_docs_realtime_recipe(graph_env):  # noqa: F811
+    """docs/ros2.md's realtime block, as it stands, in the repository root: a realtime run of
+    run_graph.sh, every node realtime and compiled in /diagnostics, every stamp once."""
+    root = Path(__file__).resolve().parents[1]
+    text = (root / 'docs' / 'ros2.md').read_text()
+    script = next(b.split('```', 1)[0] for b in text.split('```bash\n')[1:]
+                  if 'mode: realtime' in b.split('```', 1)[0])
+    out, log = root / 'bags' / 'realtime', root / 'bags' / 'realtime_recipe.log'
+    subprocess.run(['rm', '-rf', str(out)], check=True)
+    try:
+        with open(log, 'w') as fh:
+            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=root,
+                                  env=graph_env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
+        got = log.read_text()
+        assert proc.returncode == 0, got[-3000:]
+        assert 'stopped (duration reached: 10000 steps' in got, got[-3000:]
+        payloads, statuses = read_bag(only_bag(out))
+        for topic in RECORDED_TOPICS:
+            assert len(payloads[f'/halfcar/{topic}']) == 10000, topic
+        last = final_statuses(statuses)
+        assert last['/halfcar/plant_node']['mode'] == 'realtime', last['/halfcar/plant_node']
+        assert {'/halfcar/pid_node', '/halfcar/road_node'} <= set(last)
+        assert all(v['compiled'].startswith('compiled') for v in last.values()), last
+    finally:
+        subprocess.run(['rm', '-rf', str(out), str(log)], check=True)
+
+
 def test_docs_by_hand_swap_recipe(graph_env):  # noqa: F811
     """docs/ros2.md's by-hand block, as it stands, in the repository root: a launch graph, a
     standby started by ``ros2 run``, the swap as two ``ros2 service call``s; both succeed, the bag
