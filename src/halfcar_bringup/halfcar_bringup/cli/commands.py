@@ -108,6 +108,19 @@ def command_line() -> str:
     return 'halfcar ' + ' '.join(shlex.quote(a) for a in sys.argv[1:])
 
 
+def add_study_options(q, what: str | None = 'study') -> None:
+    """The options every study shares (sweep, suite, frontier, tune), checked by
+    `study_workers`; `what` names the study in ``--resume``'s help (None: no ``--resume``)."""
+    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
+    q.add_argument('--scheduler', metavar='ADDRESS',
+                   help='an existing Dask scheduler, e.g. tcp://10.0.0.5:8786')
+    if what is not None:
+        q.add_argument('--resume', action='store_true',
+                       help=f'complete an interrupted {what} in --out')
+    q.add_argument('--no-figures', action='store_true')
+    q.add_argument('--quiet', action='store_true', help='no progress lines')
+
+
 def study_workers(args) -> int:
     """The local worker threads of a study (``--workers``, default every usable core), after
     checking ``--workers`` and ``--scheduler``: one line for either out of range."""

@@ -20,8 +20,9 @@ from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError
 
 from halfcar_bringup.cli import end_of_loading, fields_cmd, tune_cmd
-from halfcar_bringup.cli.commands import (CliError, cmd_compare, cmd_metrics, cmd_recover,
-                                          cmd_regress, cmd_replay, cmd_run, cmd_sweep)
+from halfcar_bringup.cli.commands import (CliError, add_study_options, cmd_compare, cmd_metrics,
+                                          cmd_recover, cmd_regress, cmd_replay, cmd_run,
+                                          cmd_sweep)
 from halfcar_bringup.cli.streams import outlive_readers
 from halfcar_bringup.cli.suite_command import cmd_frontier, cmd_suite
 from halfcar_bringup.report.live import DEFAULT_PORT
@@ -188,13 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help='road seeds A to B, both included (default 1)')
     q.add_argument('--duration', type=float, help='simulated seconds per run (default: preset)')
     q.add_argument('--out', required=True, help='directory for results.csv, summary.md, figures')
-    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
-    q.add_argument('--scheduler', metavar='ADDRESS',
-                   help='an existing Dask scheduler, e.g. tcp://10.0.0.5:8786')
-    q.add_argument('--resume', action='store_true', help='complete an interrupted study in --out')
     q.add_argument('--bags', action='store_true', help='also record a bag per run (slow)')
-    q.add_argument('--no-figures', action='store_true')
-    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_study_options(q, 'study')
     add_params(q)
     q.set_defaults(func=cmd_sweep)
 
@@ -212,12 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument('--list', action='store_true', help='list the cases and exit')
     q.add_argument('--out', default='suite', help='directory for suite.csv, suite.md, '
                    'suite.json, report.html, figures (default: suite)')
-    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
-    q.add_argument('--scheduler', metavar='ADDRESS',
-                   help='an existing Dask scheduler, e.g. tcp://10.0.0.5:8786')
-    q.add_argument('--resume', action='store_true', help='complete an interrupted suite in --out')
-    q.add_argument('--no-figures', action='store_true')
-    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_study_options(q, 'suite')
     add_params(q)
     q.set_defaults(func=cmd_suite)
 
@@ -229,11 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help='the suite case (default iso_C_15mps: ISO 8608 class C, 15 m/s, 600 s)')
     q.add_argument('--file', metavar='YAML', help='another suite file')
     q.add_argument('--out', default='frontier', help='directory (default: frontier)')
-    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
-    q.add_argument('--scheduler', metavar='ADDRESS', help='an existing Dask scheduler')
-    q.add_argument('--resume', action='store_true')
-    q.add_argument('--no-figures', action='store_true')
-    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_study_options(q, 'frontier')
     add_params(q)
     q.set_defaults(func=cmd_frontier)
 

@@ -8,7 +8,8 @@ from pathlib import Path
 
 from halfcar_plant.stop import StopFlag
 
-from halfcar_bringup.cli.commands import CliError, node_sources, study_workers
+from halfcar_bringup.cli.commands import (CliError, add_study_options, node_sources,
+                                          study_workers)
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies import tune
@@ -39,11 +40,7 @@ def add_parser(sub, controllers, add_params) -> None:
     q.add_argument('--seed', type=int, default=1, help='sampler seed (default 1)')
     q.add_argument('--out', required=True, help='the study directory (study.journal, '
                    'best.yaml, trials.csv, figures/, tuned_vs_default.md)')
-    q.add_argument('--workers', type=int, help='local worker threads (default: the cores)')
-    q.add_argument('--scheduler', metavar='ADDRESS',
-                   help='an existing Dask scheduler, e.g. tcp://10.0.0.5:8786')
-    q.add_argument('--no-figures', action='store_true')
-    q.add_argument('--quiet', action='store_true', help='no progress lines')
+    add_study_options(q, None)   # the journal resumes by itself: no --resume
     add_params(q)
     q.set_defaults(func=cmd_tune)
 
