@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from halfcar_bringup.cli import main as cli
+from halfcar_bringup.run.executors import LocalExecutor
 from halfcar_bringup.run.param_files import load_params_file
 from halfcar_bringup.run.runner import Sinks, run
 from halfcar_bringup.run.spec import RunSpec
@@ -169,3 +170,18 @@ def test_two_workers_share_one_study(tmp_path):
     points = [tuple(sorted(t.params.items())) for t in final]
     assert len(set(points)) == len(points)
     assert yaml.safe_load((tmp_path / 'best.yaml').read_text())
+
+
+def test_a_trials_cases_run_as_batches_give_each_cases_own_metrics():
+    """`evaluate` hands the cases out as batches (several cars in one compiled loop); every
+    case's metrics are bit for bit those of its run alone, in case order."""
+    specs = tune.case_specs('grid', 'mfaflc', [])
+    assert len(specs) > 2 * 2   # more cases than two batches of each of two workers
+    with LocalExecutor(2) as executor:
+        got, why = tune.evaluate(specs, executor)
+    assert why is None
+    alone = [run(spec, Sinks()).metrics for _, spec in specs]
+    assert [sorted(m) for m in got] == [sorted(m) for m in alone]
+    for g, a in zip(got, alone):
+        assert all(g[k] == a[k] or (g[k] != g[k] and a[k] != a[k]) for k in a), \
+            [k for k in a if g[k] != a[k]]

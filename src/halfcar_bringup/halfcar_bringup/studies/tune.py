@@ -25,7 +25,7 @@ from halfcar_plant.parameters import (DOUBLE, DOUBLE_PAIR, INTEGER, PLANT_NODE_P
 from road_profile.parameters import ROAD_NODE_PARAMETERS, ROAD_PARAMETERS
 
 from halfcar_bringup.run.presets import PRESETS, VEHICLE_GRID
-from halfcar_bringup.run.runner import Sinks, run
+from halfcar_bringup.run.runner import batches, run_batch
 from halfcar_bringup.run.spec import RunSpec, Sources
 from halfcar_bringup.studies.suite_cases import load_suite
 
@@ -243,21 +243,27 @@ class TuneStudy:
                 raise TuneError(f'--param at the {end} ends: {err}') from None
 
 
-def run_case(item: tuple[str, RunSpec]) -> tuple[str, str | None, dict]:
-    """``(case, failure or None, metrics)`` of one case (an executor task)."""
-    name, spec = item
-    result = run(spec, Sinks())
-    return name, result.failure, result.metrics
+def run_cases(items: Sequence[tuple[str, RunSpec]]) -> list[tuple[str, str | None, dict]]:
+    """``(case, failure or None, metrics)`` of each ``(case, spec)``, the cars in one batch (an
+    executor task): each case's metrics are those of its run alone (`runner.run_batch`)."""
+    results = run_batch([spec for _, spec in items])
+    return [(name, r.failure, r.metrics) for (name, _), r in zip(items, results)]
 
 
 def evaluate(specs: Sequence[tuple[str, RunSpec]], executor,
              should_stop: Callable[[], bool] | None = None):
-    """Every case's metrics in case order, or ``(None, why)`` if one failed or a stop came."""
+    """Every case's metrics in case order, or ``(None, why)`` if one failed or a stop came.
+
+    The cases go out as batches, about two per worker thread so that long and short cases
+    even out; a stop is seen between batches, as it was between cases."""
+    size = max(1, math.ceil(len(specs) / (2 * executor.workers)))
     got: dict[str, dict] = {}
-    for _, (name, failure, metrics) in executor.map_unordered(run_case, specs, should_stop):
-        if failure:
-            return None, f'{name}: {failure}'
-        got[name] = metrics
+    tasks = batches(specs, size, key=lambda item: item[1].controller)
+    for _, rows in executor.map_unordered(run_cases, tasks, should_stop):
+        for name, failure, metrics in rows:
+            if failure:
+                return None, f'{name}: {failure}'
+            got[name] = metrics
     if len(got) < len(specs):
         return None, 'stopped'
     return [got[name] for name, _ in specs], None
