@@ -26,7 +26,7 @@ from halfcar_bringup.cli import main as cli
 from halfcar_bringup.cli.fields_cmd import render
 from halfcar_plant import field_table
 from halfcar_plant.field_table import (COLUMNS, FIELDS_KEY, SIGNALS, FieldRow, field_rows,
-                                       fields_json, parse_fields)
+                                       fields_json, parse_fields, record_custom_data)
 from halfcar_plant.rundata import RECORD_COLUMNS, RECORD_WIDTH, RunData
 from halfcar_plant.topics import FIELDS, TOPICS
 
@@ -117,6 +117,7 @@ def test_runData_docstrings_are_the_signals_text():
 def test_the_stored_json_is_one_line_without_equals_and_reads_back():
     text = fields_json()
     assert '\n' not in text and '=' not in text   # ros2 bag record --custom-data KEY=VALUE
+    assert record_custom_data().split('=') == [FIELDS_KEY, text]
     doc = json.loads(text)
     assert doc['columns'] == list(COLUMNS) == list(FieldRow._fields)
     assert parse_fields(text) == field_rows()
@@ -236,9 +237,9 @@ def test_docs_show_the_table_the_function_gives():
 
 def test_the_ros2_bag_record_wrappers_store_the_same_key():
     script = (ROOT / 'src/halfcar_bringup/scripts/run_graph.sh').read_text()
-    assert f'FIELDS_KEY={FIELDS_KEY} ' in script
-    assert '--custom-data "$FIELDS_KEY=$fields_json"' in script
-    assert 'from halfcar_plant.field_table import fields_json' in script
+    # both take KEY=VALUE from the one function: no second copy of the key to drift
+    assert 'from halfcar_plant.field_table import record_custom_data as d; print(d())' in script
+    assert '--custom-data "$fields_data"' in script
     record = (ROOT / 'src/halfcar_bringup/halfcar_bringup/record.py').read_text()
-    assert "'--custom-data', f'{FIELDS_KEY}={fields_json()}'" in ' '.join(record.split())
+    assert "'--custom-data', record_custom_data()," in ' '.join(record.split())
     assert field_table.FIELDS_KEY == 'halfcar.fields'   # what older tools look up

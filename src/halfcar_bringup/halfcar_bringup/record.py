@@ -26,7 +26,7 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
-from halfcar_plant.field_table import FIELDS_KEY, fields_json
+from halfcar_plant.field_table import record_custom_data
 from halfcar_plant.stop import StopFlag, stop_with_parent
 
 from halfcar_bringup.run.ros_params import DEFAULT_NAMESPACE, RECORDED_TOPICS, write_recorder_qos
@@ -56,7 +56,7 @@ def main(args=None) -> int:
         qos = write_recorder_qos(f'{tmp}/qos.yaml', opts.namespace)
         rec = subprocess.Popen(['ros2', 'bag', 'record', '-s', 'mcap', '-o', opts.out,
                                 '--qos-profile-overrides-path', str(qos), '--custom-data',
-                                f'{FIELDS_KEY}={fields_json()}', '--topics', *topics,
+                                record_custom_data(), '--topics', *topics,
                                 *(['/diagnostics'] if opts.diagnostics else [])],
                                start_new_session=True)
         try:

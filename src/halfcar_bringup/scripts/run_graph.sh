@@ -137,8 +137,7 @@ done
 # The field table (what each array of each topic holds, its meaning and unit) in the bag's
 # custom data, as halfcar run's bags carry it: halfcar fields BAG prints it.  Compact JSON
 # without "=" (ros2 bag record keeps a value only up to a second "=").
-FIELDS_KEY=halfcar.fields   # halfcar_plant.field_table.FIELDS_KEY (tests check it)
-fields_json=$(python3 -c 'from halfcar_plant.field_table import fields_json; print(fields_json())') \
+fields_data=$(python3 -c 'from halfcar_plant.field_table import record_custom_data as d; print(d())') \
     || die "cannot read the field table (halfcar_plant.field_table): source install/setup.bash"
 
 pids=()
@@ -189,7 +188,7 @@ trap 'interrupted=1' INT TERM
 trap 'shutdown_all' EXIT
 
 start 'ros2 bag record' "${rt_recorder[@]}" ros2 bag record -s mcap -o "$bag" --qos-profile-overrides-path "$qos_file" \
-    --custom-data "$FIELDS_KEY=$fields_json" --topics "${record_topics[@]}"
+    --custom-data "$fields_data" --topics "${record_topics[@]}"
 start road_node "${rt_road[@]}" ros2 run "${node_python[@]}" road_profile road_node "${ros_args[@]}"
 start "${controller}_node" "${rt_controller[@]}" ros2 run "${node_python[@]}" halfcar_controller "${controller}_node" "${ros_args[@]}"
 for c in "${standby[@]}"; do

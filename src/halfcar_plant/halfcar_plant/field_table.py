@@ -124,6 +124,12 @@ def fields_json(rows: tuple[FieldRow, ...] | None = None) -> str:
     return json.dumps(doc, separators=(',', ':'))
 
 
+def record_custom_data() -> str:
+    """``KEY=VALUE`` of the table for ``ros2 bag record --custom-data`` (run_graph.sh and
+    ``halfcar_record`` pass it)."""
+    return f'{FIELDS_KEY}={fields_json()}'
+
+
 def parse_fields(text: str) -> tuple[FieldRow, ...]:
     """The rows of a stored table (`fields_json`); ValueError, one line, when it is not one."""
     try:
