@@ -19,8 +19,10 @@ or fails the same way.  Every check is on stamps, bytes and counts, never on tim
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -48,6 +50,7 @@ from halfcar_plant.rundata import Measurement  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
+ROOT = Path(__file__).resolve().parents[1]
 DURATION = 30   # s of sim time: two swaps fit in it however fast the machine steps
 
 
@@ -69,6 +72,48 @@ def read_bag(bag: Path):
                 assert key not in topic, f'duplicate {channel.topic} at {key} ns'
                 topic[key] = bytes(message.data)
     return payloads, statuses
+
+
+def assert_every_stamp_once(payloads, n: int, namespace: str = '/halfcar') -> None:
+    """Every recorded topic of `namespace` holds the stamps of steps 0..n-1 (`read_bag` has
+    already refused a stamp twice)."""
+    stamps = [step_ns(k, 1000) for k in range(n)]
+    for topic in RECORDED_TOPICS:
+        assert sorted(payloads[f'{namespace}/{topic}']) == stamps, f'{topic}: missing or extra'
+
+
+def docs_blocks(after: str = '') -> list[str]:
+    """The bash blocks of docs/ros2.md (those after the text `after`), in order."""
+    text = (ROOT / 'docs' / 'ros2.md').read_text()
+    if after:
+        text = text.split(after, 1)[1]
+    return [b.split('```', 1)[0] for b in text.split('```bash\n')[1:]]
+
+
+@contextlib.contextmanager
+def ran_as_it_stands(script: str, env, name: str, outputs):
+    """Run a docs block in the repository root (``bash -eo pipefail``, its output in
+    bags/NAME_recipe.log), assert that it exited 0 and yield its output; `outputs` (what the
+    block writes) and the log are removed before and after."""
+    log = ROOT / 'bags' / f'{name}_recipe.log'
+    paths = [*outputs, log]
+
+    def clean():
+        for path in paths:
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink(missing_ok=True)
+    clean()
+    try:
+        with open(log, 'w') as fh:
+            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=ROOT,
+                                  env=env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
+        got = log.read_text()
+        assert proc.returncode == 0, got[-3000:]
+        yield got
+    finally:
+        clean()
 
 
 def embedded_payloads(tmp_path, controller, road, duration):
@@ -105,10 +150,9 @@ def check_swapped(bag: Path, tmp_path) -> list:
     first swap, each side of a swap its controller's core; the /diagnostics statuses."""
     n = DURATION * 1000
     payloads, statuses = read_bag(bag)
+    assert_every_stamp_once(payloads, n)
     got = relative(payloads, '/halfcar')
     stamps = [step_ns(k, 1000) for k in range(n)]
-    for topic in RECORDED_TOPICS:
-        assert sorted(got[topic]) == stamps, f'{topic}: missing or extra stamps'
     emb = relative(embedded_payloads(tmp_path, 'mfaflc', 'sine', DURATION), '/halfcar')
     assert got['road/profile'] == emb['road/profile']
 
@@ -264,10 +308,9 @@ def test_realtime_swap_leaves_no_gap_for_the_watchdog(graph_env, tmp_path):  # n
     for a, b in zip(last, first):
         assert round((b - a) * 1000) == 1, (a, b)   # the next sample, none left unanswered
     n = RT_DURATION * 1000
-    payloads, statuses = read_bag(only_bag(out))   # no stamp twice
+    payloads, statuses = read_bag(only_bag(out))
+    assert_every_stamp_once(payloads, n)
     got = relative(payloads, '/halfcar')
-    for topic in RECORDED_TOPICS:
-        assert len(got[topic]) == n, topic
     spec = RunSpec.from_sources('mfaflc', 'sine', RT_DURATION)
     for a in last:
         k = round(a * 1000)
@@ -354,85 +397,47 @@ def test_a_parameter_file_for_another_namespace_is_named(graph_env, tmp_path):  
 def test_docs_realtime_recipe(graph_env):  # noqa: F811
     """docs/ros2.md's realtime block, as it stands, in the repository root: a realtime run of
     run_graph.sh, every node realtime and compiled in /diagnostics, every stamp once."""
-    root = Path(__file__).resolve().parents[1]
-    text = (root / 'docs' / 'ros2.md').read_text()
-    script = next(b.split('```', 1)[0] for b in text.split('```bash\n')[1:]
-                  if 'mode: realtime' in b.split('```', 1)[0])
-    out, log = root / 'bags' / 'realtime', root / 'bags' / 'realtime_recipe.log'
-    subprocess.run(['rm', '-rf', str(out)], check=True)
-    try:
-        with open(log, 'w') as fh:
-            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=root,
-                                  env=graph_env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
-        got = log.read_text()
-        assert proc.returncode == 0, got[-3000:]
+    script = next(b for b in docs_blocks() if 'mode: realtime' in b)
+    out = ROOT / 'bags' / 'realtime'
+    with ran_as_it_stands(script, graph_env, 'realtime', [out]) as got:
         assert 'stopped (duration reached: 10000 steps' in got, got[-3000:]
         payloads, statuses = read_bag(only_bag(out))
-        for topic in RECORDED_TOPICS:
-            assert len(payloads[f'/halfcar/{topic}']) == 10000, topic
+        assert_every_stamp_once(payloads, 10000)
         last = final_statuses(statuses)
         assert last['/halfcar/plant_node']['mode'] == 'realtime', last['/halfcar/plant_node']
         assert {'/halfcar/pid_node', '/halfcar/road_node'} <= set(last)
         assert all(v['compiled'].startswith('compiled') for v in last.values()), last
-    finally:
-        subprocess.run(['rm', '-rf', str(out), str(log)], check=True)
 
 
 def test_docs_by_hand_swap_recipe(graph_env):  # noqa: F811
     """docs/ros2.md's by-hand block, as it stands, in the repository root: a launch graph, a
     standby started by ``ros2 run``, the swap as two ``ros2 service call``s; both succeed, the bag
     is complete, no watchdog, and every node (the by-hand one too) reports itself compiled."""
-    root = Path(__file__).resolve().parents[1]
-    section = (root / 'docs' / 'ros2.md').read_text().split('## Swapping the controller', 1)[1]
-    script = section.split('```bash\n')[2].split('```', 1)[0]
+    script = docs_blocks('## Swapping the controller')[1]
     assert 'ros2 service call /halfcar/pid_node/change_state' in script
-    out, params = root / 'bags' / 'by_hand', root / 'bags' / 'by_hand.yaml'
-    log = root / 'bags' / 'by_hand_recipe.log'
-    subprocess.run(['rm', '-rf', str(out), str(params)], check=True)
-    try:
-        with open(log, 'w') as fh:
-            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=root,
-                                  env=graph_env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
-        got = log.read_text()
-        assert proc.returncode == 0, got[-3000:]
+    out = ROOT / 'bags' / 'by_hand'
+    with ran_as_it_stands(script, graph_env, 'by_hand',
+                          [out, ROOT / 'bags' / 'by_hand.yaml']) as got:
         assert got.count('ChangeState_Response(success=True)') == 2, got[-3000:]
         assert 'WATCHDOG' not in got and 'stopped (duration reached: 5000 steps' in got
         payloads, statuses = read_bag(out)
-        for topic in RECORDED_TOPICS:
-            assert sorted(payloads[f'/halfcar/{topic}']) == [step_ns(k, 1000)
-                                                             for k in range(5000)], topic
+        assert_every_stamp_once(payloads, 5000)
         last = final_statuses(statuses)
         assert {'/halfcar/pid_node', '/halfcar/mfaflc_node', '/halfcar/plant_node'} <= set(last)
         assert sum(int(last[f'/halfcar/{c}_node']['answers']) for c in ('mfaflc', 'pid')) == 5000
         assert all(v['compiled'].startswith('compiled') for v in last.values()), last
-    finally:
-        subprocess.run(['rm', '-rf', str(out), str(params), str(log)], check=True)
 
 
 def test_docs_swap_recipe(graph_env):  # noqa: F811
     """docs/ros2.md's swap block, as it stands, in the repository root: two swaps, the bag
     complete, no watchdog, every node compiled."""
-    root = Path(__file__).resolve().parents[1]
-    text = (root / 'docs' / 'ros2.md').read_text()
-    section = text.split('## Swapping the controller', 1)[1]
-    script = section.split('```bash\n', 1)[1].split('```', 1)[0]
-    out = root / 'bags' / 'swap'
-    subprocess.run(['rm', '-rf', str(out)], check=True)
-    log = root / 'bags' / 'swap_recipe.log'
-    try:
-        with open(log, 'w') as fh:
-            proc = subprocess.run(['bash', '-eo', 'pipefail', '-c', script], cwd=root,
-                                  env=graph_env, stdout=fh, stderr=subprocess.STDOUT, timeout=600)
-        got = log.read_text()
-        assert proc.returncode == 0, got[-3000:]
+    script = docs_blocks('## Swapping the controller')[0]
+    out = ROOT / 'bags' / 'swap'
+    with ran_as_it_stands(script, graph_env, 'swap', [out]) as got:
         assert got.count('halfcar_swap: /halfcar/') == 2 and 'WATCHDOG' not in got, got[-3000:]
         assert 'stopped (duration reached: 20000 steps' in got
         payloads, statuses = read_bag(only_bag(out))
-        for topic in RECORDED_TOPICS:
-            assert sorted(payloads[f'/halfcar/{topic}']) == [step_ns(k, 1000)
-                                                             for k in range(20000)], topic
+        assert_every_stamp_once(payloads, 20000)
         last = final_statuses(statuses)
         assert sum(int(last[f'/halfcar/{c}_node']['answers']) for c in ('mfaflc', 'pid')) == 20000
         assert all(v['compiled'].startswith('compiled') for v in last.values()), last
-    finally:
-        subprocess.run(['rm', '-rf', str(out), str(log)], check=True)
