@@ -34,12 +34,20 @@ import numpy as np
 
 from bench_batch import _best, batched_loop_ns, limit_ns
 from bench_runpath import steal_s
+from bench_sweep import CONTROLLERS, GRID, timed_sweep_cpu
 from halfcar_controller.fractional import gl_push
 
-STEPS = 1200 * 10_000
-"""Issue 9's sweep: 1,200 runs x 10 s at 1 kHz."""
-MFAFLC_STEPS = STEPS // 2
+SEEDS, DURATION = '1:50', 10.0
+"""Issue 9's sweep (`bench_sweep`'s study): seeds 1 to 50, 10 s runs at 1 kHz."""
+_FIRST, _LAST = map(int, SEEDS.split(':'))
+RUNS = (len(CONTROLLERS) * (_LAST - _FIRST + 1)
+        * math.prod(len(g.split('=')[1].split(',')) for g in GRID))
+STEPS = RUNS * int(DURATION * 1000)
+"""1,200 runs x 10,000 steps."""
+MFAFLC_STEPS = STEPS // len(CONTROLLERS)
 """Half of its runs are MFAFLC (controllers pid and mfaflc)."""
+TARGET = 5e6
+"""Issue 20's rate for the whole command [vehicle-steps/s]."""
 GRADE_EXPS = 20
 """exp calls of an MFAFLC step: 5 Gaussian grades x 2 inputs x 2 corners (fuzzy.py)."""
 SLIDING_POWS = 2
@@ -126,19 +134,20 @@ def main(argv=None) -> int:
           f'{GRADE_EXPS} exp {mf["exp"]:.0f} ({mf["exp_ns"]:.1f} ns each) + {SLIDING_POWS} pow '
           f'{mf["pow"]:.0f} ({mf["pow_ns"]:.1f} ns each)')
     print(f'start-up floor (import numba): {start:.2f} s')
+    walls = {}
     for what, plant_ns in (('the plant at its limit', plant['limit']),
                            ('the plant as the batched loop runs it', loop)):
         cpu, wall = bound(plant_ns)
+        walls[what] = wall
         print(f'issue 9 sweep ({STEPS:.2g} vehicle-steps, half MFAFLC), {what}: CPU >= '
               f'{cpu:.2f} s, wall >= {wall:.2f} s on {args.cores} cores: at best '
-              f'{STEPS / wall:.3g} vehicle-steps/s ({STEPS / wall / 5e6:.2f} of 5e6)')
+              f'{STEPS / wall:.3g} vehicle-steps/s ({STEPS / wall / TARGET:.2f} of {TARGET:g})')
     if args.sweep:
-        from bench_sweep import timed_sweep_cpu
-        got, got_cpu = timed_sweep_cpu('1:50', 10.0)
-        best = bound(plant['limit'])[1]
+        got, got_cpu = timed_sweep_cpu(SEEDS, DURATION)
+        allowed = ' / '.join(f'{got / w:.2f}x' for w in walls.values())
         print(f'the command itself: {got:.2f} s wall, {got_cpu:.2f} s CPU: '
-              f'{STEPS / got:.3g} vehicle-steps/s; the bounds allow {got / best:.2f}x / '
-              f'{got / wall:.2f}x its speed, 5e6 needs {5e6 * got / STEPS:.2f}x')
+              f'{STEPS / got:.3g} vehicle-steps/s; the bounds allow {allowed} its speed, '
+              f'{TARGET:g} needs {TARGET * got / STEPS:.2f}x')
     print(f'CPU stolen by the hypervisor meanwhile: {steal_s() - steal:.2f} s (both cores)')
     return 0
 
