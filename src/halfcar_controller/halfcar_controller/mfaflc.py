@@ -37,15 +37,18 @@ from halfcar_plant.jit import kernel
 
 from halfcar_controller.base import KernelController
 from halfcar_controller.eso import LinearESO, eso_step
-from halfcar_controller.fractional import ShortMemoryGL, gl_push
+from halfcar_controller.fractional import ShortMemoryGL
+from halfcar_controller.gl_partitioned import (param_size, pgl_prefill, pgl_push, plan,
+                                              state_size)
 from halfcar_controller.fuzzy import FuzzyBasis, gaussian_sets, normalized_grades
 from halfcar_controller.pid import travel_params, travel_values
 
 P_FIXED = 44
-"""Parameter vector: 44 scalars (see `mfaflc_step`), then the GL weights (2 L)."""
+"""Parameter vector: 44 scalars (see `mfaflc_step`), then the GL sum's plan
+(`gl_partitioned.plan` of the two orders' weights)."""
 S_FIXED = 76
-"""State vector: 76 scalars (see `mfaflc_step`), then the GL ring buffer (2 L x 2), then the
-work area (`S_WORK`)."""
+"""State vector: 76 scalars (see `mfaflc_step`), then the GL sum's state
+(`gl_partitioned.state_size`), then the work area (`S_WORK`)."""
 S_WORK = 45
 """Per-step work arrays of `mfaflc_step`, kept in the state so that a step allocates nothing."""
 
@@ -73,17 +76,16 @@ def mfaflc_step(p, s, m, dt, u):
     p = [1/alpha, force_limit, travel on, start, rate, k, a, eta1, eta2, 1/phi, theta_max,
     nu dt, gamma dt, low-pass gain, washout w, g1, g2, lo1, lo2, hi1, hi2, L, scaled centres
     (10), ESO matrix (10), fuzzy inputs (0: washed-out int e and e, 1: deflection and its
-    rate), their low-pass gain, GL weights (2 L)];
-    s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), GL position, s (2),
-    f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), GL ring buffers
-    (2 x 2 L: front, rear), work (S_WORK)]; with suspension inputs x1 holds the filtered
+    rate), their low-pass gain, the GL sum's plan (`gl_partitioned`)];
+    s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), unused (1), s (2),
+    f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), the GL sum's state
+    (front and rear), work (S_WORK)]; with suspension inputs x1 holds the filtered
     deflection.  The work area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5),
     psi (25)) carries nothing from one step to the next.
     """
     inv_alpha, lim = p[0], p[1]
     k, a, eta1, eta2, inv_phi = p[5], p[6], p[7], p[8], p[9]
     theta_max, nudt, gdt, lp, w = p[10], p[11], p[12], p[13], p[14]
-    L = int(p[21])
     suspension_inputs = p[42] != 0.0
     lpf = p[43]
     first = s[0] == 0.0
@@ -95,7 +97,7 @@ def mfaflc_step(p, s, m, dt, u):
     # the ESO integrates the applied force without the fuzzy share
     eso_step(p[32:42], z, m[2], m[3], s[1] - s[22], s[2] - s[23], first)
     moved, r0, r1, r2, r3 = travel_values(p[2], p[3], p[4], m)
-    wk = s[S_FIXED + 4 * L:S_FIXED + 4 * L + S_WORK]
+    wk = s[s.shape[0] - S_WORK:]
     e = wk[0:2]
     v = wk[2:4]
     sig = wk[4:6]
@@ -120,12 +122,10 @@ def mfaflc_step(p, s, m, dt, u):
             else:
                 s[15 + i] += lp * (sig[i] - s[15 + i])
             sig[i] = s[15 + i]
-    buf = s[S_FIXED:S_FIXED + 4 * L].reshape(2, 2 * L)
+    gl = s[S_FIXED:s.shape[0] - S_WORK]
     if first:   # the history starts filled with the first sample
-        for r in range(2 * L):
-            buf[0, r] = sig[0]
-            buf[1, r] = sig[1]
-    s[17] = gl_push(p[P_FIXED:P_FIXED + 2 * L].reshape(2, L), buf, int(s[17]), sig, d)
+        pgl_prefill(p[P_FIXED:], gl, sig, 2)
+    pgl_push(p[P_FIXED:], gl, sig, d)
     g1, g2, lo1, lo2, hi1, hi2 = p[15], p[16], p[17], p[18], p[19], p[20]
     for i in range(2):
         si = e[i] + k * d[0, i]
@@ -255,13 +255,13 @@ class MFAFLCController(KernelController):
                 self.e_mod * dt, self.gamma * dt, lp, self.washout, fz._g1, fz._g2,
                 lo1, lo2, hi1, hi2, float(L)]
         p = np.concatenate([head, fz._cg1, fz._cg2, self.eso._c.reshape(-1),
-                            [float(self.fuzzy_inputs), lpf], self.gl._wrev.reshape(-1)])
-        assert p.size == P_FIXED + 2 * L
+                            [float(self.fuzzy_inputs), lpf], plan(self.gl._wrev)])
+        assert p.size == P_FIXED + param_size(2, L)
         return p
 
     def state_size(self, dt: float) -> int:
         """Length of the state vector (see `mfaflc_step`)."""
-        return S_FIXED + 4 * self._window(dt) + S_WORK
+        return S_FIXED + state_size(2, self._window(dt)) + S_WORK
 
     def _views(self) -> None:
         S = self._S

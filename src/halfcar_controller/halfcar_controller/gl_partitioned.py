@@ -1,0 +1,271 @@
+"""The short-memory GL sum of two signals by uniformly partitioned FFT convolution.
+
+`fractional.gl_push` takes each derivative as one dot product of the L weights with the
+last L samples: m orders x 2 signals x L multiply-adds a step (MFAFLC: 4,000 at L = 1000).
+This is the same sum, the same L taps, split in partitions of B = `GL_BLOCK` taps:
+
+* the newest B taps act directly on the newest B samples, every step;
+* every older partition acts on whole past blocks of B samples, which are known once a
+  block is complete: at each block boundary the contribution of all of them to the next
+  B outputs is one FFT convolution (overlap-save, uniformly partitioned: the spectra of the
+  last P input windows in a delay line, each multiplied by its partition's spectrum, one
+  inverse FFT per order).
+
+The two signals (MFAFLC's front and rear) travel as one complex signal, front + i rear:
+the taps are real, so one complex FFT carries both and the inverse gives front and rear
+as its real and imaginary parts.  Per step at L = 1000, B = 32: ~1,400 flops instead of
+8,000, exact but for rounding (a different summation order from the direct sum: within
+~1e-14 of the sum of |w_j x_j|; docs/kernels.md, "The fractional sum by blocks").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from halfcar_plant.jit import kernel
+
+GL_BLOCK = 32
+"""B: taps of each partition, samples of each block (the FFTs are of 2B points)."""
+_P_HEAD = 2
+"""Parameters: [B, P], then the arrays (`param_size`).  B and P are read from the vector,
+not compiled in: with a constant trip count LLVM unrolls the direct sum into slower code."""
+_S_HEAD = 2
+"""State: [position in the block, delay-line head], then the arrays (`state_size`)."""
+
+
+def partitions(window: int) -> int:
+    """P: the partitions beyond the direct one for a window of L taps (0 when L <= B)."""
+    return max(0, -(-(window - GL_BLOCK) // GL_BLOCK))
+
+
+def param_size(orders: int, window: int) -> int:
+    """Length of `plan`'s vector: [B, P], direct taps (m, B), partition spectra (2, m, P,
+    2B), twiddles (2, B)."""
+    B = GL_BLOCK
+    return _P_HEAD + orders * B + 4 * orders * partitions(window) * B + 2 * B
+
+
+def state_size(orders: int, window: int) -> int:
+    """Length of the state: the two indices, the last two blocks (2, 2B), the current block's
+    older-partition sums (m, 2, B), the delay line (2, P, 2B), the spectra summed (2, 2B)."""
+    B = GL_BLOCK
+    return _S_HEAD + 4 * B + 2 * orders * B + 4 * partitions(window) * B + 4 * B
+
+
+def bit_reversed(n: int) -> np.ndarray:
+    """The indices 0..n-1 (n = 2^k) in bit-reversed order."""
+    bits = n.bit_length() - 1
+    return np.array([int(format(i, f'0{bits}b')[::-1], 2) for i in range(n)])
+
+
+def plan(wrev: np.ndarray) -> np.ndarray:
+    """The parameter vector of `pgl_push` for the scaled weights `wrev` (m, L), oldest first
+    (`fractional.ShortMemoryGL`'s layout)."""
+    wrev = np.asarray(wrev, dtype=float)
+    m, L = wrev.shape
+    B, P, N = GL_BLOCK, partitions(L), 2 * GL_BLOCK
+    w = np.zeros((m, B * (P + 1)))
+    w[:, :L] = wrev[:, ::-1]                        # w[o, j] multiplies x_(n-j)
+    direct = w[:, B - 1::-1]                        # taps B-1 .. 0: oldest first
+    spectra = np.fft.fft(w[:, B:].reshape(m, P, B), N, axis=2) / N   # 1/N of the inverse
+    spectra = spectra[:, :, bit_reversed(N)]       # the order `fft_forward` leaves
+    k = np.arange(N // 2)
+    return np.concatenate([[B, P], direct.ravel(), spectra.real.ravel(), spectra.imag.ravel(),
+                           np.cos(2 * np.pi * k / N), -np.sin(2 * np.pi * k / N)])
+
+
+@kernel
+def fft_forward(re, im, twr, twi):
+    """Radix-2 decimation-in-frequency FFT of ``re + i im`` (length n = 2^k >= 4) in place:
+    natural order in, bit-reversed order out, unscaled; `twr`, `twi` the twiddles
+    ``exp(-2 pi i k / n)``, k < n/2.  The last two stages (twiddles 1 and -i) as one
+    radix-4 pass without multiplications."""
+    n = re.shape[0]
+    size = n
+    while size >= 8:
+        half = size >> 1
+        stride = n // size
+        for k in range(half):
+            wr = twr[k * stride]
+            wi = twi[k * stride]
+            for a in range(k, n, size):
+                b = a + half
+                ur = re[a] - re[b]
+                ui = im[a] - im[b]
+                re[a] += re[b]
+                im[a] += im[b]
+                re[b] = ur * wr - ui * wi
+                im[b] = ur * wi + ui * wr
+        size >>= 1
+    for a in range(0, n, 4):
+        u0r = re[a] + re[a + 2]
+        u0i = im[a] + im[a + 2]
+        u2r = re[a] - re[a + 2]
+        u2i = im[a] - im[a + 2]
+        u1r = re[a + 1] + re[a + 3]
+        u1i = im[a + 1] + im[a + 3]
+        u3r = im[a + 1] - im[a + 3]            # (a1 - a3) (-i)
+        u3i = re[a + 3] - re[a + 1]
+        re[a] = u0r + u1r
+        im[a] = u0i + u1i
+        re[a + 1] = u0r - u1r
+        im[a + 1] = u0i - u1i
+        re[a + 2] = u2r + u3r
+        im[a + 2] = u2i + u3i
+        re[a + 3] = u2r - u3r
+        im[a + 3] = u2i - u3i
+
+
+@kernel
+def fft_inverse(re, im, twr, twi):
+    """Radix-2 decimation-in-time inverse FFT in place, unscaled: bit-reversed order in
+    (`fft_forward`'s), natural order out; the same twiddles, conjugated.  The first two
+    stages (twiddles 1 and +i) as one radix-4 pass."""
+    n = re.shape[0]
+    for a in range(0, n, 4):
+        v0r = re[a] + re[a + 1]
+        v0i = im[a] + im[a + 1]
+        v1r = re[a] - re[a + 1]
+        v1i = im[a] - im[a + 1]
+        v2r = re[a + 2] + re[a + 3]
+        v2i = im[a + 2] + im[a + 3]
+        tr = im[a + 3] - im[a + 2]             # (a2 - a3) (+i)
+        ti = re[a + 2] - re[a + 3]
+        re[a] = v0r + v2r
+        im[a] = v0i + v2i
+        re[a + 2] = v0r - v2r
+        im[a + 2] = v0i - v2i
+        re[a + 1] = v1r + tr
+        im[a + 1] = v1i + ti
+        re[a + 3] = v1r - tr
+        im[a + 3] = v1i - ti
+    size = 8
+    while size <= n:
+        half = size >> 1
+        stride = n // size
+        for k in range(half):
+            wr = twr[k * stride]
+            wi = -twi[k * stride]
+            for a in range(k, n, size):
+                b = a + half
+                tr = wr * re[b] - wi * im[b]
+                ti = wr * im[b] + wi * re[b]
+                re[b] = re[a] - tr
+                im[b] = im[a] - ti
+                re[a] += tr
+                im[a] += ti
+        size <<= 1
+
+
+@kernel(reassociate=True)
+def _direct(p, s, r, f, out):
+    """out[o, c] = the newest B taps on the newest B samples of signal c (the newest, `f`,
+    not yet stored: no load of what was just written), plus the older partitions' share
+    (SIMD partial sums: reassociated).  Flat slices only: numba's reshape is a call."""
+    B = int(p[0])
+    N = 2 * B
+    m = out.shape[0]
+    for o in range(m):
+        w = p[_P_HEAD + o * B:_P_HEAD + (o + 1) * B]
+        for c in range(2):
+            x = s[_S_HEAD + c * N + r + 1:_S_HEAD + c * N + r + B]
+            acc = 0.0
+            for i in range(B - 1):
+                acc += w[i] * x[i]
+            out[o, c] = acc + w[B - 1] * f[c] + s[_S_HEAD + 2 * N + (2 * o + c) * B + r]
+
+
+@kernel
+def _tails(p, s, m):
+    """The older partitions' share of the next block's outputs, from the delay line whose
+    newest window is at the head: ``tails[o] = IFFT(sum_q Z[head + q] H[o, q])``, last B
+    (spectra in bit-reversed order)."""
+    B, P = int(p[0]), int(p[1])
+    N = 2 * B
+    h = _P_HEAD + m * B                     # H: re (m, P, N), then im
+    t = h + 2 * m * P * N                   # twiddles: re (B), im (B)
+    twr = p[t:t + B]
+    twi = p[t + B:t + N]
+    tl = _S_HEAD + 2 * N                    # tails (m, 2, B)
+    z = tl + 2 * m * B                      # delay line: re (P, N), then im
+    ar = s[z + 2 * P * N:z + 2 * P * N + N]
+    ai = s[z + 2 * P * N + N:z + 2 * P * N + 2 * N]
+    head = int(s[1])
+    for d in range(m):
+        for k in range(N):
+            ar[k] = 0.0
+            ai[k] = 0.0
+        for q in range(P):
+            src = head + q if head + q < P else head + q - P
+            zr = s[z + src * N:z + (src + 1) * N]
+            zi = s[z + (P + src) * N:z + (P + src + 1) * N]
+            hr = p[h + (d * P + q) * N:h + (d * P + q + 1) * N]
+            hi = p[h + ((m + d) * P + q) * N:h + ((m + d) * P + q + 1) * N]
+            for k in range(N):
+                ar[k] += zr[k] * hr[k] - zi[k] * hi[k]
+                ai[k] += zr[k] * hi[k] + zi[k] * hr[k]
+        fft_inverse(ar, ai, twr, twi)
+        for i in range(B):
+            s[tl + 2 * d * B + i] = ar[B + i]
+            s[tl + (2 * d + 1) * B + i] = ai[B + i]
+
+
+@kernel
+def _window_spectrum(p, s, m, slot):
+    """Delay-line entry `slot` = FFT of the last two blocks, front + i rear."""
+    B, P = int(p[0]), int(p[1])
+    N = 2 * B
+    t = _P_HEAD + m * B + 2 * m * P * N
+    z = _S_HEAD + 2 * N + 2 * m * B
+    zr = s[z + slot * N:z + (slot + 1) * N]
+    zi = s[z + (P + slot) * N:z + (P + slot + 1) * N]
+    for k in range(N):
+        zr[k] = s[_S_HEAD + k]
+        zi[k] = s[_S_HEAD + N + k]
+    fft_forward(zr, zi, p[t:t + B], p[t + B:t + N])
+
+
+@kernel
+def pgl_prefill(p, s, f, m):
+    """Start the history of `pgl_push` (m orders) as if the signal had always been `f` (2,)."""
+    B, P = int(p[0]), int(p[1])
+    N = 2 * B
+    for k in range(N):
+        s[_S_HEAD + k] = f[0]
+        s[_S_HEAD + N + k] = f[1]
+    s[0] = 0.0
+    s[1] = 0.0
+    if P > 0:
+        _window_spectrum(p, s, m, 0)
+        z = _S_HEAD + 2 * N + 2 * m * B
+        for q in range(1, P):
+            for k in range(N):
+                s[z + q * N + k] = s[z + k]
+                s[z + (P + q) * N + k] = s[z + P * N + k]
+        _tails(p, s, m)
+
+
+@kernel
+def pgl_push(p, s, f, out):
+    """Push sample `f` (2,) and write its derivatives ``out[o, c]`` (m, 2): the GL sum of
+    the weights `plan` was given, the state `s` (`state_size`; zero: the signal was zero
+    before, `pgl_prefill`: it was constant)."""
+    m = out.shape[0]
+    B, P = int(p[0]), int(p[1])
+    N = 2 * B
+    r = int(s[0])
+    _direct(p, s, r, f, out)
+    s[_S_HEAD + B + r] = f[0]
+    s[_S_HEAD + N + B + r] = f[1]
+    r += 1
+    if r == B:   # a block is complete: its window into the delay line, the next tails
+        if P > 0:
+            head = int(s[1]) - 1
+            s[1] = head if head >= 0 else P - 1
+            _window_spectrum(p, s, m, int(s[1]))
+            _tails(p, s, m)
+        for k in range(B):
+            s[_S_HEAD + k] = s[_S_HEAD + B + k]
+            s[_S_HEAD + N + k] = s[_S_HEAD + N + B + k]
+        r = 0
+    s[0] = r

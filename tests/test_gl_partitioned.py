@@ -1,0 +1,107 @@
+"""The GL sum by partitioned FFT convolution against its definition (the direct sum)."""
+
+import numpy as np
+import pytest
+
+from halfcar_controller.fractional import gl_weights
+from halfcar_controller.gl_partitioned import (GL_BLOCK, bit_reversed, fft_forward,
+                                               fft_inverse, param_size, partitions, pgl_prefill,
+                                               pgl_push, plan, state_size)
+
+ORDERS = (0.35, 1.35)        # MFAFLC's pair: lambda - 1 and lambda
+DT = 1e-3
+WINDOWS = (1, 2, GL_BLOCK - 1, GL_BLOCK, GL_BLOCK + 1, 2 * GL_BLOCK, 2 * GL_BLOCK + 1, 1000)
+
+
+def _wrev(window: int) -> np.ndarray:
+    """Scaled weights oldest first: `fractional.ShortMemoryGL`'s layout."""
+    return np.stack([gl_weights(q, window) * DT ** -q for q in ORDERS])[:, ::-1].copy()
+
+
+def _run(window: int, x: np.ndarray, prefill: bool) -> np.ndarray:
+    p = plan(_wrev(window))
+    assert p.size == param_size(len(ORDERS), window)
+    s = np.zeros(state_size(len(ORDERS), window))
+    if prefill:
+        pgl_prefill(p, s, x[0].copy(), len(ORDERS))
+    out = np.empty((len(ORDERS), 2))
+    got = np.empty((len(x), len(ORDERS), 2))
+    for i, f in enumerate(x):
+        pgl_push(p, s, f.copy(), out)
+        got[i] = out
+    return got
+
+
+def _direct(window: int, x: np.ndarray, prefill: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The definition, D_k = sum_j w_j x_(k-j) over the last `window` samples (before t = 0:
+    zero, or the first sample when prefilled), and sum_j |w_j x_(k-j)|, its condition."""
+    w = _wrev(window)[:, ::-1]
+    before = np.repeat(x[:1], window, axis=0) if prefill else np.zeros((window, 2))
+    padded = np.concatenate([before, x])
+    want = np.empty((len(x), len(ORDERS), 2))
+    size = np.empty_like(want)
+    for k in range(len(x)):
+        hist = padded[k + window:k:-1]               # x_k, x_(k-1), ..., newest first
+        want[k] = w @ hist
+        size[k] = np.abs(w) @ np.abs(hist)
+    return want, size
+
+
+@pytest.mark.parametrize('window', WINDOWS)
+@pytest.mark.parametrize('prefill', [False, True])
+def test_partitioned_sum_is_the_direct_sum(window, prefill):
+    """Random-walk signals over many blocks, every window around the block size: the
+    partitioned sum is the direct sum to rounding (1e-14 of sum |w_j x_(k-j)|; an
+    off-by-one tap, block or partition gives errors of order 1)."""
+    rng = np.random.default_rng(window)
+    x = np.cumsum(rng.normal(size=(5 * GL_BLOCK + 7 if window < 1000 else 2100, 2)), axis=0)
+    got = _run(window, x, prefill)
+    want, size = _direct(window, x, prefill)
+    assert np.all(np.abs(got - want) <= 1e-14 * size), np.max(np.abs(got - want) / size)
+
+
+def test_impulse_response_is_the_window_of_weights():
+    """A unit impulse on the front signal only: the output is w_j for j < L, then zero (the
+    window ends at L taps), and the rear stays zero (the packed complex signal separates)."""
+    window = 3 * GL_BLOCK + 5
+    x = np.zeros((window + 2 * GL_BLOCK, 2))
+    x[0, 0] = 1.0
+    got = _run(window, x, prefill=False)
+    w = _wrev(window)[:, ::-1]
+    scale = np.abs(w).max()
+    np.testing.assert_allclose(got[:window, :, 0], w.T, rtol=0, atol=1e-15 * scale)
+    assert np.all(np.abs(got[window:, :, 0]) <= 1e-15 * scale)
+    assert np.all(np.abs(got[:, :, 1]) <= 1e-15 * scale)
+
+
+def test_prefilled_constant_gives_the_weights_sum():
+    """History prefilled with c and c pushed: every step is c sum_j w_j (closed form), across
+    several block boundaries."""
+    window, c = 1000, np.array([0.3, -2.0])
+    x = np.repeat(c[None, :], 3 * GL_BLOCK + 1, axis=0)
+    got = _run(window, x, prefill=True)
+    w = _wrev(window)
+    want = w.sum(axis=1)[:, None] * c[None, :]
+    size = np.abs(w).sum(axis=1)[:, None] * np.abs(c)[None, :]
+    assert np.all(np.abs(got - want) <= 1e-14 * size)
+
+
+@pytest.mark.parametrize('n', [4, 8, 64, 256])
+def test_fft_pair_against_numpy(n):
+    """fft_forward is numpy's FFT in bit-reversed order; fft_inverse undoes it (times n)."""
+    rng = np.random.default_rng(n)
+    z = rng.normal(size=n) + 1j * rng.normal(size=n)
+    k = np.arange(n // 2)
+    twr, twi = np.cos(2 * np.pi * k / n), -np.sin(2 * np.pi * k / n)
+    re, im = z.real.copy(), z.imag.copy()
+    fft_forward(re, im, twr, twi)
+    np.testing.assert_allclose(re + 1j * im, np.fft.fft(z)[bit_reversed(n)], rtol=0,
+                               atol=1e-14 * np.abs(z).sum())
+    fft_inverse(re, im, twr, twi)
+    np.testing.assert_allclose((re + 1j * im) / n, z, rtol=0, atol=1e-14 * np.abs(z).max())
+
+
+def test_sizes_grow_with_the_window_by_partitions():
+    """P = ceil((L - B) / B) partitions beyond the direct one; none up to L = B."""
+    assert [partitions(L) for L in (1, GL_BLOCK, GL_BLOCK + 1, 1000)] == [0, 0, 1, 31]
+    assert state_size(2, 1000) - state_size(2, GL_BLOCK) == 4 * 31 * GL_BLOCK
