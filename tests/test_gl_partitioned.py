@@ -24,11 +24,11 @@ def _run(window: int, x: np.ndarray, prefill: bool) -> np.ndarray:
     s = np.zeros(state_size(len(ORDERS), window))
     if prefill:
         pgl_prefill(p, s, x[0].copy(), len(ORDERS))
-    out = np.empty((len(ORDERS), 2))
+    out = np.empty(2 * len(ORDERS))
     got = np.empty((len(x), len(ORDERS), 2))
     for i, f in enumerate(x):
         pgl_push(p, s, f.copy(), out)
-        got[i] = out
+        got[i] = out.reshape(len(ORDERS), 2)
     return got
 
 

@@ -159,12 +159,12 @@ def fft_inverse(re, im, twr, twi):
 
 @kernel(reassociate=True)
 def _direct(p, s, r, f, out):
-    """out[o, c] = the newest B taps on the newest B samples of signal c (the newest, `f`,
+    """out[2 o + c] = the newest B taps on the newest B samples of signal c (the newest, `f`,
     not yet stored: no load of what was just written), plus the older partitions' share
     (SIMD partial sums: reassociated).  Flat slices only: numba's reshape is a call."""
     B = int(p[0])
     N = 2 * B
-    m = out.shape[0]
+    m = out.shape[0] // 2
     for o in range(m):
         w = p[_P_HEAD + o * B:_P_HEAD + (o + 1) * B]
         for c in range(2):
@@ -172,7 +172,7 @@ def _direct(p, s, r, f, out):
             acc = 0.0
             for i in range(B - 1):
                 acc += w[i] * x[i]
-            out[o, c] = acc + w[B - 1] * f[c] + s[_S_HEAD + 2 * N + (2 * o + c) * B + r]
+            out[2 * o + c] = acc + w[B - 1] * f[c] + s[_S_HEAD + 2 * N + (2 * o + c) * B + r]
 
 
 @kernel
@@ -247,10 +247,11 @@ def pgl_prefill(p, s, f, m):
 
 @kernel
 def pgl_push(p, s, f, out):
-    """Push sample `f` (2,) and write its derivatives ``out[o, c]`` (m, 2): the GL sum of
-    the weights `plan` was given, the state `s` (`state_size`; zero: the signal was zero
-    before, `pgl_prefill`: it was constant)."""
-    m = out.shape[0]
+    """Push sample `f` (2,) and write its derivatives, order o of signal c at ``out[2 o + c]``
+    (2 m,: flat, since numba's reshape is a call): the GL sum of the weights `plan` was
+    given, the state `s` (`state_size`; zero: the signal was zero before, `pgl_prefill`: it
+    was constant)."""
+    m = out.shape[0] // 2
     B, P = int(p[0]), int(p[1])
     N = 2 * B
     r = int(s[0])

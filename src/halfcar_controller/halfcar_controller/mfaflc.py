@@ -80,8 +80,9 @@ def mfaflc_step(p, s, m, dt, u):
     s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), unused (1), s (2),
     f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), the GL sum's state
     (front and rear), work (S_WORK)]; with suspension inputs x1 holds the filtered
-    deflection.  The work area (e, v, sig (2 each), GL derivatives (2 x 2), grades (2 x 5),
-    psi (25)) carries nothing from one step to the next.
+    deflection.  The work area (e, v, sig (2 each), GL derivatives (4: order lambda - 1
+    front, rear, then order lambda), grades (2 x 5), psi (25)) carries nothing from one step
+    to the next.
     """
     inv_alpha, lim = p[0], p[1]
     k, a, eta1, eta2, inv_phi = p[5], p[6], p[7], p[8], p[9]
@@ -101,7 +102,7 @@ def mfaflc_step(p, s, m, dt, u):
     e = wk[0:2]
     v = wk[2:4]
     sig = wk[4:6]
-    d = wk[6:10].reshape(2, 2)
+    d = wk[6:10]   # order lambda - 1 front, rear; order lambda front, rear
     m1 = wk[10:15]
     m2 = wk[15:20]
     psi = wk[20:45]
@@ -128,11 +129,11 @@ def mfaflc_step(p, s, m, dt, u):
     pgl_push(p[P_FIXED:], gl, sig, d)
     g1, g2, lo1, lo2, hi1, hi2 = p[15], p[16], p[17], p[18], p[19], p[20]
     for i in range(2):
-        si = e[i] + k * d[0, i]
+        si = e[i] + k * d[i]
         # base law (12) - (29): the surface's reaching law through the ESO
         sat = min(max(si * inv_phi, -1.0), 1.0)
         vi = v[i]
-        vi += k * d[1, i]
+        vi += k * d[2 + i]
         vi += eta1 * si
         vi += eta2 * sat
         # fuzzy compensator (20)-(22) on x = (washed-out int e, e), odd regressor
