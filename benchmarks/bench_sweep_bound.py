@@ -7,9 +7,10 @@ A lower bound of the whole command's wall time, from floors measured in the same
 * every vehicle-step integrates the plant: at least the passive step's derived *throughput*
   limit (`bench_batch.limit_ns`: 10 libm sin/cos, 20 divisions, ~305 flops, 280 bytes; the
   batched loop runs at 2.3-2.5x it, bound by the latency of each vehicle's dependent chain);
-* every MFAFLC vehicle-step adds at least its fractional sum (`fractional.gl_push`, 2 orders
-  x 2 corners x L = 1000 samples, already SIMD: measured alone) and its 20 Gaussian grades'
-  `exp` and 2 `pow` (libm, independent calls: throughput);
+* every MFAFLC vehicle-step adds at least its fractional sum as MFAFLC computes it
+  (`gl_partitioned.pgl_push`, 2 orders x 2 corners x L = 1000 taps by blocks: measured alone;
+  the direct sum `fractional.gl_push` it replaced is printed beside it) and its 20 Gaussian
+  grades' `exp` and 2 `pow` (libm, independent calls: throughput);
 * the process starts at least as slowly as `import numba` (serial, before any step).
 
 Nothing else is counted: no PID law, no road, no metrics, no per-run set-up, no results, no
@@ -36,6 +37,7 @@ from bench_batch import _best, batched_loop_ns, limit_ns
 from bench_runpath import steal_s
 from bench_sweep import CONTROLLERS, GRID, timed_sweep_cpu
 from halfcar_controller.fractional import gl_push
+from halfcar_controller.gl_partitioned import pgl_push, plan, state_size
 
 SEEDS, DURATION = '1:50', 10.0
 """Issue 9's sweep (`bench_sweep`'s study): seeds 1 to 50, 10 s runs at 1 kHz."""
@@ -67,6 +69,15 @@ def _gl_steps(wrev, buf, f, out, n):
 
 
 @numba.njit
+def _pgl_steps(p, s, f, out, n):
+    for i in range(n):
+        f[0] = 1e-3 * (i % 17)
+        f[1] = -1e-3 * (i % 13)
+        pgl_push(p, s, f, out)
+    return out[0] + out[3]
+
+
+@numba.njit
 def _exps(d):
     acc = 0.0
     for i in range(d.size):   # independent calls: throughput
@@ -90,7 +101,10 @@ def mfaflc_floor_ns() -> dict:
     f, out = np.zeros(2), np.zeros((2, 2))
     n = 20_000
     _gl_steps(wrev, buf, f, out, 10)
-    gl = _best(lambda: _gl_steps(wrev, buf, f, out, n)) / n * 1e9
+    direct = _best(lambda: _gl_steps(wrev, buf, f, out, n)) / n * 1e9
+    p, s, flat = plan(wrev), np.zeros(state_size(2, GL_WINDOW)), np.zeros(4)
+    _pgl_steps(p, s, f, flat, 10)
+    gl = _best(lambda: _pgl_steps(p, s, f, flat, n)) / n * 1e9
     d = rng.uniform(-3.0, 3.0, 1 << 16)
     e = rng.normal(size=1 << 16) * 1e-2
     _exps(d[:8])
@@ -99,7 +113,7 @@ def mfaflc_floor_ns() -> dict:
     pw = _best(lambda: _pows(e, 0.7)) / e.size * 1e9
     parts = {'gl': gl, 'exp': GRADE_EXPS * ex, 'pow': SLIDING_POWS * pw}
     parts['floor'] = sum(parts.values())
-    parts.update(exp_ns=ex, pow_ns=pw)
+    parts.update(exp_ns=ex, pow_ns=pw, gl_direct=direct)
     return parts
 
 
@@ -132,7 +146,8 @@ def main(argv=None) -> int:
           f'passive loop: {loop:.0f} ns ({loop / plant["limit"]:.2f}x)')
     print(f'MFAFLC floor: {mf["floor"]:.0f} ns a vehicle-step = GL sum {mf["gl"]:.0f} + '
           f'{GRADE_EXPS} exp {mf["exp"]:.0f} ({mf["exp_ns"]:.1f} ns each) + {SLIDING_POWS} pow '
-          f'{mf["pow"]:.0f} ({mf["pow_ns"]:.1f} ns each)')
+          f'{mf["pow"]:.0f} ({mf["pow_ns"]:.1f} ns each); the direct GL sum it replaced: '
+          f'{mf["gl_direct"]:.0f} ns')
     print(f'start-up floor (import numba): {start:.2f} s')
     walls = {}
     for what, plant_ns in (('the plant at its limit', plant['limit']),
