@@ -4,13 +4,17 @@ import numpy as np
 import pytest
 
 from halfcar_controller.fractional import gl_weights
-from halfcar_controller.gl_partitioned import (GL_BLOCK, bit_reversed, fft_forward,
-                                               fft_inverse, param_size, partitions, pgl_prefill,
-                                               pgl_push, plan, state_size)
+from halfcar_controller.gl_partitioned import (DIRECT_MAX, GL_BLOCK, bit_reversed, block_size,
+                                               fft_forward, fft_inverse, param_size, partitions,
+                                               pgl_prefill, pgl_push, plan, state_size)
 
 ORDERS = (0.35, 1.35)        # MFAFLC's pair: lambda - 1 and lambda
 DT = 1e-3
-WINDOWS = (1, 2, GL_BLOCK - 1, GL_BLOCK, GL_BLOCK + 1, 2 * GL_BLOCK, 2 * GL_BLOCK + 1, 1000)
+CASES = [(L, GL_BLOCK) for L in (1, 2, GL_BLOCK - 1, GL_BLOCK, GL_BLOCK + 1, 2 * GL_BLOCK,
+                                  2 * GL_BLOCK + 1)] + [(L, None) for L in (5, DIRECT_MAX,
+                                                                          DIRECT_MAX + 1, 1000)]
+"""(window, block): every window around the block size with B = GL_BLOCK forced, and the
+default choice (`block_size`: direct up to DIRECT_MAX, blocks beyond)."""
 
 
 def _wrev(window: int) -> np.ndarray:
@@ -18,10 +22,10 @@ def _wrev(window: int) -> np.ndarray:
     return np.stack([gl_weights(q, window) * DT ** -q for q in ORDERS])[:, ::-1].copy()
 
 
-def _run(window: int, x: np.ndarray, prefill: bool) -> np.ndarray:
-    p = plan(_wrev(window))
-    assert p.size == param_size(len(ORDERS), window)
-    s = np.zeros(state_size(len(ORDERS), window))
+def _run(window: int, x: np.ndarray, prefill: bool, block: int | None = None) -> np.ndarray:
+    p = plan(_wrev(window), block)
+    assert p.size == param_size(len(ORDERS), window, block)
+    s = np.zeros(state_size(len(ORDERS), window, block))
     if prefill:
         pgl_prefill(p, s, x[0].copy(), len(ORDERS))
     out = np.empty(2 * len(ORDERS))
@@ -47,15 +51,15 @@ def _direct(window: int, x: np.ndarray, prefill: bool) -> tuple[np.ndarray, np.n
     return want, size
 
 
-@pytest.mark.parametrize('window', WINDOWS)
+@pytest.mark.parametrize('window, block', CASES)
 @pytest.mark.parametrize('prefill', [False, True])
-def test_partitioned_sum_is_the_direct_sum(window, prefill):
+def test_partitioned_sum_is_the_direct_sum(window, block, prefill):
     """Random-walk signals over many blocks, every window around the block size: the
     partitioned sum is the direct sum to rounding (1e-14 of sum |w_j x_(k-j)|; an
     off-by-one tap, block or partition gives errors of order 1)."""
     rng = np.random.default_rng(window)
-    x = np.cumsum(rng.normal(size=(5 * GL_BLOCK + 7 if window < 1000 else 2100, 2)), axis=0)
-    got = _run(window, x, prefill)
+    x = np.cumsum(rng.normal(size=(2 * window + 5 * GL_BLOCK + 7, 2)), axis=0)   # >= 2 windows
+    got = _run(window, x, prefill, block)
     want, size = _direct(window, x, prefill)
     assert np.all(np.abs(got - want) <= 1e-14 * size), np.max(np.abs(got - want) / size)
 
@@ -66,7 +70,7 @@ def test_impulse_response_is_the_window_of_weights():
     window = 3 * GL_BLOCK + 5
     x = np.zeros((window + 2 * GL_BLOCK, 2))
     x[0, 0] = 1.0
-    got = _run(window, x, prefill=False)
+    got = _run(window, x, prefill=False, block=GL_BLOCK)
     w = _wrev(window)[:, ::-1]
     scale = np.abs(w).max()
     np.testing.assert_allclose(got[:window, :, 0], w.T, rtol=0, atol=1e-15 * scale)
@@ -102,6 +106,11 @@ def test_fft_pair_against_numpy(n):
 
 
 def test_sizes_grow_with_the_window_by_partitions():
-    """P = ceil((L - B) / B) partitions beyond the direct one; none up to L = B."""
-    assert [partitions(L) for L in (1, GL_BLOCK, GL_BLOCK + 1, 1000)] == [0, 0, 1, 31]
-    assert state_size(2, 1000) - state_size(2, GL_BLOCK) == 4 * 31 * GL_BLOCK
+    """P = ceil((L - B) / B) partitions beyond the direct one; none up to L = B; short
+    windows are one direct partition (B = L), long ones blocks of GL_BLOCK."""
+    assert [partitions(L, GL_BLOCK) for L in (1, GL_BLOCK, GL_BLOCK + 1, 1000)] == [0, 0, 1, 31]
+    assert state_size(2, 1000) - state_size(2, 1000 - GL_BLOCK) == 4 * GL_BLOCK
+    assert [block_size(L) for L in (1, DIRECT_MAX, DIRECT_MAX + 1)] == [1, DIRECT_MAX, GL_BLOCK]
+    assert partitions(DIRECT_MAX) == 0
+    with pytest.raises(ValueError, match='GL block 24: expected a power of two'):
+        plan(_wrev(100), block=24)

@@ -25,7 +25,11 @@ import numpy as np
 from halfcar_plant.jit import kernel
 
 GL_BLOCK = 32
-"""B: taps of each partition, samples of each block (the FFTs are of 2B points)."""
+"""B for windows beyond `DIRECT_MAX`: taps of each partition, samples of each block (the FFTs
+are of 2B points)."""
+DIRECT_MAX = 256
+"""Windows up to this many taps are summed directly (one partition, B = L, no FFT): below
+about 300 taps the direct dot product is the faster (docs/kernels.md)."""
 _P_HEAD = 2
 """Parameters: [B, P], then the arrays (`param_size`).  B and P are read from the vector,
 not compiled in: with a constant trip count LLVM unrolls the direct sum into slower code."""
@@ -33,23 +37,29 @@ _S_HEAD = 2
 """State: [position in the block, delay-line head], then the arrays (`state_size`)."""
 
 
-def partitions(window: int) -> int:
+def block_size(window: int) -> int:
+    """B for a window of L taps: L itself up to `DIRECT_MAX`, else `GL_BLOCK`."""
+    return window if window <= DIRECT_MAX else GL_BLOCK
+
+
+def partitions(window: int, block: int | None = None) -> int:
     """P: the partitions beyond the direct one for a window of L taps (0 when L <= B)."""
-    return max(0, -(-(window - GL_BLOCK) // GL_BLOCK))
+    B = block or block_size(window)
+    return max(0, -(-(window - B) // B))
 
 
-def param_size(orders: int, window: int) -> int:
+def param_size(orders: int, window: int, block: int | None = None) -> int:
     """Length of `plan`'s vector: [B, P], direct taps (m, B), partition spectra (2, m, P,
     2B), twiddles (2, B)."""
-    B = GL_BLOCK
-    return _P_HEAD + orders * B + 4 * orders * partitions(window) * B + 2 * B
+    B = block or block_size(window)
+    return _P_HEAD + orders * B + 4 * orders * partitions(window, B) * B + 2 * B
 
 
-def state_size(orders: int, window: int) -> int:
+def state_size(orders: int, window: int, block: int | None = None) -> int:
     """Length of the state: the two indices, the last two blocks (2, 2B), the current block's
     older-partition sums (m, 2, B), the delay line (2, P, 2B), the spectra summed (2, 2B)."""
-    B = GL_BLOCK
-    return _S_HEAD + 4 * B + 2 * orders * B + 4 * partitions(window) * B + 4 * B
+    B = block or block_size(window)
+    return _S_HEAD + 4 * B + 2 * orders * B + 4 * partitions(window, B) * B + 4 * B
 
 
 def bit_reversed(n: int) -> np.ndarray:
@@ -58,17 +68,22 @@ def bit_reversed(n: int) -> np.ndarray:
     return np.array([int(format(i, f'0{bits}b')[::-1], 2) for i in range(n)])
 
 
-def plan(wrev: np.ndarray) -> np.ndarray:
+def plan(wrev: np.ndarray, block: int | None = None) -> np.ndarray:
     """The parameter vector of `pgl_push` for the scaled weights `wrev` (m, L), oldest first
-    (`fractional.ShortMemoryGL`'s layout)."""
+    (`fractional.ShortMemoryGL`'s layout); `block` B (default `block_size`) must be a power
+    of two when the window is longer."""
     wrev = np.asarray(wrev, dtype=float)
     m, L = wrev.shape
-    B, P, N = GL_BLOCK, partitions(L), 2 * GL_BLOCK
+    B = block or block_size(L)
+    P, N = partitions(L, B), 2 * B
+    if P and B & (B - 1):
+        raise ValueError(f'GL block {B}: expected a power of two for a window of {L} taps')
     w = np.zeros((m, B * (P + 1)))
     w[:, :L] = wrev[:, ::-1]                        # w[o, j] multiplies x_(n-j)
     direct = w[:, B - 1::-1]                        # taps B-1 .. 0: oldest first
     spectra = np.fft.fft(w[:, B:].reshape(m, P, B), N, axis=2) / N   # 1/N of the inverse
-    spectra = spectra[:, :, bit_reversed(N)]       # the order `fft_forward` leaves
+    if P:
+        spectra = spectra[:, :, bit_reversed(N)]   # the order `fft_forward` leaves
     k = np.arange(N // 2)
     return np.concatenate([[B, P], direct.ravel(), spectra.real.ravel(), spectra.imag.ravel(),
                            np.cos(2 * np.pi * k / N), -np.sin(2 * np.pi * k / N)])
@@ -158,21 +173,21 @@ def fft_inverse(re, im, twr, twi):
 
 
 @kernel(reassociate=True)
-def _direct(p, s, r, f, out):
-    """out[2 o + c] = the newest B taps on the newest B samples of signal c (the newest, `f`,
-    not yet stored: no load of what was just written), plus the older partitions' share
-    (SIMD partial sums: reassociated).  Flat slices only: numba's reshape is a call."""
+def _direct(p, s, r, out):
+    """out[2 o + c] = the newest B taps on the newest B samples of signal c, plus the older
+    partitions' share (SIMD partial sums: reassociated).  Flat slices only: numba's reshape
+    is a call."""
     B = int(p[0])
     N = 2 * B
     m = out.shape[0] // 2
     for o in range(m):
         w = p[_P_HEAD + o * B:_P_HEAD + (o + 1) * B]
         for c in range(2):
-            x = s[_S_HEAD + c * N + r + 1:_S_HEAD + c * N + r + B]
+            x = s[_S_HEAD + c * N + r + 1:_S_HEAD + c * N + r + 1 + B]
             acc = 0.0
-            for i in range(B - 1):
+            for i in range(B):
                 acc += w[i] * x[i]
-            out[2 * o + c] = acc + w[B - 1] * f[c] + s[_S_HEAD + 2 * N + (2 * o + c) * B + r]
+            out[2 * o + c] = acc + s[_S_HEAD + 2 * N + (2 * o + c) * B + r]
 
 
 @kernel
@@ -255,9 +270,9 @@ def pgl_push(p, s, f, out):
     B, P = int(p[0]), int(p[1])
     N = 2 * B
     r = int(s[0])
-    _direct(p, s, r, f, out)
     s[_S_HEAD + B + r] = f[0]
     s[_S_HEAD + N + B + r] = f[1]
+    _direct(p, s, r, out)
     r += 1
     if r == B:   # a block is complete: its window into the delay line, the next tails
         if P > 0:
