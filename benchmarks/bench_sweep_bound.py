@@ -11,7 +11,9 @@ A lower bound of the whole command's wall time, from floors measured in the same
   (`gl_partitioned.pgl_push`, 2 orders x 2 corners x L = 1000 taps by blocks: measured alone;
   the direct sum `fractional.gl_push` it replaced is printed beside it) and its 20 Gaussian
   grades' `exp` and 2 `pow` (libm, independent calls: throughput);
-* the process starts at least as slowly as `import numba` (serial, before any step).
+* the process starts at least as slowly as a process that imports numba and calls one cached
+  kernel (serial, before any step: the first call sets up numba's typing and target contexts,
+  about as long as the import itself).
 
 Nothing else is counted: no PID law, no road, no metrics, no per-run set-up, no results, no
 figures, no executor. The bound is wall >= start-up + (N * plant + N_mfaflc * mfaflc) /
@@ -28,6 +30,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import numba
@@ -117,13 +120,33 @@ def mfaflc_floor_ns() -> dict:
     return parts
 
 
+_FIRST_CALL = """
+import numba
+
+@numba.njit(cache=True)
+def f(x):
+    return x + 1.0
+
+f(1.0)
+"""
+"""A process's least numba: the import and one call of a cached kernel (the first call sets up
+numba's typing and target contexts, ~0.3 s, before any cached machine code runs)."""
+
+
 def startup_s(repeat: int = 3) -> float:
-    """Median wall time [s] of ``python -c 'import numba'``: before a sweep's first step."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, '-c', 'import numba'], check=True)
-        times.append(time.perf_counter() - t0)
+    """Median wall time [s] of a process that imports numba and calls one cached kernel: what
+    a sweep pays before its first step, whatever its kernels."""
+    with tempfile.TemporaryDirectory() as tmp:
+        script = os.path.join(tmp, 'first_call.py')
+        with open(script, 'w') as fh:
+            fh.write(_FIRST_CALL)
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, 'cache'))
+        subprocess.run([sys.executable, script], check=True, env=env)   # compiles, caches
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, script], check=True, env=env)
+            times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
 
@@ -148,7 +171,7 @@ def main(argv=None) -> int:
           f'{GRADE_EXPS} exp {mf["exp"]:.0f} ({mf["exp_ns"]:.1f} ns each) + {SLIDING_POWS} pow '
           f'{mf["pow"]:.0f} ({mf["pow_ns"]:.1f} ns each); the direct GL sum it replaced: '
           f'{mf["gl_direct"]:.0f} ns')
-    print(f'start-up floor (import numba): {start:.2f} s')
+    print(f'start-up floor (import numba, one cached call): {start:.2f} s')
     walls = {}
     for what, plant_ns in (('the plant at its limit', plant['limit']),
                            ('the plant as the batched loop runs it', loop)):
