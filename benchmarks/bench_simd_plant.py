@@ -5,7 +5,7 @@ limit: issue 20's floor, measured.
     python benchmarks/bench_simd_plant.py [--vehicles 8,64,512] [--vehicle-steps 131072]
         [--repeat 5]
 
-* The assembly of the two vector blocks (fused, staged; and again with numba's default
+* The assembly of the three vector blocks (fused, split, staged; and again with numba's default
   ``error_model='python'``): packed double instructions on ymm/zmm, and any FMA.
 * `sincos`: its largest error on a dense grid of |t| <= `POLY_BOUND` against libm and
   against long double (x87, 64-bit mantissa), in ulps; the share of the grid where it is
@@ -34,8 +34,8 @@ from bench_runpath import steal_s
 from halfcar_bringup.run import graph
 from halfcar_plant.model import NSTATES
 from halfcar_plant.rundata import RECORD_WIDTH, REC_STATE
-from simd_plant import BLOCKS, POLY_BOUND, fused_block, run_simd, sincos, staged_block, \
-    with_error_model_python
+from simd_plant import BLOCKS, ORDERS, POLY_BOUND, fresh, fused_block, record_columns, \
+    run_simd, sincos, split_block, staged_block
 
 
 def run_today(x, c, road, dt):
@@ -97,13 +97,16 @@ def random_cars(g: int, n: int, seed: int = 0, amp: float = 0.05, pitch: float =
     return x, c, road
 
 
-def simd_ns(g: int, steps: int, order: int, repeat: int, dt: float = 1e-3) -> float:
+def simd_ns(g: int, steps: int, order: int, repeat: int, dt: float = 1e-3,
+            stagger: bool = True) -> float:
     """ns per vehicle-step of the block of `order` on `g` random cars x `steps` (best of
-    `repeat`): the record columns written, the scalar pass checked each step."""
+    `repeat`): the record columns written (`record_columns`, or, not `stagger`ed, 31 arrays
+    of their own), the scalar pass checked each step."""
     x, c, road = random_cars(g, steps)
     X0, C = np.ascontiguousarray(x.T), np.ascontiguousarray(c.T)
     R = np.ascontiguousarray(road.transpose(1, 2, 0))
-    cols = tuple(np.empty((steps, g)) for _ in range(RECORD_WIDTH))
+    cols = record_columns(steps, g) if stagger else tuple(
+        np.empty((steps, g)) for _ in range(RECORD_WIDTH))
     zero = np.zeros((2, g))
     st, code = np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64)
 
@@ -111,6 +114,18 @@ def simd_ns(g: int, steps: int, order: int, repeat: int, dt: float = 1e-3) -> fl
         BLOCKS[order](X0.copy(), C, zero, zero, R, cols, dt, 0, steps, st, code)
     call()
     return _best(call, repeat) / (g * steps) * 1e9
+
+
+def compiled(kernel, staged: bool, g: int = 8):
+    """`kernel` (a vector block; `staged`: `staged_block`'s arguments) called once, so that
+    it has a signature and its assembly."""
+    rows = [tuple(np.zeros(g) for _ in range(NSTATES)) for _ in range(8)]
+    cols = tuple(np.zeros((1, g)) for _ in range(RECORD_WIDTH))
+    ints = [np.zeros(g, dtype=np.int64) for _ in range(3)]
+    stages = tuple(rows[2:]) if staged else ()
+    kernel(rows[0], rows[1], np.ones((12, g)), np.zeros((2, g)), np.zeros((2, g)),
+           np.zeros((1, 4, g)), cols, ints[0], *stages, 1e-3, 0, 1, ints[1], ints[2])
+    return kernel
 
 
 def packed(kernel) -> dict:
@@ -155,12 +170,12 @@ def main(argv=None) -> int:
     print(f'cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}, '
           f'numba {numba.__version__}')
     x, c, road = random_cars(8, 16)
-    for order in (0, 1):
+    for order in range(len(BLOCKS)):
         run_simd(x, c, road, 1e-3, order)
-    for name, k in (('fused', fused_block), ('staged', staged_block)):
-        print(f'asm, {name}: {packed(k)}')
-        k = with_error_model_python(k)
-        print(f'asm, {name} with error_model=python: {packed(k)}')
+    for name, k in (('fused', fused_block), ('split', split_block), ('staged', staged_block)):
+        for em in ('numpy', 'python'):
+            got = packed(compiled(fresh(k, em), k is staged_block))
+            print(f'asm, {name}, error_model={em}: {got}')
     u = ulps()
     print('sincos on |t| <= {:g}: largest error against libm sin {:.2f} / cos {:.2f} ulp, '
           'against long double {:.2f} / {:.2f} (libm itself {:.2f} / {:.2f}); libm\'s bits '
@@ -169,7 +184,7 @@ def main(argv=None) -> int:
               u['sin_libm_exact'], u['cos_libm_exact'], u['sin_equal'], u['cos_equal']))
     for what, cars in (('roads up to 5 cm', {}), ('roads up to 30 cm, pitch up to 0.5 rad',
                                                   dict(amp=0.3, pitch=0.5, seed=4))):
-        for order, name in enumerate(('fused', 'staged')):
+        for order, name in enumerate(ORDERS):
             a = agreement(order, **cars)
             print(f'{name}, 8 random cars x 2000 steps, {what} (max |theta| {a["theta"]:.3f}) '
                   f'against graph.run_block: largest difference {a["record"]:.1e} of a record '
@@ -180,11 +195,11 @@ def main(argv=None) -> int:
     for g in (int(v) for v in args.vehicles.split(',')):
         steps = max(1, args.vehicle_steps // g)
         loop = batched_loop_ns(g, steps)
-        f = simd_ns(g, steps, 0, args.repeat)
-        s = simd_ns(g, steps, 1, args.repeat)
-        print(f'G = {g:4d} x {steps:5d} steps: batched loop {loop:5.0f} ns, SIMD fused '
-              f'{f:5.1f}, staged {s:5.1f} ns per vehicle-step; fused / loop {f / loop:.3f}, '
-              f'fused / limit {f / lim["limit"]:.2f}, loop / limit {loop / lim["limit"]:.2f}')
+        f, s, p = (simd_ns(g, steps, order, args.repeat) for order in range(3))
+        print(f'G = {g:4d} x {steps:5d} steps: batched loop {loop:5.0f} ns; SIMD fused '
+              f'{f:5.1f}, split {p:5.1f}, staged {s:5.1f} ns per vehicle-step; fused / loop '
+              f'{f / loop:.3f}, split / loop {p / loop:.3f}, fused / limit '
+              f'{f / lim["limit"]:.2f}, loop / limit {loop / lim["limit"]:.2f}')
     print(f'CPU stolen by the hypervisor meanwhile: {steal_s() - steal:.2f} s (both cores)')
     return 0
 

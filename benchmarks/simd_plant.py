@@ -6,8 +6,9 @@ rows (n, 4, G), the record as 31 columns (n, G) of their own.  Per step the outp
 (`model.outputs_into`'s arithmetic), the record row, then RK4's four stages
 (`integrators.rk4_halfcar_into`'s), the same operations in the same order per vehicle; only
 sin and cos differ (`sincos`; docs/kernels.md, "The plant across vehicles, measured").
-``fused``: one loop over the vehicles per step, the whole step in its body; ``staged``: one
-loop per evaluation, the stages stored between them.
+``fused``: one loop over the vehicles per step, the whole step in its body; ``split``: two,
+the outputs and record row, then RK4 (where a real loop would call the controllers between
+them); ``staged``: one loop per evaluation, the stages stored between them.
 
 A vehicle whose pitch leaves |theta| <= `POLY_BOUND` in any of a step's five evaluations, or
 whose state or outputs are not finite, is flagged in the vector loop (a compare and a store,
@@ -153,9 +154,9 @@ def outputs_row(X, C, uo, R, cols, i, t, q):
 
 @_inline
 def fused(X, XN, C, uo, ua, R, cols, flag, dt, t, i):
-    """Step i (time t) of every vehicle, X -> xn (its 8 cols): one loop over the vehicles,
+    """Step i (time t) of every vehicle, X -> XN (8 rows each): one loop over the vehicles,
     the whole step in its body (outputs, record row, RK4's four stages).  Every row
-    written is an array of its own (`cols`, `xn`): declared not to alias, LLVM needs no
+    written is an array of its own (`cols`, `XN`): declared not to alias, LLVM needs no
     run-time check between them.  Returns the flags or'ed (0: no vehicle flagged)."""
     h2 = 0.5 * dt
     h6 = dt / 6.0
@@ -194,6 +195,56 @@ def fused(X, XN, C, uo, ua, R, cols, flag, dt, t, i):
         XN[6][q] = x6 + h6 * (a2 + 2.0 * (b2 + c2_) + r[8])
         XN[7][q] = x7 + h6 * (a3 + 2.0 * (b3 + c3_) + r[9])
         f = bad | (1 if far > POLY_BOUND else 0)
+        flag[q] = f
+        anyflag |= f
+    return anyflag
+
+
+@_inline
+def split(X, XN, C, uo, ua, R, cols, flag, dt, t, i):
+    """`fused` as two loops over the vehicles, the outputs and record row, then RK4: where a
+    real loop would call each vehicle's controller and gate between them.  The RK4 body is
+    `fused`'s, written out again: in a helper inlined by numba (`inline='always'`) LLVM
+    did not vectorise it (the reason was not found)."""
+    G = flag.shape[0]
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
+    for q in range(G):
+        flag[q] = outputs_row(X, C, uo, R, cols, i, t, q)
+        cols[29][i, q] = ua[0, q]
+        cols[30][i, q] = ua[1, q]
+    anyflag = 0
+    for q in range(G):
+        u1, u2, z01, z02 = ua[0, q], ua[1, q], R[i, 0, q], R[i, 1, q]
+        x0, x1, x2, x3 = X[0][q], X[1][q], X[2][q], X[3][q]
+        x4, x5, x6, x7 = X[4][q], X[5][q], X[6][q], X[7][q]
+        r = acc(x0, x1, x2, x3, x4, x5, x6, x7, u1, u2, z01, z02, C, q)
+        a0, a1, a2, a3 = r[6], r[7], r[8], r[9]
+        y0, y1, y2, y3 = x0 + h2 * x4, x1 + h2 * x5, x2 + h2 * x6, x3 + h2 * x7
+        y4, y5, y6, y7 = x4 + h2 * a0, x5 + h2 * a1, x6 + h2 * a2, x7 + h2 * a3
+        r = acc(y0, y1, y2, y3, y4, y5, y6, y7, u1, u2, z01, z02, C, q)
+        far = abs(y1)
+        b0, b1, b2, b3 = r[6], r[7], r[8], r[9]
+        v0, v1, v2, v3 = y4, y5, y6, y7
+        y0, y1, y2, y3 = x0 + h2 * v0, x1 + h2 * v1, x2 + h2 * v2, x3 + h2 * v3
+        y4, y5, y6, y7 = x4 + h2 * b0, x5 + h2 * b1, x6 + h2 * b2, x7 + h2 * b3
+        r = acc(y0, y1, y2, y3, y4, y5, y6, y7, u1, u2, z01, z02, C, q)
+        far = max(far, abs(y1))
+        c0, c1, c2_, c3_ = r[6], r[7], r[8], r[9]
+        w0, w1, w2, w3 = y4, y5, y6, y7
+        y0, y1, y2, y3 = x0 + dt * w0, x1 + dt * w1, x2 + dt * w2, x3 + dt * w3
+        y4, y5, y6, y7 = x4 + dt * c0, x5 + dt * c1, x6 + dt * c2_, x7 + dt * c3_
+        r = acc(y0, y1, y2, y3, y4, y5, y6, y7, u1, u2, z01, z02, C, q)
+        far = max(far, abs(y1))
+        XN[0][q] = x0 + h6 * (x4 + 2.0 * (v0 + w0) + y4)
+        XN[1][q] = x1 + h6 * (x5 + 2.0 * (v1 + w1) + y5)
+        XN[2][q] = x2 + h6 * (x6 + 2.0 * (v2 + w2) + y6)
+        XN[3][q] = x3 + h6 * (x7 + 2.0 * (v3 + w3) + y7)
+        XN[4][q] = x4 + h6 * (a0 + 2.0 * (b0 + c0) + r[6])
+        XN[5][q] = x5 + h6 * (a1 + 2.0 * (b1 + c1) + r[7])
+        XN[6][q] = x6 + h6 * (a2 + 2.0 * (b2 + c2_) + r[8])
+        XN[7][q] = x7 + h6 * (a3 + 2.0 * (b3 + c3_) + r[9])
+        f = flag[q] | (1 if far > POLY_BOUND else 0)
         flag[q] = f
         anyflag |= f
     return anyflag
@@ -308,6 +359,17 @@ def fused_block(A, B, C, uo, ua, R, cols, flag, dt, k0, n, steps, code):
 
 
 @_vec
+def split_block(A, B, C, uo, ua, R, cols, flag, dt, k0, n, steps, code):
+    """`fused_block` with `split`."""
+    for i in range(0, n, 2):
+        if split(A, B, C, uo, ua, R, cols, flag, dt, (k0 + i) * dt, i):
+            scalar_pass(A, B, C, uo, ua, R, cols, flag, dt, i, steps, code)
+        if i + 1 < n:
+            if split(B, A, C, uo, ua, R, cols, flag, dt, (k0 + i + 1) * dt, i + 1):
+                scalar_pass(B, A, C, uo, ua, R, cols, flag, dt, i + 1, steps, code)
+
+
+@_vec
 def staged_block(A, B, C, uo, ua, R, cols, flag, sa, sb, k1, k2, k3, k4, dt, k0, n, steps,
                  code):
     """`fused_block` with `staged`."""
@@ -358,6 +420,15 @@ def block_fused(X, C, uo, ua, R, cols, dt, k0, n, steps, code):
 
 
 @_jit
+def block_split(X, C, uo, ua, R, cols, dt, k0, n, steps, code):
+    """`block_fused` with `split`."""
+    A, B = _start(X, steps, code, n)
+    split_block(A, B, C, uo, ua, R, cols, np.zeros(X.shape[1], dtype=np.int64), dt, k0, n,
+                steps, code)
+    _finish(X, A, B, n)
+
+
+@_jit
 def block_staged(X, C, uo, ua, R, cols, dt, k0, n, steps, code):
     """`block_fused` with `staged`."""
     G = X.shape[1]
@@ -368,8 +439,20 @@ def block_staged(X, C, uo, ua, R, cols, dt, k0, n, steps, code):
     _finish(X, A, B, n)
 
 
-BLOCKS = (block_fused, block_staged)
-"""The two loop orders: 0 fused, 1 staged."""
+BLOCKS = (block_fused, block_staged, block_split)
+"""The three loop orders: 0 fused, 1 staged, 2 split."""
+ORDERS = ('fused', 'staged', 'split')
+
+
+def record_columns(n: int, g: int, stagger: int = 8) -> tuple:
+    """The 31 record columns (n, G), views of one array, each starting `stagger` doubles
+    (64 bytes, a cache line) after a multiple of the page size from the last: 31 columns
+    that all began at the same offset in their pages (large allocations are page-aligned)
+    would share one set of the L1 and L2 caches (8 ways) and evict each other at every
+    step."""
+    size = n * g + stagger
+    flat = np.empty(RECORD_WIDTH * size)
+    return tuple(flat[j * size:j * size + n * g].reshape(n, g) for j in range(RECORD_WIDTH))
 
 
 def run_simd(x, c, road, dt, order: int = 0):
@@ -380,17 +463,16 @@ def run_simd(x, c, road, dt, order: int = 0):
     X = np.ascontiguousarray(x.T)
     C = np.ascontiguousarray(c.T)
     R = np.ascontiguousarray(road.transpose(1, 2, 0))
-    cols = tuple(np.zeros((n, g)) for _ in range(RECORD_WIDTH))
+    cols = record_columns(n, g)
+    cols[0][...] = 0.0
     zero = np.zeros((2, g))
     steps, code = np.empty(g, dtype=np.int64), np.empty(g, dtype=np.int64)
     BLOCKS[order](X, C, zero, zero.copy(), R, cols, dt, 0, n, steps, code)
     return X.T.copy(), np.stack(cols, axis=-1).transpose(1, 0, 2).copy(), steps, code
 
 
-def with_error_model_python(kernel):
-    """`kernel` (a vector block) compiled again with numba's default error model: a zero check
-    on every division (``ZeroDivisionError``), the inlined helpers' divisions included;
-    compiled for `kernel`'s first signature."""
-    again = numba.njit(error_model='python', boundscheck=False, noalias=True)(kernel.py_func)
-    again.compile(kernel.signatures[0])
-    return again
+def fresh(kernel, error_model: str = 'numpy'):
+    """`kernel` (a vector block) compiled again, not cached (numba shows no assembly of cached
+    code), with `error_model`: 'python', numba's default, checks every division for zero
+    (``ZeroDivisionError``), the inlined helpers' divisions included."""
+    return numba.njit(error_model=error_model, boundscheck=False, noalias=True)(kernel.py_func)

@@ -47,7 +47,7 @@ def test_sincos_within_an_ulp_of_libm_and_of_the_exact_value(simd):
     assert u['sin_equal'] > 0.95 and u['cos_equal'] > 0.95, u
 
 
-@pytest.mark.parametrize('order', [0, 1], ids=['fused', 'staged'])
+@pytest.mark.parametrize('order', [0, 1, 2], ids=['fused', 'staged', 'split'])
 def test_the_block_is_todays_loop_but_for_the_last_bits(simd, order):
     """Against `graph.run_block` on the same cars: the same steps and non-finite codes (one
     at step 0 on a state, one on an output, one later), every record row and final state
@@ -72,7 +72,7 @@ def test_the_block_is_todays_loop_but_for_the_last_bits(simd, order):
         np.testing.assert_array_equal(got[q, 0], want[q, 0])
 
 
-@pytest.mark.parametrize('order', [0, 1], ids=['fused', 'staged'])
+@pytest.mark.parametrize('order', [0, 1, 2], ids=['fused', 'staged', 'split'])
 @pytest.mark.parametrize('g', [13, 16])
 def test_each_vehicle_is_its_batch_of_one_bit_for_bit(simd, order, g):
     """Lane q of a batch of 13 (8 vectorised lanes, 5 in the scalar remainder) or 16 (all
