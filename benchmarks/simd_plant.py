@@ -21,7 +21,10 @@ default 'python' checks every division for zero, a branch), every helper inlined
 (``inline='always'``: an array passed to a call is reference-counted, a call in the loop),
 and every array the loop writes a separate argument declared ``noalias`` (numba's own flag,
 `allow_noalias`): rows of one 2-D array would need a run-time overlap check for each pair
-(31 record columns: ~500 pairs, beyond LLVM's thresholds, and ~2,000 comparisons a call).
+(31 record columns: ~500 pairs, beyond LLVM's thresholds, and ~2,000 comparisons a call);
+one compiled call per block (`fused_block`: the 47 arrays of a step's call cost reference
+counts); and the RK4 body written out in the loop (in a helper inlined by numba, LLVM did not
+vectorise it; the cause was not found).
 """
 
 from __future__ import annotations
@@ -445,11 +448,11 @@ ORDERS = ('fused', 'staged', 'split')
 
 
 def record_columns(n: int, g: int, stagger: int = 8) -> tuple:
-    """The 31 record columns (n, G), views of one array, each starting `stagger` doubles
-    (64 bytes, a cache line) after a multiple of the page size from the last: 31 columns
-    that all began at the same offset in their pages (large allocations are page-aligned)
-    would share one set of the L1 and L2 caches (8 ways) and evict each other at every
-    step."""
+    """The 31 record columns (n, G), views of one array, each `stagger` doubles (a cache line)
+    further from the last than its size: columns that all began at one offset in their pages
+    (large allocations are page-aligned) would put the 31 store streams in one cache set.
+    Measured here: no difference against 31 arrays of their own (`bench_simd_plant.simd_ns`
+    with ``stagger=False``); kept so that the layout does not depend on the allocator."""
     size = n * g + stagger
     flat = np.empty(RECORD_WIDTH * size)
     return tuple(flat[j * size:j * size + n * g].reshape(n, g) for j in range(RECORD_WIDTH))
