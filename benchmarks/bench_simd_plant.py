@@ -15,7 +15,8 @@ limit: issue 20's floor, measured.
 * Speed: ns per vehicle-step, this thread's CPU time, best of `--repeat`, against
   `bench_batch.batched_loop_ns` (`graph.run_block`, passive) and `bench_batch.limit_ns` (the
   scalar throughput limit) in the same run.  G x steps is `--vehicle-steps` for every G (32
-  MiB of record rows, as `graph.CALL_VEHICLE_STEPS` bounds a call's).
+  MiB of record rows by default, beyond the caches; `graph.CALL_VEHICLE_STEPS` bounds a real
+  call's to 8 MiB).
 """
 
 from __future__ import annotations
