@@ -73,14 +73,15 @@ class _Spectra:
 class _Window:
     """Streaming metrics of one window (the run, or its steady state)."""
 
-    def __init__(self, vehicle, dt: float, fft_band, samples: int | None):
+    def __init__(self, vehicle, dt: float, fft_band, samples: int | None, static_load):
         self.flim = float(vehicle.force_limit)
         self.dt = dt
         self.n = 0
         self.st = np.zeros(14)   # see stream.window_stats
         self.wk_sumsq = 0.0
         self.spectra = _Spectra(samples, dt, fft_band)
-        self.dose = DoseWindow(dt, vehicle.static_tyre_load)
+        self.static = static_load
+        self.dose = DoseWindow(dt, static_load)
 
     def add(self, b: RunData, wk, we) -> None:
         """Take block `b` and the Wk-weighted heave `wk` and We-weighted pitch acceleration
@@ -106,7 +107,7 @@ class _Window:
                    'pitch_acc_peak_radps2': pk[1],
                    'pitch_acc_rms_radps2': math.sqrt(st[1] / n) if n else nan,
                    'pitch_rate_peak_degps': math.degrees(pk[2])}
-        static = np.asarray(vehicle.static_tyre_load, dtype=float)
+        static = np.asarray(self.static, dtype=float)
         limit = float(vehicle.deflection_limit)
         for i, c in enumerate(_CORNERS):
             d = float(st[5 + i]) if n else nan
@@ -122,7 +123,7 @@ class _Window:
             f, a = self.spectra.peak(i)
             m[f'{name}_fft_peak_hz'] = f
             m[f'{name}_fft_peak_{unit}'] = a
-        m.update(dose_keys(self.dose.st, self.dt, vehicle.static_tyre_load, speed,
+        m.update(dose_keys(self.dose.st, self.dt, self.static, speed,
                            self.wk_sumsq))
         return m
 
@@ -169,7 +170,8 @@ class MetricsAccumulator:
         self.bump = bool(bump)
         self.fft_band = fft_band
         self.samples = None if samples is None else int(samples)
-        self._all = _Window(vehicle, self.dt, fft_band, self.samples)
+        self._static = vehicle.static_tyre_load   # computed once (a property of the vehicle)
+        self._all = _Window(vehicle, self.dt, fft_band, self.samples, self._static)
         self.speed = None if speed is None else float(speed)
         self._wk = WkFilter(self.dt, WK_PARAMS)
         self._we = WkFilter(self.dt, WE_PARAMS)
@@ -197,7 +199,8 @@ class MetricsAccumulator:
                 self._before_ss += len(block) - len(ss)
                 if len(ss):
                     left = None if self.samples is None else self.samples - self._before_ss
-                    self._ss = _Window(self.vehicle, self.dt, self.fft_band, left)
+                    self._ss = _Window(self.vehicle, self.dt, self.fft_band, left,
+                                       self._static)
             if self._ss is not None:
                 self._ss.add(ss, wk[keep], we[keep])
         if self.bump:
@@ -234,7 +237,8 @@ class MetricsAccumulator:
             m['settling_time_s'] = (math.nan if math.isnan(ts_h) or math.isnan(ts_p)
                                     else max(ts_h, ts_p))
         if self.steady_state_from is not None:
-            ss = (self._ss or _Window(self.vehicle, self.dt, self.fft_band, None))
+            ss = (self._ss or _Window(self.vehicle, self.dt, self.fft_band, None,
+                                      self._static))
             m['steady_state_from_s'] = float(self.steady_state_from)
             m.update({f'ss_{k}': v for k, v in ss.metrics(self.vehicle, self.speed).items()})
         return m

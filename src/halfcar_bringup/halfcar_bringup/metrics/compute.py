@@ -156,13 +156,23 @@ def fft_peak(signal, dt: float, f_lo: float, f_hi: float) -> tuple[float, float]
     if n < 2:
         return math.nan, math.nan
     win, total = _hann(n)
-    amp = 2 * np.abs(np.fft.rfft((x - x.mean()) * win)) / total
-    f = np.fft.rfftfreq(n, dt)
-    band = np.flatnonzero((f >= f_lo) & (f <= f_hi))
+    f, band = _band(n, dt, f_lo, f_hi)
     if band.size == 0:
         return math.nan, math.nan
-    k = band[np.argmax(amp[band])]
-    return float(f[k]), float(amp[k])
+    amp = 2 * np.abs(np.fft.rfft((x - x.mean()) * win)[band]) / total   # the band's bins only
+    q = int(np.argmax(amp))
+    return float(f[band[q]]), float(amp[q])
+
+
+@functools.lru_cache(maxsize=8)
+def _band(n: int, dt: float, f_lo: float, f_hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """``rfftfreq(n, dt)`` and the indices of its bins in ``[f_lo, f_hi]`` (read-only): the
+    same for every record of n samples, as `_hann`."""
+    f = np.fft.rfftfreq(n, dt)
+    band = np.flatnonzero((f >= f_lo) & (f <= f_hi))
+    for a in (f, band):
+        a.setflags(write=False)
+    return f, band
 
 
 def settling_time(t, x, band: float = SETTLING_BAND, t0: float | None = None) -> float:

@@ -134,7 +134,7 @@ class WkFilter:
     signal (zero initial state)."""
 
     def __init__(self, dt: float, params: dict):
-        self.sos = wk_sos(dt, params)
+        self.sos = _cached_sos(float(dt), tuple(params.items())).copy()
         self.zi = np.zeros((len(self.sos), 2))
 
     def filter(self, x) -> np.ndarray:
@@ -143,6 +143,12 @@ class WkFilter:
         y = np.empty_like(x)
         sos_filter_into(self.sos, self.zi, x, y)
         return y
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_sos(dt: float, params: tuple) -> np.ndarray:
+    """`wk_sos` by value (a sweep builds two filters per run, all alike)."""
+    return wk_sos(dt, dict(params))
 
 
 def wk_filtered(x, dt: float, params: dict) -> np.ndarray:

@@ -12,6 +12,7 @@ nothing below looks a parameter up again.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, replace
@@ -43,6 +44,20 @@ Sources = Sequence[Mapping[str, Mapping[str, Any]]]
 def _plain(values: Mapping[str, Any]) -> dict[str, Any]:
     """Pairs as lists, as a YAML parameter file holds them."""
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in values.items()}
+
+
+@functools.lru_cache(maxsize=64)
+def _vehicle_of(values: tuple) -> VehicleParams:
+    return VehicleParams.from_values(dict(values))
+
+
+def _vehicle(values: Mapping[str, Any]) -> VehicleParams:
+    """`VehicleParams` of plant `values`, one object for equal values (frozen, and its
+    coefficient vector cached inside: the runs of a sweep point share it)."""
+    try:
+        return _vehicle_of(tuple(values.items()))
+    except TypeError:   # a value that does not hash
+        return VehicleParams.from_values(values)
 
 
 def _duration(value, default: float) -> float:
@@ -247,7 +262,7 @@ class RunSpec:
 
     def build(self):
         """Fresh ``(road, plant, controller)`` cores of the run."""
-        plant = Plant(VehicleParams.from_values(self.plant), dt=self.dt)
+        plant = Plant(_vehicle(self.plant), dt=self.dt)
         road = (self.recorded.road if self.recorded is not None
                 else road_from_values(self.road_values, dt=self.dt))
         return road, plant, self.entry.factory(self.controller_values)

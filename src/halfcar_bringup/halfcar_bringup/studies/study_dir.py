@@ -203,10 +203,10 @@ class ResultsFile:
             self.header += new
             self.rewrite_in_order(list(self.done))
         with self.path.open('a', newline='') as f:
-            w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
+            w = csv.writer(f)
             for row in rows:
                 text = {k: _cell(v) for k, v in row.items()}
-                w.writerow(text)
+                w.writerow(_line(text, self.header))
                 self.done[tuple(text[c] for c in self.key_columns)] = text
             f.flush()
             os.fsync(f.fileno())
@@ -216,17 +216,25 @@ class ResultsFile:
         tmp = self.path.with_suffix('.csv.tmp')
         try:
             with tmp.open('w', newline='') as f:
-                w = csv.DictWriter(f, self.header, restval='', extrasaction='ignore')
-                w.writeheader()
-                for k in keys:
-                    w.writerow(self.done[k])
+                w = csv.writer(f)
+                w.writerow(self.header)
+                w.writerows(_line(self.done[k], self.header) for k in keys)
             os.replace(tmp, self.path)
         except BaseException:  # a full disk: the old file stands, no half copy beside it
             tmp.unlink(missing_ok=True)
             raise
 
 
+def _line(text: Mapping[str, str], header: Sequence[str]) -> list[str]:
+    """A row's cells in `header` order, '' where it has none (`csv.DictWriter`'s line with
+    ``restval=''`` and ``extrasaction='ignore'``, without its per-row checks)."""
+    get = text.get
+    return [get(k, '') for k in header]
+
+
 def _cell(v: Any) -> str:
+    if type(v) is float:   # the common case: repr is 'nan', 'inf', '-inf' for those too
+        return repr(v)
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ('nan' if math.isnan(v) else repr(v))
     return str(v)
