@@ -22,6 +22,8 @@ estimator), one sample less delay in the loop.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from halfcar_plant.jit import kernel
@@ -41,6 +43,26 @@ def expm_small(a: np.ndarray) -> np.ndarray:
     for _ in range(k):
         out = out @ out
     return out
+
+
+@functools.lru_cache(maxsize=32)
+def _transition(alpha: float, bandwidth: float, dt: float) -> np.ndarray:
+    """exp(aug dt) of the observer's augmented system (read-only; `LinearESO` copies it).
+
+    z' = A z + Bu u + By y, z = [y_hat, F_hat]; u held (ZOH), y linear between
+    samples (first-order hold): augmented state [z, u, y, y'] with u' = 0, (y)' = y',
+    (y')' = 0, one matrix exponential, computed once per (alpha, w0, dt): a study
+    builds many observers alike.
+    """
+    b1, b2 = 2.0 * bandwidth, bandwidth ** 2
+    aug = np.zeros((5, 5))
+    aug[:2, :2] = [[-b1, 1.0], [-b2, 0.0]]
+    aug[:2, 2] = [alpha, 0.0]
+    aug[:2, 3] = [b1, b2]
+    aug[3, 4] = 1.0
+    e = expm_small(aug * dt)
+    e.setflags(write=False)
+    return e
 
 
 class LinearESO:
@@ -65,16 +87,7 @@ class LinearESO:
         self.alpha = float(alpha)
         self.bandwidth = float(bandwidth)
         self.dt = float(dt)
-        b1, b2 = 2.0 * self.bandwidth, self.bandwidth ** 2
-        # z' = A z + Bu u + By y, z = [y_hat, F_hat]; u held (ZOH), y linear between
-        # samples (first-order hold): augmented state [z, u, y, y'] with u' = 0,
-        # (y)' = y', (y')' = 0, one matrix exponential, computed once.
-        aug = np.zeros((5, 5))
-        aug[:2, :2] = [[-b1, 1.0], [-b2, 0.0]]
-        aug[:2, 2] = [self.alpha, 0.0]
-        aug[:2, 3] = [b1, b2]
-        aug[3, 4] = 1.0
-        e = expm_small(aug * self.dt)
+        e = _transition(self.alpha, self.bandwidth, self.dt).copy()
         self.ad = e[:2, :2]
         eu, ey, es = e[:2, 2], e[:2, 3], e[:2, 4] / self.dt
         # z_k = ad z_{k-1} + eu u_{k-1} + (ey - es) y_{k-1} + es y_k
