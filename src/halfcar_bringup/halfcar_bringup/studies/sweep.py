@@ -188,6 +188,18 @@ class Study:
         return RunSpec.from_sources(point.controller, point.road, self.duration,
                                     [*self.base, *point.sources()])
 
+    def group_spec(self, point: Point) -> RunSpec:
+        """`spec` of `point`'s controller and grid values, built once per study object (on
+        the seed of the first such point asked for): the runs take their seed with
+        ``with_seed`` (the seeds only change the road), so a task does not build again
+        what `validate` or an earlier task built."""
+        cache = self.__dict__.setdefault('_group_specs', {})   # not a field: frozen, no eq
+        key = (point.controller, point.key()[3:])   # the values as text: a pair (a list) too
+        spec = cache.get(key)
+        if spec is None:
+            spec = cache[key] = self.spec(point)
+        return spec
+
     def validate(self) -> None:
         """Refuse a bad study before anything runs: names, ranges, combinations.
 
@@ -214,7 +226,7 @@ class Study:
             raise SweepError('the study has no runs')
         for p in self.points(sorted({self.seeds[0], self.seeds[-1]})):
             try:
-                self.spec(p)
+                self.group_spec(p) if p.seed == self.seeds[0] else self.spec(p)
             except ParameterError as err:
                 raise SweepError(f'{p.controller}, {_describe(p.values)}: {err}') from None
 
@@ -237,18 +249,13 @@ def run_points(study: Study, points: Sequence[Point], bags: str | None = None,
     task at the next compiled call: the runs it cut short have no row.
     """
     rows: list[dict | None] = []
-    specs: dict[tuple, RunSpec] = {}
     todo: list[tuple[int, RunSpec, Sinks]] = []
     for p in points:
-        key = p.key()
-        row: dict[str, Any] = dict(zip(study.columns, key))
+        row: dict[str, Any] = dict(zip(study.columns, p.key()))
         rows.append(row)
         try:
-            group = (p.controller, key[3:])   # the values as text: a pair (a list) too
-            if group not in specs:
-                specs[group] = study.spec(p)
             bag = None if bags is None else Path(bags) / _bag_name(p)
-            todo.append((len(rows) - 1, specs[group].with_seed(p.seed), Sinks(bag=bag)))
+            todo.append((len(rows) - 1, study.group_spec(p).with_seed(p.seed), Sinks(bag=bag)))
         except Exception as err:   # noqa: BLE001 - the row carries the reason
             row['status'] = failed(err)
     results = batch_results([t[1] for t in todo], [t[2] for t in todo], should_stop)
