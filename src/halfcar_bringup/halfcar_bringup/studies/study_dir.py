@@ -198,14 +198,16 @@ class ResultsFile:
             self.header = [*self.key_columns, 'status', *metric_names]
             with self.path.open('w', newline='') as f:
                 csv.writer(f).writerow(self.header)
-        new = [k for k in dict.fromkeys(k for r in rows for k in r) if k not in self.header]
+        known = set(self.header)
+        new = ([] if all(known.issuperset(r) for r in rows) else   # the common case, at C speed
+               [k for k in dict.fromkeys(k for r in rows for k in r) if k not in known])
         if new:
             self.header += new
             self.rewrite_in_order(list(self.done))
         with self.path.open('a', newline='') as f:
             w = csv.writer(f)
             for row in rows:
-                text = {k: _cell(v) for k, v in row.items()}
+                text = {k: repr(v) if type(v) is float else _cell(v) for k, v in row.items()}
                 w.writerow(_line(text, self.header))
                 self.done[tuple(text[c] for c in self.key_columns)] = text
             f.flush()
