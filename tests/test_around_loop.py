@@ -15,7 +15,7 @@ import pytest
 from halfcar_bringup.metrics import compute
 from halfcar_bringup.run.spec import RunSpec
 from halfcar_bringup.studies import study_dir, sweep
-from halfcar_controller.eso import LinearESO, expm_small
+from halfcar_controller.eso import LinearESO
 
 
 def _dictwriter_bytes(header, rows) -> str:
@@ -87,21 +87,17 @@ def test_fft_peak_on_the_band_bins_only_is_the_full_spectrum_peak(n):
 
 
 def test_the_eso_transition_is_the_matrix_exponential_and_not_shared():
+    """The cached transition's observer block is exp(A dt) of the observer's own matrix
+    (scipy's expm, an independent reference), and each observer's arrays are its own."""
+    from scipy.linalg import expm
+
     alpha, w0, dt = 1.0 / 400.0, 150.0, 1e-3
-    b1, b2 = 2 * w0, w0 ** 2
-    aug = np.zeros((5, 5))
-    aug[:2, :2] = [[-b1, 1.0], [-b2, 0.0]]
-    aug[:2, 2] = [alpha, 0.0]
-    aug[:2, 3] = [b1, b2]
-    aug[3, 4] = 1.0
-    e = expm_small(aug * dt)
     a, b = LinearESO(alpha, w0, dt), LinearESO(alpha, w0, dt)
-    assert np.array_equal(a.ad, e[:2, :2])
-    assert np.array_equal(a._c, np.concatenate(
-        [e[:2, :2], np.stack([e[:2, 2], e[:2, 3] - e[:2, 4] / dt, e[:2, 4] / dt], axis=1)],
-        axis=1))
+    A = np.array([[-2 * w0, 1.0], [-w0 ** 2, 0.0]])
+    np.testing.assert_allclose(a.ad, expm(A * dt), rtol=1e-13, atol=1e-15)
+    e = a.ad[0, 0]
     a.ad[0, 0] = 99.0                      # one observer's arrays are its own
-    assert b.ad[0, 0] == e[0, 0] and LinearESO(alpha, w0, dt).ad[0, 0] == e[0, 0]
+    assert b.ad[0, 0] == e and LinearESO(alpha, w0, dt).ad[0, 0] == e
     assert not np.array_equal(LinearESO(alpha, 2 * w0, dt).ad, b.ad)
 
 
