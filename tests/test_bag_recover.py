@@ -91,7 +91,10 @@ def test_sigkill_then_recover_reads_everywhere(killed, tmp_path):
     shutil.copytree(killed, out)
     assert not (out / 'pid_sine').exists()  # never renamed into place
     (partial,) = out.glob('.pid_sine.partial-*')
-    with pytest.warns(BagWarning, match='incomplete'):
+    # the kill lands between two records (no summary: "incomplete bag") or inside one or its
+    # header (the scan's damage line: "... cut short ..."); both read up to the last complete
+    # chunk
+    with pytest.warns(BagWarning, match='incomplete bag|cut short'):
         direct = read_bag(partial)
     assert len(direct) > 500
     proc = halfcar('recover', out / 'pid_sine')
