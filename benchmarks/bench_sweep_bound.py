@@ -16,10 +16,13 @@ A lower bound of the whole command's wall time, from floors measured in the same
   about as long as the import itself).
 
 Nothing else is counted: no PID law, no road, no metrics, no per-run set-up, no results, no
-figures, no executor. The bound is wall >= start-up + (N * plant + N_mfaflc * mfaflc) /
-cores, the best rate N / wall. With ``--sweep`` the real command (`bench_sweep`) runs too,
-and the speed-up each bound allows over it is printed beside the one 5e6 needs: same-run
-ratios, which hold while this VM's speed moves (its absolute figures moved 1.6x in a day).
+figures, no executor.  A third bound puts the plant at what the plant across vehicles runs at
+(`bench_simd_plant.simd_ns`: the split order, 64 vehicles; a benchmark kernel, not yet the
+loop): what the floors would allow once it is.  The bound is wall >= start-up + (N * plant
++ N_mfaflc * mfaflc) / cores, the best rate N / wall.  With ``--sweep`` the real command
+(`bench_sweep`) runs too, and the speed-up each bound allows over it is printed beside the one
+5e6 needs: same-run ratios, which hold while this VM's speed moves (its absolute figures moved
+1.6x in a day).
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ import numpy as np
 
 from bench_batch import _best, batched_loop_ns, limit_ns
 from bench_runpath import steal_s
+from bench_simd_plant import simd_ns
+from simd_plant import ORDERS
 from bench_sweep import CONTROLLERS, GRID, timed_sweep_cpu
 from halfcar_controller.fractional import gl_push
 from halfcar_controller.gl_partitioned import pgl_push, plan, state_size
@@ -58,6 +63,9 @@ GRADE_EXPS = 20
 SLIDING_POWS = 2
 """pow calls of an MFAFLC step: |e|^a of the surface, per corner (mfaflc.py)."""
 GL_WINDOW = 1000
+SIMD_SPLIT = ORDERS.index('split')
+"""The split order of `simd_plant` (outputs loop, then RK4: where a real loop's controllers
+would go)."""
 """MFAFLC's GL window L at 1 kHz (controllers.yaml)."""
 
 
@@ -159,6 +167,7 @@ def main(argv=None) -> int:
     plant = limit_ns()
     mf = mfaflc_floor_ns()
     loop = batched_loop_ns(64, 2000)
+    simd = simd_ns(64, 2048, SIMD_SPLIT, 5)
     start = startup_s()
 
     def bound(plant_ns):
@@ -173,8 +182,11 @@ def main(argv=None) -> int:
           f'{mf["gl_direct"]:.0f} ns')
     print(f'start-up floor (import numba, one cached call): {start:.2f} s')
     walls = {}
+    print(f'the plant across vehicles (split order, 64 vehicles): {simd:.0f} ns '
+          f'({simd / loop:.2f} of the loop; a benchmark kernel, not yet the loop)')
     for what, plant_ns in (('the plant at its limit', plant['limit']),
-                           ('the plant as the batched loop runs it', loop)):
+                           ('the plant as the batched loop runs it', loop),
+                           ('the plant across vehicles', simd)):
         cpu, wall = bound(plant_ns)
         walls[what] = wall
         print(f'issue 9 sweep ({STEPS:.2g} vehicle-steps, half MFAFLC), {what}: CPU >= '
