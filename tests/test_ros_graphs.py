@@ -269,24 +269,41 @@ def stepped_with_its_answer(got, spec, k: int) -> bool:
     return plant.x.tolist() == list(ros_wire.layout('state').decode(got['state'][nxt])[1])
 
 
-def test_realtime_swap_leaves_no_gap_for_the_watchdog(graph_env, tmp_path):  # noqa: F811
-    """mfaflc -> pid -> mfaflc in a realtime graph (run_graph.sh, mode: realtime): each
-    activation answers the sample after the last one the old controller answered, every
-    stamp is answered once, and every tick around each swap stepped with its own answer
-    (the plant held for it: no stale command, so no watchdog)."""
-    params = tmp_path / 'realtime.yaml'
+RT_ATTEMPTS = 3
+"""Realtime swap runs at most: a run whose plant was already in its watchdog state when a swap
+began (the host starved the 2 cores: seen once in CI, 946 late ticks in the first 982, the
+watchdog tripping every few tens of ms with no swap near; a tripped plant does not hold its
+ticks) cannot show what the test claims, and is run again."""
+
+
+def _tripped_at(text: str, t: float) -> bool:
+    """True when the plant's watchdog was tripped at sim time `t` (its last WATCHDOG line
+    before `t` not yet followed by "actuator/force is back")."""
+    events = sorted([(float(w), True) for w in re.findall(r'WATCHDOG at t = ([0-9.]+) s', text)]
+                    + [(float(w), False) for w in
+                       re.findall(r'actuator/force is back at t = ([0-9.]+) s', text)])
+    before = [tripped for when, tripped in events if when <= t]
+    return bool(before) and before[-1]
+
+
+def _realtime_swap_run(env: dict, where: Path):
+    """One mfaflc -> pid -> mfaflc realtime run (`test_realtime_swap_...`): its log text,
+    exit status, bag directory and the swap times (old controller's last answer, new one's
+    first)."""
+    where.mkdir()
+    params = where / 'realtime.yaml'
     params.write_text('/**:\n  ros__parameters:\n    mode: realtime\n')
-    out = tmp_path / 'out'
-    log = tmp_path / 'log.txt'
+    out = where / 'out'
+    log = where / 'log.txt'
     with open(log, 'w') as fh:
         proc = subprocess.Popen(
             ['ros2', 'run', 'halfcar_bringup', 'run_graph.sh', '--controller', 'mfaflc',
              '--standby', 'pid', '--road', 'sine', '--duration', str(RT_DURATION),
              '--params', str(params), '--diagnostics', '--out', str(out)],
-            env=graph_env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+            env=env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         wait_for_text(proc, log, 'connected: stepping', timeout=180)
-        rclpy.init(domain_id=int(graph_env['ROS_DOMAIN_ID']))
+        rclpy.init(domain_id=int(env['ROS_DOMAIN_ID']))
         node = rclpy.create_node('test_rt_swap')
         try:
             swapper = Swapper(node, '/halfcar', 10.0)
@@ -301,10 +318,26 @@ def test_realtime_swap_leaves_no_gap_for_the_watchdog(graph_env, tmp_path):  # n
     finally:
         stop(proc)
     text = log.read_text()
-    assert proc.returncode == 0, text[-3000:]
     last = [float(t) for t in re.findall(r'_node\]: inactive after t = ([0-9.]+) s', text)]
     first = [float(t) for t in re.findall(r'_node\]: active at t = ([0-9.]+) s', text)]
-    assert len(last) == len(first) == 2, text[-3000:]
+    return text, proc.returncode, out, last, first
+
+
+def test_realtime_swap_leaves_no_gap_for_the_watchdog(graph_env, tmp_path):  # noqa: F811
+    """mfaflc -> pid -> mfaflc in a realtime graph (run_graph.sh, mode: realtime): each
+    activation answers the sample after the last one the old controller answered, every
+    stamp is answered once, and every tick around each swap stepped with its own answer
+    (the plant held for it: no stale command, so no watchdog).  Only a run that kept real
+    time before its first swap is judged (`RT_ATTEMPTS`)."""
+    for attempt in range(RT_ATTEMPTS):
+        text, status, out, last, first = _realtime_swap_run(graph_env, tmp_path / str(attempt))
+        assert status == 0, text[-3000:]
+        assert len(last) == len(first) == 2, text[-3000:]
+        if not any(_tripped_at(text, a) for a in last):
+            break
+    else:
+        pytest.fail(f'in {RT_ATTEMPTS} runs the plant was in its watchdog state when a swap '
+                    f'began (the host did not keep real time): nothing to judge\n{text[-3000:]}')
     for a, b in zip(last, first):
         assert round((b - a) * 1000) == 1, (a, b)   # the next sample, none left unanswered
     n = RT_DURATION * 1000
