@@ -48,18 +48,34 @@ def partitions(window: int, block: int | None = None) -> int:
     return max(0, -(-(window - B) // B))
 
 
+@kernel
+def _layout(B, P, m):
+    """Where the arrays start, the one copy of both layouts: in the plan, H (re (m, P, 2B),
+    then im) at `h` and the twiddles (re (B), then im) at `t`, after [B, P] and the direct
+    taps (m, B); in the state, the older partitions' sums (m, 2, B) at `tl`, the delay line
+    (re (P, 2B), then im) at `z` and the spectra summed (re, im: 2B each) at `acc`, after the
+    two indices and the last two blocks (2, 2B).  Also each vector's length."""
+    N = 2 * B
+    h = _P_HEAD + m * B
+    t = h + 2 * m * P * N
+    tl = _S_HEAD + 2 * N
+    z = tl + 2 * m * B
+    acc = z + 2 * P * N
+    return h, t, t + N, tl, z, acc, acc + 2 * N
+
+
 def param_size(orders: int, window: int, block: int | None = None) -> int:
     """Length of `plan`'s vector: [B, P], direct taps (m, B), partition spectra (2, m, P,
     2B), twiddles (2, B)."""
     B = block or block_size(window)
-    return _P_HEAD + orders * B + 4 * orders * partitions(window, B) * B + 2 * B
+    return _layout(B, partitions(window, B), orders)[2]
 
 
 def state_size(orders: int, window: int, block: int | None = None) -> int:
     """Length of the state: the two indices, the last two blocks (2, 2B), the current block's
     older-partition sums (m, 2, B), the delay line (2, P, 2B), the spectra summed (2, 2B)."""
     B = block or block_size(window)
-    return _S_HEAD + 4 * B + 2 * orders * B + 4 * partitions(window, B) * B + 4 * B
+    return _layout(B, partitions(window, B), orders)[6]
 
 
 def bit_reversed(n: int) -> np.ndarray:
@@ -180,6 +196,7 @@ def _direct(p, s, r, out):
     B = int(p[0])
     N = 2 * B
     m = out.shape[0] // 2
+    tl = _layout(B, int(p[1]), m)[3]
     for o in range(m):
         w = p[_P_HEAD + o * B:_P_HEAD + (o + 1) * B]
         for c in range(2):
@@ -187,7 +204,7 @@ def _direct(p, s, r, out):
             acc = 0.0
             for i in range(B):
                 acc += w[i] * x[i]
-            out[2 * o + c] = acc + s[_S_HEAD + 2 * N + (2 * o + c) * B + r]
+            out[2 * o + c] = acc + s[tl + (2 * o + c) * B + r]
 
 
 @kernel
@@ -197,14 +214,11 @@ def _tails(p, s, m):
     (spectra in bit-reversed order)."""
     B, P = int(p[0]), int(p[1])
     N = 2 * B
-    h = _P_HEAD + m * B                     # H: re (m, P, N), then im
-    t = h + 2 * m * P * N                   # twiddles: re (B), im (B)
+    h, t, _, tl, z, acc, _ = _layout(B, P, m)
     twr = p[t:t + B]
     twi = p[t + B:t + N]
-    tl = _S_HEAD + 2 * N                    # tails (m, 2, B)
-    z = tl + 2 * m * B                      # delay line: re (P, N), then im
-    ar = s[z + 2 * P * N:z + 2 * P * N + N]
-    ai = s[z + 2 * P * N + N:z + 2 * P * N + 2 * N]
+    ar = s[acc:acc + N]
+    ai = s[acc + N:acc + 2 * N]
     head = int(s[1])
     for d in range(m):
         for k in range(N):
@@ -230,8 +244,7 @@ def _window_spectrum(p, s, m, slot):
     """Delay-line entry `slot` = FFT of the last two blocks, front + i rear."""
     B, P = int(p[0]), int(p[1])
     N = 2 * B
-    t = _P_HEAD + m * B + 2 * m * P * N
-    z = _S_HEAD + 2 * N + 2 * m * B
+    _, t, _, _, z, _, _ = _layout(B, P, m)
     zr = s[z + slot * N:z + (slot + 1) * N]
     zi = s[z + (P + slot) * N:z + (P + slot + 1) * N]
     for k in range(N):
@@ -252,7 +265,7 @@ def pgl_prefill(p, s, f, m):
     s[1] = 0.0
     if P > 0:
         _window_spectrum(p, s, m, 0)
-        z = _S_HEAD + 2 * N + 2 * m * B
+        z = _layout(B, P, m)[4]
         for q in range(1, P):
             for k in range(N):
                 s[z + q * N + k] = s[z + k]
