@@ -47,7 +47,7 @@ def normalized_grades(x, g, cg, lo, hi, out):
         m = math.exp(-(d * d))
         out[q] = m
         total += m
-    inv = 1.0 / total   # one division, five products: ~1 ulp from five divisions, 2x faster
+    inv = 1.0 / total   # one division and five products (within an ulp of five divisions)
     for q in range(5):
         out[q] *= inv
 
