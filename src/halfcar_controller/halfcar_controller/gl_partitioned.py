@@ -48,13 +48,14 @@ def partitions(window: int, block: int | None = None) -> int:
     return max(0, -(-(window - B) // B))
 
 
-@kernel
-def _layout(B, P, m):
+def _offsets(B, P, m):
     """Where the arrays start, the one copy of both layouts: in the plan, H (re (m, P, 2B),
     then im) at `h` and the twiddles (re (B), then im) at `t`, after [B, P] and the direct
     taps (m, B); in the state, the older partitions' sums (m, 2, B) at `tl`, the delay line
     (re (P, 2B), then im) at `z` and the spectra summed (re, im: 2B each) at `acc`, after the
-    two indices and the last two blocks (2, 2B).  Also each vector's length."""
+    two indices and the last two blocks (2, 2B).  Also each vector's length.  Plain Python
+    for the sizes (no numba call at a controller's set-up); `_layout` is its compiled copy
+    for the kernels."""
     N = 2 * B
     h = _P_HEAD + m * B
     t = h + 2 * m * P * N
@@ -64,18 +65,21 @@ def _layout(B, P, m):
     return h, t, t + N, tl, z, acc, acc + 2 * N
 
 
+_layout = kernel(_offsets)
+
+
 def param_size(orders: int, window: int, block: int | None = None) -> int:
     """Length of `plan`'s vector: [B, P], direct taps (m, B), partition spectra (2, m, P,
     2B), twiddles (2, B)."""
     B = block or block_size(window)
-    return _layout(B, partitions(window, B), orders)[2]
+    return _offsets(B, partitions(window, B), orders)[2]
 
 
 def state_size(orders: int, window: int, block: int | None = None) -> int:
     """Length of the state: the two indices, the last two blocks (2, 2B), the current block's
     older-partition sums (m, 2, B), the delay line (2, P, 2B), the spectra summed (2, 2B)."""
     B = block or block_size(window)
-    return _layout(B, partitions(window, B), orders)[6]
+    return _offsets(B, partitions(window, B), orders)[6]
 
 
 def bit_reversed(n: int) -> np.ndarray:
