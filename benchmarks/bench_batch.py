@@ -1,7 +1,7 @@
 """The batched core (issue 20): the passive car's batched step against its derived limit, the
 step of each controller batched and alone, and peak memory against the batch size.
 
-    python benchmarks/bench_batch.py [--vehicles 64] [--steps 2000] [--memory 100,1000]
+    python benchmarks/bench_batch.py [--vehicles 8] [--steps 10000] [--memory 100,1000]
         [--memory-duration 5] [--skip-memory]
 
 * Limit (docs/kernels.md, "The batched loop"): a passive vehicle-step of the loop is 10 libm
@@ -11,12 +11,15 @@ step of each controller batched and alone, and peak memory against the batch siz
   pairs, of independent divisions, of the other scalar flops (independent multiply-add
   chains), and numpy's copy bandwidth beyond the caches; the limit is the sum of the shares
   (no overlap assumed between them: an upper bound of the limit, so a lower bound of how far
-  the loop is from it).
+  the loop is from it).  The loop runs the plant across vehicles, with a polynomial sin and
+  cos, so its own limit is measured too: the flops (the polynomial's and the flags' added)
+  and divisions at the throughput of loops LLVM vectorises (`packed_ns`), the same bytes.
 * Batched step: `graph.run_block` on `--vehicles` passive vehicles (no sinks, the road's rows
-  given), ns per vehicle-step; then `runner.run_batch` of the same with the metrics (the
-  whole per-vehicle cost) and, for each controller, a batch of `--vehicles` against the same
-  runs one `run` each.  Times are this thread's CPU time (best of several); ratios are
-  same-run figures; absolute ones still follow the load (shared caches and cores).
+  given; the default is a study's call: 8 vehicles x 10,000 steps), ns per vehicle-step;
+  then, for each controller, `runner.run_batch` of `RUNS` runs with their metrics (the whole
+  per-vehicle cost) against the same runs one `run` each.  Times are this thread's CPU time
+  (best of several); ratios are same-run figures; absolute ones still follow the load (shared
+  caches and cores).
 * Memory: in one child process per size, the peak RSS a batch of N passive runs of
   `--memory-duration` s adds to the process (after a warm-up run), per vehicle: issue 20's
   target is 1,000 vehicles <= 2x the per-vehicle figure of 100.
@@ -45,6 +48,16 @@ PASSIVE_BYTES = 280
 """Bytes of memory traffic of a passive vehicle-step of the loop: the record row written
 (31 x 8) and the road row read (4 x 8); the state and work arrays stay in L1."""
 PASSIVE_TRIG_PAIRS = 5
+POLY_FLOPS = 27
+"""Flops of `model.poly_sincos` (z 1, sin's Horner 10 and its leading terms 3, cos's 8 and 5):
+the loop across vehicles has these five times a step instead of libm's calls."""
+FLAG_FLOPS = 28
+"""Flops of the loop's flags a step: the sum of 17 values times zero and its test (19), the
+pitch's |theta| and maxima over the five evaluations (9)."""
+
+
+RUNS = 16
+"""Runs of each controller's batch against the same runs one by one (2 s each)."""
 
 
 def _best(fn, repeat: int = 5) -> float:
@@ -103,7 +116,42 @@ def limit_ns() -> dict:
              'flops': PASSIVE_FLOPS * flop, 'memory': PASSIVE_BYTES / bw * 1e9}
     parts['limit'] = sum(parts.values())
     parts.update(pair_ns=pair, div_ns=div, flop_ns=flop, bandwidth_gbs=bw / 1e9)
+    vflop, vdiv = packed_ns()
+    parts['vector'] = {'flops': (PASSIVE_FLOPS + 5 * POLY_FLOPS + FLAG_FLOPS) * vflop,
+                       'divisions': PASSIVE_DIVS * vdiv, 'memory': parts['memory'],
+                       'flop_ns': vflop, 'div_ns': vdiv}
+    parts['vector']['limit'] = sum(parts['vector'][k] for k in ('flops', 'divisions', 'memory'))
     return parts
+
+
+def packed_ns() -> tuple[float, float]:
+    """(ns a flop, ns a division) of loops LLVM vectorises (independent elements, L1-resident
+    arrays, no FMA: as the loop across vehicles runs them)."""
+    import numba
+
+    @numba.njit(error_model='numpy')
+    def madd(a, b, out, reps):
+        for _ in range(reps):
+            for i in range(a.size):
+                out[i] = a[i] * b[i] + out[i] * 0.5
+        return out[0]
+
+    @numba.njit(error_model='numpy')
+    def quot(a, b, out, reps):
+        for _ in range(reps):
+            for i in range(a.size):
+                out[i] = a[i] / (b[i] + out[i])
+        return out[0]
+
+    rng = np.random.default_rng(1)
+    a, b = rng.random(1024), rng.random(1024) + 0.5
+    out = np.zeros(1024)
+    reps = 256
+    madd(a, b, out, 1)
+    quot(a, b, out, 1)
+    flop = _best(lambda: madd(a, b, out, reps)) / (3 * a.size * reps) * 1e9
+    div = _best(lambda: quot(a, b, out, reps)) / (a.size * reps) * 1e9
+    return flop, div
 
 
 def batched_loop_ns(vehicles: int, steps: int) -> float:
@@ -180,8 +228,8 @@ def memory(n: int, duration: float) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--vehicles', type=int, default=64)
-    ap.add_argument('--steps', type=int, default=2000)
+    ap.add_argument('--vehicles', type=int, default=8)
+    ap.add_argument('--steps', type=int, default=10_000)
     ap.add_argument('--memory', default='100,1000')
     ap.add_argument('--memory-duration', type=float, default=5.0)
     ap.add_argument('--skip-memory', action='store_true')
@@ -195,11 +243,18 @@ def main(argv=None) -> int:
           f'{lim["divisions"]:.0f} ({lim["div_ns"]:.2f} ns each) + {PASSIVE_FLOPS} flops '
           f'{lim["flops"]:.0f} ({lim["flop_ns"]:.2f} ns a flop) + {PASSIVE_BYTES} B '
           f'{lim["memory"]:.0f} ({lim["bandwidth_gbs"]:.1f} GB/s)')
-    print(f'batched passive loop ({args.vehicles} vehicles x {args.steps} steps, no sinks): '
-          f'{loop:.0f} ns per vehicle-step = {loop / lim["limit"]:.2f}x the limit (target <= 3)')
+    vec = lim['vector']
+    print(f'passive limit across vehicles (packed, no libm): {vec["limit"]:.0f} ns per '
+          f'vehicle-step = {PASSIVE_FLOPS + 5 * POLY_FLOPS + FLAG_FLOPS} flops '
+          f'{vec["flops"]:.0f} ({vec["flop_ns"]:.3f} ns a flop) + {PASSIVE_DIVS} divisions '
+          f'{vec["divisions"]:.0f} ({vec["div_ns"]:.2f} ns each) + {PASSIVE_BYTES} B '
+          f'{vec["memory"]:.0f}')
+    print(f'batched passive loop ({args.vehicles} vehicles x {args.steps} steps a call, no '
+          f'sinks): {loop:.0f} ns per vehicle-step = {loop / lim["limit"]:.2f}x the scalar '
+          f'limit, {loop / vec["limit"]:.2f}x the limit across vehicles (target <= 3)')
     for c in ('passive', 'pid', 'ipid', 'mfaflc'):
-        b, a = run_ns(c, args.vehicles // 4, 2.0)
-        print(f'{c}: run_batch of {args.vehicles // 4} x 2 s with metrics {b:.0f} ns per '
+        b, a = run_ns(c, RUNS, 2.0)
+        print(f'{c}: run_batch of {RUNS} x 2 s with metrics {b:.0f} ns per '
               f'vehicle-step, one run each {a:.0f} ns: ratio {b / a:.3f}')
     print(f'CPU stolen by the hypervisor meanwhile: {steal_s() - steal:.2f} s (both cores)')
     if not args.skip_memory:

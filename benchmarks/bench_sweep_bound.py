@@ -16,9 +16,9 @@ A lower bound of the whole command's wall time, from floors measured in the same
   about as long as the import itself).
 
 Nothing else is counted: no PID law, no road, no metrics, no per-run set-up, no results, no
-figures, no executor.  A third bound puts the plant at what the plant across vehicles runs at
-(`bench_simd_plant.simd_ns`: the split order, 64 vehicles; a benchmark kernel, not yet the
-loop): what the floors would allow once it is.  The bound is wall >= start-up + (N * plant
+figures, no executor.  A second bound puts the plant at what the batched loop runs it at
+(`bench_batch.batched_loop_ns`, passive, across vehicles: 8 of 10,000 steps a call, as a
+study's calls are).  The bound is wall >= start-up + (N * plant
 + N_mfaflc * mfaflc) / cores, the best rate N / wall.  With ``--sweep`` the real command
 (`bench_sweep`) runs too, and the speed-up each bound allows over it is printed beside the one
 5e6 needs: same-run ratios, which hold while this VM's speed moves (its absolute figures moved
@@ -41,9 +41,9 @@ import numpy as np
 
 from bench_batch import _best, batched_loop_ns, limit_ns
 from bench_runpath import steal_s
-from bench_simd_plant import simd_ns
-from simd_plant import ORDERS
 from bench_sweep import CONTROLLERS, GRID, timed_sweep_cpu
+from halfcar_bringup.run.graph import call_vehicles
+from halfcar_bringup.run.runner import STUDY_BLOCK_STEPS
 from halfcar_controller.fractional import gl_push
 from halfcar_controller.gl_partitioned import pgl_push, plan, state_size
 
@@ -63,9 +63,10 @@ GRADE_EXPS = 20
 SLIDING_POWS = 2
 """pow calls of an MFAFLC step: |e|^a of the surface, per corner (mfaflc.py)."""
 GL_WINDOW = 1000
-SIMD_SPLIT = ORDERS.index('split')
-"""The split order of `simd_plant` (outputs loop, then RK4: where a real loop's controllers
-would go)."""
+STUDY_STEPS = STUDY_BLOCK_STEPS
+"""Steps of a study's call (its 10 s runs in one block)."""
+STUDY_VEHICLES = call_vehicles(STUDY_STEPS)
+"""Vehicles of a study's call."""
 """MFAFLC's GL window L at 1 kHz (controllers.yaml)."""
 
 
@@ -166,27 +167,24 @@ def main(argv=None) -> int:
     steal = steal_s()
     plant = limit_ns()
     mf = mfaflc_floor_ns()
-    loop = batched_loop_ns(64, 2000)
-    simd = simd_ns(64, 2048, SIMD_SPLIT, 5)
+    loop = batched_loop_ns(STUDY_VEHICLES, STUDY_STEPS)
     start = startup_s()
 
     def bound(plant_ns):
         cpu = (STEPS * plant_ns + MFAFLC_STEPS * mf['floor']) * 1e-9
         return cpu, start + cpu / args.cores
     print(f'cores: {args.cores}, load average: {os.getloadavg()[0]:.2f}')
-    print(f'plant floor: {plant["limit"]:.0f} ns a vehicle-step (the passive limit); the batched '
-          f'passive loop: {loop:.0f} ns ({loop / plant["limit"]:.2f}x)')
+    print(f'plant floor: {plant["limit"]:.0f} ns a vehicle-step (the passive scalar limit); the '
+          f'batched passive loop ({STUDY_VEHICLES} vehicles x {STUDY_STEPS} steps a call, '
+          f'across vehicles): {loop:.0f} ns ({loop / plant["limit"]:.2f}x)')
     print(f'MFAFLC floor: {mf["floor"]:.0f} ns a vehicle-step = GL sum {mf["gl"]:.0f} + '
           f'{GRADE_EXPS} exp {mf["exp"]:.0f} ({mf["exp_ns"]:.1f} ns each) + {SLIDING_POWS} pow '
           f'{mf["pow"]:.0f} ({mf["pow_ns"]:.1f} ns each); the direct GL sum it replaced: '
           f'{mf["gl_direct"]:.0f} ns')
     print(f'start-up floor (import numba, one cached call): {start:.2f} s')
     walls = {}
-    print(f'the plant across vehicles (split order, 64 vehicles): {simd:.0f} ns '
-          f'({simd / loop:.2f} of the loop; a benchmark kernel, not yet the loop)')
     for what, plant_ns in (('the plant at its limit', plant['limit']),
-                           ('the plant as the batched loop runs it', loop),
-                           ('the plant across vehicles', simd)):
+                           ('the plant as the batched loop runs it', loop)):
         cpu, wall = bound(plant_ns)
         walls[what] = wall
         print(f'issue 9 sweep ({STEPS:.2g} vehicle-steps, half MFAFLC), {what}: CPU >= '

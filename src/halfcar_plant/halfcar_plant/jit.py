@@ -29,6 +29,7 @@ from pathlib import Path
 
 try:
     import numba
+    from numba.core import cpu as _numba_cpu, options as _numba_options
 except ImportError:  # pragma: no cover - exercised by a subprocess test
     numba = None
 
@@ -90,7 +91,16 @@ def _uncompiled(func):
     return first_call
 
 
-def kernel(func=None, *, nogil: bool = False, reassociate: bool = False):
+def allow_noalias() -> None:
+    """Let ``numba.njit(noalias=True)`` through: numba's own flag (its parfors' gufuncs set
+    it), which marks every array argument's data ``noalias`` for LLVM; not a public option,
+    so `tests/test_lanes.py` checks that the loop across vehicles is still vectorised."""
+    if not hasattr(_numba_cpu.CPUTargetOptions, 'noalias'):
+        _numba_cpu.CPUTargetOptions.noalias = _numba_options.TargetOptions.Mapping('noalias')
+
+
+def kernel(func=None, *, nogil: bool = False, reassociate: bool = False, inline: bool = False,
+           vector: bool = False):
     """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
 
     ``@kernel(nogil=True)`` for a kernel that runs long (the closed loop, `graph.run_block`):
@@ -104,15 +114,27 @@ def kernel(func=None, *, nogil: bool = False, reassociate: bool = False):
     become SIMD partial sums.  Only for a kernel whose result is a long sum (the GL
     derivative); it then differs from the uncompiled reference in the last bits.
 
+    ``@kernel(inline=True)``: inlined into its callers by numba (a helper of a loop that
+    must vectorise: a call in the loop, or an array passed to one, keeps LLVM from it).
+    ``@kernel(vector=True)``: a loop across vehicles (`halfcar_plant.lanes`): its array
+    arguments declared not to alias each other (`allow_noalias`) and numpy's error model
+    (no test of every division for zero, which is a branch); the same bits.
+
     No numba: `func` (pure Python) behind a wrapper that warns, once for the process, at
     the first call.  No writable cache location: compiled without the disk cache (one
     warning).
     """
     if func is None:
-        return lambda f: kernel(f, nogil=nogil, reassociate=reassociate)
+        return lambda f: kernel(f, nogil=nogil, reassociate=reassociate, inline=inline,
+                                vector=vector)
     if numba is None:
         return _uncompiled(func)
     options = dict(nogil=nogil, fastmath={'reassoc'} if reassociate else False)
+    if inline:
+        options.update(inline='always', error_model='numpy')
+    if vector:
+        allow_noalias()
+        options.update(noalias=True, error_model='numpy', boundscheck=False)
     try:
         return numba.njit(cache=True, **options)(func)
     except RuntimeError as err:   # numba: "cannot cache function ...: no locator available"

@@ -143,6 +143,41 @@ NOUTPUTS = 16
 """Length of the flat output vector of `outputs_into`: two scalars, then seven pairs."""
 
 
+POLY_BOUND = 0.35
+"""|theta| [rad] up to which `sincos` is its polynomial (20 degrees; a run's pitch is a few)."""
+SIN_COEFFS = (-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0, -1.0 / 39916800.0,
+              1.0 / 6227020800.0)
+"""Taylor coefficients of sin(t)/t - 1 in powers z, z^2, ... of z = t^2 (t^3/3! ... t^13/13!):
+the first term left out, t^15/15!, is < 1.1e-19 on the bound (3e-19 of sin: 0.003 ulp)."""
+COS_COEFFS = (1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0, 1.0 / 479001600.0)
+"""Taylor coefficients of (cos(t) - 1 + z/2)/z^2 (t^4/4! ... t^12/12!): the first term left
+out, t^14/14!, is < 4.7e-18 on the bound (0.04 ulp of cos)."""
+_S1, _S2, _S3, _S4, _S5, _S6 = SIN_COEFFS
+_C2, _C3, _C4, _C5, _C6 = COS_COEFFS
+
+
+@kernel(inline=True)
+def poly_sincos(t):
+    """(sin t, cos t) by their Taylor polynomials, for |t| <= `POLY_BOUND` (at most 1 ulp from
+    libm there): Horner in z = t^2, the leading terms added last (t + t z P(z);
+    1 - (z/2 - z^2 Q(z))) so the result's rounding is that of one addition.  No call and no
+    branch: the loop across vehicles (`halfcar_plant.lanes`) vectorises it."""
+    z = t * t
+    ps = _S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6))))
+    pc = _C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))
+    return t + t * (z * ps), 1.0 - (0.5 * z - z * (z * pc))
+
+
+@kernel
+def sincos(t):
+    """(sin t, cos t) of the pitch: `poly_sincos` on |t| <= `POLY_BOUND`, libm beyond (and for
+    a non-finite t).  The one definition every plant kernel uses, so the loop across vehicles,
+    the ROS plant node and uncompiled Python give the same bits (docs/kernels.md)."""
+    if abs(t) <= POLY_BOUND:
+        return poly_sincos(t)
+    return math.sin(t), math.cos(t)
+
+
 @kernel
 def accelerations(x, u1, u2, z01, z02, c):
     """The equations of motion, eq. (1) with (2), (3) and (5), for one vehicle.
@@ -155,8 +190,7 @@ def accelerations(x, u1, u2, z01, z02, c):
     zc, th, zf, zr, zcd, thd, zfd, zrd = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
     M, J, a, b, kf, kr, cf, cr = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     ktf, ktr, mf, mr = c[8], c[9], c[10], c[11]
-    s = math.sin(th)
-    co = math.cos(th)
+    s, co = sincos(th)
     d_f = zc + a * s - zf
     d_r = zc - b * s - zr
     dd_f = zcd + a * co * thd - zfd

@@ -10,7 +10,8 @@ Runs go in blocks of steps.  A batch (`run_graphs`: lanes, one per vehicle)
 keeps every vehicle's state, controller state and command gate as one row of
 an array; per block the roads give their samples (open loop), then one
 compiled call (`run_block`) does outputs -> controller -> command gate -> RK4
-for every step of every vehicle of a slice of the batch (`vehicle_block`, the
+for every step of every vehicle of a slice of the batch (`vector_block`: the
+plant across vehicles, the controllers and gates per vehicle between; the
 same arithmetic for each vehicle as for a run alone, so each vehicle's bits
 are its single run's), and each vehicle's block goes to its own sinks as a
 `RunData` of views.  A single run (`run_graph`) is the batch of one.  Lanes
@@ -22,7 +23,6 @@ batched loop").
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -34,9 +34,10 @@ from halfcar_controller.pid import pid_step
 from halfcar_controller.policy import policy_step
 from halfcar_controller.skyhook import sky_step
 from halfcar_controller.statespace import statespace_step
-from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
-from halfcar_plant.model import NOUTPUTS, NSTATES, outputs_into
+from halfcar_plant.lanes import (copy_lanes, outputs_lanes, redo_outputs, redo_rk4, rk4_lanes,
+                                 rows8, rows16)
+from halfcar_plant.model import NOUTPUTS, NSTATES
 from halfcar_plant.plant import CommandGate, Plant, gate_accept, gate_command
 from halfcar_plant.rundata import (REC_FORCE, REC_OUTPUTS, REC_ROAD, REC_STATE, REC_T,
                                    RECORD_WIDTH, RunData)
@@ -47,10 +48,22 @@ from halfcar_bringup.run.stepwise import (GraphStats, as_sinks, measurement,  # 
 BLOCK_STEPS = 1000
 """Steps per block handed to the sinks (1 s of simulated time at 1 kHz)."""
 
-CALL_VEHICLE_STEPS = 1 << 15
+CALL_VEHICLE_STEPS = 1 << 17
 """Vehicle-steps of one compiled call at most (vehicles x block steps; at least one vehicle):
-bounds the record rows in memory (8 MiB) whatever the batch size, and the time before a
-stop is seen (a few ms to ~0.1 s)."""
+bounds the record rows in memory (32 MiB) whatever the batch size, and the time before a
+stop is seen (a few ms to ~0.2 s)."""
+
+CALL_VEHICLES = 8
+"""Vehicles of one compiled call at most: one AVX-512 register of doubles (two of AVX2).  A
+call of more is not faster: each vehicle's record rows are one more store stream a step
+(measured, passive: 32-64 vehicles 1.3-1.8x the ns a vehicle-step of 8-16, and 13 vehicles,
+8 in the register and 5 in the scalar remainder, 1.5-2x those of 8)."""
+
+
+def call_vehicles(block_steps: int) -> int:
+    """Vehicles of one compiled call of `block_steps` steps."""
+    return max(1, min(CALL_VEHICLES, CALL_VEHICLE_STEPS // block_steps))
+
 
 _python_block = python_block   # the name the tests know
 
@@ -76,82 +89,136 @@ def controller_step(kind, p, s, m, dt, u):
         u[1] = 0.0
 
 
-@kernel
-def vehicle_block(kind, cp, cs, c, x, u_applied, g, road, k0, n, dt, timeout, force_limit,
-                  rec, events, w, out, u, xn, stages):
-    """Closed loop of one vehicle over rows 0..n-1 of `road`; ``(steps done, non-finite code)``.
+@kernel(nogil=True, vector=True)
+def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, X, XN, Y, ua,
+                 R, dt, rec, events, flag, m, result):
+    """The closed loop of the vehicles ``lanes`` (G,) of a batch over a block, in one call
+    without the GIL; `result` (G, 2) = (steps done, non-finite code) per vehicle.
 
-    Per step: outputs at t_k (`outputs_into`, with the force of the last
-    step), controller (`controller_step`), gate (`gate_accept`,
-    `gate_command`), RK4 with the road sample held.  `x` (8,), `u_applied`
-    (2,), the controller state `cs` and the gate state `g` are advanced in
-    place; row i of `rec` receives the RunData row of step i; ``events[i]`` is
-    1 when the watchdog trips there, 2 when it recovers, else 0.  The code is
-    -1, or j < 8 for a non-finite state x[j], or 8 + j for a non-finite output
-    j; that step is not recorded.  `w`, `out`, `u`, `xn`, `stages`: work arrays.
+    Per step k (t = k dt): the outputs of every vehicle at t with the force of the last
+    step (`lanes.outputs_lanes`, across vehicles), then per vehicle its controller
+    (`controller_step`), command gate (`gate_accept`, `gate_command`) and record row, then
+    RK4 with the road sample held (`lanes.rk4_lanes`, across vehicles).  A vehicle flagged
+    by either loop has that part done again by the scalar kernels (`lanes.redo_*`).
+
+    Batch rows (one per vehicle of the batch, ``lanes[q]`` that of called vehicle q):
+    controller parameters `cp` (N, P) and state `cs` (N, S), coefficients `c` (N, 12), gate
+    states `g` (N, 5), first step `k0`, `timeout`, `force_limit` (N,).  Called vehicles
+    (columns q): ``count[q]`` steps, coefficients `C` (12, G), state `X` (8 rows (G,),
+    advanced in place; `XN` the same, work), `ua` (2, G) the applied force (advanced), road
+    rows `R` (n, 4, G); row i of ``rec[q]`` (n, RECORD_WIDTH) receives the RunData row of
+    step i, ``events[q, i]`` is 1 when the watchdog trips there, 2 when it recovers, else 0.
+    The code is -1, or j < 8 for a non-finite state x[j], or 8 + j for a non-finite output
+    j; that step is not recorded and the vehicle's state stays where it stopped.  `Y` (16
+    rows (G,)), `flag` (G,), `m` (10,): work arrays.
     """
+    G = lanes.shape[0]
+    n = 0
+    for q in range(G):
+        result[q, 0] = count[q]
+        result[q, 1] = -1
+        n = max(n, count[q])
+    held = 0   # vehicles that stopped or finished: their state is held
+    for q in range(G):
+        if count[q] < n:
+            held += 1
+    u = np.empty(2)
+    x = np.empty(NSTATES)
+    w = np.empty(4)
+    out = np.empty(NOUTPUTS)
+    xn = np.empty(NSTATES)
+    stages = np.empty((4, NSTATES))
     for i in range(n):
-        t = (k0 + i) * dt
-        for j in range(NSTATES):
-            if not math.isfinite(x[j]):
-                return i, j
-        w[0] = u_applied[0]
-        w[1] = u_applied[1]
-        w[2] = road[i, 0]
-        w[3] = road[i, 1]
-        outputs_into(x, w, c, out)
-        for j in range(NOUTPUTS):
-            if not math.isfinite(out[j]):
-                return i, NSTATES + j
-        controller_step(kind, cp, cs, out[2:12], dt, u)
-        gate_accept(g, u[0], u[1], t, force_limit)
-        stale, changed = gate_command(g, t, timeout)
-        events[i] = (1 if stale else 2) if changed else 0
-        u1 = 0.0 if stale else g[0]
-        u2 = 0.0 if stale else g[1]
-        rec[i, REC_T] = t
-        for j in range(4):
-            rec[i, REC_ROAD + j] = road[i, j]
-        for j in range(NOUTPUTS):
-            rec[i, REC_OUTPUTS + j] = out[j]
-        for j in range(NSTATES):
-            rec[i, REC_STATE + j] = x[j]
-        rec[i, REC_FORCE] = u1
-        rec[i, REC_FORCE + 1] = u2
-        u_applied[0] = min(max(u1, -force_limit), force_limit)
-        u_applied[1] = min(max(u2, -force_limit), force_limit)
-        w[0] = u_applied[0]
-        w[1] = u_applied[1]
-        rk4_halfcar_into(x, w, c, dt, xn, stages)
-        for j in range(NSTATES):
-            x[j] = xn[j]
-    return n, -1
+        flagged = outputs_lanes(X, C, ua, R, i, Y, flag)
+        for q in range(G):
+            if i >= result[q, 0]:
+                continue
+            j = lanes[q]
+            if flagged and flag[q]:
+                code = redo_outputs(X, c[j], ua, R, i, q, x, w, out, Y)
+                if code >= 0:
+                    result[q, 0] = i
+                    result[q, 1] = code
+                    held += 1
+                    continue
+            for v in range(10):
+                m[v] = Y[2 + v][q]
+            if kind != 0:   # a call with four arrays: 25-80 ns a vehicle-step, measured
+                controller_step(kind, cp[j], cs[j], m, dt, u)
+            else:
+                u[0] = 0.0
+                u[1] = 0.0
+            t = (k0[j] + i) * dt
+            gj = g[j]
+            gate_accept(gj, u[0], u[1], t, force_limit[j])
+            stale, changed = gate_command(gj, t, timeout[j])
+            events[q, i] = (1 if stale else 2) if changed else 0
+            u1 = 0.0 if stale else gj[0]
+            u2 = 0.0 if stale else gj[1]
+            rec[q, i, REC_T] = t
+            for v in range(4):
+                rec[q, i, REC_ROAD + v] = R[i, v, q]
+            for v in range(NOUTPUTS):
+                rec[q, i, REC_OUTPUTS + v] = Y[v][q]
+            for v in range(NSTATES):
+                rec[q, i, REC_STATE + v] = X[v][q]
+            rec[q, i, REC_FORCE] = u1
+            rec[q, i, REC_FORCE + 1] = u2
+            ua[0, q] = min(max(u1, -force_limit[j]), force_limit[j])
+            ua[1, q] = min(max(u2, -force_limit[j]), force_limit[j])
+        flagged = rk4_lanes(X, XN, C, ua, R, i, dt, flag)
+        if flagged or held:
+            for q in range(G):
+                if i >= result[q, 0]:
+                    for v in range(NSTATES):
+                        XN[v][q] = X[v][q]
+                elif flag[q]:
+                    redo_rk4(X, XN, c[lanes[q]], ua, R, i, dt, q, x, w, xn, stages)
+        copy_lanes(XN, X, G)
 
 
 @kernel(nogil=True)
 def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, timeout,
               force_limit, rec, events, result):
-    """`vehicle_block` for the vehicles ``lanes`` (G,) of a batch, in one call without the GIL.
+    """`vector_block` for the vehicles ``lanes`` (G,) of a batch kept as rows, in one call
+    without the GIL: their columns made, the state `x` (N, 8) and `u_applied` (N, 2) put
+    back.  Batch rows as `vector_block`'s; per called vehicle q: road rows ``road[q]`` (G, n,
+    4), ``count[q]`` steps, record rows ``rec[q]`` (G, n, RECORD_WIDTH), ``events[q]`` (G, n);
+    ``result[q]`` = (steps done, code).
 
-    Batch rows (one per vehicle of the batch): controller parameters `cp` (N, P)
-    and state `cs` (N, S), coefficients `c` (N, 12), state `x` (N, 8),
-    `u_applied` (N, 2), gate states `g` (N, 5), first step `k0`, `timeout` and
-    `force_limit` (N,).  Per called vehicle q (vehicle ``lanes[q]``): road rows
-    ``road[q]`` (G, n, 4), ``count[q]`` steps, record rows ``rec[q]`` (G, n,
-    RECORD_WIDTH), ``events[q]`` (G, n); ``result[q]`` = (steps done, code).
+    The columns are allocated here and passed to `vector_block` as arguments of their own:
+    what its ``noalias`` declaration covers (arrays made inside it would need run-time
+    overlap checks), without an array unboxed from Python for each row.
     """
-    w = np.empty(4)
-    out = np.empty(NOUTPUTS)
-    u = np.empty(2)
-    xn = np.empty(NSTATES)
-    stages = np.empty((4, NSTATES))
-    for q in range(lanes.shape[0]):
+    G = lanes.shape[0]
+    n = road.shape[1]
+    X = np.empty((NSTATES, G))
+    XN = np.empty((NSTATES, G))
+    Y = np.empty((NOUTPUTS, G))
+    C = np.empty((12, G))
+    ua = np.empty((2, G))
+    R = np.empty((n, 4, G))
+    for q in range(G):
         j = lanes[q]
-        steps, code = vehicle_block(kind, cp[j], cs[j], c[j], x[j], u_applied[j], g[j], road[q],
-                                    k0[j], count[q], dt, timeout[j], force_limit[j], rec[q],
-                                    events[q], w, out, u, xn, stages)
-        result[q, 0] = steps
-        result[q, 1] = code
+        for v in range(NSTATES):
+            X[v, q] = x[j, v]
+        for v in range(12):
+            C[v, q] = c[j, v]
+        ua[0, q] = u_applied[j, 0]
+        ua[1, q] = u_applied[j, 1]
+    for i in range(n):
+        for v in range(4):
+            for q in range(G):
+                R[i, v, q] = road[q, i, v]
+    vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, rows8(X),
+                 rows8(XN), rows16(Y), ua, R, dt, rec, events, np.empty(G, dtype=np.int64),
+                 np.empty(10), result)
+    for q in range(G):
+        j = lanes[q]
+        for v in range(NSTATES):
+            x[j, v] = X[v, q]
+        u_applied[j, 0] = ua[0, q]
+        u_applied[j, 1] = ua[1, q]
 
 
 @dataclass
@@ -229,7 +296,7 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
     try:
         while active:
             b = int(min(block_steps, left[active].max()))
-            size = max(1, CALL_VEHICLE_STEPS // b)
+            size = call_vehicles(b)
             for a in range(0, len(active), size):
                 if should_stop():
                     for j in active:
@@ -240,6 +307,7 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
                 road = np.empty((idx.size, b, 4))
                 for q, j in enumerate(idx.tolist()):
                     road[q, :count[q]] = lanes[j].road.sample_block(int(k[j]), int(count[q]), dt)
+                    road[q, count[q]:] = 0.0   # a held vehicle's steps: finite, never recorded
                 rec = np.empty((idx.size, b, RECORD_WIDTH))   # each call its own rows: views
                 events = np.zeros((idx.size, b), dtype=np.int64)
                 result = np.empty((idx.size, 2), dtype=np.int64)
