@@ -22,28 +22,18 @@ import math
 
 from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
-from halfcar_plant.model import NOUTPUTS, NSTATES, POLY_BOUND, outputs_into, poly_sincos
+from halfcar_plant.model import (NOUTPUTS, NSTATES, POLY_BOUND, motion, outputs_into,
+                                 poly_sincos)
 
 
 @kernel(inline=True)
 def lane_accelerations(zc, th, zf, zr, zcd, thd, zfd, zrd, u1, u2, z01, z02, C, q):
     """`model.accelerations` of vehicle q (coefficients ``C[:, q]``), `poly_sincos` for sin
     and cos."""
-    M, J, a, b, kf, kr, cf, cr = (C[0, q], C[1, q], C[2, q], C[3, q], C[4, q], C[5, q],
-                                  C[6, q], C[7, q])
-    ktf, ktr, mf, mr = C[8, q], C[9, q], C[10, q], C[11, q]
     s, co = poly_sincos(th)
-    d_f = zc + a * s - zf
-    d_r = zc - b * s - zr
-    dd_f = zcd + a * co * thd - zfd
-    dd_r = zcd - b * co * thd - zrd
-    F_f = kf * d_f + cf * dd_f
-    F_r = kr * d_r + cr * dd_r
-    return (s, co, d_f, d_r, dd_f, dd_r,
-            (u1 + u2 - F_f - F_r) / M,
-            co * (a * (u1 - F_f) - b * (u2 - F_r)) / J,
-            (F_f - u1 - ktf * (zf - z01)) / mf,
-            (F_r - u2 - ktr * (zr - z02)) / mr)
+    return motion(zc, th, zf, zr, zcd, thd, zfd, zrd, u1, u2, z01, z02, s, co,
+                  C[0, q], C[1, q], C[2, q], C[3, q], C[4, q], C[5, q], C[6, q], C[7, q],
+                  C[8, q], C[9, q], C[10, q], C[11, q])
 
 
 @kernel(inline=True)

@@ -178,19 +178,11 @@ def sincos(t):
     return math.sin(t), math.cos(t)
 
 
-@kernel
-def accelerations(x, u1, u2, z01, z02, c):
-    """The equations of motion, eq. (1) with (2), (3) and (5), for one vehicle.
-
-    `x` is the state (8,), `c` the coefficient vector (12,) of
-    `VehicleParams.vector`.  Returns the floats ``(sin theta, cos theta, d_f,
-    d_r, d_f', d_r', zc'', theta'', zf'', zr'')``: deflections body point -
-    wheel [m] (positive in extension), their rates [m/s], the accelerations.
-    """
-    zc, th, zf, zr, zcd, thd, zfd, zrd = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]
-    M, J, a, b, kf, kr, cf, cr = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
-    ktf, ktr, mf, mr = c[8], c[9], c[10], c[11]
-    s, co = sincos(th)
+@kernel(inline=True)
+def motion(zc, th, zf, zr, zcd, thd, zfd, zrd, u1, u2, z01, z02, s, co,
+           M, J, a, b, kf, kr, cf, cr, ktf, ktr, mf, mr):
+    """`accelerations` on floats, with s, co = sin(th), cos(th) given: the one copy of the
+    equations, which the loop across vehicles (`halfcar_plant.lanes`) inlines too."""
     d_f = zc + a * s - zf
     d_r = zc - b * s - zr
     dd_f = zcd + a * co * thd - zfd
@@ -202,6 +194,20 @@ def accelerations(x, u1, u2, z01, z02, c):
             co * (a * (u1 - F_f) - b * (u2 - F_r)) / J,
             (F_f - u1 - ktf * (zf - z01)) / mf,
             (F_r - u2 - ktr * (zr - z02)) / mr)
+
+
+@kernel
+def accelerations(x, u1, u2, z01, z02, c):
+    """The equations of motion, eq. (1) with (2), (3) and (5), for one vehicle.
+
+    `x` is the state (8,), `c` the coefficient vector (12,) of
+    `VehicleParams.vector`.  Returns the floats ``(sin theta, cos theta, d_f,
+    d_r, d_f', d_r', zc'', theta'', zf'', zr'')``: deflections body point -
+    wheel [m] (positive in extension), their rates [m/s], the accelerations.
+    """
+    s, co = sincos(x[1])
+    return motion(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], u1, u2, z01, z02, s, co,
+                  c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11])
 
 
 @kernel

@@ -26,6 +26,7 @@ from halfcar_controller import registry
 from halfcar_plant.parameters import ParameterError, parse_value
 
 from halfcar_bringup.run.executors import ExecutorLost, LocalExecutor, open_executor
+from halfcar_bringup.run.graph import CALL_VEHICLES
 from halfcar_bringup.run.presets import PRESETS
 from halfcar_bringup.run.runner import Sinks, run_batch
 from halfcar_bringup.run.spec import RunSpec
@@ -348,8 +349,11 @@ def chunks(points: Iterable[Point], size: int) -> Iterator[list[Point]]:
 def task_size(n_points: int, workers: int) -> int:
     """Points per task: about 48 tasks per worker thread and at most 32 points (under a
     second of 10 s runs), so a lost worker costs little and the last tasks leave no thread
-    idle for long (a task costs the scheduler about a millisecond)."""
-    return max(1, min(32, math.ceil(n_points / (48 * max(1, workers)))))
+    idle for long (a task costs the scheduler about a millisecond); more than one, a whole
+    number of the batched loop's calls (`graph.CALL_VEHICLES`: 13 points ran as a call of 8
+    and one of 5, the 5 at the scalar remainder's speed)."""
+    size = max(1, math.ceil(n_points / (48 * max(1, workers))))
+    return 1 if size == 1 else min(32, CALL_VEHICLES * math.ceil(size / CALL_VEHICLES))
 
 
 # -- running the study ---------------------------------------------------------------------
