@@ -154,6 +154,22 @@ def test_a_stop_marks_every_unfinished_vehicle_interrupted():
     assert [len(r.data) for r in results] == [2000] * 4
 
 
+def test_a_run_stopped_before_its_first_step_is_interrupted_not_failed(tmp_path):
+    """Ctrl-C before the first block: a result with no samples, marked interrupted, whose
+    exit status is the signal's (130), its bag closed and readable; it used to raise "the run
+    recorded no samples" (exit 2)."""
+    from halfcar_bringup.run.outcome import finish
+
+    class Stopped:
+        status = 130
+
+    result = run(RunSpec.from_sources('pid', 'bump', 1.0), Sinks(bag=tmp_path / 'b'),
+                 should_stop=lambda: True)
+    assert result.stats.interrupted and result.stats.steps == 0
+    assert finish(result.stats, result.metrics, result.bag, Stopped()) == 130
+    assert len(read_bag(tmp_path / 'b')) == 0
+
+
 def test_run_batch_refuses_sinks_that_do_not_match_the_specs():
     spec = RunSpec.from_sources('passive', 'bump', 0.01)
     with pytest.raises(ValueError, match='2 Sinks for 1 specs'):

@@ -29,11 +29,14 @@ def run_failure(stats, metrics: dict[str, Any] | None) -> str | None:
     """One line saying why a finished run failed, or None.
 
     The graph's own `GraphStats.nonfinite` when it has one; else a non-finite
-    vital metric, which only a non-finite sample can cause.
+    vital metric, which only a non-finite sample can cause (a run stopped before its first
+    sample has no samples to judge: its metrics are NaN, and it did not fail).
     """
     reason = getattr(stats, 'nonfinite', None)
     if reason:
         return f'the run went non-finite: {reason}'
+    if getattr(stats, 'interrupted', False) and getattr(stats, 'steps', 1) == 0:
+        return None
     bad = [k for k in VITAL_METRICS
            if isinstance((metrics or {}).get(k), float) and not math.isfinite(metrics[k])]
     if bad:

@@ -84,10 +84,12 @@ def run(spec: RunSpec, sinks: Sinks = Sinks(),
     Raises
     ------
     ValueError
-        When the run recorded no sample at all (stopped before its first step).
+        When the run recorded no sample at all and was not stopped (a state or output not
+        finite at its first step); a run stopped before its first step is a result, marked
+        interrupted, with no samples.
     """
     result = run_batch([spec], [sinks], should_stop)[0]
-    if result.stats.steps == 0:
+    if result.stats.steps == 0 and not result.stats.interrupted:
         raise ValueError('the run recorded no samples')
     return result
 
