@@ -153,11 +153,15 @@ def test_sigkill_mid_study_then_the_same_command_loses_and_repeats_nothing(tmp_p
 
 
 def test_two_workers_share_one_study(tmp_path):
-    """Two processes of the same command: trials of 18 cases (the six cars), so each
-    takes long enough that both are at work before the budget is spent."""
+    """Two processes of the same command: trials of 18 cases (the six cars), and a budget of
+    20 of them, so that both are at work before it is spent: once the loop ran the plant
+    across vehicles a trial took ~0.1 s, and with 4 the process that started first could take
+    them all before the other had loaded its kernels (measured: 10 split 8 / 2, 20 split
+    10 / 10, 13 / 7, 11 / 9)."""
+    budget = 20
     cmd = [*COMMAND, '--out', str(tmp_path)]
     cmd[cmd.index('sine')] = 'grid'
-    cmd[cmd.index('7')] = '4'
+    cmd[cmd.index('7')] = str(budget)
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for _ in range(2)]
     for p in procs:
@@ -165,7 +169,7 @@ def test_two_workers_share_one_study(tmp_path):
         assert p.returncode == 0, err[-2000:]
     trials = load(tmp_path)
     final = [t for t in trials if counted(t)]
-    assert 4 <= len(final) <= 5                                   # at most one over
+    assert budget <= len(final) <= budget + 1                     # at most one over
     assert len({t.user_attrs['worker'] for t in final}) == 2      # both did trials
     points = [tuple(sorted(t.params.items())) for t in final]
     assert len(set(points)) == len(points)
