@@ -131,7 +131,7 @@ def kernel(func=None, *, nogil: bool = False, reassociate: bool = False, inline:
         return _uncompiled(func)
     options = dict(nogil=nogil, fastmath={'reassoc'} if reassociate else False)
     if inline:
-        options.update(inline='always', error_model='numpy')
+        options.update(inline='always')
     if vector:
         allow_noalias()
         options.update(noalias=True, error_model='numpy', boundscheck=False)
