@@ -9,8 +9,9 @@ A lower bound of the whole command's wall time, from floors measured in the same
   batched loop runs at 2.3-2.5x it, bound by the latency of each vehicle's dependent chain);
 * every MFAFLC vehicle-step adds at least its fractional sum as MFAFLC computes it
   (`gl_partitioned.pgl_push`, 2 orders x 2 corners x L = 1000 taps by blocks: measured alone;
-  the direct sum `fractional.gl_push` it replaced is printed beside it) and its 20 Gaussian
-  grades' `exp` and 2 `pow` (libm, independent calls: throughput);
+  the direct sum `fractional.gl_push` it replaced is printed beside it), its 20 Gaussian
+  grades' exponentials (`fuzzy.exp_into`, at its throughput) and 2 `pow` (libm, independent
+  calls: throughput);
 * the process starts at least as slowly as a process that imports numba and calls one cached
   kernel (serial, before any step: the first call sets up numba's typing and target contexts,
   about as long as the import itself).
@@ -45,6 +46,7 @@ from bench_sweep import CONTROLLERS, GRID, timed_sweep_cpu
 from halfcar_bringup.run.graph import call_vehicles
 from halfcar_bringup.run.runner import STUDY_BLOCK_STEPS
 from halfcar_controller.fractional import gl_push
+from halfcar_controller.fuzzy import exp_into
 from halfcar_controller.gl_partitioned import pgl_push, plan, state_size
 
 SEEDS, DURATION = '1:50', 10.0
@@ -59,7 +61,8 @@ MFAFLC_STEPS = STEPS // len(CONTROLLERS)
 TARGET = 5e6
 """Issue 20's rate for the whole command [vehicle-steps/s]."""
 GRADE_EXPS = 20
-"""exp calls of an MFAFLC step: 5 Gaussian grades x 2 inputs x 2 corners (fuzzy.py)."""
+"""Exponentials of an MFAFLC step: 5 Gaussian grades x 2 inputs x 2 corners, one vector loop
+(`fuzzy.exp_into`)."""
 SLIDING_POWS = 2
 """pow calls of an MFAFLC step: |e|^a of the surface, per corner (mfaflc.py)."""
 GL_WINDOW = 1000
@@ -90,11 +93,9 @@ def _pgl_steps(p, s, f, out, n):
 
 
 @numba.njit
-def _exps(d):
-    acc = 0.0
-    for i in range(d.size):   # independent calls: throughput
-        acc += math.exp(-(d[i] * d[i]))
-    return acc
+def _exps(a, out):
+    exp_into(a, out)   # the grades' loop at its throughput
+    return out[0]
 
 
 @numba.njit
@@ -118,10 +119,11 @@ def mfaflc_floor_ns() -> dict:
     _pgl_steps(p, s, f, flat, 10)
     gl = _best(lambda: _pgl_steps(p, s, f, flat, n)) / n * 1e9
     d = rng.uniform(-3.0, 3.0, 1 << 16)
+    a, ea = -(d * d), np.empty(d.size)
     e = rng.normal(size=1 << 16) * 1e-2
-    _exps(d[:8])
+    _exps(a[:8], ea[:8])
     _pows(e[:8], 0.7)
-    ex = _best(lambda: _exps(d)) / d.size * 1e9
+    ex = _best(lambda: _exps(a, ea)) / d.size * 1e9
     pw = _best(lambda: _pows(e, 0.7)) / e.size * 1e9
     parts = {'gl': gl, 'exp': GRADE_EXPS * ex, 'pow': SLIDING_POWS * pw}
     parts['floor'] = sum(parts.values())

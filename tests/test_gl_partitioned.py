@@ -6,7 +6,8 @@ import pytest
 from halfcar_controller.fractional import gl_weights
 from halfcar_controller.gl_partitioned import (DIRECT_MAX, GL_BLOCK, bit_reversed, block_size,
                                                fft_forward, fft_inverse, param_size, partitions,
-                                               pgl_prefill, pgl_push, plan, state_size)
+                                               pgl_prefill, pgl_push, plan, state_size,
+                                               twiddles)
 
 ORDERS = (0.35, 1.35)        # MFAFLC's pair: lambda - 1 and lambda
 DT = 1e-3
@@ -95,8 +96,7 @@ def test_fft_pair_against_numpy(n):
     """fft_forward is numpy's FFT in bit-reversed order; fft_inverse undoes it (times n)."""
     rng = np.random.default_rng(n)
     z = rng.normal(size=n) + 1j * rng.normal(size=n)
-    k = np.arange(n // 2)
-    twr, twi = np.cos(2 * np.pi * k / n), -np.sin(2 * np.pi * k / n)
+    twr, twi = twiddles(n)
     re, im = z.real.copy(), z.imag.copy()
     fft_forward(re, im, twr, twi)
     np.testing.assert_allclose(re + 1j * im, np.fft.fft(z)[bit_reversed(n)], rtol=0,
@@ -114,3 +114,33 @@ def test_sizes_grow_with_the_window_by_partitions():
     assert partitions(DIRECT_MAX) == 0
     with pytest.raises(ValueError, match='GL block 24: expected a power of two'):
         plan(_wrev(100), block=24)
+
+
+@pytest.mark.parametrize('name', ['_spectrum_sums', 'fft_forward', 'fft_inverse'])
+def test_the_block_kernels_are_vectorised(name):
+    """The spectrum products and the FFTs' butterflies compiled afresh (numba shows no
+    assembly of cached code), with the kernels' options: their products are packed.  Guards
+    the contiguous slices they index (an offset added to the loop index is wrapped when
+    negative, which turns the loads into gathers) and the sums' arrays declared apart."""
+    import re
+
+    import numba
+
+    from halfcar_controller import gl_partitioned as gp
+    from halfcar_plant import jit
+    if not jit.COMPILED:
+        pytest.skip('kernels run uncompiled')
+    n, P, m = 64, 3, 2
+    rng = np.random.default_rng(5)
+    if name == '_spectrum_sums':
+        jit.allow_noalias()
+        fresh = numba.njit(noalias=True, error_model='numpy', boundscheck=False)(
+            gp._spectrum_sums.py_func)
+        fresh(rng.normal(size=2 * P * n), rng.normal(size=2 * m * P * n), np.zeros(m * n),
+              np.zeros(m * n), P, n, 1)
+    else:
+        fresh = numba.njit(getattr(gp, name).py_func)
+        fresh(rng.normal(size=n), rng.normal(size=n), *twiddles(n))
+    asm = fresh.inspect_asm(fresh.signatures[0])
+    packed = len(re.findall(r'\bvmulpd\s+[^\n]*%[yz]mm', asm))
+    assert packed >= 4, f'{packed} packed products: {name} is not vectorised'

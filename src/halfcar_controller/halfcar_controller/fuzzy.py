@@ -33,23 +33,98 @@ CLAMP = 20.0
 """Inputs are clamped to 20 scaled units beyond the outer centres (see `FuzzyBasis.basis`)."""
 
 
-@kernel
-def normalized_grades(x, g, cg, lo, hi, out):
-    """mu^l(x) / sum_l mu^l(x) of one input into `out` (5,).
+EXP_LOW = -708.0
+"""Least argument of `exp_neg`: its scale 2^n stays a normal number (n >= -1021)."""
+_INV_LN2 = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01
+"""ln 2 to 32 bits (fdlibm's split): n ln2_hi is exact for |n| < 2^21."""
+_LN2_LO = 1.90821492927058770002e-10
+EXP_COEFFS = tuple(1.0 / math.factorial(k) for k in range(2, 14))
+"""Taylor coefficients 1/2! ... 1/13! of (e^r - 1 - r) / r^2: on |r| <= ln2 / 2 the first term
+left out, r^14/14!, is < 4.3e-18 (0.05 ulp of e^r)."""
+_E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10, _E11, _E12, _E13 = EXP_COEFFS
 
-    `g` = 1 / (sqrt2 sigma), `cg` the centres times g (5,), ``[lo, hi]`` the
-    clamp of the scaled input ``x g``.
-    """
+
+@kernel(inline=True)
+def exp_neg(x):
+    """e^x for EXP_LOW <= x <= 0 (within 1 ulp of libm): x = n ln2 + r (Cody-Waite, |r| <=
+    ln2/2, the rounding error of r carried to the last addition), e^r - 1 - r by its Taylor
+    polynomial in Estrin's order (a short dependency chain), 1 + r split exactly into its
+    rounded sum and error, the rest added to the error and the two summed last, times 2^n
+    made from its bits.  No call and no branch, so a loop of it vectorises (`exp_into`)."""
+    n = math.floor(x * _INV_LN2 + 0.5)
+    t = x - n * _LN2_HI
+    lo = n * _LN2_LO
+    r = t - lo
+    err = (t - r) - lo
+    r2 = r * r
+    r4 = r2 * r2
+    b0 = (_E2 + _E3 * r) + (_E4 + _E5 * r) * r2
+    b1 = (_E6 + _E7 * r) + (_E8 + _E9 * r) * r2
+    b2 = (_E10 + _E11 * r) + (_E12 + _E13 * r) * r2
+    q = b0 + r4 * (b1 + r4 * b2)
+    h = 1.0 + r
+    tail = ((1.0 - h) + r) + (r2 * q + err)   # 1 + r - h exactly (|1| >= |r|), then the rest
+    return (h + tail) * np.int64((n + 1023) << 52).view(np.float64)
+
+
+@kernel
+def exp_grade(x):
+    """e^x of a membership grade's argument: `exp_neg` on [EXP_LOW, 0], libm elsewhere (and
+    for NaN); the one definition, so a grade has the same bits on every path."""
+    if x >= EXP_LOW and x <= 0.0:
+        return exp_neg(x)
+    return math.exp(x)
+
+
+@kernel
+def exp_into(a, out):
+    """``out[i] = exp_grade(a[i])`` over `a`, as one vector loop: `exp_neg` on every element
+    (an argument outside its domain replaced by 0), then libm again for those outside."""
+    outside = False
+    for i in range(a.shape[0]):
+        x = a[i]
+        inside = (x >= EXP_LOW) & (x <= 0.0)
+        outside |= not inside
+        out[i] = exp_neg(x if inside else 0.0)
+    if outside:
+        for i in range(a.shape[0]):
+            if not (a[i] >= EXP_LOW and a[i] <= 0.0):
+                out[i] = math.exp(a[i])
+
+
+@kernel(inline=True)
+def grade_arguments(x, g, cg, lo, hi, a, at):
+    """``a[at + q] = -(x g - cg[q])^2``, q < 5: the exponents of the five Gaussian grades of one
+    input; `g` = 1 / (sqrt2 sigma), `cg` the centres times g, ``[lo, hi]`` the clamp of the
+    scaled input ``x g``."""
     xs = min(max(x * g, lo), hi)
-    total = 0.0
     for q in range(5):
         d = xs - cg[q]
-        m = math.exp(-(d * d))
-        out[q] = m
-        total += m
-    inv = 1.0 / total   # one division and five products (within an ulp of five divisions)
+        a[at + q] = -(d * d)
+
+
+@kernel(inline=True)
+def normalise_grades(m, at):
+    """``m[at:at + 5] /= sum``: one division and five products (within an ulp of five
+    divisions)."""
+    total = 0.0
     for q in range(5):
-        out[q] *= inv
+        total += m[at + q]
+    inv = 1.0 / total
+    for q in range(5):
+        m[at + q] *= inv
+
+
+@kernel
+def normalized_grades(x, g, cg, lo, hi, out):
+    """mu^l(x) / sum_l mu^l(x) of one input into `out` (5,) (`grade_arguments`,
+    `exp_grade`, `normalise_grades`: MFAFLC's kernel computes the same bits for its four
+    inputs at once)."""
+    grade_arguments(x, g, cg, lo, hi, out, 0)
+    for q in range(5):
+        out[q] = exp_grade(out[q])
+    normalise_grades(out, 0)
 
 
 def gaussian_sets(half_range: float, sigma_ratio: float = 0.5):

@@ -50,19 +50,21 @@ def partitions(window: int, block: int | None = None) -> int:
 
 def _offsets(B, P, m):
     """Where the arrays start, the one copy of both layouts: in the plan, H (re (m, P, 2B),
-    then im) at `h` and the twiddles (re (B), then im) at `t`, after [B, P] and the direct
+    then im) at `h` and the stages' twiddles (re (2B - 4), then im: `twiddles`) at `t`, after
+    [B, P] and the direct
     taps (m, B); in the state, the older partitions' sums (m, 2, B) at `tl`, the delay line
-    (re (P, 2B), then im) at `z` and the spectra summed (re, im: 2B each) at `acc`, after the
+    (re (P, 2B), then im) at `z` and the spectra summed (re (m, 2B), then im) at `acc`, after the
     two indices and the last two blocks (2, 2B).  Also each vector's length.  Plain Python
     for the sizes (no numba call at a controller's set-up); `_layout` is its compiled copy
     for the kernels."""
     N = 2 * B
     h = _P_HEAD + m * B
     t = h + 2 * m * P * N
+    nt = N - 4 if P > 0 else 0   # no FFT without older partitions
     tl = _S_HEAD + 2 * N
     z = tl + 2 * m * B
     acc = z + 2 * P * N
-    return h, t, t + N, tl, z, acc, acc + 2 * N
+    return h, t, t + 2 * nt, tl, z, acc, acc + 2 * m * N
 
 
 _layout = kernel(_offsets)
@@ -70,7 +72,7 @@ _layout = kernel(_offsets)
 
 def param_size(orders: int, window: int, block: int | None = None) -> int:
     """Length of `plan`'s vector: [B, P], direct taps (m, B), partition spectra (2, m, P,
-    2B), twiddles (2, B)."""
+    2B), twiddles (2, 2B - 4; none when P = 0)."""
     B = block or block_size(window)
     return _offsets(B, partitions(window, B), orders)[2]
 
@@ -86,6 +88,18 @@ def bit_reversed(n: int) -> np.ndarray:
     """The indices 0..n-1 (n = 2^k) in bit-reversed order."""
     bits = n.bit_length() - 1
     return np.array([int(format(i, f'0{bits}b')[::-1], 2) for i in range(n)])
+
+
+def twiddles(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The twiddles ``exp(-2 pi i k / n)`` of each radix-2 stage of `fft_forward`, largest
+    first (size n, n/2, ... 8: the first half of each, ``n - 4`` in all; none for n = 4), as
+    (re, im): each stage's run contiguous, so its butterflies vectorise."""
+    k = np.arange(n // 2)
+    wr, wi = np.cos(2 * np.pi * k / n), -np.sin(2 * np.pi * k / n)
+    idx = [np.arange(size // 2) * (n // size) for size in (n >> s for s in range(n.bit_length()))
+           if size >= 8]
+    idx = np.concatenate(idx) if idx else np.zeros(0, dtype=int)
+    return wr[idx], wi[idx]
 
 
 def plan(wrev: np.ndarray, block: int | None = None) -> np.ndarray:
@@ -104,33 +118,42 @@ def plan(wrev: np.ndarray, block: int | None = None) -> np.ndarray:
     spectra = np.fft.fft(w[:, B:].reshape(m, P, B), N, axis=2) / N   # 1/N of the inverse
     if P:
         spectra = spectra[:, :, bit_reversed(N)]   # the order `fft_forward` leaves
-    k = np.arange(N // 2)
+    twr, twi = twiddles(N) if P else (np.zeros(0), np.zeros(0))
     return np.concatenate([[B, P], direct.ravel(), spectra.real.ravel(), spectra.imag.ravel(),
-                           np.cos(2 * np.pi * k / N), -np.sin(2 * np.pi * k / N)])
+                           twr, twi])
+
+
+@kernel(inline=True)
+def _halves(re, im, a0, half):
+    """The two halves of the group at `a0` of a radix-2 stage, re and im: slices indexed by
+    the loop's k (an offset added to k would be wrapped if negative: a gather)."""
+    b = a0 + half
+    return re[a0:b], re[b:b + half], im[a0:b], im[b:b + half]
 
 
 @kernel
 def fft_forward(re, im, twr, twi):
     """Radix-2 decimation-in-frequency FFT of ``re + i im`` (length n = 2^k >= 4) in place:
-    natural order in, bit-reversed order out, unscaled; `twr`, `twi` the twiddles
-    ``exp(-2 pi i k / n)``, k < n/2.  The last two stages (twiddles 1 and -i) as one
-    radix-4 pass without multiplications."""
+    natural order in, bit-reversed order out, unscaled; `twr`, `twi` the stages' twiddles
+    (`twiddles`).  Each stage's butterflies run over contiguous slices (they vectorise); the
+    last two stages (twiddles 1 and -i) as one radix-4 pass without multiplications."""
     n = re.shape[0]
     size = n
+    o = 0
     while size >= 8:
         half = size >> 1
-        stride = n // size
-        for k in range(half):
-            wr = twr[k * stride]
-            wi = twi[k * stride]
-            for a in range(k, n, size):
-                b = a + half
-                ur = re[a] - re[b]
-                ui = im[a] - im[b]
-                re[a] += re[b]
-                im[a] += im[b]
-                re[b] = ur * wr - ui * wi
-                im[b] = ur * wi + ui * wr
+        wr = twr[o:o + half]
+        wi = twi[o:o + half]
+        for a0 in range(0, n, size):
+            ra, rb, ia, ib = _halves(re, im, a0, half)
+            for k in range(half):
+                ur = ra[k] - rb[k]
+                ui = ia[k] - ib[k]
+                ra[k] += rb[k]
+                ia[k] += ib[k]
+                rb[k] = ur * wr[k] - ui * wi[k]
+                ib[k] = ur * wi[k] + ui * wr[k]
+        o += half
         size >>= 1
     for a in range(0, n, 4):
         u0r = re[a] + re[a + 2]
@@ -177,18 +200,18 @@ def fft_inverse(re, im, twr, twi):
     size = 8
     while size <= n:
         half = size >> 1
-        stride = n // size
-        for k in range(half):
-            wr = twr[k * stride]
-            wi = -twi[k * stride]
-            for a in range(k, n, size):
-                b = a + half
-                tr = wr * re[b] - wi * im[b]
-                ti = wr * im[b] + wi * re[b]
-                re[b] = re[a] - tr
-                im[b] = im[a] - ti
-                re[a] += tr
-                im[a] += ti
+        o = n - size   # the stage's twiddles: after those of the larger stages
+        wr = twr[o:o + half]
+        wi = twi[o:o + half]
+        for a0 in range(0, n, size):
+            ra, rb, ia, ib = _halves(re, im, a0, half)
+            for k in range(half):
+                tr = wr[k] * rb[k] + wi[k] * ib[k]   # the twiddle conjugated: -wi
+                ti = wr[k] * ib[k] - wi[k] * rb[k]
+                rb[k] = ra[k] - tr
+                ib[k] = ia[k] - ti
+                ra[k] += tr
+                ia[k] += ti
         size <<= 1
 
 
@@ -211,6 +234,33 @@ def _direct(p, s, r, out):
             out[2 * o + c] = acc + s[tl + (2 * o + c) * B + r]
 
 
+@kernel(vector=True)
+def _spectrum_sums(z, h, acc_re, acc_im, P, N, head):
+    """``acc[o] = sum_q Z[head + q] H[o, q]`` for every order o: `z` the delay line (re (P,
+    N), then im), `h` the partition spectra (re (m, P, N), then im), the sums' real and
+    imaginary parts (m, N) into `acc_re`, `acc_im`; flat.  A kernel of its own so that its
+    arrays are declared apart (``vector``): the products vectorise over the bins without
+    run-time overlap checks (LLVM gives up on a loop that needs more than eight).  Each
+    window is read once for all orders; each bin's sum over q runs in the same order as a
+    loop per order would."""
+    m = acc_re.shape[0] // N
+    for i in range(m * N):
+        acc_re[i] = 0.0
+        acc_im[i] = 0.0
+    for q in range(P):
+        src = head + q if head + q < P else head + q - P
+        zr = z[src * N:(src + 1) * N]   # slices indexed by the loop's k: an offset added to k
+        zi = z[(P + src) * N:(P + src + 1) * N]   # would be wrapped if negative, a gather
+        for d in range(m):
+            hr = h[(d * P + q) * N:(d * P + q + 1) * N]
+            hi = h[((m + d) * P + q) * N:((m + d) * P + q + 1) * N]
+            ar = acc_re[d * N:(d + 1) * N]
+            ai = acc_im[d * N:(d + 1) * N]
+            for k in range(N):
+                ar[k] += zr[k] * hr[k] - zi[k] * hi[k]
+                ai[k] += zr[k] * hi[k] + zi[k] * hr[k]
+
+
 @kernel
 def _tails(p, s, m):
     """The older partitions' share of the next block's outputs, from the delay line whose
@@ -218,25 +268,15 @@ def _tails(p, s, m):
     (spectra in bit-reversed order)."""
     B, P = int(p[0]), int(p[1])
     N = 2 * B
-    h, t, _, tl, z, acc, _ = _layout(B, P, m)
-    twr = p[t:t + B]
-    twi = p[t + B:t + N]
-    ar = s[acc:acc + N]
-    ai = s[acc + N:acc + 2 * N]
-    head = int(s[1])
+    h, t, te, tl, z, acc, _ = _layout(B, P, m)
+    nt = (te - t) // 2
+    twr = p[t:t + nt]
+    twi = p[t + nt:te]
+    _spectrum_sums(s[z:z + 2 * P * N], p[h:h + 2 * m * P * N], s[acc:acc + m * N],
+                   s[acc + m * N:acc + 2 * m * N], P, N, int(s[1]))
     for d in range(m):
-        for k in range(N):
-            ar[k] = 0.0
-            ai[k] = 0.0
-        for q in range(P):
-            src = head + q if head + q < P else head + q - P
-            zr = s[z + src * N:z + (src + 1) * N]
-            zi = s[z + (P + src) * N:z + (P + src + 1) * N]
-            hr = p[h + (d * P + q) * N:h + (d * P + q + 1) * N]
-            hi = p[h + ((m + d) * P + q) * N:h + ((m + d) * P + q + 1) * N]
-            for k in range(N):
-                ar[k] += zr[k] * hr[k] - zi[k] * hi[k]
-                ai[k] += zr[k] * hi[k] + zi[k] * hr[k]
+        ar = s[acc + d * N:acc + (d + 1) * N]
+        ai = s[acc + (m + d) * N:acc + (m + d + 1) * N]
         fft_inverse(ar, ai, twr, twi)
         for i in range(B):
             s[tl + 2 * d * B + i] = ar[B + i]
@@ -248,13 +288,14 @@ def _window_spectrum(p, s, m, slot):
     """Delay-line entry `slot` = FFT of the last two blocks, front + i rear."""
     B, P = int(p[0]), int(p[1])
     N = 2 * B
-    _, t, _, _, z, _, _ = _layout(B, P, m)
+    _, t, te, _, z, _, _ = _layout(B, P, m)
+    nt = (te - t) // 2
     zr = s[z + slot * N:z + (slot + 1) * N]
     zi = s[z + (P + slot) * N:z + (P + slot + 1) * N]
     for k in range(N):
         zr[k] = s[_S_HEAD + k]
         zi[k] = s[_S_HEAD + N + k]
-    fft_forward(zr, zi, p[t:t + B], p[t + B:t + N])
+    fft_forward(zr, zi, p[t:t + nt], p[t + nt:te])
 
 
 @kernel

@@ -40,7 +40,8 @@ from halfcar_controller.eso import LinearESO, eso_step
 from halfcar_controller.fractional import ShortMemoryGL
 from halfcar_controller.gl_partitioned import (param_size, pgl_prefill, pgl_push, plan,
                                               state_size)
-from halfcar_controller.fuzzy import FuzzyBasis, gaussian_sets, normalized_grades
+from halfcar_controller.fuzzy import (FuzzyBasis, exp_into, gaussian_sets, grade_arguments,
+                                      normalise_grades)
 from halfcar_controller.pid import travel_params, travel_values
 
 P_FIXED = 44
@@ -49,7 +50,7 @@ P_FIXED = 44
 S_FIXED = 76
 """State vector: 76 scalars (see `mfaflc_step`), then the GL sum's state
 (`gl_partitioned.state_size`), then the work area (`S_WORK`)."""
-S_WORK = 45
+S_WORK = 83
 """Per-step work arrays of `mfaflc_step`, kept in the state so that a step allocates nothing."""
 
 
@@ -81,8 +82,10 @@ def mfaflc_step(p, s, m, dt, u):
     f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), the GL sum's state
     (front and rear), work (S_WORK)]; with suspension inputs x1 holds the filtered
     deflection.  The work area (e, v, sig (2 each), GL derivatives (4: order lambda - 1
-    front, rear, then order lambda), grades (2 x 5), psi (25)) carries nothing from one step
-    to the next.
+    front, rear, then order lambda), the grades' exponents (20), the grades (front: x1's 5,
+    x2's 5; then rear), psi (25)) carries nothing from one step
+    to the next.  The 20 grades of both corners go through one vector loop of `exp_into`
+    (the same bits as `fuzzy.normalized_grades` of each input).
     """
     inv_alpha, lim = p[0], p[1]
     k, a, eta1, eta2, inv_phi = p[5], p[6], p[7], p[8], p[9]
@@ -103,9 +106,9 @@ def mfaflc_step(p, s, m, dt, u):
     v = wk[2:4]
     sig = wk[4:6]
     d = wk[6:10]   # order lambda - 1 front, rear; order lambda front, rear
-    m1 = wk[10:15]
-    m2 = wk[15:20]
-    psi = wk[20:45]
+    ga = wk[10:34]   # 20 and 4 of padding: three vectors of 8, no scalar remainder
+    gr = wk[34:58]
+    psi = wk[58:83]
     for i in range(2):
         e[i] = -m[2 + i]
         v[i] = -z[2 + i]
@@ -128,6 +131,23 @@ def mfaflc_step(p, s, m, dt, u):
         pgl_prefill(p[P_FIXED:], gl, sig, 2)
     pgl_push(p[P_FIXED:], gl, sig, d)
     g1, g2, lo1, lo2, hi1, hi2 = p[15], p[16], p[17], p[18], p[19], p[20]
+    # fuzzy compensator (20)-(22) on x = (washed-out int e, e): the grades of both corners
+    for i in range(2):
+        if suspension_inputs:   # x1 holds the filtered deflection, s[74 + i] its rate
+            if first:
+                s[3 + i] = m[6 + i]
+                s[74 + i] = m[8 + i]
+            else:
+                s[3 + i] += lpf * (m[6 + i] - s[3 + i])
+                s[74 + i] += lpf * (m[8 + i] - s[74 + i])
+        grade_arguments(s[3 + i], g1, p[22:27], lo1, hi1, ga, 10 * i)
+        grade_arguments(s[74 + i] if suspension_inputs else e[i], g2, p[27:32], lo2, hi2, ga,
+                        10 * i + 5)
+    for j in range(20, 24):
+        ga[j] = 0.0
+    exp_into(ga, gr)
+    for j in range(4):
+        normalise_grades(gr, 5 * j)
     for i in range(2):
         si = e[i] + k * d[i]
         # base law (12) - (29): the surface's reaching law through the ESO
@@ -136,26 +156,16 @@ def mfaflc_step(p, s, m, dt, u):
         vi += k * d[2 + i]
         vi += eta1 * si
         vi += eta2 * sat
-        # fuzzy compensator (20)-(22) on x = (washed-out int e, e), odd regressor
-        # psi(x) = xi(x) - xi(-x): the centres are symmetric, so xi(-x) is xi reversed
-        if suspension_inputs:   # x1 holds the filtered deflection, s[74 + i] its rate
-            if first:
-                s[3 + i] = m[6 + i]
-                s[74 + i] = m[8 + i]
-            else:
-                s[3 + i] += lpf * (m[6 + i] - s[3 + i])
-                s[74 + i] += lpf * (m[8 + i] - s[74 + i])
-            normalized_grades(s[3 + i], g1, p[22:27], lo1, hi1, m1)
-            normalized_grades(s[74 + i], g2, p[27:32], lo2, hi2, m2)
-        else:
-            normalized_grades(s[3 + i], g1, p[22:27], lo1, hi1, m1)
-            normalized_grades(e[i], g2, p[27:32], lo2, hi2, m2)
+        # odd regressor psi(x) = xi(x) - xi(-x): the centres are symmetric, so xi(-x) is xi
+        # reversed
         theta = s[24 + 25 * i:49 + 25 * i]
         f_hat = 0.0
+        m1 = 10 * i
+        m2 = 10 * i + 5
         for l1 in range(5):
             for l2 in range(5):
                 q = 5 * l1 + l2
-                psi[q] = m1[l1] * m2[l2] - m1[4 - l1] * m2[4 - l2]
+                psi[q] = gr[m1 + l1] * gr[m2 + l2] - gr[m1 + 4 - l1] * gr[m2 + 4 - l2]
                 f_hat += theta[q] * psi[q]
         u_f = f_hat * inv_alpha
         ui = vi * inv_alpha + u_f
