@@ -77,7 +77,7 @@ def exp_grade(x):
     return math.exp(x)
 
 
-@kernel
+@kernel(inline=True)
 def exp_into(a, out):
     """``out[i] = exp_grade(a[i])`` over `a`, as one vector loop: `exp_neg` on every element
     (an argument outside its domain replaced by 0), then libm again for those outside."""

@@ -50,11 +50,11 @@ P_FIXED = 44
 S_FIXED = 76
 """State vector: 76 scalars (see `mfaflc_step`), then the GL sum's state
 (`gl_partitioned.state_size`), then the work area (`S_WORK`)."""
-S_WORK = 83
+S_WORK = 108
 """Per-step work arrays of `mfaflc_step`, kept in the state so that a step allocates nothing."""
 
 
-@kernel
+@kernel(inline=True)
 def adaptive_law(theta, psi, gain, decay, theta_max):
     """Adaptive law (31) of one loop, in place: theta <- proj(decay theta + gain psi).
 
@@ -83,7 +83,7 @@ def mfaflc_step(p, s, m, dt, u):
     (front and rear), work (S_WORK)]; with suspension inputs x1 holds the filtered
     deflection.  The work area (e, v, sig (2 each), GL derivatives (4: order lambda - 1
     front, rear, then order lambda), the grades' exponents (20), the grades (front: x1's 5,
-    x2's 5; then rear), psi (25)) carries nothing from one step
+    x2's 5; then rear), psi (front, rear: 2 x 25)) carries nothing from one step
     to the next.  The 20 grades of both corners go through one vector loop of `exp_into`
     (the same bits as `fuzzy.normalized_grades` of each input).
     """
@@ -108,7 +108,7 @@ def mfaflc_step(p, s, m, dt, u):
     d = wk[6:10]   # order lambda - 1 front, rear; order lambda front, rear
     ga = wk[10:34]   # 20 and 4 of padding: three vectors of 8, no scalar remainder
     gr = wk[34:58]
-    psi = wk[58:83]
+    psi = wk[58:108]
     for i in range(2):
         e[i] = -m[2 + i]
         v[i] = -z[2 + i]
@@ -148,6 +148,20 @@ def mfaflc_step(p, s, m, dt, u):
     exp_into(ga, gr)
     for j in range(4):
         normalise_grades(gr, 5 * j)
+    # odd regressor psi(x) = xi(x) - xi(-x) of both corners (the centres are symmetric, so
+    # xi(-x) is xi reversed) and f_hat = theta^T psi: the two sums side by side, each in its
+    # own order (two dependency chains at once)
+    f0 = 0.0
+    f1 = 0.0
+    for l1 in range(5):
+        for l2 in range(5):
+            q = 5 * l1 + l2
+            p0 = gr[l1] * gr[5 + l2] - gr[4 - l1] * gr[9 - l2]
+            p1 = gr[10 + l1] * gr[15 + l2] - gr[14 - l1] * gr[19 - l2]
+            psi[q] = p0
+            psi[25 + q] = p1
+            f0 += s[24 + q] * p0
+            f1 += s[49 + q] * p1
     for i in range(2):
         si = e[i] + k * d[i]
         # base law (12) - (29): the surface's reaching law through the ESO
@@ -156,17 +170,7 @@ def mfaflc_step(p, s, m, dt, u):
         vi += k * d[2 + i]
         vi += eta1 * si
         vi += eta2 * sat
-        # odd regressor psi(x) = xi(x) - xi(-x): the centres are symmetric, so xi(-x) is xi
-        # reversed
-        theta = s[24 + 25 * i:49 + 25 * i]
-        f_hat = 0.0
-        m1 = 10 * i
-        m2 = 10 * i + 5
-        for l1 in range(5):
-            for l2 in range(5):
-                q = 5 * l1 + l2
-                psi[q] = gr[m1 + l1] * gr[m2 + l2] - gr[m1 + 4 - l1] * gr[m2 + 4 - l2]
-                f_hat += theta[q] * psi[q]
+        f_hat = f0 if i == 0 else f1
         u_f = f_hat * inv_alpha
         ui = vi * inv_alpha + u_f
         if not suspension_inputs:
@@ -176,7 +180,8 @@ def mfaflc_step(p, s, m, dt, u):
             if si * ui > 0.0:   # saturated in the direction s asks for: freeze
                 gain = 0.0
             ui = min(max(ui, -lim), lim)
-        adaptive_law(theta, psi, gain, 1.0 - nudt * abs(si), theta_max)
+        adaptive_law(s[24 + 25 * i:49 + 25 * i], psi[25 * i:25 * i + 25], gain,
+                     1.0 - nudt * abs(si), theta_max)
         s[1 + i] = ui
         s[18 + i] = si
         s[20 + i] = f_hat
