@@ -20,6 +20,8 @@ as its real and imaginary parts.  Per step at L = 1000, B = 32: ~1,400 flops ins
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from halfcar_plant.jit import kernel
@@ -105,8 +107,16 @@ def twiddles(n: int) -> tuple[np.ndarray, np.ndarray]:
 def plan(wrev: np.ndarray, block: int | None = None) -> np.ndarray:
     """The parameter vector of `pgl_push` for the scaled weights `wrev` (m, L), oldest first
     (`fractional.ShortMemoryGL`'s layout); `block` B (default `block_size`) must be a power
-    of two when the window is longer."""
-    wrev = np.asarray(wrev, dtype=float)
+    of two when the window is longer.  A new array each call; the plans of the last few
+    weights are kept (a study builds one MFAFLC per run, all with the same weights: ~0.3 ms
+    each)."""
+    wrev = np.ascontiguousarray(wrev, dtype=float)
+    return _plan(wrev.tobytes(), wrev.shape, block).copy()
+
+
+@functools.lru_cache(maxsize=8)
+def _plan(data: bytes, shape: tuple, block: int | None) -> np.ndarray:
+    wrev = np.frombuffer(data).reshape(shape)
     m, L = wrev.shape
     B = block or block_size(L)
     P, N = partitions(L, B), 2 * B
