@@ -52,8 +52,9 @@ def test_band_dft_kernel_gives_the_bits_of_one_bin_at_a_time(K, B):
 
 @pytest.mark.skipif(not jit.COMPILED, reason='only compiled kernels release the GIL')
 def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch):
-    """A Python thread counts while this one is inside `graph.run_block`, not inside a
-    short kernel.
+    """A Python thread counts while this one is inside `graph.run_block` or a pass over a
+    block (`sos_filter_into`: the metrics' filters), not inside a short kernel
+    (`add_squares`, called on the same samples).
 
     With a switch interval far longer than the call, a kernel that holds the GIL lets
     no tick happen during it. The closed loop drives 30 s (tens of ms inside the kernel),
@@ -64,7 +65,7 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
 
     from halfcar_bringup.run import graph
     from halfcar_bringup.metrics.compute import WK_PARAMS
-    from halfcar_bringup.metrics.stream import sos_filter_into, wk_sos
+    from halfcar_bringup.metrics.stream import add_squares, sos_filter_into, wk_sos
     from halfcar_bringup.run.runner import run
     from halfcar_bringup.run.spec import RunSpec
 
@@ -74,6 +75,7 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     x = np.random.default_rng(0).normal(size=2_000_000)
     out = np.empty_like(x)
     sos_filter_into(sos, np.zeros((4, 2)), x[:10], out[:10])
+    add_squares(0.0, x[:10])
     ticks = [0]
     done = threading.Event()
     seen = {}
@@ -100,8 +102,12 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
         while ticks[0] == 0:
             time.sleep(0.001)
         before = ticks[0]
-        sos_filter_into(sos, np.zeros((4, 2)), x, out)
+        add_squares(0.0, x)
         seen['short'] = ticks[0] - before
+        time.sleep(0.01)
+        before = ticks[0]
+        sos_filter_into(sos, np.zeros((4, 2)), x, out)
+        seen['block'] = ticks[0] - before
         time.sleep(0.01)
         run(spec)
         done.set()
@@ -109,6 +115,7 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     finally:
         sys.setswitchinterval(old)
     assert seen['short'] == 0, seen
+    assert seen['block'] > 1000, seen
     assert max(seen['loop']) > 1000, seen
 
 

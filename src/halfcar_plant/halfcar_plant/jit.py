@@ -103,7 +103,8 @@ def kernel(func=None, *, nogil: bool = False, reassociate: bool = False, inline:
            vector: bool = False):
     """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
 
-    ``@kernel(nogil=True)`` for a kernel that runs long (the closed loop, `graph.run_block`):
+    ``@kernel(nogil=True)`` for a kernel that runs long (the closed loop, `graph.run_block`;
+    the road's and the metrics' passes over a block of a run, 0.1-0.3 ms each in a study):
     its calls release the GIL, so the threads of ``halfcar sweep``'s local cluster run it
     on every core at once. Short kernels keep the GIL: releasing it around a call of
     microseconds makes the thread wait for the GIL again, up to the interpreter's switch

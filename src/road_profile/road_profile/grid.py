@@ -55,7 +55,7 @@ def grid_values(t, gps, lag, base, buf):
     return zf, zr, rf, rr
 
 
-@kernel
+@kernel(nogil=True)
 def grid_block(k0, dt, gps, lag, base, buf, out):
     """`grid_values` at t = (k0 + i) dt into the rows of `out` (n, 4)."""
     for i in range(out.shape[0]):

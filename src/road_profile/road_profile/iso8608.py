@@ -135,7 +135,7 @@ def random_road_variance(iso_class: str, n00: float = N00) -> float:
     return math.pi * N0 ** 2 * iso8608_gd(iso_class) / (2.0 * n00)
 
 
-@kernel
+@kernel(nogil=True)
 def ou_extend(buf, n, phi, c, e):
     """Continue the recursion h_{j+1} = phi h_j + c e_j from ``buf[n - 1]`` into buf[n:]."""
     x = buf[n - 1]

@@ -99,7 +99,7 @@ def one_shot_stats(dt: float, wk, we, defl, drate, tyre, force, lift) -> np.ndar
     return st
 
 
-@kernel
+@kernel(nogil=True)
 def dose_stats(st, ring, pos, wk, we, defl, drate, tyre, force, lift):
     """One pass over a block into the statistics `st` (NSTATS,), in place.
 

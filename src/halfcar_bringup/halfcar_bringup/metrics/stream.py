@@ -69,7 +69,7 @@ def wk_sos(dt: float, params: dict) -> np.ndarray:
     return sos
 
 
-@kernel
+@kernel(nogil=True)
 def sos_filter_into(sos, zi, x, out):
     """Filter `x` through `sos` (direct form II transposed) into `out`; state `zi` (S, 2)
     is advanced in place, so consecutive blocks make one record."""
@@ -98,7 +98,7 @@ def _peak(cur, v):
     return a if (a > cur or a != a) else cur
 
 
-@kernel
+@kernel(nogil=True)
 def window_stats(st, heave, pitch, pitch_rate, defl, tyre, force, sat_level):
     """One pass over a block into the running statistics `st` (14,), in place.
 
