@@ -18,48 +18,52 @@ _SNAP = 1.0e-6
 """A grid coordinate within this many grid steps of an integer is taken as on-grid."""
 
 
-@kernel
+@kernel(inline=True)
 def grid_locate(g):
-    """Grid index j and fraction in [0, 1) of grid coordinate `g`, snapped to the grid."""
+    """Grid index j and fraction in [0, 1) of grid coordinate `g`, snapped to the grid.
+
+    Without branches (selects), so that `grid_block`'s loop vectorises."""
     j = math.floor(g)
     frac = g - j
-    if frac < _SNAP:
-        frac = 0.0
-    elif frac > 1.0 - _SNAP:
-        j += 1
-        frac = 0.0
+    up = frac > 1.0 - _SNAP
+    j = j + 1 if up else j
+    frac = 0.0 if (frac < _SNAP) | up else frac
     return j, frac
+
+
+@kernel(inline=True)
+def _wheel(g, gps, base, buf):
+    """``(z, dz/dt)`` at grid coordinate `g` of one wheel: the linear interpolant of `buf`
+    (at least two heights, ``buf[0]`` at index `base`), flat road (0, 0) before index 0.
+    Both heights are read either way and the result selected: no branch."""
+    j, frac = grid_locate(g)
+    ok = j >= 0
+    i0 = j - base if ok else 0
+    h0 = buf[i0]
+    dh = buf[i0 + 1] - h0
+    return (h0 + frac * dh if ok else 0.0), (gps * dh if ok else 0.0)
 
 
 @kernel
 def grid_values(t, gps, lag, base, buf):
     """``(z01, z02, dz01/dt, dz02/dt)`` at `t` [s] of the linear interpolant of grid `buf`.
-
     `gps` grid points per second, `lag` the wheelbase in grid steps, `base`
     the grid index of ``buf[0]``; negative indices are flat road.
     """
     gf = t * gps
-    jf, ff = grid_locate(gf)
-    jr, fr = grid_locate(gf - lag)
-    zf = rf = zr = rr = 0.0
-    if jf >= 0:
-        h0 = buf[jf - base]
-        dh = buf[jf + 1 - base] - h0
-        zf = h0 + ff * dh
-        rf = gps * dh
-    if jr >= 0:
-        h0 = buf[jr - base]
-        dh = buf[jr + 1 - base] - h0
-        zr = h0 + fr * dh
-        rr = gps * dh
+    zf, rf = _wheel(gf, gps, base, buf)
+    zr, rr = _wheel(gf - lag, gps, base, buf)
     return zf, zr, rf, rr
 
 
-@kernel(nogil=True)
+@kernel(nogil=True, vector=True)
 def grid_block(k0, dt, gps, lag, base, buf, out):
-    """`grid_values` at t = (k0 + i) dt into the rows of `out` (n, 4)."""
+    """`grid_values` at t = (k0 + i) dt into the rows of `out` (n, 4): one vector loop (the
+    heights read by gathers)."""
     for i in range(out.shape[0]):
-        zf, zr, rf, rr = grid_values((k0 + i) * dt, gps, lag, base, buf)
+        gf = ((k0 + i) * dt) * gps
+        zf, rf = _wheel(gf, gps, base, buf)
+        zr, rr = _wheel(gf - lag, gps, base, buf)
         out[i, 0] = zf
         out[i, 1] = zr
         out[i, 2] = rf
