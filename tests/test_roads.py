@@ -484,3 +484,45 @@ def test_module_uses_no_global_rng(monkeypatch):
         monkeypatch.setattr(np.random, name, forbidden)
     z, _ = sample_series(make_road({'profile': 'random'}), grid(5.0))
     assert abs(z).max() > 0.0
+
+
+def _grid_reference(t, gps, lag, base, buf):
+    """The interpolant of `road_profile.grid` written with branches, in plain Python: snap to
+    the grid within 1e-6 of a step, flat road before index 0, the slope of the segment ahead."""
+    out = []
+    for g in (t * gps, t * gps - lag):
+        j = math.floor(g)
+        frac = g - j
+        if frac < 1e-6:
+            frac = 0.0
+        elif frac > 1.0 - 1e-6:
+            j += 1
+            frac = 0.0
+        if j < 0:
+            out.append((0.0, 0.0))
+            continue
+        h0 = buf[j - base]
+        dh = buf[j + 1 - base] - h0
+        out.append((h0 + frac * dh, gps * dh))
+    (zf, rf), (zr, rr) = out
+    return zf, zr, rf, rr
+
+
+@pytest.mark.parametrize('k0, dt, gps, lag, base', [(0, 1e-3, 1000.0, 2500.0, 0),
+                                                     (12345, 1e-3, 777.7, 1234.567, 0),
+                                                     (0, 2e-3, 333.3, 77.25, 0),
+                                                     (9000, 1e-3, 1000.0, 2500.0, 4000)])
+def test_grid_block_is_the_branchy_interpolant_bit_for_bit(k0, dt, gps, lag, base):
+    """`grid_block` (one loop of selects and gathers) and `grid_values` give, at every step,
+    the bits of the definition with branches: on-grid samples (gps dt = 1: every step snaps,
+    from either side), the rear wheel before the road starts (flat), off-grid rates."""
+    from road_profile.grid import grid_block, grid_values
+    buf = np.random.default_rng(7).normal(size=60_000)
+    n = 4000
+    out = np.empty((n, 4))
+    grid_block(k0, dt, gps, lag, base, buf, out)
+    ref = np.array([_grid_reference((k0 + i) * dt, gps, lag, base, buf) for i in range(n)])
+    np.testing.assert_array_equal(out, ref)
+    one = np.array([grid_values((k0 + i) * dt, gps, lag, base, buf) for i in range(0, n, 13)])
+    np.testing.assert_array_equal(one, ref[::13])
+    assert (ref[:, 1] == 0.0).any() == (k0 * dt * gps < lag)   # the flat start is exercised
