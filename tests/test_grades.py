@@ -29,19 +29,25 @@ def grade_arguments(points: int, seed: int = 1) -> np.ndarray:
     return x[(x >= fuzzy.EXP_LOW) & (x <= 0.0)]
 
 
+def libm_exp(x: np.ndarray) -> np.ndarray:
+    """libm's exp of each element (`math.exp`: numpy's own exp is not libm's on every numpy,
+    1.26's AVX-512 loop differs from it by up to 2 ulp)."""
+    return np.array([math.exp(v) for v in x])
+
+
 def test_exp_within_an_ulp_of_libm_and_of_the_exact_value():
-    """At most 1 ulp from libm and 0.75 ulp from the long double value (measured 0.70; libm's
-    own 0.73 in the same units, the ulp of the double result), libm's bits on most arguments
-    (measured 94.8 %)."""
+    """At most 1 ulp from libm and 0.75 ulp from the long double value (measured 0.69; libm's
+    own 0.51 in the same units, the ulp of the double result), libm's bits on most arguments
+    (measured 98.3 % of 606,134)."""
     x = grade_arguments(300_000)
     got = np.empty_like(x)
     fuzzy.exp_into(x, got)
-    lib = np.exp(x)
+    lib = libm_exp(x)
     ulp = np.spacing(lib)
     exact = np.exp(x.astype(np.longdouble))
     assert np.max(np.abs(got - lib) / ulp) <= 1.0
     assert float(np.max(np.abs((got.astype(np.longdouble) - exact) / ulp))) <= 0.75
-    assert np.mean(got == lib) > 0.9
+    assert np.mean(got == lib) > 0.95
 
 
 def test_the_vector_loop_is_the_scalar_definition_bit_for_bit():
@@ -55,9 +61,7 @@ def test_the_vector_loop_is_the_scalar_definition_bit_for_bit():
     fuzzy.exp_into(x, got)
     one = np.array([fuzzy.exp_grade(float(v)) for v in x])
     np.testing.assert_array_equal(got, one)
-    for v in outside:
-        with np.errstate(over='ignore', under='ignore'):
-            np.testing.assert_array_equal(fuzzy.exp_grade(v), np.exp(v))
+    np.testing.assert_array_equal([fuzzy.exp_grade(v) for v in outside], libm_exp(outside))
 
 
 @pytest.mark.parametrize('n', [5, 20, 24, 33])
