@@ -10,8 +10,8 @@ A lower bound of the whole command's wall time, from floors measured in the same
 * every MFAFLC vehicle-step adds at least its fractional sum as MFAFLC computes it
   (`gl_partitioned.pgl_push`, 2 orders x 2 corners x L = 1000 taps by blocks: measured alone;
   the direct sum `fractional.gl_push` it replaced is printed beside it), its 20 Gaussian
-  grades' exponentials (`fuzzy.exp_into`, at its throughput) and 2 `pow` (libm, independent
-  calls: throughput);
+  grades' exponentials (`fuzzy.exp_into`, at its throughput) and, when the surface's exponent
+  a is not 1, 2 `pow` (libm, independent calls: throughput; the preset's a is 1, so none);
 * the process starts at least as slowly as a process that imports numba and calls one cached
   kernel (serial, before any step: the first call sets up numba's typing and target contexts,
   about as long as the import itself).
@@ -63,8 +63,15 @@ TARGET = 5e6
 GRADE_EXPS = 20
 """Exponentials of an MFAFLC step: 5 Gaussian grades x 2 inputs x 2 corners, one vector loop
 (`fuzzy.exp_into`)."""
-SLIDING_POWS = 2
-"""pow calls of an MFAFLC step: |e|^a of the surface, per corner (mfaflc.py)."""
+def sliding_pows() -> int:
+    """pow calls of the study's MFAFLC step: |e|^a of the surface per corner, none when a = 1
+    (`mfaflc_step` then takes e itself; the preset's fo_exponent is 1)."""
+    from halfcar_bringup.run.spec import RunSpec
+    _, _, ctrl = RunSpec.from_sources('mfaflc', 'random', 1.0).build()
+    return 0 if ctrl.a == 1.0 else 2
+
+
+SLIDING_POWS = sliding_pows()
 GL_WINDOW = 1000
 STUDY_STEPS = STUDY_BLOCK_STEPS
 """Steps of a study's call (its 10 s runs in one block)."""
