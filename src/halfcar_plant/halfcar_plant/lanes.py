@@ -22,8 +22,8 @@ import math
 
 from halfcar_plant.integrators import rk4_halfcar_into
 from halfcar_plant.jit import kernel
-from halfcar_plant.model import (NOUTPUTS, NSTATES, POLY_BOUND, motion, outputs_into,
-                                 poly_sincos)
+from halfcar_plant.model import (NOUTPUTS, NSTATES, POLY_BOUND, motion, output_values,
+                                 outputs_into, poly_sincos)
 
 
 @kernel(inline=True)
@@ -49,30 +49,14 @@ def outputs_lanes(X, C, ua, R, i, Y, flag):
         z01, z02 = R[i, 0, q], R[i, 1, q]
         s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd, _, _ = lane_accelerations(
             zc, th, zf, zr, zcd, thd, zfd, zrd, ua[0, q], ua[1, q], z01, z02, C, q)
-        a, b, ktf, ktr = C[2, q], C[3, q], C[8, q], C[9, q]
-        ang_acc = co * th_dd - s * thd * thd
-        tyre_f = zf - z01
-        tyre_r = zr - z02
-        Y[0][q] = zc_dd
-        Y[1][q] = th_dd
-        Y[2][q] = zc + a * s
-        Y[3][q] = zc - b * s
-        Y[4][q] = zcd + a * co * thd
-        Y[5][q] = zcd - b * co * thd
-        Y[6][q] = zc_dd + a * ang_acc
-        Y[7][q] = zc_dd - b * ang_acc
-        Y[8][q] = d_f
-        Y[9][q] = d_r
-        Y[10][q] = dd_f
-        Y[11][q] = dd_r
-        Y[12][q] = tyre_f
-        Y[13][q] = tyre_r
-        Y[14][q] = -ktf * tyre_f
-        Y[15][q] = -ktr * tyre_r
+        o, ang_acc = output_values(zc, zf, zr, zcd, thd, z01, z02, C[2, q], C[3, q], C[8, q],
+                                   C[9, q], s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd)
+        (Y[0][q], Y[1][q], Y[2][q], Y[3][q], Y[4][q], Y[5][q], Y[6][q], Y[7][q], Y[8][q], Y[9][q],
+         Y[10][q], Y[11][q], Y[12][q], Y[13][q], Y[14][q], Y[15][q]) = o
         # every state and output finite <=> their sum times zero is zero (no branch; a sum
         # of finite values that overflows flags too: the scalar kernels then decide)
         total = (zc + th + zf + zr + zcd + thd + zfd + zrd + zc_dd + th_dd + d_f + d_r + dd_f
-                 + dd_r + ang_acc + tyre_f + tyre_r)
+                 + dd_r + ang_acc + o[12] + o[13])
         f = 1 if (abs(th) > POLY_BOUND) | (total * 0.0 != 0.0) else 0
         flag[q] = f
         anyflag |= f

@@ -228,27 +228,25 @@ def derivatives_into(x, w, c, out):
 def outputs_into(x, w, c, out):
     """The outputs of one vehicle into `out` (`NOUTPUTS`,), laid out as `OUTPUT_NAMES`."""
     s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd, _, _ = accelerations(x, w[0], w[1], w[2], w[3], c)
-    zc, thd, zcd = x[0], x[5], x[4]
-    a, b, ktf, ktr = c[2], c[3], c[8], c[9]
+    o, _ = output_values(x[0], x[2], x[3], x[4], x[5], w[2], w[3], c[2], c[3], c[8], c[9],
+                         s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd)
+    for j in range(NOUTPUTS):
+        out[j] = o[j]
+
+
+@kernel(inline=True)
+def output_values(zc, zf, zr, zcd, thd, z01, z02, a, b, ktf, ktr,
+                  s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd):
+    """The outputs (`OUTPUT_NAMES`, a tuple of `NOUTPUTS` floats) and the pitch's angular term
+    ``cos(theta) theta'' - sin(theta) theta'^2``, from the state, the road, the coefficients
+    a, b, ktf, ktr and what `motion` returns: the one copy, which `outputs_into` and the loop
+    across vehicles (`halfcar_plant.lanes`) inline."""
     ang_acc = co * th_dd - s * thd * thd
-    tyre_f = x[2] - w[2]
-    tyre_r = x[3] - w[3]
-    out[0] = zc_dd
-    out[1] = th_dd
-    out[2] = zc + a * s
-    out[3] = zc - b * s
-    out[4] = zcd + a * co * thd
-    out[5] = zcd - b * co * thd
-    out[6] = zc_dd + a * ang_acc
-    out[7] = zc_dd - b * ang_acc
-    out[8] = d_f
-    out[9] = d_r
-    out[10] = dd_f
-    out[11] = dd_r
-    out[12] = tyre_f
-    out[13] = tyre_r
-    out[14] = -ktf * tyre_f
-    out[15] = -ktr * tyre_r
+    tyre_f = zf - z01
+    tyre_r = zr - z02
+    return (zc_dd, th_dd, zc + a * s, zc - b * s, zcd + a * co * thd, zcd - b * co * thd,
+            zc_dd + a * ang_acc, zc_dd - b * ang_acc, d_f, d_r, dd_f, dd_r, tyre_f, tyre_r,
+            -ktf * tyre_f, -ktr * tyre_r), ang_acc
 
 
 def _columns(fn, x, w, p, rows: int) -> np.ndarray:
