@@ -12,8 +12,9 @@ those kernels (`redo_outputs`, `redo_rk4`), which then use libm as `model.sincos
 
 The loops are inlined helpers (`kernel(inline=True)`) of a caller compiled with
 `kernel(vector=True)` (every array argument not aliasing the others, numpy's error model):
-what LLVM needs to vectorise them.  The RK4 body is written out in its loop: the same code
-in a helper called per vehicle was not vectorised.
+what LLVM needs to vectorise them.  The RK4 stages are inlined helpers on tuples of floats
+(`rk4_stage`, `rk4_combine`): the same code in a (non-inlined) helper called per vehicle was
+not vectorised.
 """
 
 from __future__ import annotations
@@ -27,13 +28,35 @@ from halfcar_plant.model import (NOUTPUTS, NSTATES, POLY_BOUND, motion, output_v
 
 
 @kernel(inline=True)
-def lane_accelerations(zc, th, zf, zr, zcd, thd, zfd, zrd, u1, u2, z01, z02, C, q):
-    """`model.accelerations` of vehicle q (coefficients ``C[:, q]``), `poly_sincos` for sin
-    and cos."""
-    s, co = poly_sincos(th)
-    return motion(zc, th, zf, zr, zcd, thd, zfd, zrd, u1, u2, z01, z02, s, co,
+def lane_accelerations(x, u1, u2, z01, z02, C, q):
+    """`model.accelerations` of vehicle q (state `x` a tuple of 8 floats, coefficients
+    ``C[:, q]``), `poly_sincos` for sin and cos."""
+    s, co = poly_sincos(x[1])
+    return motion(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], u1, u2, z01, z02, s, co,
                   C[0, q], C[1, q], C[2, q], C[3, q], C[4, q], C[5, q], C[6, q], C[7, q],
                   C[8, q], C[9, q], C[10, q], C[11, q])
+
+
+@kernel(inline=True)
+def rk4_stage(x, k, h):
+    """``x + h k`` on tuples of 8 floats: the state of an RK4 stage, as `rk4_halfcar_into`'s
+    loop computes it."""
+    return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
+            x[4] + h * k[4], x[5] + h * k[5], x[6] + h * k[6], x[7] + h * k[7])
+
+
+@kernel(inline=True)
+def rk4_combine(x, k1, k2, k3, k4, h6):
+    """``x + h6 (k1 + 2 (k2 + k3) + k4)`` on tuples of 8 floats: RK4's step, in
+    `rk4_halfcar_into`'s order."""
+    return (x[0] + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+            x[1] + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+            x[2] + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+            x[3] + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
+            x[4] + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
+            x[5] + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
+            x[6] + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
+            x[7] + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]))
 
 
 @kernel(inline=True)
@@ -48,7 +71,7 @@ def outputs_lanes(X, C, ua, R, i, Y, flag):
         zcd, thd, zfd, zrd = X[4][q], X[5][q], X[6][q], X[7][q]
         z01, z02 = R[i, 0, q], R[i, 1, q]
         s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd, _, _ = lane_accelerations(
-            zc, th, zf, zr, zcd, thd, zfd, zrd, ua[0, q], ua[1, q], z01, z02, C, q)
+            (zc, th, zf, zr, zcd, thd, zfd, zrd), ua[0, q], ua[1, q], z01, z02, C, q)
         o, ang_acc = output_values(zc, zf, zr, zcd, thd, z01, z02, C[2, q], C[3, q], C[8, q],
                                    C[9, q], s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd)
         (Y[0][q], Y[1][q], Y[2][q], Y[3][q], Y[4][q], Y[5][q], Y[6][q], Y[7][q], Y[8][q], Y[9][q],
@@ -73,35 +96,19 @@ def rk4_lanes(X, XN, C, ua, R, i, dt, flag):
     anyflag = 0
     for q in range(flag.shape[0]):
         u1, u2, z01, z02 = ua[0, q], ua[1, q], R[i, 0, q], R[i, 1, q]
-        x0, x1, x2, x3 = X[0][q], X[1][q], X[2][q], X[3][q]
-        x4, x5, x6, x7 = X[4][q], X[5][q], X[6][q], X[7][q]
-        r = lane_accelerations(x0, x1, x2, x3, x4, x5, x6, x7, u1, u2, z01, z02, C, q)
-        far = abs(x1)
-        a0, a1, a2, a3 = r[6], r[7], r[8], r[9]
-        y0, y1, y2, y3 = x0 + h2 * x4, x1 + h2 * x5, x2 + h2 * x6, x3 + h2 * x7
-        y4, y5, y6, y7 = x4 + h2 * a0, x5 + h2 * a1, x6 + h2 * a2, x7 + h2 * a3
-        r = lane_accelerations(y0, y1, y2, y3, y4, y5, y6, y7, u1, u2, z01, z02, C, q)
-        far = max(far, abs(y1))
-        b0, b1, b2, b3 = r[6], r[7], r[8], r[9]
-        v0, v1, v2, v3 = y4, y5, y6, y7
-        y0, y1, y2, y3 = x0 + h2 * v0, x1 + h2 * v1, x2 + h2 * v2, x3 + h2 * v3
-        y4, y5, y6, y7 = x4 + h2 * b0, x5 + h2 * b1, x6 + h2 * b2, x7 + h2 * b3
-        r = lane_accelerations(y0, y1, y2, y3, y4, y5, y6, y7, u1, u2, z01, z02, C, q)
-        far = max(far, abs(y1))
-        c0, c1, c2, c3 = r[6], r[7], r[8], r[9]
-        w0, w1, w2, w3 = y4, y5, y6, y7
-        y0, y1, y2, y3 = x0 + dt * w0, x1 + dt * w1, x2 + dt * w2, x3 + dt * w3
-        y4, y5, y6, y7 = x4 + dt * c0, x5 + dt * c1, x6 + dt * c2, x7 + dt * c3
-        r = lane_accelerations(y0, y1, y2, y3, y4, y5, y6, y7, u1, u2, z01, z02, C, q)
-        far = max(far, abs(y1))
-        XN[0][q] = x0 + h6 * (x4 + 2.0 * (v0 + w0) + y4)
-        XN[1][q] = x1 + h6 * (x5 + 2.0 * (v1 + w1) + y5)
-        XN[2][q] = x2 + h6 * (x6 + 2.0 * (v2 + w2) + y6)
-        XN[3][q] = x3 + h6 * (x7 + 2.0 * (v3 + w3) + y7)
-        XN[4][q] = x4 + h6 * (a0 + 2.0 * (b0 + c0) + r[6])
-        XN[5][q] = x5 + h6 * (a1 + 2.0 * (b1 + c1) + r[7])
-        XN[6][q] = x6 + h6 * (a2 + 2.0 * (b2 + c2) + r[8])
-        XN[7][q] = x7 + h6 * (a3 + 2.0 * (b3 + c3) + r[9])
+        x = (X[0][q], X[1][q], X[2][q], X[3][q], X[4][q], X[5][q], X[6][q], X[7][q])
+        k1 = x[4:8] + lane_accelerations(x, u1, u2, z01, z02, C, q)[6:10]
+        y = rk4_stage(x, k1, h2)
+        k2 = y[4:8] + lane_accelerations(y, u1, u2, z01, z02, C, q)[6:10]
+        far = max(abs(x[1]), abs(y[1]))
+        y = rk4_stage(x, k2, h2)
+        k3 = y[4:8] + lane_accelerations(y, u1, u2, z01, z02, C, q)[6:10]
+        far = max(far, abs(y[1]))
+        y = rk4_stage(x, k3, dt)
+        k4 = y[4:8] + lane_accelerations(y, u1, u2, z01, z02, C, q)[6:10]
+        far = max(far, abs(y[1]))
+        (XN[0][q], XN[1][q], XN[2][q], XN[3][q], XN[4][q], XN[5][q], XN[6][q],
+         XN[7][q]) = rk4_combine(x, k1, k2, k3, k4, h6)
         f = 1 if far > POLY_BOUND else 0
         flag[q] = f
         anyflag |= f
