@@ -250,3 +250,42 @@ def test_run_batches_hands_batches_to_an_executor():
             assert got.metrics.keys() == want.keys()
             for k, v in want.items():
                 assert got.metrics[k] == v or (math.isnan(v) and math.isnan(got.metrics[k])), k
+
+
+def test_a_study_reuses_its_threads_call_buffers_and_a_keeping_sink_gets_its_own(monkeypatch):
+    """Metrics-only vehicles (every sink ``keeps_blocks = False``) run call after call in the
+    same record rows, with the same metrics as their runs alone; a sink that says nothing
+    about keeping blocks gets new rows each call, and the blocks it kept stay intact."""
+    monkeypatch.setattr(graph, 'CALL_VEHICLE_STEPS', 600)   # two 300-step vehicles a call
+    recs = []
+    inner = graph.run_block
+    monkeypatch.setattr(graph, 'run_block', lambda *a: recs.append(a[14]) or inner(*a))
+    specs = [RunSpec.from_sources(c, 'random', 0.3, road_params={'seed': s})
+             for c in ('pid', 'mfaflc') for s in range(4)]
+    batch = run_batch(specs)
+    assert len(recs) == 4 and all(np.shares_memory(r, recs[0]) for r in recs)
+    for spec, got in zip(specs, batch):
+        want = run(spec, Sinks(keep_data=True))
+        assert got.metrics.keys() == want.metrics.keys()
+        for k, v in want.metrics.items():
+            assert got.metrics[k] == v or (math.isnan(v) and math.isnan(got.metrics[k])), k
+
+    class Keeper:   # a user's sink that keeps the blocks it is given
+        def __init__(self):
+            self.blocks = []
+
+        def write_block(self, block):
+            self.blocks.append(block)
+
+    recs.clear()
+    keepers = [Keeper() for _ in specs]
+    batch = run_batch(specs, [Sinks(extra=(k,)) for k in keepers])
+    assert len(recs) == 4 and not any(np.shares_memory(a, b) for i, a in enumerate(recs)
+                                      for b in recs[i + 1:])
+    for spec, keeper in zip(specs, keepers):
+        want = run(spec, Sinks(keep_data=True)).data
+        (block,) = keeper.blocks
+        np.testing.assert_array_equal(block.force, want.force)
+        np.testing.assert_array_equal(block.heave_acc, want.heave_acc)
+    assert graph.keeps_no_blocks([])
+    assert not graph.keeps_no_blocks([keepers[0]])

@@ -183,6 +183,9 @@ class MetricsAccumulator:
             self._settle_all = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
             self._settle_moved = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
 
+    keeps_blocks = False
+    """no view of a block is kept (`graph.keeps_no_blocks`)"""
+
     def write_block(self, block: RunData) -> None:
         """Take the next consecutive block of the run."""
         if len(block) == 0:

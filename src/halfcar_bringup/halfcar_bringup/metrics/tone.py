@@ -37,6 +37,9 @@ class ToneFit:
         self.gram = np.zeros((3, 3))
         self.rhs = np.zeros((3, len(TONE_SIGNALS)))
 
+    keeps_blocks = False
+    """no view of a block is kept (`graph.keeps_no_blocks`)"""
+
     def write_block(self, block: RunData) -> None:
         keep = block.t >= self.t0 - 1e-9
         if not keep.any():

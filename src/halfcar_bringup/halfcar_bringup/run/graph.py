@@ -23,6 +23,7 @@ batched loop").
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -66,6 +67,40 @@ def call_vehicles(block_steps: int) -> int:
 
 
 _python_block = python_block   # the name the tests know
+
+_scratch = threading.local()
+
+
+def call_buffers(G: int, n: int, reuse: bool):
+    """The road rows (G, n, 4), record rows (G, n, RECORD_WIDTH) and zeroed events (G, n)
+    of one compiled call.
+
+    With `reuse` (every sink of the call keeps no view of a block, `keeps_no_blocks`), they
+    are this thread's, the same memory from call to call and batch to batch (as large as
+    the largest call: 22 MiB for a study's 8 vehicles x 10,000 steps, 36 MiB at most, kept
+    while the thread lives): a study's calls then touch no new pages (a new 20 MiB record
+    each call cost the sweep ~0.4 s of system time in page faults, 2026-12-21).
+    Without it, new arrays: the sinks' blocks are views of them.
+    """
+    if not reuse:
+        return (np.empty((G, n, 4)), np.empty((G, n, RECORD_WIDTH)),
+                np.zeros((G, n), dtype=np.int64))
+    size = G * n
+    bufs = getattr(_scratch, 'bufs', None)
+    if bufs is None or bufs[2].size < size:
+        bufs = (np.empty(size * 4), np.empty(size * RECORD_WIDTH), np.empty(size, np.int64))
+        _scratch.bufs = bufs
+    events = bufs[2][:size].reshape(G, n)
+    events[...] = 0
+    return (bufs[0][:size * 4].reshape(G, n, 4),
+            bufs[1][:size * RECORD_WIDTH].reshape(G, n, RECORD_WIDTH), events)
+
+
+def keeps_no_blocks(sinks) -> bool:
+    """True when every sink declares ``keeps_blocks = False``: it takes what it needs from a
+    block inside ``write_block`` and holds no view of it after (the metrics, a tone fit, a
+    progress bar).  A sink that says nothing may keep its blocks (`RunBuffer` does)."""
+    return all(getattr(s, 'keeps_blocks', True) is False for s in sinks)
 
 
 @kernel
@@ -293,6 +328,7 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
     k = np.array([lane.plant.k for lane in lanes], dtype=np.int64)
     left = np.array([lane.steps for lane in lanes], dtype=np.int64)
     active = [j for j in range(len(lanes)) if left[j] > 0]
+    reuse = all(keeps_no_blocks(lane.sinks) for lane in lanes)
     try:
         while active:
             b = int(min(block_steps, left[active].max()))
@@ -304,12 +340,10 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
                     return
                 idx = np.array(active[a:a + size], dtype=np.int64)
                 count = np.minimum(left[idx], b)
-                road = np.empty((idx.size, b, 4))
+                road, rec, events = call_buffers(idx.size, b, reuse)
                 for q, j in enumerate(idx.tolist()):
                     road[q, :count[q]] = lanes[j].road.sample_block(int(k[j]), int(count[q]), dt)
                     road[q, count[q]:] = 0.0   # a held vehicle's steps: finite, never recorded
-                rec = np.empty((idx.size, b, RECORD_WIDTH))   # each call its own rows: views
-                events = np.zeros((idx.size, b), dtype=np.int64)
                 result = np.empty((idx.size, 2), dtype=np.int64)
                 rejected = g[idx, 4].copy()
                 run_block(kind, cp, cs, c, x, ua, g, road, idx, k, count, dt, timeout, flim,

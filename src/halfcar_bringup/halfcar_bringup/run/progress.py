@@ -108,6 +108,9 @@ class RunProgress(Progress):
         self._last = t
         self.update_to(t + self._dt)
 
+    keeps_blocks = False
+    """no view of a block is kept (`graph.keeps_no_blocks`)"""
+
     def write_block(self, block) -> None:
         """A block of steps; the last one's time counts."""
         if len(block.t):
