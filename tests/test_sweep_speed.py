@@ -8,6 +8,7 @@ drawing here when it cannot.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -148,6 +149,9 @@ def test_figure_process_draws_the_figures_of_write_figures(tmp_path):
         got = drawer.write(tmp_path / 'results.csv', tmp_path / 'child', rows)
     here = sweep_report.write_figures(rows, tmp_path / 'here')
     assert [p.name for p in got] == [p.name for p in here] and len(got) == 3
+    # each group drawn by a process of its own: the child and a fork of it, not this one
+    pids = [drawer.drawn_by[tuple(g)] for g in sweep_report.SPLIT]
+    assert len(set(pids)) == len(pids) and os.getpid() not in pids
     for p in got:
         assert p.parent == tmp_path / 'child' and p.stat().st_size > 5000
         assert p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
@@ -163,16 +167,16 @@ def test_figure_process_that_fails_draws_here_instead(tmp_path, monkeypatch):
 
 def test_leaving_the_figure_process_unused_ends_it():
     with sweep_report.FigureProcess() as drawer:
-        procs = [p for _, p in drawer._procs]
-        assert len(procs) == 2 and all(p.poll() is None for p in procs)
-    assert all(p.poll() is not None for p in procs)
+        proc = drawer._proc
+        assert proc.poll() is None
+    assert proc.poll() is not None
 
 
 def test_one_failing_child_is_redrawn_here(tmp_path):
     rows = _rows()
     _write_csv(tmp_path / 'results.csv', rows)
     with sweep_report.FigureProcess() as drawer:
-        drawer._procs[0][1].kill()
+        drawer._proc.kill()
         got = drawer.write(tmp_path / 'results.csv', tmp_path / 'figs', rows)
     assert [p.name for p in got] == ['distributions_comfort.png', 'distributions_safety.png',
                                      'worst_tyre_load_mass_grid.png']

@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -169,64 +171,96 @@ def _tyre_map(rows, ctrls, m_col, mt_col, out: Path, plt) -> Path:
 _CHILD = """
 import json, signal, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
-from pathlib import Path
-from halfcar_bringup.report.sweep_figures import _pyplot, read_results, write_figures
+from halfcar_bringup.report.sweep_figures import _pyplot, draw_split
 _pyplot()
 line = sys.stdin.readline()
 if line:
-    ask = json.loads(line)
-    paths = write_figures(read_results(Path(ask['results'])), Path(ask['out']), ask['parts'])
-    print(json.dumps([str(p) for p in paths]))
+    draw_split(json.loads(line))
 """
 
 SPLIT = (('comfort',), ('safety', 'tyre_map'))
-"""The figures each child process draws: two children, two cores."""
+"""The figures drawn side by side: one process a group, two groups for two cores."""
+
+
+def _answer(rows, out: Path, parts) -> None:
+    paths = write_figures(rows, out, parts)
+    sys.stdout.write(json.dumps({'parts': list(parts), 'paths': [str(p) for p in paths],
+                                 'pid': os.getpid()}) + '\n')   # one line: one pipe write
+    sys.stdout.flush()
+
+
+def draw_split(ask: Mapping) -> None:
+    """The figure process's answer to `ask` (results, out, split): every group of the split
+    but the first drawn by a fork of this process, matplotlib imported once for all; one
+    JSON line per group on stdout (its parts, paths and process).  Where there is no fork,
+    the groups are drawn one after the other."""
+    rows = read_results(Path(ask['results']))
+    out = Path(ask['out'])
+    groups = [tuple(g) for g in ask['split']]
+    forks = []
+    if hasattr(os, 'fork'):
+        for parts in groups[1:]:
+            pid = os.fork()
+            if pid == 0:   # the fork: its group, then out without the parent's exit handlers
+                code = 1
+                try:
+                    _answer(rows, out, parts)
+                    code = 0
+                finally:
+                    os._exit(code)
+            forks.append(pid)
+    for parts in groups[:1] if forks else groups:
+        _answer(rows, out, parts)
+    for pid in forks:
+        os.waitpid(pid, 0)
 
 
 class FigureProcess:
-    """`write_figures` in child processes started before the study runs.
+    """`write_figures` in a child process started before the study runs.
 
-    Each child (one per entry of `SPLIT`) imports matplotlib, about half a
-    second, while this process starts the study, and draws its figures when
-    asked, all children at once; the figures of a child that fails are drawn
-    here. A context manager: leaving it ends the children.
+    The child imports matplotlib, about half a second of CPU, while this
+    process starts the study, and draws the figures when asked: each group of
+    `split` in a fork of its own (`draw_split`), side by side, so matplotlib is
+    imported once, not once a group (0.5 s of CPU less while the study's
+    threads want both cores).  The groups a child does not answer are drawn
+    here.  A context manager: leaving it ends the child and its forks (their
+    own process group).
     """
 
     def __init__(self, split: Sequence[Sequence[str]] = SPLIT):
-        self._procs: list = []
-        for parts in split:
-            try:
-                proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
-                                        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                        text=True)   # a failure is redrawn here, loudly
-            except OSError:
-                proc = None
-            self._procs.append((tuple(parts), proc))
+        self.split = [tuple(g) for g in split]
+        self.drawn_by: dict[tuple, int] = {}
+        """the process that drew each group (for the tests)"""
+        try:
+            self._proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
+                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                          text=True, start_new_session=True)
+        except OSError:   # a failure is redrawn here, loudly
+            self._proc = None
 
     def write(self, results: Path, out: Path,
               rows: Sequence[Mapping[str, str]]) -> list[Path]:
         """The figures of `results` (its `rows`) in `out`, as `write_figures`."""
         out.mkdir(parents=True, exist_ok=True)
-        for parts, proc in self._procs:
+        answers: dict[tuple, list[Path]] = {}
+        proc = self._proc
+        try:
             if proc is not None:
-                ask = {'results': str(results), 'out': str(out), 'parts': list(parts)}
                 try:
+                    ask = {'results': str(results), 'out': str(out),
+                           'split': [list(g) for g in self.split]}
                     proc.stdin.write(json.dumps(ask) + '\n')
                     proc.stdin.close()
-                except OSError:
+                    for line in proc.stdout.read().splitlines():
+                        got = json.loads(line)
+                        answers[tuple(got['parts'])] = [Path(p) for p in got['paths']]
+                        self.drawn_by[tuple(got['parts'])] = got['pid']
+                    proc.wait(timeout=600)
+                except (OSError, ValueError, KeyError, subprocess.TimeoutExpired):
                     pass
-        drawn: dict[str, Path] = {}
-        try:
-            for parts, proc in self._procs:
-                got = None
-                if proc is not None:
-                    try:
-                        text = proc.stdout.read()
-                        proc.wait(timeout=600)
-                        if proc.returncode == 0:
-                            got = [Path(p) for p in json.loads(text.splitlines()[-1])]
-                    except (OSError, ValueError, IndexError, subprocess.TimeoutExpired):
-                        got = None
+            drawn: dict[str, Path] = {}
+            for parts in self.split:
+                got = answers.get(parts)
                 if got is None:
                     got = write_figures(rows, out, parts)
                 for part, path in zip([p for p in FIGURES if p in parts], got):
@@ -236,15 +270,18 @@ class FigureProcess:
         return [drawn[p] for p in FIGURES if p in drawn]
 
     def close(self) -> None:
-        for _, proc in self._procs:
-            if proc is not None and proc.poll() is None:
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)   # the child and any fork of it
+            except (AttributeError, OSError):
                 proc.kill()
-                proc.wait()
-            if proc is not None:
-                for f in (proc.stdin, proc.stdout):
-                    if not f.closed:
-                        f.close()
-        self._procs = []
+            proc.wait()
+        for f in (proc.stdin, proc.stdout):
+            if not f.closed:
+                f.close()
 
     def __enter__(self):
         return self
