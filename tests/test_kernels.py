@@ -100,6 +100,32 @@ def test_unusable_cache_warns_once_and_still_runs(tmp_path):
         assert res.stderr.count('cannot be cached on disk') == 1, res.stderr[-2000:]
 
 
+@pytest.mark.skipif(not jit.COMPILED, reason='numba compiles nothing here')
+def test_a_run_does_not_import_scipy_linalg_and_blas_still_works_when_asked():
+    """`jit.defer_blas_check`: a fresh process runs a kernel without importing scipy.linalg
+    (numba's start-up check answered from scipy being installed), and a kernel that calls
+    BLAS afterwards gets numba's full check (the import) and the right product."""
+    code = textwrap.dedent('''
+        import sys, json
+        import numpy as np, numba
+        from halfcar_bringup.run.runner import run
+        from halfcar_bringup.run.spec import RunSpec
+        steps = run(RunSpec.from_sources('pid', 'sine', 0.01)).stats.steps
+        from numba.np import arraymath
+        before = 'scipy.linalg' in sys.modules
+        a = np.arange(12.0).reshape(3, 4)
+        got = numba.njit(lambda x, y: np.dot(x, y))(a, a.T)
+        print(json.dumps([steps, before, bool(arraymath._HAVE_BLAS),
+                          'scipy.linalg' in sys.modules, bool(np.array_equal(got, a @ a.T))]))
+    ''')
+    env = dict(os.environ)
+    env.pop('NUMBA_DISABLE_JIT', None)
+    res = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert json.loads(res.stdout.splitlines()[-1]) == [10, False, True, True, True]
+
+
 def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):
     (tmp_path / 'numba.py').write_text('raise ImportError("numba hidden for this test")\n')
     code = textwrap.dedent('''

@@ -65,8 +65,40 @@ def cache_dir() -> str:
     return os.path.join(base, 'kernels-' + kernel_fingerprint())
 
 
+def defer_blas_check() -> None:
+    """Answer numba's start-up BLAS check by whether scipy is installed, without importing it.
+
+    ``numba.np.arraymath``, imported when the first kernel is loaded, sets ``_HAVE_BLAS``
+    by importing ``scipy.linalg`` (0.13-0.28 s of every command's start on this VM, measured
+    2026-12-21, though no kernel of ours calls BLAS).  Here that module is imported with
+    numba's ``ensure_blas`` answering from ``find_spec('scipy')``, and numba's own check is
+    put back at once: a kernel that types a BLAS call (``np.dot`` ...) still runs it in full
+    (its import and its LAPACK integer-width guard).  Not a public hook of numba, so
+    `tests/test_kernels.py` checks both halves; a numba without these names is left as it is.
+    """
+    import sys
+    if 'numba.np.arraymath' in sys.modules:
+        return
+    try:
+        from numba.np import linalg
+        real = linalg.ensure_blas
+    except (ImportError, AttributeError):   # pragma: no cover - another numba layout
+        return
+
+    def scipy_installed():
+        if importlib.util.find_spec('scipy') is None:
+            raise ImportError('scipy is not installed')
+
+    linalg.ensure_blas = scipy_installed
+    try:
+        import numba.np.arraymath  # noqa: F401 - its module-level check, answered here
+    finally:
+        linalg.ensure_blas = real
+
+
 if COMPILED:
     numba.config.CACHE_DIR = cache_dir()
+    defer_blas_check()
 
 
 def _warn_once(key: str, message: str) -> None:
