@@ -126,6 +126,69 @@ def test_a_run_does_not_import_scipy_linalg_and_blas_still_works_when_asked():
     assert json.loads(res.stdout.splitlines()[-1]) == [10, False, True, True, True]
 
 
+def _per_step_signatures():
+    """(module, kernel, argument types) of what a step of the batched loop runs, typed from
+    arguments shaped as `graph.run_block` makes them (a kernel called only from compiled code
+    has no signature of its own to read)."""
+    import numba
+    from halfcar_bringup.run.graph import VECTOR_WORK
+    from halfcar_controller.mfaflc import P_FIXED
+    from halfcar_plant.rundata import RECORD_WIDTH
+
+    def types(*args):
+        return tuple(numba.typeof(a) for a in args)
+
+    _, _, ctrl = RunSpec.from_sources('mfaflc', 'random', 0.05).build()
+    kind, p, s = ctrl.kernel_args(1e-3)
+    m, u, g = np.zeros(10), np.zeros(2), np.zeros(5)
+    G, n, N = 2, 3, 2
+    rows = lambda k: tuple(np.zeros((k, G)))   # noqa: E731 - rows8 / rows16 of run_block
+    i64 = np.zeros(N, dtype=np.int64)
+    block = (np.int64(kind), np.zeros((N, p.size)), np.zeros((N, s.size)), np.zeros((N, 12)),
+             np.zeros((N, 5)), i64, np.zeros(N), np.zeros(N), np.zeros(G, dtype=np.int64),
+             np.zeros(G, dtype=np.int64), np.zeros((12, G)), rows(8), rows(8), rows(16),
+             np.zeros((2, G)), np.zeros((n, 4, G)), 1e-3, np.zeros((G, n, RECORD_WIDTH)),
+             np.zeros((G, n), dtype=np.int64), np.zeros(G, dtype=np.int64), np.zeros(10),
+             np.zeros(VECTOR_WORK), np.zeros((G, 2), dtype=np.int64))
+    return (('halfcar_bringup.run.graph', 'vector_block', types(*block)),
+            ('halfcar_bringup.run.graph', 'controller_step',
+             types(np.int64(kind), p, s, m, 1e-3, u)),
+            ('halfcar_controller.mfaflc', 'mfaflc_step', types(p, s, m, 1e-3, u)),
+            ('halfcar_controller.gl_partitioned', 'pgl_push',
+             types(p[P_FIXED:], s, u, np.zeros(4))),
+            ('halfcar_controller.pid', 'pid_step', types(p, s, m, 1e-3, u)),
+            ('halfcar_plant.plant', 'gate_accept', types(g, 0.0, 0.0, 0.0, 1.0)),
+            ('halfcar_plant.plant', 'gate_command', types(g, 0.0, 0.02)))
+
+
+@pytest.mark.skipif(not jit.COMPILED, reason='numba compiles nothing here')
+def test_the_per_step_kernels_count_no_references():
+    """`jit.kernel(nrt=False)`: what a step of the batched loop runs (the loop, the
+    controllers, the GL sum, the command gate) compiles without one reference count of an
+    array view; the same source compiled with numba's runtime has them (the check can fail)."""
+    import importlib
+
+    import numba
+
+    def llvm(func, sig, **options):   # a fresh compile: a dispatcher loaded from the cache
+        fresh = numba.njit(cache=False, **options)(func)   # has no IR to show
+        fresh.compile(sig)
+        return fresh.inspect_llvm(sig)
+
+    checked = []
+    for module, name, sig in _per_step_signatures():
+        d = getattr(importlib.import_module(module), name)
+        options = {k: v for k, v in d.targetoptions.items() if k not in ('cache', 'nopython')}
+        assert options.get('_nrt') is False, name
+        ir = llvm(d.py_func, sig, **options)
+        assert 'NRT_incref' not in ir and 'NRT_decref' not in ir, name
+        checked.append(name)
+        if name == 'mfaflc_step':
+            counted = {k: v for k, v in options.items() if k != '_nrt'}
+            assert 'NRT_incref' in llvm(d.py_func, sig, **counted)
+    assert len(checked) == 7
+
+
 def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):
     (tmp_path / 'numba.py').write_text('raise ImportError("numba hidden for this test")\n')
     code = textwrap.dedent('''

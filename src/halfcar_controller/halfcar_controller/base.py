@@ -58,7 +58,7 @@ def pack_measurement(meas: Measurement) -> np.ndarray:
     return m if m.ndim == 1 else np.ascontiguousarray(m.T)
 
 
-@kernel
+@kernel(nrt=False)
 def clamp(v, limit):
     """`v` clamped to ``[-limit, limit]`` (a float)."""
     return min(max(v, -limit), limit)

@@ -125,7 +125,7 @@ class LinearESO:
         return self.F_hat
 
 
-@kernel
+@kernel(nrt=False)
 def eso_step(c, z, y0, y1, u0, u1, first):
     """`LinearESO.update` of both loops for one vehicle, on the flat state `z` (10,).
 

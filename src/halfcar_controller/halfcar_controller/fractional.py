@@ -48,7 +48,7 @@ def short_memory_bound(order: float, bound: float, memory: float) -> float:
     return bound * memory ** (-order) / abs(gamma(1.0 - order))
 
 
-@kernel(reassociate=True)
+@kernel(reassociate=True, nrt=False)
 def gl_push(wrev, buf, pos, f, out):
     """Write sample `f` (C,) into the doubled rings `buf` (C, 2L) at `pos`; derivatives into `out`.
 

@@ -141,7 +141,7 @@ def _halves(re, im, a0, half):
     return re[a0:b], re[b:b + half], im[a0:b], im[b:b + half]
 
 
-@kernel
+@kernel(nrt=False)
 def fft_forward(re, im, twr, twi):
     """Radix-2 decimation-in-frequency FFT of ``re + i im`` (length n = 2^k >= 4) in place:
     natural order in, bit-reversed order out, unscaled; `twr`, `twi` the stages' twiddles
@@ -184,7 +184,7 @@ def fft_forward(re, im, twr, twi):
         im[a + 3] = u2i - u3i
 
 
-@kernel
+@kernel(nrt=False)
 def fft_inverse(re, im, twr, twi):
     """Radix-2 decimation-in-time inverse FFT in place, unscaled: bit-reversed order in
     (`fft_forward`'s), natural order out; the same twiddles, conjugated.  The first two
@@ -225,7 +225,7 @@ def fft_inverse(re, im, twr, twi):
         size <<= 1
 
 
-@kernel(reassociate=True)
+@kernel(reassociate=True, nrt=False)
 def _direct(p, s, r, out):
     """out[2 o + c] = the newest B taps on the newest B samples of signal c, plus the older
     partitions' share (SIMD partial sums: reassociated).  Flat slices only: numba's reshape
@@ -244,7 +244,7 @@ def _direct(p, s, r, out):
             out[2 * o + c] = acc + s[tl + (2 * o + c) * B + r]
 
 
-@kernel(vector=True)
+@kernel(vector=True, nrt=False)
 def _spectrum_sums(z, h, acc_re, acc_im, P, N, head):
     """``acc[o] = sum_q Z[head + q] H[o, q]`` for every order o: `z` the delay line (re (P,
     N), then im), `h` the partition spectra (re (m, P, N), then im), the sums' real and
@@ -271,7 +271,7 @@ def _spectrum_sums(z, h, acc_re, acc_im, P, N, head):
                 ai[k] += zr[k] * hi[k] + zi[k] * hr[k]
 
 
-@kernel
+@kernel(nrt=False)
 def _tails(p, s, m):
     """The older partitions' share of the next block's outputs, from the delay line whose
     newest window is at the head: ``tails[o] = IFFT(sum_q Z[head + q] H[o, q])``, last B
@@ -293,7 +293,7 @@ def _tails(p, s, m):
             s[tl + (2 * d + 1) * B + i] = ai[B + i]
 
 
-@kernel
+@kernel(nrt=False)
 def _window_spectrum(p, s, m, slot):
     """Delay-line entry `slot` = FFT of the last two blocks, front + i rear."""
     B, P = int(p[0]), int(p[1])
@@ -308,7 +308,7 @@ def _window_spectrum(p, s, m, slot):
     fft_forward(zr, zi, p[t:t + nt], p[t + nt:te])
 
 
-@kernel
+@kernel(nrt=False)
 def pgl_prefill(p, s, f, m):
     """Start the history of `pgl_push` (m orders) as if the signal had always been `f` (2,)."""
     B, P = int(p[0]), int(p[1])
@@ -328,7 +328,7 @@ def pgl_prefill(p, s, f, m):
         _tails(p, s, m)
 
 
-@kernel
+@kernel(nrt=False)
 def pgl_push(p, s, f, out):
     """Push sample `f` (2,) and write its derivatives, order o of signal c at ``out[2 o + c]``
     (2 m,: flat, since numba's reshape is a call): the GL sum of the weights `plan` was

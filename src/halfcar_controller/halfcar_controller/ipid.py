@@ -26,7 +26,7 @@ from halfcar_controller.eso import LinearESO, eso_step
 from halfcar_controller.pid import travel_params, travel_values
 
 
-@kernel
+@kernel(nrt=False)
 def ipid_step(p, s, m, dt, u):
     """One iPI(D) update (module docstring) for one vehicle.
 

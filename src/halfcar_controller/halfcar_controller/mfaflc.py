@@ -70,7 +70,7 @@ def adaptive_law(theta, psi, gain, decay, theta_max):
         theta[q] = max(min(th, theta_max), -theta_max)
 
 
-@kernel
+@kernel(nrt=False)
 def mfaflc_step(p, s, m, dt, u):
     """One MFAFLC update (module docstring) for one vehicle; allocates nothing.
 

@@ -36,7 +36,7 @@ def clamp_integrate(integral, e, dt, u_raw, limit):
     return np.where(winding, integral, integral + e * dt)
 
 
-@kernel
+@kernel(nrt=False)
 def travel_values(on, start, rate, m):
     """`travel_reference` as floats ``(active, y1*, y2*, y1*', y2*')`` (no array)."""
     if on == 0.0:
@@ -51,7 +51,7 @@ def travel_values(on, start, rate, m):
     return True, -rate * excess0, -rate * excess1, -rate * r0, -rate * r1
 
 
-@kernel
+@kernel(nrt=False)
 def travel_reference(on, start, rate, m, ref):
     """Travel-protection reference into `ref` = (y1*, y2*, y1*', y2*'); False when inactive.
 
@@ -98,7 +98,7 @@ def travel_params(travel) -> list:
     return [0.0, 0.0, 0.0] if travel is None else [1.0, travel.start, travel.rate]
 
 
-@kernel
+@kernel(nrt=False)
 def pid_step(p, s, m, dt, u):
     """One PID update (module docstring) for one vehicle.
 

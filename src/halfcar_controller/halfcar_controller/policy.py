@@ -41,7 +41,7 @@ HEAD = 2 + 2 * MEASUREMENT_SIZE
 """Leading entries of the kernel's parameter vector: force_limit, H, mean (10), scale (10)."""
 
 
-@kernel
+@kernel(nrt=False)
 def policy_step(p, s, m, dt, u):
     """One policy evaluation (module docstring) for one vehicle; allocates nothing.
 

@@ -29,7 +29,7 @@ from halfcar_plant.jit import kernel
 from halfcar_controller.base import KernelController
 
 
-@kernel
+@kernel(nrt=False)
 def semi_active_force(demand, rate, c_min, c_max):
     """Force [N] of a damper of coefficient in [c_min, c_max] closest to `demand` at the
     deflection rate `rate` [m/s] (module docstring); 0 at rate 0."""
@@ -40,7 +40,7 @@ def semi_active_force(demand, rate, c_min, c_max):
     return -c * rate
 
 
-@kernel
+@kernel(nrt=False)
 def sky_step(p, s, m, dt, u):
     """One skyhook / groundhook / hybrid update (module docstring) for one vehicle.
 

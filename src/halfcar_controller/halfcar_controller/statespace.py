@@ -27,7 +27,7 @@ _HEAD = 2
 """Parameter vector head: [n (controller states), force_limit]."""
 
 
-@kernel
+@kernel(nrt=False)
 def statespace_step(p, s, m, dt, u):
     """One update of ``u = sat(C x + D m), x <- A x + B m + E u`` for one vehicle.
 

@@ -132,7 +132,7 @@ def allow_noalias() -> None:
 
 
 def kernel(func=None, *, nogil: bool = False, reassociate: bool = False, inline: bool = False,
-           vector: bool = False):
+           vector: bool = False, nrt: bool = True):
     """Compile `func` with ``numba.njit(cache=True)``; fall back without losing it.
 
     ``@kernel(nogil=True)`` for a kernel that runs long (the closed loop, `graph.run_block`;
@@ -153,13 +153,20 @@ def kernel(func=None, *, nogil: bool = False, reassociate: bool = False, inline:
     arguments declared not to alias each other (`allow_noalias`) and numpy's error model
     (no test of every division for zero, which is a branch); the same bits.
 
+    ``@kernel(nrt=False)``: a kernel that makes no array (its work arrays are arguments),
+    compiled without numba's runtime (its ``_nrt`` flag): an array view it makes, or passes
+    to a call, then costs no reference count.  Each count is an atomic add and subtract on
+    the parent array's record; the per-step kernels' views (a controller's rows and the
+    slices of its state) spent ~12 % of the sweep's CPU in them (perf, 2026-12-21).  An
+    array made in such a kernel fails to compile, loudly; the numbers are the same.
+
     No numba: `func` (pure Python) behind a wrapper that warns, once for the process, at
     the first call.  No writable cache location: compiled without the disk cache (one
     warning).
     """
     if func is None:
         return lambda f: kernel(f, nogil=nogil, reassociate=reassociate, inline=inline,
-                                vector=vector)
+                                vector=vector, nrt=nrt)
     if numba is None:
         return _uncompiled(func)
     options = dict(nogil=nogil, fastmath={'reassoc'} if reassociate else False)
@@ -168,6 +175,8 @@ def kernel(func=None, *, nogil: bool = False, reassociate: bool = False, inline:
     if vector:
         allow_noalias()
         options.update(noalias=True, error_model='numpy', boundscheck=False)
+    if not nrt and hasattr(_numba_cpu.CPUTargetOptions, '_nrt'):
+        options.update(_nrt=False)
     try:
         return numba.njit(cache=True, **options)(func)
     except RuntimeError as err:   # numba: "cannot cache function ...: no locator available"

@@ -136,7 +136,7 @@ def copy_lanes(src, dst, G):
             dst[j][q] = src[j][q]
 
 
-@kernel
+@kernel(nrt=False)
 def redo_outputs(X, c, ua, R, i, q, x, w, out, Y):
     """Vehicle q's outputs of step i by the scalar kernels (`model.sincos`: libm beyond the
     bound) into the rows `Y`; `c` its coefficients (12,), `x`, `w`, `out` work arrays.
@@ -155,7 +155,7 @@ def redo_outputs(X, c, ua, R, i, q, x, w, out, Y):
     return -1
 
 
-@kernel
+@kernel(nrt=False)
 def redo_rk4(X, XN, c, ua, R, i, dt, q, x, w, xn, stages):
     """Vehicle q's RK4 step by the scalar kernels, X -> XN; `x`, `w`, `xn`, `stages` work
     arrays."""

@@ -196,7 +196,7 @@ def motion(zc, th, zf, zr, zcd, thd, zfd, zrd, u1, u2, z01, z02, s, co,
             (F_r - u2 - ktr * (zr - z02)) / mr)
 
 
-@kernel
+@kernel(nrt=False)
 def accelerations(x, u1, u2, z01, z02, c):
     """The equations of motion, eq. (1) with (2), (3) and (5), for one vehicle.
 
@@ -210,7 +210,7 @@ def accelerations(x, u1, u2, z01, z02, c):
                   c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11])
 
 
-@kernel
+@kernel(nrt=False)
 def derivatives_into(x, w, c, out):
     """dx/dt of one vehicle into `out` (8,); `w` = [u1, u2, z01, z02] (4,)."""
     acc = accelerations(x, w[0], w[1], w[2], w[3], c)
@@ -224,7 +224,7 @@ def derivatives_into(x, w, c, out):
     out[7] = acc[9]
 
 
-@kernel
+@kernel(nrt=False)
 def outputs_into(x, w, c, out):
     """The outputs of one vehicle into `out` (`NOUTPUTS`,), laid out as `OUTPUT_NAMES`."""
     s, co, d_f, d_r, dd_f, dd_r, zc_dd, th_dd, _, _ = accelerations(x, w[0], w[1], w[2], w[3], c)

@@ -38,7 +38,7 @@ GATE_STATE = ('u1', 'u2', 'stamp', 'tripped', 'rejected')
 """Layout of the command gate's state vector (float64, 5): the kernels' view of `CommandGate`."""
 
 
-@kernel
+@kernel(nrt=False)
 def gate_accept(g, u1, u2, stamp, force_limit):
     """Take command (u1, u2) [N] stamped `stamp` [s] into gate state `g`; False if non-finite.
 
@@ -54,7 +54,7 @@ def gate_accept(g, u1, u2, stamp, force_limit):
     return True
 
 
-@kernel
+@kernel(nrt=False)
 def gate_command(g, t, timeout):
     """Watchdog at time `t` [s]: ``(stale, changed)``; apply u = 0 when stale, else g[0:2]."""
     stale = t - g[2] > timeout + 1e-12

@@ -61,6 +61,10 @@ call of more is not faster: each vehicle's record rows are one more store stream
 8 in the register and 5 in the scalar remainder, 1.5-2x those of 8)."""
 
 
+VECTOR_WORK = 6 + 6 * NSTATES + NOUTPUTS
+"""Scalars of `vector_block`'s work array: u (2), x, w (4), outputs, x next, RK4 stages (4 x 8)."""
+
+
 def call_vehicles(block_steps: int) -> int:
     """Vehicles of one compiled call of `block_steps` steps."""
     return max(1, min(CALL_VEHICLES, CALL_VEHICLE_STEPS // block_steps))
@@ -103,7 +107,7 @@ def keeps_no_blocks(sinks) -> bool:
     return all(getattr(s, 'keeps_blocks', True) is False for s in sinks)
 
 
-@kernel
+@kernel(nrt=False)
 def controller_step(kind, p, s, m, dt, u):
     """Dispatch to the controller kernel of `kind` (0 passive, 1 PID, 2 iPID, 3 MFAFLC,
     4 linear state-space: LQR, LQG, H-infinity; 5 skyhook, groundhook, hybrid; 6 a policy)."""
@@ -124,9 +128,9 @@ def controller_step(kind, p, s, m, dt, u):
         u[1] = 0.0
 
 
-@kernel(nogil=True, vector=True)
+@kernel(nogil=True, vector=True, nrt=False)
 def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, X, XN, Y, ua,
-                 R, dt, rec, events, flag, m, result):
+                 R, dt, rec, events, flag, m, work, result):
     """The closed loop of the vehicles ``lanes`` (G,) of a batch over a block, in one call
     without the GIL; `result` (G, 2) = (steps done, non-finite code) per vehicle.
 
@@ -157,12 +161,12 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
     for q in range(G):
         if count[q] < n:
             held += 1
-    u = np.empty(2)
-    x = np.empty(NSTATES)
-    w = np.empty(4)
-    out = np.empty(NOUTPUTS)
-    xn = np.empty(NSTATES)
-    stages = np.empty((4, NSTATES))
+    u = work[0:2]
+    x = work[2:2 + NSTATES]
+    w = work[2 + NSTATES:6 + NSTATES]
+    out = work[6 + NSTATES:6 + NSTATES + NOUTPUTS]
+    xn = work[6 + NSTATES + NOUTPUTS:6 + 2 * NSTATES + NOUTPUTS]
+    stages = work[6 + 2 * NSTATES + NOUTPUTS:VECTOR_WORK].reshape(4, NSTATES)
     for i in range(n):
         flagged = outputs_lanes(X, C, ua, R, i, Y, flag)
         for q in range(G):
@@ -247,7 +251,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
                 R[i, v, q] = road[q, i, v]
     vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, rows8(X),
                  rows8(XN), rows16(Y), ua, R, dt, rec, events, np.empty(G, dtype=np.int64),
-                 np.empty(10), result)
+                 np.empty(10), np.empty(VECTOR_WORK), result)
     for q in range(G):
         j = lanes[q]
         for v in range(NSTATES):
