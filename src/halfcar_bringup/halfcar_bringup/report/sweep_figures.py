@@ -178,8 +178,9 @@ if line:
     draw_split(json.loads(line))
 """
 
-SPLIT = (('comfort',), ('safety', 'tyre_map'))
-"""The figures drawn side by side: one process a group, two groups for two cores."""
+SPLIT = (('comfort',), ('safety',), ('tyre_map',))
+"""The figures drawn side by side: one process each (the tail after the last run: 0.66-0.79 s
+against 0.74-1.03 s for two groups, comfort | safety and the tyre map, on two cores)."""
 
 
 def _answer(rows, out: Path, parts) -> None:
