@@ -22,14 +22,17 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib
 import importlib.util
 import os
+import sys
 import warnings
 from pathlib import Path
 
 try:
     import numba
     from numba.core import cpu as _numba_cpu, options as _numba_options
+    from numba.np import linalg as _numba_linalg
 except ImportError:  # pragma: no cover - exercised by a subprocess test
     numba = None
 
@@ -76,24 +79,21 @@ def defer_blas_check() -> None:
     (its import and its LAPACK integer-width guard).  Not a public hook of numba, so
     `tests/test_kernels.py` checks both halves; a numba without these names is left as it is.
     """
-    import sys
     if 'numba.np.arraymath' in sys.modules:
         return
-    try:
-        from numba.np import linalg
-        real = linalg.ensure_blas
-    except (ImportError, AttributeError):   # pragma: no cover - another numba layout
+    real = getattr(_numba_linalg, 'ensure_blas', None)
+    if real is None:   # pragma: no cover - another numba layout: left as it is
         return
 
     def scipy_installed():
         if importlib.util.find_spec('scipy') is None:
             raise ImportError('scipy is not installed')
 
-    linalg.ensure_blas = scipy_installed
-    try:
-        import numba.np.arraymath  # noqa: F401 - its module-level check, answered here
+    _numba_linalg.ensure_blas = scipy_installed
+    try:   # the import must happen now, inside the patch: hence not a statement at the top
+        importlib.import_module('numba.np.arraymath')
     finally:
-        linalg.ensure_blas = real
+        _numba_linalg.ensure_blas = real
 
 
 if COMPILED:
