@@ -526,3 +526,62 @@ def test_grid_block_is_the_branchy_interpolant_bit_for_bit(k0, dt, gps, lag, bas
     one = np.array([grid_values((k0 + i) * dt, gps, lag, base, buf) for i in range(0, n, 13)])
     np.testing.assert_array_equal(one, ref[::13])
     assert (ref[:, 1] == 0.0).any() == (k0 * dt * gps < lag)   # the flat start is exercised
+
+
+# ------------------------------------------------- a fresh road's first block, kept
+
+def test_a_fresh_roads_first_block_comes_kept_and_the_road_goes_on_as_if_generated():
+    """`first_blocks`: the second of two alike fresh roads takes the grid of its first block
+    from the table (no generation), with the state after it: its samples, next blocks,
+    window and errors are those of a road that generated everything itself."""
+    from road_profile import first_blocks
+    table = first_blocks.FIRST_BLOCKS
+    table.clear()
+    dt = 1e-3
+    ref = RandomRoad(speed=10.0, seed=7)
+    want = [ref.sample_block(0, 3000, dt), ref.sample_block(3000, 2500, dt)]
+    want_window = ref.window
+    with pytest.raises(ValueError, match='dropped') as ref_err:
+        ref.sample_block(0, 10, dt)
+    hits = table.hits
+    road = RandomRoad(speed=10.0, seed=7)
+    first = road.sample_block(0, 3000, dt)
+    assert table.hits == hits + 1
+    np.testing.assert_array_equal(first, want[0])
+    first[:] = 0.0   # its own array
+    np.testing.assert_array_equal(road.sample_block(3000, 2500, dt), want[1])
+    assert road.window == want_window
+    with pytest.raises(ValueError, match='dropped') as err:
+        road.sample_block(0, 10, dt)
+    assert str(err.value) == str(ref_err.value)
+    again = RandomRoad(speed=10.0, seed=7)
+    np.testing.assert_array_equal(again.sample_block(0, 3000, dt), want[0])
+    # another seed, speed, start or length is another road or block: generated
+    for other, k0, n in ((RandomRoad(speed=10.0, seed=8), 0, 3000),
+                         (RandomRoad(speed=5.0, seed=7), 0, 3000),
+                         (RandomRoad(speed=10.0, seed=7), 0, 2999),
+                         (RandomRoad(speed=10.0, seed=7), 1, 3000)):
+        hits = table.hits
+        got = other.sample_block(k0, n, dt)
+        assert table.hits == hits
+        if other.seed == 7 and other.speed == 10.0:   # the same road: the same samples
+            np.testing.assert_array_equal(got[:2999 - k0], want[0][k0:2999])
+    road.reset()   # fresh again: the kept block again
+    hits = table.hits
+    np.testing.assert_array_equal(road.sample_block(0, 3000, dt), want[0])
+    assert table.hits == hits + 1
+
+
+def test_the_first_blocks_table_keeps_its_byte_bound_least_recently_used_out():
+    from road_profile.first_blocks import FirstBlocks
+    table = FirstBlocks(max_bytes=3 * 8000 + 100)
+    state = lambda v: (np.full(1000, v), 1000, 0, 1000, {})   # noqa: E731
+    for key in 'abc':
+        table.put(key, state(1.0))
+    assert len(table) == 3 and table.nbytes == 3 * 8000
+    assert table.get('a') is not None          # a is now the most recent
+    table.put('d', state(2.0))                 # b, the least recently used, goes
+    assert table.get('b') is None and len(table) == 3 and table.nbytes <= table.max_bytes
+    assert all(table.get(k) is not None for k in 'acd')
+    table.put('e', (np.zeros(40_000), 40_000, 0, 1, {}))   # larger than the bound: not kept
+    assert table.get('e') is None and len(table) == 3

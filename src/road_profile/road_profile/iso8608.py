@@ -17,6 +17,7 @@ import numpy as np
 
 from halfcar_plant.jit import kernel
 from road_profile.base import Road, check_fields, count, non_negative, positive
+from road_profile.first_blocks import FIRST_BLOCKS
 from road_profile.grid import grid_block, grid_locate, grid_values
 
 __all__ = ['ISO_CLASSES', 'N0', 'N00', 'RandomRoad', 'iso8608_gd', 'iso8608_band',
@@ -282,11 +283,34 @@ class RandomRoad(Road):
     def sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
         """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``.
 
-        The same values as `values` at each t (one kernel call for the block).
+        The same values as `values` at each t (one kernel call for the block).  For the
+        first block of a fresh road, the grid comes from `first_blocks.FIRST_BLOCKS` when a
+        road like it (the same fields, block and grid step) generated it for the same block
+        before, with that road's state after it: the same samples, and the same road from
+        there on.
         """
-        out = np.empty((n, 4))
         if n == 0:
-            return out
+            return np.empty((0, 4))
+        key = None
+        if self._end == 1:   # fresh: nothing generated since it was made or reset
+            key = (self.speed, self.wheelbase, self.iso_class, self.seed, self.ds, self.block,
+                   int(k0), int(n), float(dt))
+            kept = FIRST_BLOCKS.get(key)
+            if kept is not None:
+                held, capacity, base, end, rng = kept
+                self._buf = np.zeros(capacity)
+                self._buf[:held.size] = held
+                self._n, self._base, self._end = held.size, base, end
+                self._rng.bit_generator.state = rng
+                key = None
+        out = self._sample_block(k0, n, dt)
+        if key is not None:   # the points held, the buffer's size, the indices, the draws
+            FIRST_BLOCKS.put(key, (self._buf[:self._n].copy(), self._buf.size, self._base,
+                                   self._end, self._rng.bit_generator.state))
+        return out
+
+    def _sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
+        out = np.empty((n, 4))
         t0, t1 = k0 * dt, (k0 + n - 1) * dt
         jf1, _ = grid_locate(t1 * self._gps)
         jr0, _ = grid_locate(t0 * self._gps - self._lag)
