@@ -169,8 +169,10 @@ def _tyre_map(rows, ctrls, m_col, mt_col, out: Path, plt) -> Path:
 
 
 _CHILD = """
-import json, signal, sys
+import json, os, signal, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
+if hasattr(os, 'nice'):
+    os.nice(10)   # matplotlib's import takes the cores the study leaves idle, not its own
 from halfcar_bringup.report.sweep_figures import _pyplot, draw_split
 _pyplot()
 line = sys.stdin.readline()
