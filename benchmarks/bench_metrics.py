@@ -33,7 +33,7 @@ import numpy as np
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
 from halfcar_bringup.metrics.compute import WE_PARAMS
 from halfcar_bringup.metrics.dose import DoseWindow
-from halfcar_bringup.metrics.stream import WkFilter
+from halfcar_bringup.metrics.weighting import WkFilter
 from halfcar_bringup.run import runner
 from halfcar_bringup.run.runner import Sinks
 from halfcar_bringup.run.spec import RunSpec

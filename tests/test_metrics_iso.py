@@ -13,7 +13,7 @@ from halfcar_bringup.metrics import compute as mx
 from halfcar_bringup.metrics import dose
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
 from halfcar_bringup.metrics.bag import bag_metrics
-from halfcar_bringup.metrics.stream import wk_filtered, wk_sos
+from halfcar_bringup.metrics.weighting import wk_filtered, wk_sos
 from halfcar_bringup.run import runner
 from halfcar_bringup.run.recorded import recorded_speed
 from halfcar_bringup.run.runner import Sinks

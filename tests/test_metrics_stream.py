@@ -10,8 +10,8 @@ import pytest
 
 from halfcar_bringup.metrics import compute as mx
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
-from halfcar_bringup.metrics.stream import (BandDFT, SettlingTracker, hann_dft, wk_filtered,
-                                            wk_sos)
+from halfcar_bringup.metrics.stream import BandDFT, SettlingTracker, hann_dft
+from halfcar_bringup.metrics.weighting import wk_filtered, wk_sos
 from halfcar_plant.rundata import RunData
 from halfcar_plant.model import VehicleParams
 
@@ -120,3 +120,37 @@ def test_accumulator_memory_does_not_grow_with_the_run():
     short, long = _peak_traced(200.0), _peak_traced(600.0)
     assert long < 1.5 * short + 200_000, (short, long)
     assert long < 4_000_000   # the 600 s signals alone would be 9.6 MB
+
+
+def test_the_filter_pair_gives_each_filters_own_numbers():
+    """`WkFilter.filter_with` (`sos_filter_pair_into`: both recursions in one pass, states in
+    registers) equals each filter's own `filter`, bit for bit: Wk with We on strided record
+    columns cut in uneven blocks, and stable random filters of one to four sections each;
+    five sections fall back to two calls."""
+    from halfcar_bringup.metrics.compute import WE_PARAMS, WK_PARAMS
+    from halfcar_bringup.metrics.weighting import PAIR_SECTIONS, WkFilter
+    rng = np.random.default_rng(11)
+    rec = rng.normal(size=(5000, 31))
+
+    def random_filter(sections):
+        f = WkFilter(1e-3, WK_PARAMS)
+        poles = rng.uniform(0.1, 0.9, size=(sections, 2))
+        f.sos = np.column_stack([rng.normal(size=(sections, 3)), np.ones(sections),
+                                 -(poles[:, 0] + poles[:, 1]), poles[:, 0] * poles[:, 1]])
+        f.zi = np.zeros((sections, 2))
+        return f
+
+    pairs = [(WkFilter(1e-3, WK_PARAMS), WkFilter(1e-3, WE_PARAMS))]
+    pairs += [(random_filter(a), random_filter(b)) for a in range(1, PAIR_SECTIONS + 1)
+              for b in (1, PAIR_SECTIONS)] + [(random_filter(5), random_filter(2))]
+    for a, b in pairs:
+        a2, b2 = WkFilter(1e-3, WK_PARAMS), WkFilter(1e-3, WK_PARAMS)
+        a2.sos, a2.zi, b2.sos, b2.zi = a.sos, a.zi.copy(), b.sos, b.zi.copy()
+        for lo, hi in ((0, 1), (1, 1234), (1234, 5000)):
+            x, y = rec[lo:hi, 11], rec[lo:hi, 12]   # strided columns
+            got = a.filter_with(x, b, y)
+            want = (a2.filter(x), b2.filter(y))
+            for g, w in zip(got, want):
+                np.testing.assert_array_equal(g, w)
+        np.testing.assert_array_equal(a.zi, a2.zi)
+        np.testing.assert_array_equal(b.zi, b2.zi)

@@ -54,7 +54,7 @@ def test_band_dft_kernel_gives_the_bits_of_one_bin_at_a_time(K, B):
 @pytest.mark.skipif(not jit.COMPILED, reason='only compiled kernels release the GIL')
 def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch):
     """A Python thread counts while this one is inside `graph.run_block` or a pass over a
-    block (`sos_filter_into`: the metrics' filters), not inside a short kernel
+    block (`sos_filter_pair_into`: the metrics' filters), not inside a short kernel
     (`add_squares`, called on the same samples).
 
     With a switch interval far longer than the call, a kernel that holds the GIL lets
@@ -66,7 +66,8 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
 
     from halfcar_bringup.run import graph
     from halfcar_bringup.metrics.compute import WK_PARAMS
-    from halfcar_bringup.metrics.stream import add_squares, sos_filter_into, wk_sos
+    from halfcar_bringup.metrics.stream import add_squares
+    from halfcar_bringup.metrics.weighting import sos_filter_pair_into, wk_sos
     from halfcar_bringup.run.runner import run
     from halfcar_bringup.run.spec import RunSpec
 
@@ -75,7 +76,9 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
     sos = wk_sos(1e-3, WK_PARAMS)
     x = np.random.default_rng(0).normal(size=2_000_000)
     out = np.empty_like(x)
-    sos_filter_into(sos, np.zeros((4, 2)), x[:10], out[:10])
+    out2 = np.empty_like(x)
+    sos_filter_pair_into(sos, np.zeros((4, 2)), x[:10], out[:10], sos, np.zeros((4, 2)),
+                         x[:10], out2[:10])
     add_squares(0.0, x[:10])
     ticks = [0]
     done = threading.Event()
@@ -107,7 +110,7 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
         seen['short'] = ticks[0] - before
         time.sleep(0.01)
         before = ticks[0]
-        sos_filter_into(sos, np.zeros((4, 2)), x, out)
+        sos_filter_pair_into(sos, np.zeros((4, 2)), x, out, sos, np.zeros((4, 2)), x, out2)
         seen['block'] = ticks[0] - before
         time.sleep(0.01)
         run(spec)

@@ -28,7 +28,7 @@ from halfcar_plant.model import NOUTPUTS, NSTATES, outputs_into
 from halfcar_plant.plant import CommandGate, gate_accept, gate_command
 
 from halfcar_bringup.metrics.compute import WK_PARAMS
-from halfcar_bringup.metrics.stream import sos_filter_into, wk_sos
+from halfcar_bringup.metrics.weighting import sos_filter_into, wk_sos
 from halfcar_bringup.run.presets import PRESETS, VEHICLE_GRID
 from halfcar_bringup.run.spec import RunSpec
 

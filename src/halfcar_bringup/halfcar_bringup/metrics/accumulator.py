@@ -14,8 +14,8 @@ import numpy as np
 from halfcar_bringup.metrics.compute import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND,
                                              WE_PARAMS, WK_PARAMS, fft_peak)
 from halfcar_bringup.metrics.dose import DoseWindow, dose_keys
-from halfcar_bringup.metrics.stream import (BandDFT, SettlingTracker, WkFilter, add_squares,
-                                            window_stats)
+from halfcar_bringup.metrics.stream import BandDFT, SettlingTracker, add_squares, window_stats
+from halfcar_bringup.metrics.weighting import WkFilter
 from halfcar_plant.rundata import RunData
 
 
@@ -192,8 +192,7 @@ class MetricsAccumulator:
             return
         if self._first_t is None:
             self._first_t = float(block.t[0])
-        wk = self._wk.filter(block.heave_acc)
-        we = self._we.filter(block.pitch_acc)
+        wk, we = self._wk.filter_with(block.heave_acc, self._we, block.pitch_acc)
         self._all.add(block, wk, we)
         if self.steady_state_from is not None:
             keep = block.t >= self.steady_state_from - 1e-9   # as RunData.slice

@@ -19,7 +19,7 @@ import numpy as np
 
 from halfcar_bringup.metrics.dose import CORNERS as _CORNERS
 from halfcar_bringup.metrics.dose import dose_keys, one_shot_stats
-from halfcar_bringup.metrics.stream import wk_filtered
+from halfcar_bringup.metrics.weighting import wk_filtered
 from halfcar_plant.rundata import RunData
 
 __all__ = ['compute_metrics', 'improvement', 'fft_peak', 'wk_response', 'we_response',
