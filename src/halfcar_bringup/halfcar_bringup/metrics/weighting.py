@@ -94,7 +94,9 @@ def sos_filter_pair_into(sa, za, xa, oa, sb, zb, xb, ob):
     with its state in memory, ~8 ns a sample; here both chains run side by side with their
     states in local variables (registers), 70 against 105 us for 10,000 samples of both
     (2026-12-21).  Each filter's arithmetic is its own: the same numbers as two calls of
-    `sos_filter_into` (tested).  The inputs may be strided (a record's columns)."""
+    `sos_filter_into` (tested).  The inputs may be strided (a record's columns).  The two
+    filters are written out side by side on purpose: the same chain as a helper returning
+    its eight state values (or a tuple of them) ran at 250 us."""
     na, nb = sa.shape[0], sb.shape[0]
     a00, a01, a10, a11 = za[0, 0], za[0, 1], za[1 % na, 0], za[1 % na, 1]
     a20, a21, a30, a31 = za[2 % na, 0], za[2 % na, 1], za[3 % na, 0], za[3 % na, 1]
