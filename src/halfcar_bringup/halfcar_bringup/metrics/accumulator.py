@@ -133,7 +133,7 @@ class MetricsAccumulator:
 
     Memory does not grow with the run when its length is known (`samples`):
     peaks, RMS and saturation counts stream; the Wk and We weightings are causal
-    IIR filters (`stream.WkFilter`), the VDV, MTVV and effort sums
+    IIR filters (`weighting.WkFilter`), the VDV, MTVV and effort sums
     `dose.DoseWindow`; the 0.5-2 Hz FFT peak is the Hann DFT of the whole
     record at the band's bins only, accumulated with a chirp-z
     transform (`stream.BandDFT`); settling times keep the suffix maxima
@@ -161,6 +161,9 @@ class MetricsAccumulator:
         Road speed V [m/s] (`RunSpec.speed`), for the energy per km (nan without it).
     """
 
+    keeps_blocks = False
+    """no view of a block is kept (`graph.keeps_no_blocks`)"""
+
     def __init__(self, vehicle, dt: float, steady_state_from: float | None = None,
                  bump: bool = False, fft_band: tuple[float, float] = FFT_BAND,
                  samples: int | None = None, speed: float | None = None):
@@ -182,9 +185,6 @@ class MetricsAccumulator:
         if self.bump:
             self._settle_all = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
             self._settle_moved = (SettlingTracker(SETTLING_BAND), SettlingTracker(SETTLING_BAND))
-
-    keeps_blocks = False
-    """no view of a block is kept (`graph.keeps_no_blocks`)"""
 
     def write_block(self, block: RunData) -> None:
         """Take the next consecutive block of the run."""

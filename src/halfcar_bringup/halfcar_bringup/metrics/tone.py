@@ -31,14 +31,14 @@ TONE_SIGNALS = (
 class ToneFit:
     """A sink (``write_block``) fitting the tone of `frequency` [Hz] from `t0` [s] on."""
 
+    keeps_blocks = False
+    """no view of a block is kept (`graph.keeps_no_blocks`)"""
+
     def __init__(self, frequency: float, t0: float):
         self.w = 2.0 * math.pi * float(frequency)
         self.t0 = float(t0)
         self.gram = np.zeros((3, 3))
         self.rhs = np.zeros((3, len(TONE_SIGNALS)))
-
-    keeps_blocks = False
-    """no view of a block is kept (`graph.keeps_no_blocks`)"""
 
     def write_block(self, block: RunData) -> None:
         keep = block.t >= self.t0 - 1e-9

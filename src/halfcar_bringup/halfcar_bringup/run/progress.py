@@ -96,6 +96,9 @@ class Progress:
 class RunProgress(Progress):
     """A sink that shows the simulated time reached against the run's duration [s]."""
 
+    keeps_blocks = False
+    """no view of a block is kept (`graph.keeps_no_blocks`)"""
+
     def __init__(self, duration: float, label: str, **kwargs):
         super().__init__(duration, label, unit='s', **kwargs)
         self._dt = 0.0
@@ -107,9 +110,6 @@ class RunProgress(Progress):
             self._dt = t - self._last
         self._last = t
         self.update_to(t + self._dt)
-
-    keeps_blocks = False
-    """no view of a block is kept (`graph.keeps_no_blocks`)"""
 
     def write_block(self, block) -> None:
         """A block of steps; the last one's time counts."""
