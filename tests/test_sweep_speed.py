@@ -184,3 +184,17 @@ def test_one_failing_child_is_redrawn_here(tmp_path):
     assert [p.name for p in got] == ['distributions_comfort.png', 'distributions_safety.png',
                                      'worst_tyre_load_mass_grid.png']
     assert all(p.is_file() for p in got)
+
+
+@pytest.mark.skipif(not os.path.isdir('/proc/self/task'), reason='needs /proc')
+def test_the_figure_child_is_one_thread_when_it_forks():
+    """`sweep_figures.child_env`: with matplotlib (and numpy's BLAS) imported, the child runs
+    one thread, so its forks copy a whole process (without the setting, this venv's OpenBLAS
+    starts a pool of one thread per core when numpy loads)."""
+    import subprocess
+    import sys
+    head = sweep_report._CHILD.split('line = sys.stdin.readline()')[0]
+    code = head + "print(len(os.listdir('/proc/self/task')))"
+    one = subprocess.run([sys.executable, '-c', code], env=sweep_report.child_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert one.stdout.split() == ['1'], one.stderr[-500:]

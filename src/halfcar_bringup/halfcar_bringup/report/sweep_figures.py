@@ -218,6 +218,12 @@ def draw_split(ask: Mapping) -> None:
         os.waitpid(pid, 0)
 
 
+def child_env() -> dict:
+    """The figure child's environment: one BLAS thread (numpy's OpenBLAS starts a pool when it
+    loads), so the child is one thread when it forks; a fork copies only the forking thread."""
+    return dict(os.environ, OPENBLAS_NUM_THREADS='1', OMP_NUM_THREADS='1')
+
+
 class FigureProcess:
     """`write_figures` in a child process started before the study runs.
 
@@ -237,7 +243,7 @@ class FigureProcess:
         try:
             self._proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
                                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                          text=True, start_new_session=True)
+                                          text=True, start_new_session=True, env=child_env())
         except OSError:   # a failure is redrawn here, loudly
             self._proc = None
 
