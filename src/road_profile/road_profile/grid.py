@@ -22,7 +22,7 @@ _SNAP = 1.0e-6
 def grid_locate(g):
     """Grid index j and fraction in [0, 1) of grid coordinate `g`, snapped to the grid.
 
-    Without branches (selects), so that `grid_block`'s loop vectorises."""
+    Without branches (selects): `grid_block`'s loop has no branch to mispredict."""
     j = math.floor(g)
     frac = g - j
     up = frac > 1.0 - _SNAP
@@ -44,7 +44,7 @@ def _wheel(g, gps, base, buf):
     return (h0 + frac * dh if ok else 0.0), (gps * dh if ok else 0.0)
 
 
-@kernel
+@kernel(inline=True)
 def grid_values(t, gps, lag, base, buf):
     """``(z01, z02, dz01/dt, dz02/dt)`` at `t` [s] of the linear interpolant of grid `buf`.
     `gps` grid points per second, `lag` the wheelbase in grid steps, `base`
@@ -58,12 +58,11 @@ def grid_values(t, gps, lag, base, buf):
 
 @kernel(nogil=True, vector=True)
 def grid_block(k0, dt, gps, lag, base, buf, out):
-    """`grid_values` at t = (k0 + i) dt into the rows of `out` (n, 4): one vector loop (the
-    heights read by gathers)."""
+    """`grid_values` at t = (k0 + i) dt into the rows of `out` (n, 4): one loop without
+    branches (selects), 5.5-8 ns a step (LLVM keeps it scalar: the heights' loads are
+    data-dependent)."""
     for i in range(out.shape[0]):
-        gf = ((k0 + i) * dt) * gps
-        zf, rf = _wheel(gf, gps, base, buf)
-        zr, rr = _wheel(gf - lag, gps, base, buf)
+        zf, zr, rf, rr = grid_values((k0 + i) * dt, gps, lag, base, buf)
         out[i, 0] = zf
         out[i, 1] = zr
         out[i, 2] = rf
