@@ -37,7 +37,8 @@ rclpy = pytest.importorskip(
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from test_ros_nodes import graph_env, only_bag, wait_for_text  # noqa: E402, F401
+from test_ros_nodes import (assert_launch_params_removed, graph_env, only_bag,  # noqa: E402, F401
+                            wait_for_text)
 
 from halfcar_bags.reader import read_metadata  # noqa: E402
 from halfcar_bringup.run.ros_params import RECORDED_TOPICS  # noqa: E402
@@ -253,6 +254,8 @@ def test_lockstep_swap_by_lifecycle_transitions(graph_env, tmp_path, how):  # no
     assert 'WATCHDOG' not in text and 'exited early' not in text, text[-3000:]
     statuses = check_swapped(out / 'bag' if how == 'launch' else only_bag(out), tmp_path)
     check_diagnostics(statuses, text)
+    if how == 'launch':
+        assert_launch_params_removed(text)
 
 
 RT_DURATION = 12   # s of wall time: two in-process swaps fit in it

@@ -28,6 +28,7 @@ import math
 import os
 import random
 import re
+import shutil
 import signal
 import struct
 import subprocess
@@ -468,6 +469,57 @@ def test_the_launch_file_stopped_by_a_signal_leaves_a_finalised_bag(graph_env, t
     # stop on their parent's death (PR_SET_PDEATHSIG) and the recorder after them.
     wait_gone(graph_env['HALFCAR_TEST_TAG'])
     assert assert_finalised_consecutive(bag) > 10
+    text = (tmp_path / 'log.txt').read_text()
+    if sig == signal.SIGINT:   # launch's shutdown event removed it
+        assert_launch_params_removed(text)
+        return
+    # SIGTERM ends ros2 launch without that event: the next launch removes the file (its
+    # launch's PID is gone) and leaves those of running launches and other names alone
+    left = launch_params_file(text)
+    assert left.exists()
+    alive = left.with_name(f'halfcar_pid_sine_{os.getpid()}_x.params.yaml')
+    other = left.with_name(f'halfcar_notes_{uuid.uuid4().hex}.params.yaml')
+    for f in (alive, other):
+        f.write_text('kept\n')
+    try:
+        sweep = subprocess.run([ros2_python(), '-c', SWEEP_STALE, str(LAUNCH_FILE)],
+                               env=graph_env, capture_output=True, text=True, timeout=120)
+        assert sweep.returncode == 0, sweep.stderr[-2000:]
+        assert str(left) in json.loads(sweep.stdout)
+        assert not left.exists() and alive.exists() and other.exists()
+    finally:
+        alive.unlink()
+        other.unlink()
+
+
+LAUNCH_FILE = Path(__file__).parents[1] / 'src/halfcar_bringup/launch/halfcar.launch.py'
+SWEEP_STALE = '''
+import importlib.util, json, sys
+spec = importlib.util.spec_from_file_location('halfcar_launch', sys.argv[1])
+launch_file = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(launch_file)
+print(json.dumps(launch_file.remove_stale_parameter_files()))
+'''
+"""`remove_stale_parameter_files` of the launch file, under launch's own interpreter."""
+
+
+def ros2_python() -> str:
+    """The interpreter `ros2` runs under (the one with launch and its dependencies)."""
+    with open(shutil.which('ros2')) as fh:
+        return fh.readline()[2:].split()[0]
+
+
+def launch_params_file(text: str) -> Path:
+    """The parameter file halfcar.launch.py generated, as its log names it."""
+    found = re.search(r'parameters in (\S+\.params\.yaml)', text)
+    assert found, text[-2000:]
+    return Path(found.group(1))
+
+
+def assert_launch_params_removed(text: str) -> None:
+    """The parameter file halfcar.launch.py generated (named in its log) is gone."""
+    path = launch_params_file(text)
+    assert not path.exists(), path
 
 
 def wait_gone(tag: str, timeout: float = 60.0) -> None:

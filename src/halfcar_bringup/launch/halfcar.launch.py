@@ -27,11 +27,15 @@ lifecycle transitions); a controller that leaves does not end the launch.
 
 The nodes' parameters come from one generated file (the road preset, the
 duration, then ``params_file``), written by the same code as run_graph.sh
-uses (`halfcar_bringup.run.ros_params.run_parameters`).  The launch ends when the
-plant stops (its duration) or on Ctrl-C.
+uses (`halfcar_bringup.run.ros_params.run_parameters`), in the temporary
+directory; the launch removes it when it shuts down (Ctrl-C, the plant's end), and
+the next launch removes those of launches killed without a shutdown (SIGTERM,
+SIGKILL).  The launch ends when the plant stops (its duration) or on Ctrl-C.
 """
 
+import glob
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -39,7 +43,8 @@ import time
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
-from launch.actions import Shutdown
+from launch.actions import RegisterEventHandler, Shutdown
+from launch.event_handlers import OnShutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -89,6 +94,37 @@ def _prefixes(realtime: bool) -> dict:
     return out
 
 
+def _remove(path: str) -> None:
+    """Remove the launch's generated parameter file (the nodes read it when they start)."""
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+_OURS = re.compile(r'halfcar_[a-z]+_[a-z]+_(\d+)_[^/]*\.params\.yaml')
+"""The name of a parameter file this launch file writes: controller, road, the launch's PID."""
+
+
+def remove_stale_parameter_files() -> list:
+    """Remove the parameter files of earlier launches whose process is gone (a launch ended by
+    SIGTERM or SIGKILL has no shutdown event); returns their paths.  Only this user's files of
+    `_OURS`' name, only when their launch's PID is not running."""
+    removed = []
+    for path in glob.glob(os.path.join(tempfile.gettempdir(), 'halfcar_*.params.yaml')):
+        found = _OURS.fullmatch(os.path.basename(path))
+        try:
+            if not found or os.stat(path).st_uid != os.getuid():
+                continue
+            os.kill(int(found.group(1)), 0)   # still running: its file stays
+        except ProcessLookupError:
+            _remove(path)
+            removed.append(path)
+        except OSError:   # gone meanwhile, or a process of another user: not ours to judge
+            continue
+    return removed
+
+
 def _setup(context):
     controller = LaunchConfiguration('controller').perform(context)
     road = LaunchConfiguration('road').perform(context)
@@ -104,10 +140,13 @@ def _setup(context):
 
     params = run_parameters(controller, road, float(duration) if duration else None,
                             params_file or None, record, standby=standby)
-    fd, path = tempfile.mkstemp(prefix=f'halfcar_{controller}_{road}_', suffix='.params.yaml')
+    remove_stale_parameter_files()
+    fd, path = tempfile.mkstemp(prefix=f'halfcar_{controller}_{road}_{os.getpid()}_',
+                                suffix='.params.yaml')
     os.close(fd)
     write_parameters_file(path, params, namespace)
-    actions = [LogInfo(msg=f'halfcar: {controller} on the {road} road, parameters in {path}')]
+    actions = [LogInfo(msg=f'halfcar: {controller} on the {road} road, parameters in {path}'),
+               RegisterEventHandler(OnShutdown(on_shutdown=lambda *_: _remove(path)))]
     prefix = _prefixes(params['plant_node']['mode'] == 'realtime')
     if composed:
         actions.append(Node(
