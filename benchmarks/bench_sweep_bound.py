@@ -8,13 +8,15 @@ A lower bound of the whole command's wall time, from floors measured in the same
   limit (`bench_batch.limit_ns`: 10 libm sin/cos, 20 divisions, ~305 flops, 280 bytes; the
   batched loop runs at 2.3-2.5x it, bound by the latency of each vehicle's dependent chain);
 * every MFAFLC vehicle-step adds at least its fractional sum as MFAFLC computes it
-  (`gl_partitioned.pgl_push`, 2 orders x 2 corners x L = 1000 taps by blocks: measured alone;
-  the direct sum `fractional.gl_push` it replaced is printed beside it), its 20 Gaussian
+  (`gl_partitioned.pgl_push` of order lambda - 1, 2 corners x L = 1000 taps by blocks, and
+  `mfaflc.next_order`, which takes order lambda from it: measured alone; the direct sum of both
+  orders, `fractional.gl_push`, it replaced is printed beside it), its 20 Gaussian
   grades' exponentials (`fuzzy.exp_into`, at its throughput) and, when the surface's exponent
   a is not 1, 2 `pow` (libm, independent calls: throughput; the preset's a is 1, so none);
 * the process starts at least as slowly as a process that imports numba and calls one cached
   kernel (serial, before any step: the first call sets up numba's typing and target contexts,
-  about as long as the import itself).
+  about as long as the import itself), numba's BLAS check answered as the CLI's is
+  (`jit.defer_blas_check`: without it the first call imports scipy.linalg, 0.13-0.28 s more).
 
 Nothing else is counted: no PID law, no road, no metrics, no per-run set-up, no results, no
 figures, no executor.  A second bound puts the plant at what the batched loop runs it at
@@ -48,6 +50,7 @@ from halfcar_bringup.run.runner import STUDY_BLOCK_STEPS
 from halfcar_controller.fractional import gl_push
 from halfcar_controller.fuzzy import exp_into
 from halfcar_controller.gl_partitioned import pgl_push, plan, state_size
+from halfcar_controller.mfaflc import next_order, next_order_size
 
 SEEDS, DURATION = '1:50', 10.0
 """Issue 9's sweep (`bench_sweep`'s study): seeds 1 to 50, 10 s runs at 1 kHz."""
@@ -91,11 +94,12 @@ def _gl_steps(wrev, buf, f, out, n):
 
 
 @numba.njit
-def _pgl_steps(p, s, f, out, n):
+def _pgl_steps(p, s, r, f, out, n):
     for i in range(n):
         f[0] = 1e-3 * (i % 17)
         f[1] = -1e-3 * (i % 13)
-        pgl_push(p, s, f, out)
+        pgl_push(p, s, f, out[0:2])   # order lambda - 1 by blocks
+        next_order(r, f, out, 1e3, 1e-4)   # order lambda from it
     return out[0] + out[3]
 
 
@@ -122,9 +126,10 @@ def mfaflc_floor_ns() -> dict:
     n = 20_000
     _gl_steps(wrev, buf, f, out, 10)
     direct = _best(lambda: _gl_steps(wrev, buf, f, out, n)) / n * 1e9
-    p, s, flat = plan(wrev), np.zeros(state_size(2, GL_WINDOW)), np.zeros(4)
-    _pgl_steps(p, s, f, flat, 10)
-    gl = _best(lambda: _pgl_steps(p, s, f, flat, n)) / n * 1e9
+    p, s, flat = plan(wrev[:1]), np.zeros(state_size(1, GL_WINDOW)), np.zeros(4)
+    r = np.zeros(next_order_size(GL_WINDOW))
+    _pgl_steps(p, s, r, f, flat, 10)
+    gl = _best(lambda: _pgl_steps(p, s, r, f, flat, n)) / n * 1e9
     d = rng.uniform(-3.0, 3.0, 1 << 16)
     a, ea = -(d * d), np.empty(d.size)
     e = rng.normal(size=1 << 16) * 1e-2
@@ -140,6 +145,9 @@ def mfaflc_floor_ns() -> dict:
 
 _FIRST_CALL = """
 import numba
+from halfcar_plant.jit import defer_blas_check
+
+defer_blas_check()   # as the CLI's start (a no-op where halfcar_plant.jit already ran it)
 
 @numba.njit(cache=True)
 def f(x):

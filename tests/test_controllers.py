@@ -390,6 +390,32 @@ print(json.dumps(out))
 '''
 
 
+@pytest.mark.parametrize('lam, memory', [(1.5, 1.0), (1.27, 0.2), (1.8, 0.007)])
+def test_mfaflc_surface_derivatives_are_the_gl_definition(lam, memory):
+    """Order lambda - 1 by blocks and order lambda from it (`next_order`) are the two short-
+    memory GL sums of the definition, window and prefill included: within 1e-13 of the sum of
+    |w_j x_(k-j)| at every step, past the ring's and the blocks' wrap (L = 1000, 200, 7)."""
+    from halfcar_controller.mfaflc import S_WORK
+
+    dt = 1e-3
+    ctrl = _mfaflc(lam=lam, memory=memory, fo_filter_hz=40.0)
+    L = int(round(memory / dt))
+    w = np.stack([gl_weights(q, L) * dt ** -q for q in (lam - 1.0, lam)])   # w[o, j]: x_(k-j)
+    rng = np.random.default_rng(7)
+    hist = None
+    worst = 0.0
+    for k in range(2600):
+        ctrl.update(k * dt, meas(rng.normal(0.0, 0.3, 2)), dt)
+        work = ctrl._S[0, -S_WORK:]
+        sig, d = work[4:6].copy(), work[6:10].reshape(2, 2)   # d[o, corner]
+        hist = np.tile(sig[:, None], (1, L)) if hist is None else np.roll(hist, 1, axis=1)
+        hist[:, 0] = sig   # hist[c, j] = x_(k-j), the first sample before the start
+        exact = w @ hist.T
+        scale = np.abs(w) @ np.abs(hist.T)
+        worst = max(worst, float(np.max(np.abs(d - exact) / scale)))
+    assert worst < 1e-13, worst
+
+
 def test_mfaflc_step_allocates_nothing():
     """The compiled MFAFLC step keeps its work arrays in the state: over 2000 steps of the
     compiled graph it makes no more NRT allocations than the passive car (nine a step before)."""

@@ -11,6 +11,9 @@ Per loop (front, rear), ``y`` the body corner velocity [m/s], ``e = y* - y``:
   both derivatives by one short-memory Grunwald-Letnikov operator (`fractional`),
   its history prefilled with the first sample, on ``sig(e)^a`` passed through an
   optional first-order low-pass (``fo_filter_hz``, docs/controllers.md section 5.2).
+  Order lambda - 1 is the GL sum by blocks (`gl_partitioned`); order lambda follows
+  from it exactly, window and all (`next_order`: GL weights of order q + 1 are the
+  first difference of those of order q), so one sum of L taps serves both.
 * Base law, (12) - (29) with ``kp e + ki int(e)`` cancelled (they cancel exactly, so
   they are not parameters): ``alpha u_b = y*' - F_hat + k D^lambda sig(e)^a + eta1 s
   + eta2 sat(s / phi)``.
@@ -37,19 +40,20 @@ from halfcar_plant.jit import kernel
 
 from halfcar_controller.base import KernelController
 from halfcar_controller.eso import LinearESO, eso_step
-from halfcar_controller.fractional import ShortMemoryGL
+from halfcar_controller.fractional import ShortMemoryGL, gl_weights
 from halfcar_controller.gl_partitioned import (param_size, pgl_prefill, pgl_push, plan,
                                               state_size)
 from halfcar_controller.fuzzy import (FuzzyBasis, exp_into, gaussian_sets, grade_arguments,
                                       normalise_grades)
 from halfcar_controller.pid import travel_params, travel_values
 
-P_FIXED = 44
-"""Parameter vector: 44 scalars (see `mfaflc_step`), then the GL sum's plan
-(`gl_partitioned.plan` of the two orders' weights)."""
+P_FIXED = 47
+"""Parameter vector: 47 scalars (see `mfaflc_step`), then the GL sum's plan
+(`gl_partitioned.plan` of order lambda - 1's weights)."""
 S_FIXED = 76
 """State vector: 76 scalars (see `mfaflc_step`), then the GL sum's state
-(`gl_partitioned.state_size`), then the work area (`S_WORK`)."""
+(`gl_partitioned.state_size`), then `next_order`'s (`next_order_size`), then the work area
+(`S_WORK`)."""
 S_WORK = 108
 """Per-step work arrays of `mfaflc_step`, kept in the state so that a step allocates nothing."""
 
@@ -70,6 +74,62 @@ def adaptive_law(theta, psi, gain, decay, theta_max):
         theta[q] = max(min(th, theta_max), -theta_max)
 
 
+def next_order_size(window: int) -> int:
+    """Length of `next_order`'s state: the ring position, the last order-q sums of both
+    signals, the last L samples of both."""
+    return 3 + 2 * window
+
+
+_next_order_size = kernel(next_order_size)   # its compiled copy, for `mfaflc_step`
+
+
+def next_order_params(gl: ShortMemoryGL) -> list:
+    """``[1/h, tail, const]`` of `next_order` for `gl`'s orders (q, q + 1): ``tail =
+    h^-(q+1) w^(q)_(L-1)`` and ``const`` the sum of order q's scaled weights (what a constant
+    signal's order-q sum is, per unit)."""
+    q, q1 = gl.orders
+    if q1 != q + 1.0:
+        raise ValueError(f'orders {q!r}, {q1!r}: next_order needs q and q + 1')
+    w = gl_weights(q, gl.window)
+    return [1.0 / gl.dt, gl.dt ** (-q1) * w[-1], float(np.sum(gl._wrev[0]))]
+
+
+@kernel(nrt=False)
+def next_order_prefill(r, f, const):
+    """Start `next_order`'s state `r` as if both signals had always been `f` (2,): their
+    order-q sums then were ``const * f``."""
+    L = (r.shape[0] - 3) // 2
+    r[0] = 0.0
+    r[1] = const * f[0]
+    r[2] = const * f[1]
+    for j in range(L):
+        r[3 + j] = f[0]
+        r[3 + L + j] = f[1]
+
+
+@kernel(nrt=False)
+def next_order(r, f, d, inv_h, tail):
+    """The GL sums of order q + 1 from those of order q, over the same window of L taps.
+
+    The weights of order q + 1 are the first difference of those of order q
+    (``(1 - z)^(q+1) = (1 - z) (1 - z)^q``), so over the last L samples
+    ``sum_(j<L) w^(q+1)_j x_(k-j) = A_k - A_(k-1) + w^(q)_(L-1) x_(k-L)``, ``A_k``
+    the order-q sum (docs/controllers.md section 5.6); scaled by ``h^-(q+1)``:
+    ``D^(q+1)_k = (D^q_k - D^q_(k-1)) / h + tail x_(k-L)``.  `f` (2,) the new
+    samples, ``d[0:2]`` their order-q sums (given), ``d[2:4]`` the order q + 1 ones
+    (written); `r` holds the ring position, the last order-q sums and the last L
+    samples (`next_order_size`).
+    """
+    L = (r.shape[0] - 3) // 2
+    pos = int(r[0])
+    for c in range(2):
+        old = r[3 + c * L + pos]   # x_(k-L)
+        r[3 + c * L + pos] = f[c]
+        d[2 + c] = (d[c] - r[1 + c]) * inv_h + tail * old
+        r[1 + c] = d[c]
+    r[0] = pos + 1 if pos + 1 < L else 0
+
+
 @kernel(nrt=False)
 def mfaflc_step(p, s, m, dt, u):
     """One MFAFLC update (module docstring) for one vehicle; allocates nothing.
@@ -77,10 +137,12 @@ def mfaflc_step(p, s, m, dt, u):
     p = [1/alpha, force_limit, travel on, start, rate, k, a, eta1, eta2, 1/phi, theta_max,
     nu dt, gamma dt, low-pass gain, washout w, g1, g2, lo1, lo2, hi1, hi2, L, scaled centres
     (10), ESO matrix (10), fuzzy inputs (0: washed-out int e and e, 1: deflection and its
-    rate), their low-pass gain, the GL sum's plan (`gl_partitioned`)];
+    rate), their low-pass gain, 1/h, `next_order`'s tail, the sum of order lambda - 1's
+    scaled weights, the GL sum's plan (`gl_partitioned`, order lambda - 1)];
     s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), unused (1), s (2),
     f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), the GL sum's state
-    (front and rear), work (S_WORK)]; with suspension inputs x1 holds the filtered
+    (front and rear), `next_order`'s state, work (S_WORK)]; with suspension inputs x1 holds
+    the filtered
     deflection.  The work area (e, v, sig (2 each), GL derivatives (4: order lambda - 1
     front, rear, then order lambda), the grades' exponents (20), the grades (front: x1's 5,
     x2's 5; then rear), psi (front, rear: 2 x 25)) carries nothing from one step
@@ -126,10 +188,12 @@ def mfaflc_step(p, s, m, dt, u):
             else:
                 s[15 + i] += lp * (sig[i] - s[15 + i])
             sig[i] = s[15 + i]
-    gl = s[S_FIXED:s.shape[0] - S_WORK]
+    ring = s.shape[0] - S_WORK - _next_order_size(int(p[21]))
     if first:   # the history starts filled with the first sample
-        pgl_prefill(p[P_FIXED:], gl, sig, 2)
-    pgl_push(p[P_FIXED:], gl, sig, d)
+        pgl_prefill(p[P_FIXED:], s[S_FIXED:ring], sig, 1)
+        next_order_prefill(s[ring:s.shape[0] - S_WORK], sig, p[46])
+    pgl_push(p[P_FIXED:], s[S_FIXED:ring], sig, d[0:2])   # order lambda - 1
+    next_order(s[ring:s.shape[0] - S_WORK], sig, d, p[44], p[45])   # order lambda
     g1, g2, lo1, lo2, hi1, hi2 = p[15], p[16], p[17], p[18], p[19], p[20]
     # fuzzy compensator (20)-(22) on x = (washed-out int e, e): the grades of both corners
     for i in range(2):
@@ -271,13 +335,15 @@ class MFAFLCController(KernelController):
                 self.e_mod * dt, self.gamma * dt, lp, self.washout, fz._g1, fz._g2,
                 lo1, lo2, hi1, hi2, float(L)]
         p = np.concatenate([head, fz._cg1, fz._cg2, self.eso._c.reshape(-1),
-                            [float(self.fuzzy_inputs), lpf], plan(self.gl._wrev)])
-        assert p.size == P_FIXED + param_size(2, L)
+                            [float(self.fuzzy_inputs), lpf], next_order_params(self.gl),
+                            plan(self.gl._wrev[:1])])
+        assert p.size == P_FIXED + param_size(1, L)
         return p
 
     def state_size(self, dt: float) -> int:
         """Length of the state vector (see `mfaflc_step`)."""
-        return S_FIXED + state_size(2, self._window(dt)) + S_WORK
+        L = self._window(dt)
+        return S_FIXED + state_size(1, L) + next_order_size(L) + S_WORK
 
     def _views(self) -> None:
         S = self._S
