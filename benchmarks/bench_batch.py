@@ -15,7 +15,9 @@ step of each controller batched and alone, and peak memory against the batch siz
   cos, so its own limit is measured too: the flops (the polynomial's and the flags' added)
   and divisions at the throughput of loops LLVM vectorises (`packed_ns`), the same bytes.
 * Batched step: `graph.run_block` on `--vehicles` passive vehicles (no sinks, the road's rows
-  given; the default is a study's call: 8 vehicles x 10,000 steps), ns per vehicle-step;
+  given; the default is a study's call: 8 vehicles x 10,000 steps), ns per vehicle-step; the
+  same for PID, iPID and MFAFLC, whose law's share (the loop less the passive one) is set
+  against its own limit (`CONTROLLER_COUNTS` at the throughputs measured here);
   then, for each controller, `runner.run_batch` of `RUNS` runs with their metrics (the whole
   per-vehicle cost) against the same runs one `run` each.  Times are this thread's CPU time
   (best of several); ratios are same-run figures; absolute ones still follow the load (shared
@@ -154,18 +156,20 @@ def packed_ns() -> tuple[float, float]:
     return flop, div
 
 
-def batched_loop_ns(vehicles: int, steps: int) -> float:
-    """`run_block` alone on `vehicles` passive vehicles: ns per vehicle-step (best of 5)."""
+def batched_loop_ns(vehicles: int, steps: int, controller: str = 'passive') -> float:
+    """`run_block` alone on `vehicles` vehicles of `controller` (its preset, the random road's
+    rows given, no sinks): ns per vehicle-step (best of 5)."""
     from halfcar_bringup.run import graph
     from halfcar_bringup.run.spec import RunSpec
 
-    spec = RunSpec.from_sources('passive', 'random', steps / 1000.0)
-    road_, plant, _ = spec.build()
+    spec = RunSpec.from_sources(controller, 'random', steps / 1000.0)
+    road_, plant, ctrl = spec.build()
+    kind, p, s = ctrl.kernel_args(plant.dt)
     rows = road_.sample_block(0, steps, plant.dt)
     n = vehicles
     road = np.ascontiguousarray(np.broadcast_to(rows, (n, steps, 4)))
     c = np.ascontiguousarray(np.broadcast_to(plant.params.vector, (n, 12)))
-    one = np.zeros((n, 1))
+    cp = np.ascontiguousarray(np.broadcast_to(p, (n, np.size(p))), dtype=float)
     lanes = np.arange(n, dtype=np.int64)
     count = np.full(n, steps, dtype=np.int64)
     rec = np.empty((n, steps, 31))
@@ -173,13 +177,54 @@ def batched_loop_ns(vehicles: int, steps: int) -> float:
     result = np.empty((n, 2), dtype=np.int64)
 
     def call():
+        cs = np.zeros((n, np.size(s)))   # each call from the controller's first step
         x, ua = np.zeros((n, 8)), np.zeros((n, 2))
         g = np.tile([0.0, 0.0, -math.inf, 0.0, 0.0], (n, 1))
-        graph.run_block(0, one, one, c, x, ua, g, road, lanes, np.zeros(n, dtype=np.int64),
-                        count, plant.dt, np.full(n, 0.02), np.full(n, 2500.0), rec, events,
-                        result)
+        graph.run_block(int(kind), cp, cs, c, x, ua, g, road, lanes,
+                        np.zeros(n, dtype=np.int64), count, plant.dt, np.full(n, 0.02),
+                        np.full(n, 2500.0), rec, events, result)
     call()
     return _best(call) / (n * steps) * 1e9
+
+
+CONTROLLER_COUNTS = {
+    'pid': (28, 0, 0, 0),
+    'ipid': (70, 0, 0, 0),
+    'mfaflc': (228, 2398, 4, 2032),
+}
+"""Per vehicle-step of each controller's law, counted from its kernel (docs/kernels.md, "Each
+controller's limit"): (scalar flops, flops of loops LLVM vectorises within the vehicle,
+divisions, bytes read from L2).  PID: the travel check 8, two corners' law 10 each; iPID: the
+ESO 40 besides; MFAFLC: the GL sum of one order by blocks 722 (direct 130, the block's FFTs and
+spectrum products 592 a step, `next_order` 8), 24 exponentials 1176, psi and f_hat 250, the
+adaptive law 250 (packed); the ESO, travel, signals, grades' arguments, normalising and the
+base law 228 (scalar); 4 divisions; the block's partition spectra and delay line, 63.5 KiB
+read each 32 steps."""
+
+
+def l2_read_ns_per_byte() -> float:
+    """ns a byte read from a 256 KiB array (beyond L1, inside L2), summed by a vector loop."""
+    import numba
+
+    @numba.njit(fastmath=True)
+    def total(a, reps):
+        acc = 0.0
+        for _ in range(reps):
+            for i in range(a.size):
+                acc += a[i]
+        return acc
+
+    a = np.ones(1 << 15)
+    total(a, 1)
+    return _best(lambda: total(a, 64)) / (64 * a.nbytes) * 1e9
+
+
+def controller_limit_ns(controller: str, lim: dict, l2_ns: float) -> float:
+    """The limit of `controller`'s law [ns a vehicle-step]: its counts at the measured
+    throughputs, no overlap between them (an upper bound of the limit)."""
+    scalar, packed, divs, l2 = CONTROLLER_COUNTS[controller]
+    return (scalar * lim['flop_ns'] + packed * lim['vector']['flop_ns'] + divs * lim['div_ns']
+            + l2 * l2_ns)
 
 
 def run_ns(controller: str, vehicles: int, duration: float) -> tuple[float, float]:
@@ -252,6 +297,15 @@ def main(argv=None) -> int:
     print(f'batched passive loop ({args.vehicles} vehicles x {args.steps} steps a call, no '
           f'sinks): {loop:.0f} ns per vehicle-step = {loop / lim["limit"]:.2f}x the scalar '
           f'limit, {loop / vec["limit"]:.2f}x the limit across vehicles (target <= 3)')
+    l2_ns = l2_read_ns_per_byte()
+    for c in CONTROLLER_COUNTS:
+        own = batched_loop_ns(args.vehicles, args.steps, c) - loop
+        scalar, packed, divs, l2 = CONTROLLER_COUNTS[c]
+        cl = controller_limit_ns(c, lim, l2_ns)
+        print(f'{c}: the batched loop {loop + own:.0f} ns per vehicle-step, its law {own:.0f} '
+              f'over passive; the law\'s limit {cl:.0f} ns ({scalar} scalar flops, {packed} '
+              f'packed, {divs} divisions, {l2} B from L2 at {1 / l2_ns:.0f} GB/s): '
+              f'{own / cl:.2f}x')
     for c in ('passive', 'pid', 'ipid', 'mfaflc'):
         b, a = run_ns(c, RUNS, 2.0)
         print(f'{c}: run_batch of {RUNS} x 2 s with metrics {b:.0f} ns per '
