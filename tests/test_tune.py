@@ -104,10 +104,15 @@ def test_a_changed_command_is_refused_in_the_same_directory(tmp_path, capsys):
     assert sum(counted(t) for t in load(tmp_path)) == 2
 
 
+TRIALS = 100
+"""The budget of `COMMAND`: a PID trial on the sine road takes ~25 ms (the whole command of 40
+trials 1.6 s, start-up included), so 7, the budget before, could all end between two looks at
+the journal on a loaded machine, and the SIGKILL test found no trial to cut (seen once in CI,
+2026-12-21); 100 leave it a few seconds."""
 COMMAND = [sys.executable, '-m', 'halfcar_bringup.cli.main', 'tune', '--controller', 'pid',
            '--param', PID_RANGES[0], '--param', PID_RANGES[1], '--part', 'sine',
-           '--trials', '7', '--workers', '1', '--no-figures', '--quiet', '--check-part',
-           'bump']
+           '--trials', str(TRIALS), '--workers', '1', '--no-figures', '--quiet',
+           '--check-part', 'bump']
 
 
 def test_sigkill_mid_study_then_the_same_command_loses_and_repeats_nothing(tmp_path):
@@ -134,12 +139,12 @@ def test_sigkill_mid_study_then_the_same_command_loses_and_repeats_nothing(tmp_p
     at_kill = load(tmp_path)
     done_at_kill = {t.number: (t.params, t.values) for t in at_kill if counted(t)}
     killed = [t.number for t in at_kill if t.state.name == 'RUNNING']
-    assert 2 <= len(done_at_kill) < 7
+    assert 2 <= len(done_at_kill) < TRIALS
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr[-2000:]
     after = load(tmp_path)
     final = [t for t in after if counted(t)]
-    assert len(final) == 7                                        # nothing lost
+    assert len(final) == TRIALS                                   # nothing lost
     for n, (params, values) in done_at_kill.items():              # nothing redone
         assert (after[n].params, after[n].values) == (params, values)
     points = [tuple(sorted(t.params.items())) for t in final]
@@ -161,7 +166,7 @@ def test_two_workers_share_one_study(tmp_path):
     budget = 20
     cmd = [*COMMAND, '--out', str(tmp_path)]
     cmd[cmd.index('sine')] = 'grid'
-    cmd[cmd.index('7')] = str(budget)
+    cmd[cmd.index(str(TRIALS))] = str(budget)
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for _ in range(2)]
     for p in procs:
