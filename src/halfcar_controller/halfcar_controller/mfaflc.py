@@ -114,7 +114,7 @@ def next_order(r, f, d, inv_h, tail):
     The weights of order q + 1 are the first difference of those of order q
     (``(1 - z)^(q+1) = (1 - z) (1 - z)^q``), so over the last L samples
     ``sum_(j<L) w^(q+1)_j x_(k-j) = A_k - A_(k-1) + w^(q)_(L-1) x_(k-L)``, ``A_k``
-    the order-q sum (docs/controllers.md section 5.6); scaled by ``h^-(q+1)``:
+    the order-q sum (docs/controllers.md section 5.2); scaled by ``h^-(q+1)``:
     ``D^(q+1)_k = (D^q_k - D^q_(k-1)) / h + tail x_(k-L)``.  `f` (2,) the new
     samples, ``d[0:2]`` their order-q sums (given), ``d[2:4]`` the order q + 1 ones
     (written); `r` holds the ring position, the last order-q sums and the last L
@@ -142,11 +142,10 @@ def mfaflc_step(p, s, m, dt, u):
     s = [initialised, u (2), x1 (2), ESO state (10), filtered sig (2), unused (1), s (2),
     f_hat (2), u_f (2), theta (2 x 25), filtered deflection rate (2), the GL sum's state
     (front and rear), `next_order`'s state, work (S_WORK)]; with suspension inputs x1 holds
-    the filtered
-    deflection.  The work area (e, v, sig (2 each), GL derivatives (4: order lambda - 1
-    front, rear, then order lambda), the grades' exponents (20), the grades (front: x1's 5,
-    x2's 5; then rear), psi (front, rear: 2 x 25)) carries nothing from one step
-    to the next.  The 20 grades of both corners go through one vector loop of `exp_into`
+    the filtered deflection.  The work area (e, v, sig (2 each), GL derivatives (4: order
+    lambda - 1 front, rear, then order lambda), the grades' exponents (20), the grades
+    (front: x1's 5, x2's 5; then rear), psi (front, rear: 2 x 25)) carries nothing from one
+    step to the next.  The 20 grades of both corners go through one vector loop of `exp_into`
     (the same bits as `fuzzy.normalized_grades` of each input).
     """
     inv_alpha, lim = p[0], p[1]
