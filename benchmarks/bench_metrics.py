@@ -11,10 +11,13 @@ trees alternating `--rounds` times.  Printed: each tree's best per round and
 the ratio this / older of the best times (issue 17 asked
 for the ISO 2631 dose, road-holding and effort keys at under 1.5x the old
 cost).  On a loaded machine the trees' times scatter by tens of per cent, so
-the same process also times the new parts alone on the same blocks (the We
-filter and `dose.DoseWindow`) against the whole accumulator: whole / (whole -
-parts) is the ratio without the scatter between processes.  Only the
-accumulator is timed, not the simulation.
+the same process also times the one compiled pass alone on the same blocks
+(`window_pass.WindowStats`: the Wk and We filters, the dose statistics, the running
+peaks) against the whole accumulator, so its share (the rest: the FFT peaks, the
+keys, the Python per block) reads without the scatter between processes.  The
+dose statistics of issue 17 share that pass with the others since issue 20, so
+their own cost is no longer separable in one process: the ratio between the trees
+is the measure.  Only the accumulator is timed, not the simulation.
 """
 
 from __future__ import annotations
@@ -31,9 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
-from halfcar_bringup.metrics.compute import WE_PARAMS
-from halfcar_bringup.metrics.dose import DoseWindow
+from halfcar_bringup.metrics.compute import WE_PARAMS, WK_PARAMS
 from halfcar_bringup.metrics.weighting import WkFilter
+from halfcar_bringup.metrics.window_pass import WindowStats
 from halfcar_bringup.run import runner
 from halfcar_bringup.run.runner import Sinks
 from halfcar_bringup.run.spec import RunSpec
@@ -70,7 +73,7 @@ def _time(env, rows: Path, block: int, repeats: int) -> dict:
 
 
 def _new_parts_share(rows: np.ndarray, block: int, repeats: int) -> tuple[float, float]:
-    """Best CPU times of the whole accumulator and of its new parts on the same blocks."""
+    """Best CPU times of the whole accumulator and of its one pass on the same blocks."""
     blocks = [RunData.from_record(rows[i:i + block], copy=False)
               for i in range(0, len(rows), block)]
 
@@ -83,11 +86,12 @@ def _new_parts_share(rows: np.ndarray, block: int, repeats: int) -> tuple[float,
         return time.process_time() - t
 
     def parts():
-        we, dose = WkFilter(1e-3, WE_PARAMS), DoseWindow(1e-3, VehicleParams().static_tyre_load)
+        filters = WkFilter(1e-3, WK_PARAMS), WkFilter(1e-3, WE_PARAMS)
+        stats = WindowStats(1e-3, VehicleParams().static_tyre_load, 1.0)
         t = time.process_time()
         for b in blocks:
-            y = we.filter(b.pitch_acc)
-            dose.add(y, y, b)
+            stats.add(b, np.empty(len(b)), np.empty(len(b)), filters,
+                      (np.empty(len(b)), np.empty(len(b))))
         return time.process_time() - t
 
     times = [(whole(), parts()) for _ in range(repeats + 1)][1:]   # the first compiles
@@ -123,8 +127,8 @@ def main() -> None:
     ratio = min(best['this']) / min(best['older'])
     print(f'{a.seconds:g} s run, blocks of {a.block}: this / {a.against} = {ratio:.2f}x '
           f'(best {min(best["this"]):.3f} s against {min(best["older"]):.3f} s)')
-    print(f'in one process: the whole accumulator {whole:.3f} s, its new parts {parts:.3f} s: '
-          f'whole / (whole - new) = {whole / (whole - parts):.2f}x')
+    print(f'in one process: the whole accumulator {whole:.3f} s, its one pass {parts:.3f} s '
+          f'({parts / whole:.0%})')
 
 
 if __name__ == '__main__':

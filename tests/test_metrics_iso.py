@@ -13,7 +13,8 @@ from halfcar_bringup.metrics import compute as mx
 from halfcar_bringup.metrics import dose
 from halfcar_bringup.metrics.accumulator import MetricsAccumulator
 from halfcar_bringup.metrics.bag import bag_metrics
-from halfcar_bringup.metrics.weighting import wk_filtered, wk_sos
+from halfcar_bringup.metrics.weighting import WkFilter, wk_filtered, wk_sos
+from halfcar_bringup.metrics.window_pass import NWINDOW, WindowStats, window_pass
 from halfcar_bringup.run import runner
 from halfcar_bringup.run.recorded import recorded_speed
 from halfcar_bringup.run.runner import Sinks
@@ -65,15 +66,15 @@ def test_we_is_three_stable_sections():
 def _stream(x, block=333):
     """The dose statistics of `x` (as both weighted signals), fed in blocks."""
     n = x.size
-    w = dose.DoseWindow(DT, [1.0, 1.0])
-    zero = np.zeros((n, 2))
+    w = WindowStats(DT, [1.0, 1.0], 1.0)
+    zero = np.zeros((n, 4))
     for i in range(0, n, block):
-        part = RunData(**{f.name: zero[i:i + block] for f in fields(RunData)
-                          if f.name not in ('t', 'heave_acc', 'pitch_acc')},
+        part = RunData(**{f.name: zero[i:i + block, :2] for f in fields(RunData)
+                          if f.name not in ('t', 'heave_acc', 'pitch_acc', 'velocity')},
                        t=np.zeros(min(block, n - i)), heave_acc=x[i:i + block],
-                       pitch_acc=x[i:i + block])
-        w.add(x[i:i + block], x[i:i + block], part)
-    return dose.dose_keys(w.st, DT, [1.0, 1.0], None, float(np.sum(x * x)))
+                       pitch_acc=x[i:i + block], velocity=zero[i:i + block])
+        w.add(part, x[i:i + block], x[i:i + block])
+    return dose.dose_keys(w.dst, DT, [1.0, 1.0], None, float(w.wst[14]))
 
 
 def _check(x, vdv, mtvv, crest, rel):
@@ -278,22 +279,43 @@ def test_streaming_equals_one_shot_for_every_new_key(random_run):
         1000 * result.metrics['power_mean_w'] / 5.0, rel=1e-15)
 
 
-def test_the_compiled_kernel_equals_its_python_source():
-    """dose_stats compiled against its own source run as Python (NUMBA_DISABLE_JIT's path)."""
-    py = getattr(dose.dose_stats, 'py_func', dose.dose_stats)
+def test_the_compiled_pass_equals_its_python_source_and_the_numpy_sums():
+    """`window_pass` compiled against its own source run as Python (NUMBA_DISABLE_JIT's
+    path), weighing its input through the Wk and We filters; its dose slots against
+    `one_shot_stats` of the weighted signals, its running peaks and sums against numpy's,
+    and the filters' outputs and states against `WkFilter.filter`."""
+    py = getattr(window_pass, 'py_func', window_pass)
     rng = np.random.default_rng(3)
     n = 2500
-    args = (rng.normal(size=n), rng.normal(size=n), rng.normal(size=(n, 2)),
-            rng.normal(size=(n, 2)), rng.normal(size=(n, 2)), rng.normal(size=(n, 2)),
-            np.array([-1.0, -0.5]))
+    heave, pitch, rate = (rng.normal(size=n) for _ in range(3))
+    defl, drate, tyre, force = (rng.normal(size=(n, 2)) for _ in range(4))
+    lift = np.array([-1.0, -0.5])
     out = []
-    for fn in (dose.dose_stats, py):
-        st, ring, pos = np.zeros(dose.NSTATS), np.zeros((2, 1000)), np.zeros(1, np.int64)
-        fn(st, ring, pos, *args)
-        out.append(st)
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-13, atol=0)
-    ref = dose.one_shot_stats(DT, *args[:2], args[2], args[3], args[4], args[5], args[6])
-    np.testing.assert_allclose(out[0][:19], ref[:19], rtol=1e-12)
+    for fn in (window_pass, py):
+        fa, fb = WkFilter(DT, mx.WK_PARAMS), WkFilter(DT, mx.WE_PARAMS)
+        wk, we, hc, pc = (np.empty(n) for _ in range(4))
+        wst, dst = np.zeros(NWINDOW), np.zeros(dose.NSTATS)
+        ring, pos = np.zeros((2, 1000)), np.zeros(1, np.int64)
+        fn(fa.sos, fa.zi, fb.sos, fb.zi, True, wk, we, heave, pitch, rate, defl, drate, tyre,
+           force, lift, 1.5, wst, dst, ring, pos, hc, pc)
+        out.append((wst, dst, wk, we, fa.zi, fb.zi))
+    for a, b in zip(*out):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=0)
+    wst, dst, wk, we, za, zb = out[0]
+    fa, fb = WkFilter(DT, mx.WK_PARAMS), WkFilter(DT, mx.WE_PARAMS)
+    np.testing.assert_array_equal(wk, fa.filter(heave))
+    np.testing.assert_array_equal(we, fb.filter(pitch))
+    np.testing.assert_array_equal(za, fa.zi)
+    np.testing.assert_array_equal(zb, fb.zi)
+    ref = dose.one_shot_stats(DT, wk, we, defl, drate, tyre, force, lift)
+    np.testing.assert_allclose(dst[:19], ref[:19], rtol=1e-12)
+    assert dst[23] == n
+    sat = np.abs(force) >= 1.5
+    want = [np.sum(heave ** 2), np.sum(pitch ** 2), *np.abs([heave, pitch, rate]).max(axis=1),
+            *np.abs(defl).max(axis=0), *np.abs(tyre).max(axis=0), *np.abs(force).max(axis=0),
+            *sat.sum(axis=0), np.any(sat, axis=1).sum(), np.sum(wk ** 2)]
+    np.testing.assert_allclose(wst, want, rtol=1e-12)
+    assert 0 < wst[13] < wst[11] + wst[12]   # both corners saturate, not always together
 
 
 # ------------------------------------------------------------------- where they show

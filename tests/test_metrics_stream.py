@@ -122,13 +122,14 @@ def test_accumulator_memory_does_not_grow_with_the_run():
     assert long < 4_000_000   # the 600 s signals alone would be 9.6 MB
 
 
-def test_the_filter_pair_gives_each_filters_own_numbers():
-    """`WkFilter.filter_with` (`sos_filter_pair_into`: both recursions in one pass, states in
-    registers) equals each filter's own `filter`, bit for bit: Wk with We on strided record
-    columns cut in uneven blocks, and stable random filters of one to four sections each;
-    five sections fall back to two calls."""
+def test_the_one_pass_gives_each_filters_own_numbers():
+    """`window_pass` runs the Wk and We recursions side by side, states in registers: its
+    weighted signals equal each filter's own `filter`, bit for bit, for Wk with We on strided
+    record columns cut in uneven blocks, and stable random filters of one to four sections
+    each; five sections are refused in one line."""
     from halfcar_bringup.metrics.compute import WE_PARAMS, WK_PARAMS
-    from halfcar_bringup.metrics.weighting import PAIR_SECTIONS, WkFilter
+    from halfcar_bringup.metrics.weighting import WkFilter
+    from halfcar_bringup.metrics.window_pass import PAIR_SECTIONS, WindowStats
     rng = np.random.default_rng(11)
     rec = rng.normal(size=(5000, 31))
 
@@ -142,15 +143,21 @@ def test_the_filter_pair_gives_each_filters_own_numbers():
 
     pairs = [(WkFilter(1e-3, WK_PARAMS), WkFilter(1e-3, WE_PARAMS))]
     pairs += [(random_filter(a), random_filter(b)) for a in range(1, PAIR_SECTIONS + 1)
-              for b in (1, PAIR_SECTIONS)] + [(random_filter(5), random_filter(2))]
+              for b in (1, PAIR_SECTIONS)]
     for a, b in pairs:
         a2, b2 = WkFilter(1e-3, WK_PARAMS), WkFilter(1e-3, WK_PARAMS)
         a2.sos, a2.zi, b2.sos, b2.zi = a.sos, a.zi.copy(), b.sos, b.zi.copy()
+        stats = WindowStats(1e-3, [1.0, 1.0], 1.0)
         for lo, hi in ((0, 1), (1, 1234), (1234, 5000)):
-            x, y = rec[lo:hi, 11], rec[lo:hi, 12]   # strided columns
-            got = a.filter_with(x, b, y)
-            want = (a2.filter(x), b2.filter(y))
+            block = RunData.from_record(rec[lo:hi], copy=False)   # strided columns
+            got = np.empty(hi - lo), np.empty(hi - lo)
+            stats.add(block, *got, (a, b))
+            want = (a2.filter(block.heave_acc), b2.filter(block.pitch_acc))
             for g, w in zip(got, want):
                 np.testing.assert_array_equal(g, w)
         np.testing.assert_array_equal(a.zi, a2.zi)
         np.testing.assert_array_equal(b.zi, b2.zi)
+    x = np.empty(3)
+    with pytest.raises(ValueError, match='at most 4 sections, got 5 and 2'):
+        stats.add(RunData.from_record(rec[:3], copy=False), x, x,
+                  (random_filter(5), random_filter(2)))

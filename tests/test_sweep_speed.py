@@ -54,8 +54,8 @@ def test_band_dft_kernel_gives_the_bits_of_one_bin_at_a_time(K, B):
 @pytest.mark.skipif(not jit.COMPILED, reason='only compiled kernels release the GIL')
 def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch):
     """A Python thread counts while this one is inside `graph.run_block` or a pass over a
-    block (`sos_filter_pair_into`: the metrics' filters), not inside a short kernel
-    (`add_squares`, called on the same samples).
+    block (`window_pass`: the metrics' one pass), not inside a short kernel
+    (`band_dft_add`, one bin of a block, called on the same samples).
 
     With a switch interval far longer than the call, a kernel that holds the GIL lets
     no tick happen during it. The closed loop drives 30 s (tens of ms inside the kernel),
@@ -66,20 +66,32 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
 
     from halfcar_bringup.run import graph
     from halfcar_bringup.metrics.compute import WK_PARAMS
-    from halfcar_bringup.metrics.stream import add_squares
-    from halfcar_bringup.metrics.weighting import sos_filter_pair_into, wk_sos
+    from halfcar_bringup.metrics.stream import band_dft_add
+    from halfcar_bringup.metrics.weighting import WkFilter
+    from halfcar_bringup.metrics.window_pass import WindowStats
+    from halfcar_plant.rundata import RunData
     from halfcar_bringup.run.runner import run
     from halfcar_bringup.run.spec import RunSpec
 
     run(RunSpec.from_sources('mfaflc', 'random', 2.0))   # compiled (or loaded) first
     spec = RunSpec.from_sources('mfaflc', 'random', 30.0)
-    sos = wk_sos(1e-3, WK_PARAMS)
-    x = np.random.default_rng(0).normal(size=2_000_000)
-    out = np.empty_like(x)
-    out2 = np.empty_like(x)
-    sos_filter_pair_into(sos, np.zeros((4, 2)), x[:10], out[:10], sos, np.zeros((4, 2)),
-                         x[:10], out2[:10])
-    add_squares(0.0, x[:10])
+    n = 200_000   # 50 MB of record rows; the pass takes ~10 ms
+    rows = np.random.default_rng(0).normal(size=(n, 31))
+    x = np.ascontiguousarray(rows[:, 5])
+    out, out2 = np.empty(n), np.empty(n)
+    filters = (WkFilter(1e-3, WK_PARAMS), WkFilter(1e-3, WK_PARAMS))
+
+    def one_pass(m):
+        WindowStats(1e-3, [1.0, 1.0], 1.0).add(RunData.from_record(rows[:m], copy=False),
+                                                out[:m], out2[:m], filters)
+
+    pair, acc, unit = np.stack([x, x]), np.zeros((3, 1), complex), np.ones(1, complex)
+
+    def one_bin(m):
+        band_dft_add(acc, pair[:, :m], x[:m], unit, unit)
+
+    one_pass(10)
+    one_bin(10)
     ticks = [0]
     done = threading.Event()
     seen = {}
@@ -106,11 +118,11 @@ def test_the_closed_loop_releases_the_gil_and_short_kernels_keep_it(monkeypatch)
         while ticks[0] == 0:
             time.sleep(0.001)
         before = ticks[0]
-        add_squares(0.0, x)
+        one_bin(n)
         seen['short'] = ticks[0] - before
         time.sleep(0.01)
         before = ticks[0]
-        sos_filter_pair_into(sos, np.zeros((4, 2)), x, out, sos, np.zeros((4, 2)), x, out2)
+        one_pass(n)
         seen['block'] = ticks[0] - before
         time.sleep(0.01)
         run(spec)

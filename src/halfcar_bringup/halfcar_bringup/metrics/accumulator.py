@@ -13,9 +13,10 @@ import numpy as np
 
 from halfcar_bringup.metrics.compute import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND,
                                              WE_PARAMS, WK_PARAMS, fft_peak)
-from halfcar_bringup.metrics.dose import DoseWindow, dose_keys
-from halfcar_bringup.metrics.stream import BandDFT, SettlingTracker, add_squares, window_stats
+from halfcar_bringup.metrics.dose import dose_keys
+from halfcar_bringup.metrics.stream import BandDFT, SettlingTracker
 from halfcar_bringup.metrics.weighting import WkFilter
+from halfcar_bringup.metrics.window_pass import WindowStats
 from halfcar_plant.rundata import RunData
 
 
@@ -26,15 +27,15 @@ class _Growing:
         self.data = np.empty(capacity)
         self.n = 0
 
-    def extend(self, values) -> None:
-        values = np.asarray(values, dtype=float)
-        need = self.n + values.size
+    def grow(self, count: int) -> np.ndarray:
+        """The next `count` slots, for the caller to fill."""
+        need = self.n + count
         if need > self.data.size:
             grown = np.empty(max(2 * self.data.size, need))
             grown[:self.n] = self.data[:self.n]
             self.data = grown
-        self.data[self.n:need] = values
         self.n = need
+        return self.data[need - count:need]
 
     def view(self) -> np.ndarray:
         return self.data[:self.n]
@@ -57,12 +58,17 @@ class _Spectra:
         size = samples or 4096
         self.copies = None if stream else (_Growing(size), _Growing(size))
 
-    def add(self, heave, pitch) -> None:
+    def slots(self, count: int):
+        """Where the next `count` samples of heave and pitch are copied: views of the
+        copies, or None when the band DFT streams."""
+        if self.dft is not None:
+            return None
+        return self.copies[0].grow(count), self.copies[1].grow(count)
+
+    def stream(self, heave, pitch) -> None:
+        """The band DFT's share of a block (nothing when the record is copied)."""
         if self.dft is not None:
             self.dft.add(heave, pitch)
-        else:
-            self.copies[0].extend(heave)
-            self.copies[1].extend(pitch)
 
     def peak(self, i: int) -> tuple[float, float]:
         if self.dft is not None:
@@ -77,33 +83,32 @@ class _Window:
         self.flim = float(vehicle.force_limit)
         self.dt = dt
         self.n = 0
-        self.st = np.zeros(14)   # see stream.window_stats
-        self.wk_sumsq = 0.0
         self.spectra = _Spectra(samples, dt, fft_band)
         self.static = static_load
-        self.dose = DoseWindow(dt, static_load)
+        self.stats = WindowStats(dt, static_load, self.flim - SATURATION_TOL)
 
-    def add(self, b: RunData, wk, we) -> None:
+    def add(self, b: RunData, wk, we, filters=None) -> None:
         """Take block `b` and the Wk-weighted heave `wk` and We-weighted pitch acceleration
-        `we` of its rows."""
+        `we` of its rows: with `filters` (Wk, We) written in the same pass, else given."""
         if len(b) == 0:
             return
         self.n += len(b)
-        self.wk_sumsq = add_squares(self.wk_sumsq, np.ascontiguousarray(wk))
-        self.dose.add(wk, we, b)
-        heave, pitch = b.heave_acc, b.pitch_acc
-        window_stats(self.st, heave, pitch, b.velocity[:, 1], b.deflection, b.tyre_load,
-                     b.force, self.flim - SATURATION_TOL)
-        self.spectra.add(heave, pitch)
+        copies = self.spectra.slots(len(b))
+        if copies is None:
+            self.stats.add(b, wk, we, filters)
+            self.spectra.stream(b.heave_acc, b.pitch_acc)
+        else:
+            self.stats.add(b, wk, we, filters, copies)
 
     def metrics(self, vehicle, speed: float | None) -> dict:
         n, nan = self.n, math.nan
-        st = self.st
+        st = self.stats.wst
+        wk_sumsq = float(st[14])
         pk = [float(v) if n else nan for v in st[2:5]]
         m: dict = {'samples': n, 'duration_s': float(n * self.dt),
                    'heave_acc_peak_mps2': pk[0],
                    'heave_acc_rms_mps2': math.sqrt(st[0] / n) if n else nan,
-                   'heave_acc_wk_rms_mps2': math.sqrt(self.wk_sumsq / n) if n else nan,
+                   'heave_acc_wk_rms_mps2': math.sqrt(wk_sumsq / n) if n else nan,
                    'pitch_acc_peak_radps2': pk[1],
                    'pitch_acc_rms_radps2': math.sqrt(st[1] / n) if n else nan,
                    'pitch_rate_peak_degps': math.degrees(pk[2])}
@@ -123,8 +128,7 @@ class _Window:
             f, a = self.spectra.peak(i)
             m[f'{name}_fft_peak_hz'] = f
             m[f'{name}_fft_peak_{unit}'] = a
-        m.update(dose_keys(self.dose.st, self.dt, self.static, speed,
-                           self.wk_sumsq))
+        m.update(dose_keys(self.stats.dst, self.dt, self.static, speed, wk_sumsq))
         return m
 
 
@@ -133,10 +137,10 @@ class MetricsAccumulator:
 
     Memory does not grow with the run when its length is known (`samples`):
     peaks, RMS and saturation counts stream; the Wk and We weightings are causal
-    IIR filters (`weighting.WkFilter`), the VDV, MTVV and effort sums
-    `dose.DoseWindow`; the 0.5-2 Hz FFT peak is the Hann DFT of the whole
-    record at the band's bins only, accumulated with a chirp-z
-    transform (`stream.BandDFT`); settling times keep the suffix maxima
+    IIR filters (`weighting.WkFilter`); these and the VDV, MTVV and effort sums
+    are one pass over each block (`window_pass`); the 0.5-2 Hz FFT peak is the
+    Hann DFT of the whole record at the band's bins only, accumulated with a
+    chirp-z transform (`stream.BandDFT`); settling times keep the suffix maxima
     above the band (`stream.SettlingTracker`).  Without `samples`
     (a bag of unknown length) the two body accelerations are kept for the FFT
     peak (16 bytes per step).  Keys are those of `compute_metrics`; every value
@@ -192,8 +196,8 @@ class MetricsAccumulator:
             return
         if self._first_t is None:
             self._first_t = float(block.t[0])
-        wk, we = self._wk.filter_with(block.heave_acc, self._we, block.pitch_acc)
-        self._all.add(block, wk, we)
+        wk, we = np.empty(len(block)), np.empty(len(block))
+        self._all.add(block, wk, we, (self._wk, self._we))   # weighed in the same pass
         if self.steady_state_from is not None:
             keep = block.t >= self.steady_state_from - 1e-9   # as RunData.slice
             ss = block.slice(start=self.steady_state_from)

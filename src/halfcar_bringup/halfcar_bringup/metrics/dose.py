@@ -8,8 +8,8 @@ Wk-weighted heave and We-weighted pitch accelerations (the causal filters of
   (ISO 2631-1:1997 6.3.2, 6.3.1, 6.2.1);
 * `one_shot_stats`: the sufficient statistics of a window from whole arrays,
   numpy (the reference, `compute_metrics`);
-* `dose_stats` / `DoseWindow`: the same statistics streamed, one compiled pass
-  per block, with the 1 s running RMS kept in a ring of squares;
+* streamed, the same statistics are slots of `window_pass.window_pass` (one compiled
+  pass per block, the 1 s running RMS kept in a ring of squares);
 * `dose_keys`: the one table of the keys, formed from those statistics (both
   callers format through it, so the two key lists cannot drift apart).
 """
@@ -20,7 +20,6 @@ import math
 
 import numpy as np
 
-from halfcar_plant.jit import kernel
 
 TAU = 1.0
 """Integration time of the running RMS for the MTVV [s] (ISO 2631-1 6.3.1: 1 s)."""
@@ -29,7 +28,7 @@ CORNERS = ('front', 'rear')
 """The per-corner key suffixes, in the order of the pair columns."""
 
 NSTATS = 25
-"""Slots of the statistics vector (see `dose_stats`)."""
+"""Slots of the statistics vector (see `window_pass.window_pass`, its `dst`)."""
 
 
 def window_samples(dt: float) -> int:
@@ -74,7 +73,7 @@ def crest_factor(x) -> float:
 
 
 def one_shot_stats(dt: float, wk, we, defl, drate, tyre, force, lift) -> np.ndarray:
-    """The statistics of `dose_stats` from whole arrays, by numpy (the reference).
+    """The dose statistics of `window_pass` from whole arrays, by numpy (the reference).
 
     `wk`, `we` (n,); `defl`, `drate`, `tyre`, `force` (n, 2); `lift` (2,) is
     minus the static loads.  The streaming-only slots (running sums, previous
@@ -97,78 +96,6 @@ def one_shot_stats(dt: float, wk, we, defl, drate, tyre, force, lift) -> np.ndar
     st[15:17] = np.sum(np.abs(force * drate), axis=0)
     st[17:19] = np.max(np.abs(np.diff(force, axis=0)), axis=0) if n > 1 else 0.0
     return st
-
-
-@kernel(nogil=True)
-def dose_stats(st, ring, pos, wk, we, defl, drate, tyre, force, lift):
-    """One pass over a block into the statistics `st` (NSTATS,), in place.
-
-    st = [sum wk^4, peak |wk|, max running sum of wk^2, sum we^2, sum we^4,
-    peak |we|, max running sum of we^2, sum defl^2 (2), sum tyre^2 (2), steps
-    with tyre < `lift` (2), sum u^2 (2), sum |u ddot| (2), peak |u_k - u_k-1|
-    (2), running sums of wk^2 and we^2 (2), previous u (2), samples seen].
-    `ring` (2, N) holds the last N squares of wk and we (zero before the
-    record), `pos` (1,) the next slot; each time the ring wraps, its running
-    sums are summed afresh, so rounding cannot drift over a long record.
-    Sums in index order: the same bits however the record is cut in blocks.
-    """
-    nring = ring.shape[1]
-    for i in range(wk.shape[0]):
-        p = pos[0]
-        for r in range(2):
-            x = wk[i] if r == 0 else we[i]
-            x2 = x * x
-            b = 0 if r == 0 else 4
-            if r == 1:
-                st[3] += x2
-            st[b] += x2 * x2
-            a = abs(x)
-            if a > st[b + 1] or a != a:
-                st[b + 1] = a
-            st[19 + r] += x2 - ring[r, p]
-            ring[r, p] = x2
-        p += 1
-        if p == nring:
-            p = 0
-            for r in range(2):
-                s = 0.0
-                for j in range(nring):
-                    s += ring[r, j]
-                st[19 + r] = s
-        pos[0] = p
-        for r in range(2):
-            if st[19 + r] > st[2 + 4 * r]:
-                st[2 + 4 * r] = st[19 + r]
-        for c in range(2):
-            u = force[i, c]
-            st[7 + c] += defl[i, c] * defl[i, c]
-            st[9 + c] += tyre[i, c] * tyre[i, c]
-            if tyre[i, c] < lift[c]:
-                st[11 + c] += 1.0
-            st[13 + c] += u * u
-            st[15 + c] += abs(u * drate[i, c])
-            if st[23] > 0.0:
-                du = abs(u - st[21 + c])
-                if du > st[17 + c] or du != du:
-                    st[17 + c] = du
-            st[21 + c] = u
-        st[23] += 1.0
-
-
-class DoseWindow:
-    """`dose_stats` of one window fed block by block (bounded: a ring of 2 x TAU / dt)."""
-
-    def __init__(self, dt: float, static_load):
-        self.st = np.zeros(NSTATS)
-        self.ring = np.zeros((2, window_samples(dt)))
-        self.pos = np.zeros(1, np.int64)
-        self.lift = -np.ascontiguousarray(static_load, dtype=float)
-
-    def add(self, wk, we, b) -> None:
-        """The weighted heave `wk` and pitch `we` of block `b` (a `RunData`), and its rows."""
-        dose_stats(self.st, self.ring, self.pos, np.ascontiguousarray(wk),
-                   np.ascontiguousarray(we), b.deflection, b.deflection_rate, b.tyre_load,
-                   b.force, self.lift)
 
 
 def dose_keys(st, dt: float, static_load, speed: float | None, wk_sumsq: float) -> dict:

@@ -1,6 +1,5 @@
 """Streaming pieces of the metrics: bounded state, fed one block of samples at a time.
 
-* `add_squares`, `window_stats`: running sums and peaks of a window, in index order.
 * `BandDFT`: the Hann-windowed DFT of a record of known length n, only at
   the bins of a band, accumulated block by block with a chirp-z (Bluestein)
   transform: O(K) memory for K bins, whatever n.
@@ -18,55 +17,6 @@ import math
 import numpy as np
 
 from halfcar_plant.jit import kernel
-
-
-# --------------------------------------------------------------------------- running statistics
-
-
-@kernel
-def add_squares(acc, x):
-    """acc + sum of x_i^2 in index order: the same bits however the record is cut in blocks."""
-    for i in range(x.shape[0]):
-        acc += x[i] * x[i]
-    return acc
-
-
-@kernel
-def _peak(cur, v):
-    """max(cur, |v|) with a NaN kept once seen (as numpy's maximum)."""
-    a = abs(v)
-    return a if (a > cur or a != a) else cur
-
-
-@kernel(nogil=True)
-def window_stats(st, heave, pitch, pitch_rate, defl, tyre, force, sat_level):
-    """One pass over a block into the running statistics `st` (14,), in place.
-
-    st = [sum heave^2, sum pitch^2, peak |heave|, |pitch|, |pitch rate|,
-    peak |deflection| (2), |tyre load| (2), |force| (2), steps with |u_c| >=
-    `sat_level` (2), steps with either].  Sums in index order (the bits of
-    `add_squares`); `defl`, `tyre`, `force` are (B, 2).
-    """
-    s0 = st[0]
-    s1 = st[1]
-    for i in range(heave.shape[0]):
-        s0 += heave[i] * heave[i]
-        s1 += pitch[i] * pitch[i]
-        st[2] = _peak(st[2], heave[i])
-        st[3] = _peak(st[3], pitch[i])
-        st[4] = _peak(st[4], pitch_rate[i])
-        hit = False
-        for c in range(2):
-            st[5 + c] = _peak(st[5 + c], defl[i, c])
-            st[7 + c] = _peak(st[7 + c], tyre[i, c])
-            st[9 + c] = _peak(st[9 + c], force[i, c])
-            if abs(force[i, c]) >= sat_level:
-                st[11 + c] += 1.0
-                hit = True
-        if hit:
-            st[13] += 1.0
-    st[0] = s0
-    st[1] = s1
 
 
 # --------------------------------------------------------------------------- band DFT

@@ -2,8 +2,8 @@
 
 `wk_sos` designs it (four biquads, three for We, bilinear transform prewarped at each
 section's corner); `WkFilter` runs it over consecutive blocks with a state of eight (six)
-numbers, `sos_filter_into` one filter, `sos_filter_pair_into` two side by side (the
-metrics' Wk heave and We pitch).  The derivations are in docs/metrics.md ("Metrics from
+numbers, `sos_filter_into` one filter (the metrics run both in their one pass,
+`window_pass`).  The derivations are in docs/metrics.md ("Metrics from
 the run").
 """
 
@@ -75,66 +75,6 @@ def sos_filter_into(sos, zi, x, out):
         out[i] = v
 
 
-PAIR_SECTIONS = 4
-"""Sections of each filter `sos_filter_pair_into` takes at most (Wk has 4, We 3)."""
-
-
-@kernel(inline=True)
-def _section(sos, s, v, z0, z1):
-    """One direct form II transposed section on floats: (output, new state)."""
-    y = sos[s, 0] * v + z0
-    return y, sos[s, 1] * v - sos[s, 4] * y + z1, sos[s, 2] * v - sos[s, 5] * y
-
-
-@kernel(nogil=True)
-def sos_filter_pair_into(sa, za, xa, oa, sb, zb, xb, ob):
-    """`sos_filter_into` of two signals of one length (`xa` through `sa` into `oa`, `xb`
-    through `sb` into `ob`; states `za`, `zb` advanced), each of at most `PAIR_SECTIONS`
-    sections, in one pass.  A filter's recursion is a chain of dependent operations: alone,
-    with its state in memory, ~8 ns a sample; here both chains run side by side with their
-    states in local variables (registers), 70 against 105 us for 10,000 samples of both
-    (2026-12-21).  Each filter's arithmetic is its own: the same numbers as two calls of
-    `sos_filter_into` (tested).  The inputs may be strided (a record's columns).  The two
-    filters are written out side by side on purpose: the same chain as a helper returning
-    its eight state values (or a tuple of them) ran at 250 us."""
-    na, nb = sa.shape[0], sb.shape[0]
-    a00, a01, a10, a11 = za[0, 0], za[0, 1], za[1 % na, 0], za[1 % na, 1]
-    a20, a21, a30, a31 = za[2 % na, 0], za[2 % na, 1], za[3 % na, 0], za[3 % na, 1]
-    b00, b01, b10, b11 = zb[0, 0], zb[0, 1], zb[1 % nb, 0], zb[1 % nb, 1]
-    b20, b21, b30, b31 = zb[2 % nb, 0], zb[2 % nb, 1], zb[3 % nb, 0], zb[3 % nb, 1]
-    for i in range(xa.shape[0]):
-        v, a00, a01 = _section(sa, 0, xa[i], a00, a01)
-        if na > 1:
-            v, a10, a11 = _section(sa, 1, v, a10, a11)
-        if na > 2:
-            v, a20, a21 = _section(sa, 2, v, a20, a21)
-        if na > 3:
-            v, a30, a31 = _section(sa, 3, v, a30, a31)
-        oa[i] = v
-        v, b00, b01 = _section(sb, 0, xb[i], b00, b01)
-        if nb > 1:
-            v, b10, b11 = _section(sb, 1, v, b10, b11)
-        if nb > 2:
-            v, b20, b21 = _section(sb, 2, v, b20, b21)
-        if nb > 3:
-            v, b30, b31 = _section(sb, 3, v, b30, b31)
-        ob[i] = v
-    za[0, 0], za[0, 1] = a00, a01
-    zb[0, 0], zb[0, 1] = b00, b01
-    if na > 1:
-        za[1, 0], za[1, 1] = a10, a11
-    if na > 2:
-        za[2, 0], za[2, 1] = a20, a21
-    if na > 3:
-        za[3, 0], za[3, 1] = a30, a31
-    if nb > 1:
-        zb[1, 0], zb[1, 1] = b10, b11
-    if nb > 2:
-        zb[2, 0], zb[2, 1] = b20, b21
-    if nb > 3:
-        zb[3, 0], zb[3, 1] = b30, b31
-
-
 class WkFilter:
     """A weighting filter (Wk, or We by its `params`) over consecutive blocks of one
     signal (zero initial state)."""
@@ -149,18 +89,6 @@ class WkFilter:
         y = np.empty_like(x)
         sos_filter_into(self.sos, self.zi, x, y)
         return y
-
-    def filter_with(self, x, other: 'WkFilter', x_other) -> tuple[np.ndarray, np.ndarray]:
-        """``(self.filter(x), other.filter(x_other))`` of two blocks of one length, in one
-        pass (`sos_filter_pair_into`): the same numbers."""
-        x = np.asarray(x, dtype=float)
-        x_other = np.asarray(x_other, dtype=float)
-        if (x.ndim != 1 or x.shape != x_other.shape
-                or max(len(self.sos), len(other.sos)) > PAIR_SECTIONS):
-            return self.filter(x), other.filter(x_other)
-        y, y_other = np.empty(x.shape), np.empty(x.shape)
-        sos_filter_pair_into(self.sos, self.zi, x, y, other.sos, other.zi, x_other, y_other)
-        return y, y_other
 
 
 @functools.lru_cache(maxsize=16)
