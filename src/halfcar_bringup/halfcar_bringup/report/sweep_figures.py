@@ -178,6 +178,8 @@ _pyplot()
 line = sys.stdin.readline()
 if line:
     draw_split(json.loads(line))
+sys.stdout.flush()
+os._exit(0)   # the parent reads to the end of the pipe: not after matplotlib's teardown (0.2 s)
 """
 
 SPLIT = (('comfort',), ('safety',), ('tyre_map',))
