@@ -276,7 +276,17 @@ RT_ATTEMPTS = 3
 """Realtime swap runs at most: a run whose plant was already in its watchdog state when a swap
 began (the host starved the 2 cores: seen once in CI, 946 late ticks in the first 982, the
 watchdog tripping every few tens of ms with no swap near; a tripped plant does not hold its
-ticks) cannot show what the test claims, and is run again."""
+ticks), or had already fallen a whole hold behind its schedule before the first swap (seen in a
+slow hour of this VM: every tick ~100 ms late from the start; a tick that late is stepped at
+once, held or not), cannot show what the test claims, and is run again."""
+
+
+def _kept_real_time(statuses, before: float, hold: float) -> bool:
+    """True when the plant's last `/diagnostics` status before sim time `before` reports no
+    tick later than `hold` [s] so far: until then every tick could wait for its answer."""
+    seen = [v for name, v in statuses if name.endswith('/plant_node')
+            and 'lateness_max_us' in v and float(v['t']) < before]
+    return bool(seen) and float(seen[-1]['lateness_max_us']) < hold * 1e6
 
 
 def _tripped_at(text: str, t: float) -> bool:
@@ -332,22 +342,26 @@ def test_realtime_swap_leaves_no_gap_for_the_watchdog(graph_env, tmp_path):  # n
     stamp is answered once, and every tick around each swap stepped with its own answer
     (the plant held for it: no stale command, so no watchdog).  Only a run that kept real
     time before its first swap is judged (`RT_ATTEMPTS`)."""
+    spec = RunSpec.from_sources('mfaflc', 'sine', RT_DURATION)
+    hold = float(spec.nodes['plant_node']['realtime_hold'])
     for attempt in range(RT_ATTEMPTS):
         text, status, out, last, first = _realtime_swap_run(graph_env, tmp_path / str(attempt))
         assert status == 0, text[-3000:]
-        assert len(last) == len(first) == 2, text[-3000:]
-        if not any(_tripped_at(text, a) for a in last):
+        assert len(last) == 2, text[-3000:]
+        if (not any(_tripped_at(text, a) for a in last)
+                and _kept_real_time(read_bag(only_bag(out))[1], last[0], hold)):
             break
     else:
         pytest.fail(f'in {RT_ATTEMPTS} runs the plant was in its watchdog state when a swap '
-                    f'began (the host did not keep real time): nothing to judge\n{text[-3000:]}')
+                    f'began or a hold behind its schedule before the first (the host did not '
+                    f'keep real time): nothing to judge\n{text[-3000:]}')
+    assert len(first) == 2, text[-3000:]
     for a, b in zip(last, first):
         assert round((b - a) * 1000) == 1, (a, b)   # the next sample, none left unanswered
     n = RT_DURATION * 1000
     payloads, statuses = read_bag(only_bag(out))
     assert_every_stamp_once(payloads, n)
     got = relative(payloads, '/halfcar')
-    spec = RunSpec.from_sources('mfaflc', 'sine', RT_DURATION)
     for a in last:
         k = round(a * 1000)
         held = [j for j in range(k - 5, k + 20) if not stepped_with_its_answer(got, spec, j)]

@@ -62,7 +62,7 @@ from sensor_msgs.msg import JointState
 
 from halfcar_plant import ros_wire
 from halfcar_plant.diagnostics import OK, WARN, Diagnostics
-from halfcar_plant.lean_loop import serve, topic_qos
+from halfcar_plant.lean_loop import serve, topic_qos, wait_matched
 from halfcar_plant.node_main import node_options, parse_node_args, run_node
 from halfcar_plant.plant import ns_step, step_ns
 from halfcar_plant.ros_parameters import SpecParameters
@@ -72,6 +72,11 @@ from halfcar_plant.stamps import finite_pair, pair_names_ok, stamp_ns
 from halfcar_controller import registry
 from halfcar_controller.base import CONTROLLER_NODE_PARAMETERS
 from halfcar_controller.pairing import InputPairing, Standby
+
+MATCH_WAIT = 0.2
+"""Longest wait [s] of a standby's activation for its new publisher to be matched: past the
+realtime plant's hold (0.1 s) a later answer is stale anyway."""
+
 
 class ControllerNode(LifecycleNode):
     """Serve the controller `controller` of the registry on the graph's topics.
@@ -136,6 +141,8 @@ class ControllerNode(LifecycleNode):
         """Start the core from zero; answer the newest sample no controller has answered."""
         if self.pub is None:   # a standby is no actuator/force publisher the plant could count
             self.pub = self.create_lifecycle_publisher(JointState, 'actuator/force', self.qos)
+            # its first answer must not race the middleware's matching (`wait_matched`)
+            wait_matched(self, self.pub, MATCH_WAIT)
         ret = super().on_activate(state)
         self._drain_forces()   # answers already delivered count, whatever the executor's order
         self._watch_forces(False)

@@ -125,6 +125,22 @@ def flush_publishers(publishers, timeout: float = 2.0) -> None:
             break
 
 
+def wait_matched(node, pub, timeout: float) -> bool:
+    """Until `pub` is matched with every reader of its topic that `node`'s graph knows of, at
+    most `timeout` [s]; True when it is.  A sample published before a reader has matched
+    reaches it only by the middleware's repair, a heartbeat later (~0.1 s with CycloneDDS;
+    with a volatile writer some middlewares never send it): seen in CI as a realtime plant
+    stepping on two stale commands at a standby's first activation, on a loaded host (the
+    recorder had the answer in 13 ms, the plant 130 ms later).  A bounded wait inside a
+    transition, as `flush_publishers` is one at the end, not a loop's pacing."""
+    deadline = time.monotonic() + timeout
+    while pub.get_subscription_count() < node.count_subscribers(pub.topic_name):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.001)
+    return True
+
+
 def settle_memory() -> None:
     """Move every object made at start-up out of the garbage collector's sight (``gc.freeze``).
 
