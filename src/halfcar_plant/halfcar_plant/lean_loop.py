@@ -128,11 +128,12 @@ def flush_publishers(publishers, timeout: float = 2.0) -> None:
 def wait_matched(node, pub, timeout: float) -> bool:
     """Until `pub` is matched with every reader of its topic that `node`'s graph knows of, at
     most `timeout` [s]; True when it is.  A sample published before a reader has matched
-    reaches it only by the middleware's repair, a heartbeat later (~0.1 s with CycloneDDS;
-    with a volatile writer some middlewares never send it): seen in CI as a realtime plant
-    stepping on two stale commands at a standby's first activation, on a loaded host (the
-    recorder had the answer in 13 ms, the plant 130 ms later).  A bounded wait inside a
-    transition, as `flush_publishers` is one at the end, not a loop's pacing."""
+    reaches it only by the middleware's repair, a heartbeat later (~0.1 s with CycloneDDS),
+    and DDS does not require a volatile writer to send it at all to a reader it did not know
+    when it wrote it.  Seen in CI as a realtime plant stepping on two stale commands at a
+    standby's first activation, on a loaded host (the recorder had the answer in 13 ms, the
+    plant 130 ms later).  A bounded wait inside a transition, as `flush_publishers` is one at
+    the end, not a loop's pacing."""
     deadline = time.monotonic() + timeout
     while pub.get_subscription_count() < node.count_subscribers(pub.topic_name):
         if time.monotonic() >= deadline:
