@@ -93,12 +93,8 @@ class _Window:
         if len(b) == 0:
             return
         self.n += len(b)
-        copies = self.spectra.slots(len(b))
-        if copies is None:
-            self.stats.add(b, wk, we, filters)
-            self.spectra.stream(b.heave_acc, b.pitch_acc)
-        else:
-            self.stats.add(b, wk, we, filters, copies)
+        self.stats.add(b, wk, we, filters, self.spectra.slots(len(b)))
+        self.spectra.stream(b.heave_acc, b.pitch_acc)
 
     def metrics(self, vehicle, speed: float | None) -> dict:
         n, nan = self.n, math.nan

@@ -218,18 +218,20 @@ class WindowStats:
         self.lift = -np.ascontiguousarray(static_load, dtype=float)
         self.sat_level = float(sat_level)
 
-    def add(self, b, wk, we, filters=None, copies=(_EMPTY, _EMPTY)) -> None:
+    def add(self, b, wk, we, filters=None, copies=None) -> None:
         """Take block `b` (a `RunData`) and its Wk-weighted heave `wk` and We-weighted pitch
         `we` (n,): with `filters` (the two `WkFilter`, at most `PAIR_SECTIONS` sections
-        each) written from the block's heave and pitch, else read.  `copies`: (n,) arrays
-        that receive the heave and pitch, or empty."""
-        fa, fb = filters if filters is not None else (None, None)
-        if fa is not None and max(len(fa.sos), len(fb.sos)) > PAIR_SECTIONS:
-            raise ValueError(f'window_pass: a weighting filter has at most {PAIR_SECTIONS} '
-                             f'sections, got {len(fa.sos)} and {len(fb.sos)}')
-        sa, za = (fa.sos, fa.zi) if fa is not None else _NO_FILTER
-        sb, zb = (fb.sos, fb.zi) if fb is not None else _NO_FILTER
+        each) written from the block's heave and pitch, else read.  `copies`: two (n,) arrays
+        that receive the heave and pitch, or None."""
+        if filters is None:
+            (sa, za), (sb, zb) = _NO_FILTER, _NO_FILTER
+        else:
+            fa, fb = filters
+            if max(len(fa.sos), len(fb.sos)) > PAIR_SECTIONS:
+                raise ValueError(f'window_pass: a weighting filter has at most {PAIR_SECTIONS} '
+                                 f'sections, got {len(fa.sos)} and {len(fb.sos)}')
+            sa, za, sb, zb = fa.sos, fa.zi, fb.sos, fb.zi
+        hc, pc = copies if copies is not None else (_EMPTY, _EMPTY)
         window_pass(sa, za, sb, zb, filters is not None, wk, we, b.heave_acc, b.pitch_acc,
                     b.velocity[:, 1], b.deflection, b.deflection_rate, b.tyre_load, b.force,
-                    self.lift, self.sat_level, self.wst, self.dst, self.ring, self.pos,
-                    copies[0], copies[1])
+                    self.lift, self.sat_level, self.wst, self.dst, self.ring, self.pos, hc, pc)
