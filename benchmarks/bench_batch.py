@@ -40,6 +40,7 @@ import time
 import numpy as np
 
 from bench_runpath import steal_s
+from halfcar_controller.gl_partitioned import block_size, partitions
 
 PASSIVE_FLOPS = 305
 """Flops of a passive vehicle-step besides its 10 libm calls and 20 divisions: outputs 59,
@@ -187,19 +188,33 @@ def batched_loop_ns(vehicles: int, steps: int, controller: str = 'passive') -> f
     return _best(call) / (n * steps) * 1e9
 
 
+def gl_counts(window: int = 1000) -> tuple[float, float]:
+    """(packed flops, bytes read from L2) a step of MFAFLC's GL sum of one order by blocks
+    (`gl_partitioned`, B = `block_size(window)`, P partitions, 2B-point FFTs): the direct
+    partition, two signals x B multiply-adds; per block of B steps one forward and one inverse
+    FFT (4 N log2 N flops each, as counted for the FFTs' butterflies) and P x N complex
+    multiply-adds (8 flops); the block reads the partitions' spectra and the delay line, P x N
+    complex numbers each."""
+    B = block_size(window)
+    P, N = partitions(window, B), 2 * B
+    flops = 2 * 2 * B + 2 + (2 * 4 * N * math.log2(N) + 8 * P * N) / B
+    return flops, 2 * P * N * 16 / B
+
+
+_GL_FLOPS, _GL_BYTES = (round(v) for v in gl_counts())
 CONTROLLER_COUNTS = {
     'pid': (28, 0, 0, 0),
     'ipid': (70, 0, 0, 0),
-    'mfaflc': (228, 2398, 4, 2032),
+    'mfaflc': (228, _GL_FLOPS + 1176 + 250 + 250, 4, _GL_BYTES),
 }
 """Per vehicle-step of each controller's law, counted from its kernel (docs/kernels.md, "Each
 controller's limit"): (scalar flops, flops of loops LLVM vectorises within the vehicle,
 divisions, bytes read from L2).  PID: the travel check 8, two corners' law 10 each; iPID: the
-ESO 40 besides; MFAFLC: the GL sum of one order by blocks 722 (direct 130, the block's FFTs and
-spectrum products 592 a step, `next_order` 8), 24 exponentials 1176, psi and f_hat 250, the
-adaptive law 250 (packed); the ESO, travel, signals, grades' arguments, normalising and the
-base law 228 (scalar); 4 divisions; the block's partition spectra and delay line, 63.5 KiB
-read each 32 steps."""
+ESO 40 besides; MFAFLC: the GL sum of one order by blocks (`gl_counts`: 610 flops at B = 64,
+L = 1000; 722 at B = 32), 24 exponentials 1176, psi and f_hat 250, the adaptive law 250
+(packed); the ESO, travel, signals, grades' arguments, normalising and the base law 228
+(scalar); 4 divisions; the block's partition spectra and delay line (960 bytes a step at
+B = 64, 1,984 at B = 32)."""
 
 
 def l2_read_ns_per_byte() -> float:

@@ -11,11 +11,12 @@ from halfcar_controller.gl_partitioned import (DIRECT_MAX, GL_BLOCK, bit_reverse
 
 ORDERS = (0.35, 1.35)        # MFAFLC's pair: lambda - 1 and lambda
 DT = 1e-3
-CASES = [(L, GL_BLOCK) for L in (1, 2, GL_BLOCK - 1, GL_BLOCK, GL_BLOCK + 1, 2 * GL_BLOCK,
-                                  2 * GL_BLOCK + 1)] + [(L, None) for L in (5, DIRECT_MAX,
-                                                                          DIRECT_MAX + 1, 1000)]
-"""(window, block): every window around the block size with B = GL_BLOCK forced, and the
-default choice (`block_size`: direct up to DIRECT_MAX, blocks beyond)."""
+CASES = [(L, B) for B in sorted({32, GL_BLOCK})
+         for L in (1, 2, B - 1, B, B + 1, 2 * B, 2 * B + 1)] + [
+    (L, None) for L in (5, DIRECT_MAX, DIRECT_MAX + 1, 1000)] + [(1000, 32)]
+"""(window, block): every window around the block size with B = GL_BLOCK forced and with the
+B = 32 of before, and the default choice (`block_size`: direct up to DIRECT_MAX, blocks
+beyond)."""
 
 
 def _wrev(window: int) -> np.ndarray:
@@ -108,7 +109,9 @@ def test_fft_pair_against_numpy(n):
 def test_sizes_grow_with_the_window_by_partitions():
     """P = ceil((L - B) / B) partitions beyond the direct one; none up to L = B; short
     windows are one direct partition (B = L), long ones blocks of GL_BLOCK."""
-    assert [partitions(L, GL_BLOCK) for L in (1, GL_BLOCK, GL_BLOCK + 1, 1000)] == [0, 0, 1, 31]
+    assert [partitions(L, GL_BLOCK) for L in (1, GL_BLOCK, GL_BLOCK + 1, 1000)] == [
+        0, 0, 1, -(-(1000 - GL_BLOCK) // GL_BLOCK)]
+    assert partitions(1000, 32) == 31 and partitions(1000, 64) == 15
     assert state_size(2, 1000) - state_size(2, 1000 - GL_BLOCK) == 4 * GL_BLOCK
     assert [block_size(L) for L in (1, DIRECT_MAX, DIRECT_MAX + 1)] == [1, DIRECT_MAX, GL_BLOCK]
     assert partitions(DIRECT_MAX) == 0

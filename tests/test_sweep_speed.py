@@ -217,8 +217,8 @@ def test_one_failing_child_is_redrawn_here(tmp_path):
 @pytest.mark.skipif(not os.path.isdir('/proc/self/task'), reason='needs /proc')
 def test_the_figure_child_is_one_thread_when_it_forks():
     """`sweep_figures.child_env`: with matplotlib (and numpy's BLAS) imported and the figures
-    prepared, the child runs one thread, so its forks copy a whole process (without the setting, this venv's OpenBLAS
-    starts a pool of one thread per core when numpy loads)."""
+    prepared, the child runs one thread, so its forks copy a whole process (without the
+    setting, this venv's OpenBLAS starts a pool of one thread per core when numpy loads)."""
     import subprocess
     import sys
     head = sweep_report._CHILD.split('serve(')[0]

@@ -13,8 +13,8 @@ This is the same sum, the same L taps, split in partitions of B = `GL_BLOCK` tap
 
 The two signals (MFAFLC's front and rear) travel as one complex signal, front + i rear:
 the taps are real, so one complex FFT carries both and the inverse gives front and rear
-as its real and imaginary parts.  Per step at L = 1000, B = 32: ~1,400 flops instead of
-8,000, exact but for rounding (a different summation order from the direct sum: within
+as its real and imaginary parts.  Per step at L = 1000, B = 64, one order: ~610 flops
+instead of 4,000, exact but for rounding (a different summation order from the direct sum: within
 ~1e-14 of the sum of |w_j x_j|; docs/kernels.md, "The fractional sum by blocks").
 """
 
@@ -26,9 +26,10 @@ import numpy as np
 
 from halfcar_plant.jit import kernel
 
-GL_BLOCK = 32
+GL_BLOCK = 64
 """B for windows beyond `DIRECT_MAX`: taps of each partition, samples of each block (the FFTs
-are of 2B points)."""
+are of 2B points).  64 since MFAFLC sums one order: half the spectrum products and half the
+bytes a step of B = 32, for twice the direct taps (docs/kernels.md)."""
 DIRECT_MAX = 256
 """Windows up to this many taps are summed directly (one partition, B = L, no FFT): below
 about 300 taps the direct dot product is the faster (docs/kernels.md)."""
