@@ -19,6 +19,7 @@ from halfcar_controller import registry
 from halfcar_plant import jit
 from halfcar_plant.rundata import RunBuffer, RunData
 
+from halfcar_bringup.metrics.accumulator import MetricsAccumulator
 from halfcar_bringup.run import graph
 from halfcar_bringup.run.graph import Lane, run_graphs
 from halfcar_bringup.run.executors import LocalExecutor
@@ -141,6 +142,70 @@ def test_a_vehicle_that_goes_non_finite_stops_alone():
     np.testing.assert_array_equal(bufs[1].data().force, ref_bufs[1].data().force[:123])
 
 
+def _metrics_lanes(specs, second_sink: bool):
+    """Lanes of `specs` whose sinks are a metrics accumulator, and with `second_sink` also a
+    `RunBuffer` (which needs the blocks: the metrics then come from them)."""
+    lanes = []
+    for spec in specs:
+        road, plant, controller = spec.build()
+        acc = MetricsAccumulator(plant.params, plant.dt, spec.window.steady_state_from,
+                                 bump=spec.window.bump, samples=spec.steps, speed=spec.speed)
+        sinks = [acc, RunBuffer()] if second_sink else [acc]
+        lanes.append(Lane(road, plant, controller, spec.steps, sinks, spec.command_timeout))
+    return lanes
+
+
+def _assert_same_metrics(got: dict, want: dict) -> None:
+    assert got.keys() == want.keys()
+    for k, v in want.items():
+        assert got[k] == v or (math.isnan(v) and math.isnan(got[k])), k
+
+
+def test_a_studys_metrics_are_taken_inside_the_loop_with_the_same_bits(monkeypatch):
+    """A vehicle whose one sink is its metrics accumulator has its statistics taken inside
+    the compiled call (`run_block`'s `win`, `window_pass.rows_pass`), `FUSED_ROWS` rows at a
+    time: every metric equals that of the same run with its blocks delivered, bit for bit.
+    Random specs of every controller on the random road, parts of 37 rows (not a
+    divisor of any length), calls of a few vehicles, lengths that end in different calls (a
+    vehicle held while the others go on), and a vehicle that goes non-finite at step 123."""
+    monkeypatch.setattr(graph, 'FUSED_ROWS', 37)
+    monkeypatch.setattr(graph, 'CALL_VEHICLE_STEPS', 1200)   # at most 3 vehicles a call
+    fused = []
+    inner = graph.run_block
+    monkeypatch.setattr(graph, 'run_block', lambda *a: fused.append(a[-1] is not None) or inner(*a))
+    rng = np.random.default_rng(37)
+    specs = [RunSpec.from_sources(name, 'random', float(rng.choice([0.2, 0.35, 0.5])),
+                                  plant={'sprung_mass': float(rng.uniform(450, 550))},
+                                  road_params={'seed': int(rng.integers(0, 1000)),
+                                               'speed': float(rng.uniform(5, 20))})
+             for name in sorted(registry.CONTROLLERS) for _ in range(2)]
+
+    class Blow:
+        def __init__(self, road):
+            self.road = road
+
+        def sample_block(self, k0, n, dt):
+            out = self.road.sample_block(k0, n, dt)
+            if 0 <= 123 - k0 < n:
+                out[123 - k0, 0] = math.nan
+            return out
+
+    runs = {}
+    for second in (False, True):
+        lanes = _metrics_lanes(specs, second)
+        lanes[1].road = Blow(lanes[1].road)
+        fused.clear()
+        stats = run_graphs(lanes, block_steps=300)
+        runs[second] = (stats, [lane.sinks[0].result() for lane in lanes], list(fused))
+    (stats, got, calls), (ref_stats, want, ref_calls) = runs[False], runs[True]
+    assert calls and all(calls) and not any(ref_calls)
+    assert stats[1].steps == ref_stats[1].steps == 123 and stats[1].nonfinite
+    for a, b, spec in zip(stats, ref_stats, specs):
+        assert (a.steps, a.nonfinite) == (b.steps, b.nonfinite), spec.controller
+    for g, w in zip(got, want):
+        _assert_same_metrics(g, w)
+
+
 def test_a_stop_marks_every_unfinished_vehicle_interrupted():
     """`should_stop` turning true between calls ends the batch: every vehicle interrupted,
     each with the same whole number of blocks, none run past it."""
@@ -189,10 +254,17 @@ def test_each_vehicle_of_a_batch_may_record_its_own_bag(tmp_path):
     assert len(got) == 200
 
 
+METRIC_KEYS = ('heave_acc_rms_mps2', 'heave_acc_wk_rms_mps2', 'pitch_acc_peak_radps2',
+               'deflection_peak_m_front', 'tyre_load_ratio_rear', 'force_ratio',
+               'heave_acc_fft_peak_mps2')
+"""Metrics of every statistic `window_pass` keeps (sums, filters, peaks, copies)."""
+
+
 @pytest.mark.skipif(not jit.COMPILED, reason='numba not importable or disabled here')
 def test_the_batched_loop_runs_uncompiled_with_the_same_numbers():
     """NUMBA_DISABLE_JIT=1: the batched loop's Python source gives the compiled batch's
-    samples (the passive and PID bits exactly; MFAFLC's reassociated sum to 1e-12)."""
+    samples (the passive and PID bits exactly; MFAFLC's reassociated sum to 1e-12), and a
+    study's metrics taken inside the loop the same way."""
     code = textwrap.dedent('''
         import json
         import numpy as np
@@ -201,16 +273,26 @@ def test_the_batched_loop_runs_uncompiled_with_the_same_numbers():
         specs = [RunSpec.from_sources(c, 'random', 0.05, road_params={'seed': s})
                  for c in ('passive', 'pid', 'mfaflc') for s in (1, 2)]
         out = run_batch(specs, [Sinks(keep_data=True)] * len(specs))
+        study = run_batch([RunSpec.from_sources(c, 'random', 2.5)   # metrics only: taken
+                           for c in ('passive', 'pid', 'mfaflc')])   # inside the loop
         print(json.dumps([np.column_stack([r.data.force, r.data.position]).tolist() for r in out]))
-    ''')
+        print(json.dumps([[r.metrics[k] for k in KEYS] for r in study]))
+    ''').replace('KEYS', repr(METRIC_KEYS))
     env = dict(os.environ, NUMBA_DISABLE_JIT='1')
     res = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
                          timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
-    ref = json.loads(res.stdout)
+    ref, ref_metrics = (json.loads(line) for line in res.stdout.splitlines()[-2:])
     specs = [RunSpec.from_sources(c, 'random', 0.05, road_params={'seed': s})
              for c in ('passive', 'pid', 'mfaflc') for s in (1, 2)]
     got = run_batch(specs, [Sinks(keep_data=True)] * len(specs))
+    study = [RunSpec.from_sources(c, 'random', 2.5) for c in ('passive', 'pid', 'mfaflc')]
+    for spec, want, r in zip(study, ref_metrics, run_batch(study)):
+        have = [r.metrics[k] for k in METRIC_KEYS]
+        if spec.controller == 'mfaflc':
+            np.testing.assert_allclose(have, want, rtol=1e-12, atol=0)
+        else:
+            np.testing.assert_array_equal(have, want, err_msg=spec.controller)
     for i, r in enumerate(got):
         a = np.asarray(ref[i], dtype=float)
         b = np.column_stack([r.data.force, r.data.position])

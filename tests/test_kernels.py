@@ -131,7 +131,7 @@ def _per_step_signatures():
     arguments shaped as `graph.run_block` makes them (a kernel called only from compiled code
     has no signature of its own to read)."""
     import numba
-    from halfcar_bringup.run.graph import VECTOR_WORK
+    from halfcar_bringup.run.loop import VECTOR_WORK
     from halfcar_controller.mfaflc import P_FIXED
     from halfcar_plant.rundata import RECORD_WIDTH
 
@@ -149,9 +149,9 @@ def _per_step_signatures():
              np.zeros(G, dtype=np.int64), np.zeros((12, G)), rows(8), rows(8), rows(16),
              np.zeros((2, G)), np.zeros((n, 4, G)), 1e-3, np.zeros((G, n, RECORD_WIDTH)),
              np.zeros((G, n), dtype=np.int64), np.zeros(G, dtype=np.int64), np.zeros(10),
-             np.zeros(VECTOR_WORK), np.zeros((G, 2), dtype=np.int64))
-    return (('halfcar_bringup.run.graph', 'vector_block', types(*block)),
-            ('halfcar_bringup.run.graph', 'controller_step',
+             np.zeros(VECTOR_WORK), np.zeros((G, 2), dtype=np.int64), 0, n)
+    return (('halfcar_bringup.run.loop', 'vector_block', types(*block)),
+            ('halfcar_bringup.run.loop', 'controller_step',
              types(np.int64(kind), p, s, m, 1e-3, u)),
             ('halfcar_controller.mfaflc', 'mfaflc_step', types(p, s, m, 1e-3, u)),
             ('halfcar_controller.gl_partitioned', 'pgl_push',
@@ -324,5 +324,13 @@ def test_the_kernel_cache_follows_every_kernel_source(tmp_path, monkeypatch):
     (pkg / 'b.py').write_text('def g(x):\n    return 2 * x\n')   # no kernel in it
     assert jit.kernel_fingerprint(('kpkg',)) == first
     (pkg / 'a.py').write_text('@kernel\ndef f(x):\n    return x + 1\n')
-    assert jit.kernel_fingerprint(('kpkg',)) != first
+    second = jit.kernel_fingerprint(('kpkg',))
+    assert second != first
+    (pkg / 'sub').mkdir()   # a subpackage's kernels too (run/ calls metrics/)
+    (pkg / 'sub' / '__init__.py').write_text('')
+    (pkg / 'sub' / 'c.py').write_text('@kernel\ndef h(x):\n    return x\n')
+    third = jit.kernel_fingerprint(('kpkg',))
+    assert third != second
+    (pkg / 'sub' / 'c.py').write_text('@kernel\ndef h(x):\n    return -x\n')
+    assert jit.kernel_fingerprint(('kpkg',)) != third
     assert jit.cache_dir().endswith('kernels-' + jit.kernel_fingerprint())

@@ -47,15 +47,17 @@ KERNEL_PACKAGES = ('halfcar_plant', 'road_profile', 'halfcar_controller', 'halfc
 
 
 def kernel_fingerprint(packages=KERNEL_PACKAGES) -> str:
-    """Hash of the source of every module of `packages` that defines a kernel."""
+    """Hash of the source of every module of `packages` (and their subpackages: the graph's
+    loop in ``run/`` calls the metrics' pass in ``metrics/``) that defines a kernel."""
     h = hashlib.sha256()
     for pkg in packages:
         spec = importlib.util.find_spec(pkg)
         for where in (spec.submodule_search_locations or []) if spec else []:
-            for f in sorted(Path(where).glob('*.py')):
+            for f in sorted(Path(where).rglob('*.py')):
                 text = f.read_bytes()
                 if b'@kernel' in text:
-                    h.update(f'{pkg}/{f.name}'.encode() + b'\0' + text)
+                    name = f.relative_to(where).as_posix()
+                    h.update(f'{pkg}/{name}'.encode() + b'\0' + text)
     return h.hexdigest()[:16]
 
 

@@ -220,6 +220,26 @@ class MetricsAccumulator:
         for tracker, x in zip(self._settle_moved, (block.heave_acc, block.pitch_acc)):
             tracker.add(block.t[keep], x[keep])
 
+    def fused(self):
+        """``(WindowStats, (Wk, We))`` of the run's window when the compiled loop may take
+        each block's statistics itself (`window_pass.rows_pass`) while its rows are in the
+        caches: no steady-state window, no settling, the record's copies kept for the FFT
+        peaks; else None (this accumulator then needs its blocks)."""
+        if self.steady_state_from is not None or self.bump or self._all.spectra.dft is not None:
+            return None
+        return self._all.stats, (self._wk, self._we)
+
+    def took(self, t0: float, heave, pitch) -> None:
+        """The loop took the statistics of ``len(heave)`` samples from `t0` (`fused`):
+        count them, and keep the copies of `heave` and `pitch` for the FFT peaks."""
+        if len(heave) == 0:
+            return
+        if self._first_t is None:
+            self._first_t = float(t0)
+        self._all.n += len(heave)
+        h, p = self._all.spectra.slots(len(heave))
+        h[...], p[...] = heave, pitch
+
     @property
     def complete(self) -> bool:
         """False when `samples` was given and a different number of samples came."""

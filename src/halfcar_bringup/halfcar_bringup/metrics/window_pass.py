@@ -17,12 +17,19 @@ import numpy as np
 
 from halfcar_bringup.metrics.dose import NSTATS, window_samples
 from halfcar_plant.jit import kernel
+from halfcar_plant.rundata import RECORD_COLUMNS
 
 NWINDOW = 15
 """Slots of the running statistics `wst` (see `window_pass`)."""
 
 PAIR_SECTIONS = 4
 """Sections of each weighting filter `window_pass` runs at most (Wk has 4, We 3)."""
+
+_COLUMN = {name: i for name, i, _ in RECORD_COLUMNS}
+_HEAVE, _PITCH, _RATE = _COLUMN['heave_acc'], _COLUMN['pitch_acc'], _COLUMN['velocity'] + 1
+_DEFL, _DRATE = _COLUMN['deflection'], _COLUMN['deflection_rate']
+_TYRE, _FORCE = _COLUMN['tyre_load'], _COLUMN['force']
+"""The record rows' columns `window_pass` reads (`rows_pass`)."""
 
 _NO_FILTER = (np.zeros((1, 6)), np.zeros((1, 2)))
 _EMPTY = np.zeros(0)
@@ -235,3 +242,46 @@ class WindowStats:
         window_pass(sa, za, sb, zb, filters is not None, wk, we, b.heave_acc, b.pitch_acc,
                     b.velocity[:, 1], b.deflection, b.deflection_rate, b.tyre_load, b.force,
                     self.lift, self.sat_level, self.wst, self.dst, self.ring, self.pos, hc, pc)
+
+
+@kernel(nogil=True)
+def rows_pass(win, rec, result, i0, i1):
+    """`window_pass` of each vehicle q of a compiled call over its record rows ``rec[q]`` of
+    steps i0 <= i < min(i1, result[q, 0]) (row i - i0), inside the loop (`graph.run_block`).
+    `win`: `stacked` windows, one row per vehicle, the copies at steps i0 ..."""
+    sa, za, sb, zb, lift, sat, wst, dst, ring, pos, hcopy, pcopy, wk, we = win
+    for q in range(rec.shape[0]):
+        m = min(i1, result[q, 0]) - i0
+        if m <= 0:
+            continue
+        b = rec[q, :m]
+        window_pass(sa[q], za[q], sb[q], zb[q], True, wk[:m], we[:m], b[:, _HEAVE],
+                    b[:, _PITCH], b[:, _RATE], b[:, _DEFL:_DEFL + 2], b[:, _DRATE:_DRATE + 2],
+                    b[:, _TYRE:_TYRE + 2], b[:, _FORCE:_FORCE + 2], lift[q], sat[q], wst[q],
+                    dst[q], ring[q], pos[q], hcopy[q, i0:i0 + m], pcopy[q, i0:i0 + m])
+
+
+def stacked(windows, n: int, part: int) -> tuple:
+    """The state of `windows` (one `(WindowStats, (Wk, We filters))` per vehicle of a call) as
+    arrays with a row per vehicle, for `rows_pass`, with room for copies of n samples and
+    `part` samples of weighted signals; `unstack` puts it back."""
+    stats = [w[0] for w in windows]
+    fa, fb = [w[1][0] for w in windows], [w[1][1] for w in windows]
+    if max(len(f.sos) for f in fa + fb) > PAIR_SECTIONS:
+        raise ValueError(f'window_pass: a weighting filter has at most {PAIR_SECTIONS} '
+                         'sections')
+    G = len(windows)
+    return (np.stack([f.sos for f in fa]), np.stack([f.zi for f in fa]),
+            np.stack([f.sos for f in fb]), np.stack([f.zi for f in fb]),
+            np.stack([st.lift for st in stats]), np.array([st.sat_level for st in stats]),
+            np.stack([st.wst for st in stats]), np.stack([st.dst for st in stats]),
+            np.stack([st.ring for st in stats]), np.stack([st.pos for st in stats]),
+            np.empty((G, n)), np.empty((G, n)), np.empty(part), np.empty(part))
+
+
+def unstack(windows, win) -> None:
+    """`stacked` state `win` back into `windows` (the filters' and statistics' own arrays)."""
+    _, za, _, zb, _, _, wst, dst, ring, pos = win[:10]
+    for q, (st, (fa, fb)) in enumerate(windows):
+        fa.zi[...], fb.zi[...] = za[q], zb[q]
+        st.wst[...], st.dst[...], st.ring[...], st.pos[...] = wst[q], dst[q], ring[q], pos[q]

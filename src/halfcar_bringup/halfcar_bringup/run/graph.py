@@ -9,12 +9,13 @@ t_k -> t_k+1 with u_k and the road sample at t_k held.
 Runs go in blocks of steps.  A batch (`run_graphs`: lanes, one per vehicle)
 keeps every vehicle's state, controller state and command gate as one row of
 an array; per block the roads give their samples (open loop), then one
-compiled call (`run_block`) does outputs -> controller -> command gate -> RK4
+compiled call (`loop.run_block`) does outputs -> controller -> command gate -> RK4
 for every step of every vehicle of a slice of the batch (`vector_block`: the
 plant across vehicles, the controllers and gates per vehicle between; the
 same arithmetic for each vehicle as for a run alone, so each vehicle's bits
 are its single run's), and each vehicle's block goes to its own sinks as a
-`RunData` of views.  A single run (`run_graph`) is the batch of one.  Lanes
+`RunData` of views (a vehicle whose one sink is its metrics has them taken inside the
+call instead, `run_block`'s `win`).  A single run (`run_graph`) is the batch of one.  Lanes
 whose road, plant or controller have no kernels (a test double, a batched
 plant, a controller without a compiled law) run one at a time in Python
 (`stepwise.python_block`).  Choices and figures: docs/kernels.md ("The
@@ -29,20 +30,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from halfcar_controller.ipid import ipid_step
-from halfcar_controller.mfaflc import mfaflc_step
-from halfcar_controller.pid import pid_step
-from halfcar_controller.policy import policy_step
-from halfcar_controller.skyhook import sky_step
-from halfcar_controller.statespace import statespace_step
-from halfcar_plant.jit import kernel
-from halfcar_plant.lanes import (copy_lanes, outputs_lanes, redo_outputs, redo_rk4, rk4_lanes,
-                                 rows8, rows16)
-from halfcar_plant.model import NOUTPUTS, NSTATES
-from halfcar_plant.plant import CommandGate, Plant, gate_accept, gate_command
-from halfcar_plant.rundata import (REC_FORCE, REC_OUTPUTS, REC_ROAD, REC_STATE, REC_T,
-                                   RECORD_WIDTH, RunData)
+from halfcar_plant.plant import CommandGate, Plant
+from halfcar_plant.rundata import RECORD_WIDTH, RunData
 
+from halfcar_bringup.metrics.window_pass import stacked, unstack
+from halfcar_bringup.run.loop import (VECTOR_WORK, controller_step,  # noqa: F401 - the
+                                      run_block, vector_block)   # names the tests know
 from halfcar_bringup.run.stepwise import (GraphStats, as_sinks, measurement,  # noqa: F401
                                           nonfinite_line, python_block)
 
@@ -60,9 +53,10 @@ call of more is not faster: each vehicle's record rows are one more store stream
 (measured, passive: 32-64 vehicles 1.3-1.8x the ns a vehicle-step of 8-16, and 13 vehicles,
 8 in the register and 5 in the scalar remainder, 1.5-2x those of 8)."""
 
-
-VECTOR_WORK = 6 + 6 * NSTATES + NOUTPUTS
-"""Scalars of `vector_block`'s work array: u (2), x, w (4), outputs, x next, RK4 stages (4 x 8)."""
+FUSED_ROWS = 128
+"""Record rows per vehicle of a call whose metrics are taken inside the loop (`run_block`'s
+`win`): 8 vehicles x 128 rows x 248 bytes, 254 KiB, stay in L2 between the steps that write
+them and the pass that reads them."""
 
 
 def call_vehicles(block_steps: int) -> int:
@@ -75,29 +69,32 @@ _python_block = python_block   # the name the tests know
 _scratch = threading.local()
 
 
-def call_buffers(G: int, n: int, reuse: bool):
-    """The road rows (G, n, 4), record rows (G, n, RECORD_WIDTH) and zeroed events (G, n)
-    of one compiled call.
+def call_buffers(G: int, n: int, reuse: bool, rows: int | None = None):
+    """The road rows (G, n, 4), record rows (G, `rows` or n, RECORD_WIDTH) and zeroed events
+    (G, n) of one compiled call.
 
     With `reuse` (every sink of the call keeps no view of a block, `keeps_no_blocks`), they
-    are this thread's, the same memory from call to call and batch to batch (as large as
-    the largest call: 22 MiB for a study's 8 vehicles x 10,000 steps, 36 MiB at most, kept
-    while the thread lives): a study's calls then touch no new pages (a new 20 MiB record
-    each call cost the sweep ~0.4 s of system time in page faults, 2026-12-21).
+    are this thread's, the same memory from call to call and batch to batch (each as large
+    as the largest call has needed, 36 MiB at most, kept while the thread lives; a study's
+    calls with their metrics inside the loop need 128 record rows a vehicle, `FUSED_ROWS`):
+    a study's calls then touch no new pages (a new 20 MiB record each call cost the sweep
+    ~0.4 s of system time in page faults, 2026-12-21).
     Without it, new arrays: the sinks' blocks are views of them.
     """
+    r = n if rows is None else rows
     if not reuse:
-        return (np.empty((G, n, 4)), np.empty((G, n, RECORD_WIDTH)),
+        return (np.empty((G, n, 4)), np.empty((G, r, RECORD_WIDTH)),
                 np.zeros((G, n), dtype=np.int64))
     size = G * n
-    bufs = getattr(_scratch, 'bufs', None)
-    if bufs is None or bufs[2].size < size:
-        bufs = (np.empty(size * 4), np.empty(size * RECORD_WIDTH), np.empty(size, np.int64))
+    need = (size * 4, G * r * RECORD_WIDTH, size)
+    bufs = getattr(_scratch, 'bufs', None) or (np.empty(0), np.empty(0), np.empty(0, np.int64))
+    if any(b.size < k for b, k in zip(bufs, need)):   # each grown to what this call needs
+        bufs = tuple(b if b.size >= k else np.empty(k, b.dtype) for b, k in zip(bufs, need))
         _scratch.bufs = bufs
     events = bufs[2][:size].reshape(G, n)
     events[...] = 0
     return (bufs[0][:size * 4].reshape(G, n, 4),
-            bufs[1][:size * RECORD_WIDTH].reshape(G, n, RECORD_WIDTH), events)
+            bufs[1][:G * r * RECORD_WIDTH].reshape(G, r, RECORD_WIDTH), events)
 
 
 def keeps_no_blocks(sinks) -> bool:
@@ -105,159 +102,6 @@ def keeps_no_blocks(sinks) -> bool:
     block inside ``write_block`` and holds no view of it after (the metrics, a tone fit, a
     progress bar).  A sink that says nothing may keep its blocks (`RunBuffer` does)."""
     return all(getattr(s, 'keeps_blocks', True) is False for s in sinks)
-
-
-@kernel(nrt=False)
-def controller_step(kind, p, s, m, dt, u):
-    """Dispatch to the controller kernel of `kind` (0 passive, 1 PID, 2 iPID, 3 MFAFLC,
-    4 linear state-space: LQR, LQG, H-infinity; 5 skyhook, groundhook, hybrid; 6 a policy)."""
-    if kind == 1:
-        pid_step(p, s, m, dt, u)
-    elif kind == 2:
-        ipid_step(p, s, m, dt, u)
-    elif kind == 3:
-        mfaflc_step(p, s, m, dt, u)
-    elif kind == 4:
-        statespace_step(p, s, m, dt, u)
-    elif kind == 5:
-        sky_step(p, s, m, dt, u)
-    elif kind == 6:   # a policy file (halfcar_controller.policy)
-        policy_step(p, s, m, dt, u)
-    else:
-        u[0] = 0.0
-        u[1] = 0.0
-
-
-@kernel(nogil=True, vector=True, nrt=False)
-def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, X, XN, Y, ua,
-                 R, dt, rec, events, flag, m, work, result):
-    """The closed loop of the vehicles ``lanes`` (G,) of a batch over a block, in one call
-    without the GIL; `result` (G, 2) = (steps done, non-finite code) per vehicle.
-
-    Per step k (t = k dt): the outputs of every vehicle at t with the force of the last
-    step (`lanes.outputs_lanes`, across vehicles), then per vehicle its controller
-    (`controller_step`), command gate (`gate_accept`, `gate_command`) and record row, then
-    RK4 with the road sample held (`lanes.rk4_lanes`, across vehicles).  A vehicle flagged
-    by either loop has that part done again by the scalar kernels (`lanes.redo_*`).
-
-    Batch rows (one per vehicle of the batch, ``lanes[q]`` that of called vehicle q):
-    controller parameters `cp` (N, P) and state `cs` (N, S), coefficients `c` (N, 12), gate
-    states `g` (N, 5), first step `k0`, `timeout`, `force_limit` (N,).  Called vehicles
-    (columns q): ``count[q]`` steps, coefficients `C` (12, G), state `X` (8 rows (G,),
-    advanced in place; `XN` the same, work), `ua` (2, G) the applied force (advanced), road
-    rows `R` (n, 4, G); row i of ``rec[q]`` (n, RECORD_WIDTH) receives the RunData row of
-    step i, ``events[q, i]`` is 1 when the watchdog trips there, 2 when it recovers, else 0.
-    The code is -1, or j < 8 for a non-finite state x[j], or 8 + j for a non-finite output
-    j; that step is not recorded and the vehicle's state stays where it stopped.  `Y` (16
-    rows (G,)), `flag` (G,), `m` (10,): work arrays.
-    """
-    G = lanes.shape[0]
-    n = 0
-    for q in range(G):
-        result[q, 0] = count[q]
-        result[q, 1] = -1
-        n = max(n, count[q])
-    held = 0   # vehicles that stopped or finished: their state is held
-    for q in range(G):
-        if count[q] < n:
-            held += 1
-    u = work[0:2]
-    x = work[2:2 + NSTATES]
-    w = work[2 + NSTATES:6 + NSTATES]
-    out = work[6 + NSTATES:6 + NSTATES + NOUTPUTS]
-    xn = work[6 + NSTATES + NOUTPUTS:6 + 2 * NSTATES + NOUTPUTS]
-    stages = work[6 + 2 * NSTATES + NOUTPUTS:VECTOR_WORK].reshape(4, NSTATES)
-    for i in range(n):
-        flagged = outputs_lanes(X, C, ua, R, i, Y, flag)
-        for q in range(G):
-            if i >= result[q, 0]:
-                continue
-            j = lanes[q]
-            if flagged and flag[q]:
-                code = redo_outputs(X, c[j], ua, R, i, q, x, w, out, Y)
-                if code >= 0:
-                    result[q, 0] = i
-                    result[q, 1] = code
-                    held += 1
-                    continue
-            for v in range(10):
-                m[v] = Y[2 + v][q]
-            if kind != 0:   # a call with four arrays: 25-80 ns a vehicle-step, measured
-                controller_step(kind, cp[j], cs[j], m, dt, u)
-            else:
-                u[0] = 0.0
-                u[1] = 0.0
-            t = (k0[j] + i) * dt
-            gj = g[j]
-            gate_accept(gj, u[0], u[1], t, force_limit[j])
-            stale, changed = gate_command(gj, t, timeout[j])
-            events[q, i] = (1 if stale else 2) if changed else 0
-            u1 = 0.0 if stale else gj[0]
-            u2 = 0.0 if stale else gj[1]
-            rec[q, i, REC_T] = t
-            for v in range(4):
-                rec[q, i, REC_ROAD + v] = R[i, v, q]
-            for v in range(NOUTPUTS):
-                rec[q, i, REC_OUTPUTS + v] = Y[v][q]
-            for v in range(NSTATES):
-                rec[q, i, REC_STATE + v] = X[v][q]
-            rec[q, i, REC_FORCE] = u1
-            rec[q, i, REC_FORCE + 1] = u2
-            ua[0, q] = min(max(u1, -force_limit[j]), force_limit[j])
-            ua[1, q] = min(max(u2, -force_limit[j]), force_limit[j])
-        flagged = rk4_lanes(X, XN, C, ua, R, i, dt, flag)
-        if flagged or held:
-            for q in range(G):
-                if i >= result[q, 0]:
-                    for v in range(NSTATES):
-                        XN[v][q] = X[v][q]
-                elif flag[q]:
-                    redo_rk4(X, XN, c[lanes[q]], ua, R, i, dt, q, x, w, xn, stages)
-        copy_lanes(XN, X, G)
-
-
-@kernel(nogil=True)
-def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, timeout,
-              force_limit, rec, events, result):
-    """`vector_block` for the vehicles ``lanes`` (G,) of a batch kept as rows, in one call
-    without the GIL: their columns made, the state `x` (N, 8) and `u_applied` (N, 2) put
-    back.  Batch rows as `vector_block`'s; per called vehicle q: road rows ``road[q]`` (G, n,
-    4), ``count[q]`` steps, record rows ``rec[q]`` (G, n, RECORD_WIDTH), ``events[q]`` (G, n);
-    ``result[q]`` = (steps done, code).
-
-    The columns are allocated here and passed to `vector_block` as arguments of their own:
-    what its ``noalias`` declaration covers (arrays made inside it would need run-time
-    overlap checks), without an array unboxed from Python for each row.
-    """
-    G = lanes.shape[0]
-    n = road.shape[1]
-    X = np.empty((NSTATES, G))
-    XN = np.empty((NSTATES, G))
-    Y = np.empty((NOUTPUTS, G))
-    C = np.empty((12, G))
-    ua = np.empty((2, G))
-    R = np.empty((n, 4, G))
-    for q in range(G):
-        j = lanes[q]
-        for v in range(NSTATES):
-            X[v, q] = x[j, v]
-        for v in range(12):
-            C[v, q] = c[j, v]
-        ua[0, q] = u_applied[j, 0]
-        ua[1, q] = u_applied[j, 1]
-    for i in range(n):
-        for v in range(4):
-            for q in range(G):
-                R[i, v, q] = road[q, i, v]
-    vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, rows8(X),
-                 rows8(XN), rows16(Y), ua, R, dt, rec, events, np.empty(G, dtype=np.int64),
-                 np.empty(10), np.empty(VECTOR_WORK), result)
-    for q in range(G):
-        j = lanes[q]
-        for v in range(NSTATES):
-            x[j, v] = X[v, q]
-        u_applied[j, 0] = ua[0, q]
-        u_applied[j, 1] = ua[1, q]
 
 
 @dataclass
@@ -283,10 +127,11 @@ class Lane:
                 and hasattr(self.controller, 'kernel_args'))
 
 
-def _deliver(lane: Lane, block: RunData, steps: int, code: int, k0: int, dt: float) -> None:
+def _deliver(lane: Lane, block: RunData | None, steps: int, code: int, k0: int, dt: float,
+             sinks=None) -> None:
     lane.stats.steps += steps
     if steps:
-        for sink in lane.sinks:
+        for sink in lane.sinks if sinks is None else sinks:
             sink.write_block(block)
     if code >= 0:
         lane.stats.nonfinite = nonfinite_line((k0 + steps) * dt, code)
@@ -306,6 +151,14 @@ def _run_stepwise(lane: Lane, should_stop, block_steps: int) -> None:
                                           min(block_steps, lane.steps - lane.stats.steps),
                                           lane.stats)
         _deliver(lane, block, steps, code, k0, plant.dt)
+
+
+def _fused(lane: Lane):
+    """The metrics window of a lane whose one sink is a metrics accumulator that lets the
+    loop take its statistics (``fused()``: `MetricsAccumulator.fused`), else None."""
+    if len(lane.sinks) != 1 or not hasattr(lane.sinks[0], 'fused'):
+        return None
+    return lane.sinks[0].fused()
 
 
 def _signature(lane: Lane) -> tuple:
@@ -333,6 +186,8 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
     left = np.array([lane.steps for lane in lanes], dtype=np.int64)
     active = [j for j in range(len(lanes)) if left[j] > 0]
     reuse = all(keeps_no_blocks(lane.sinks) for lane in lanes)
+    fused = [_fused(lane) for lane in lanes]
+    fuse = all(f is not None for f in fused)   # every metric taken inside the loop
     try:
         while active:
             b = int(min(block_steps, left[active].max()))
@@ -344,14 +199,19 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
                     return
                 idx = np.array(active[a:a + size], dtype=np.int64)
                 count = np.minimum(left[idx], b)
-                road, rec, events = call_buffers(idx.size, b, reuse)
+                road, rec, events = call_buffers(idx.size, b, reuse,
+                                                 min(FUSED_ROWS, b) if fuse else None)
                 for q, j in enumerate(idx.tolist()):
                     road[q, :count[q]] = lanes[j].road.sample_block(int(k[j]), int(count[q]), dt)
                     road[q, count[q]:] = 0.0   # a held vehicle's steps: finite, never recorded
                 result = np.empty((idx.size, 2), dtype=np.int64)
                 rejected = g[idx, 4].copy()
+                windows = [fused[j] for j in idx.tolist()] if fuse else None
+                win = stacked(windows, b, rec.shape[1]) if fuse else None
                 run_block(kind, cp, cs, c, x, ua, g, road, idx, k, count, dt, timeout, flim,
-                          rec, events, result)
+                          rec, events, result, win)
+                if fuse:
+                    unstack(windows, win)
                 for q, j in enumerate(idx.tolist()):
                     lane, (steps, code), k0 = lanes[j], result[q].tolist(), int(k[j])
                     lane.stats.rejected_commands += int(g[j, 4] - rejected[q])
@@ -360,8 +220,12 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
                     k[j] += steps
                     left[j] = 0 if code >= 0 else left[j] - steps
                     lane.plant.x, lane.plant.u, lane.plant.k = x[j].copy(), ua[j].copy(), int(k[j])
-                    _deliver(lane, RunData.from_record(rec[q, :steps], copy=False), steps, code,
-                             k0, dt)
+                    if fuse:   # the loop took the metrics: the accumulator counts them
+                        lane.sinks[0].took(k0 * dt, win[10][q, :steps], win[11][q, :steps])
+                        _deliver(lane, None, steps, code, k0, dt, sinks=())
+                    else:
+                        _deliver(lane, RunData.from_record(rec[q, :steps], copy=False), steps,
+                                 code, k0, dt)
             active = [j for j in active if left[j] > 0]
     finally:
         for j, a in enumerate(args):   # the controllers' own state follows, as a run alone's
