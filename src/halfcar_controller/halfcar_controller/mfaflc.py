@@ -34,6 +34,8 @@ washed-out integral (bounded by |e|max / w); adaptation is frozen while saturate
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from halfcar_plant.jit import kernel
@@ -92,6 +94,18 @@ def next_order_params(gl: ShortMemoryGL) -> list:
         raise ValueError(f'orders {q!r}, {q1!r}: next_order needs q and q + 1')
     w = gl_weights(q, gl.window)
     return [1.0 / gl.dt, gl.dt ** (-q1) * w[-1], float(np.sum(gl._wrev[0]))]
+
+
+@functools.lru_cache(maxsize=8)
+def _gl_part(lam: float, dt: float, window: int) -> np.ndarray:
+    """The GL sum's share of MFAFLC's parameter vector (orders lambda - 1 and lambda over
+    `window` samples of `dt`): `next_order_params` and the `plan` of order lambda - 1.  The
+    same for every controller of a study, so built once (~40 us of weights and hashing a
+    run; read-only, copied into each vector)."""
+    gl = ShortMemoryGL((lam - 1.0, lam), dt, window, prefill=True)
+    part = np.concatenate([next_order_params(gl), plan(gl._wrev[:1])])
+    part.setflags(write=False)
+    return part
 
 
 @kernel(nrt=False)
@@ -305,7 +319,6 @@ class MFAFLCController(KernelController):
         self.travel = travel_protection
         self.eso_bandwidth, self.memory = float(eso_bandwidth), float(memory)
         self.eso = None
-        self.gl = None
         c1, s1 = gaussian_sets(int_range, sigma_ratio)
         c2, s2 = gaussian_sets(err_range, sigma_ratio)
         self.fuzzy = FuzzyBasis(c1, s1, c2, s2)
@@ -322,7 +335,6 @@ class MFAFLCController(KernelController):
         """The kernel's parameter vector (see `mfaflc_step`), discretised for `dt`."""
         self.eso = LinearESO(self.alpha, self.eso_bandwidth, dt)
         L = self._window(dt)
-        self.gl = ShortMemoryGL((self.lam - 1.0, self.lam), dt, L, prefill=True)
         lp = (1.0 - np.exp(-2.0 * np.pi * self.fo_filter_hz * dt)
               if self.fo_filter_hz > 0.0 else 1.0)
         lpf = (1.0 - np.exp(-2.0 * np.pi * self.fuzzy_input_hz * dt)
@@ -334,8 +346,7 @@ class MFAFLCController(KernelController):
                 self.e_mod * dt, self.gamma * dt, lp, self.washout, fz._g1, fz._g2,
                 lo1, lo2, hi1, hi2, float(L)]
         p = np.concatenate([head, fz._cg1, fz._cg2, self.eso._c.reshape(-1),
-                            [float(self.fuzzy_inputs), lpf], next_order_params(self.gl),
-                            plan(self.gl._wrev[:1])])
+                            [float(self.fuzzy_inputs), lpf], _gl_part(self.lam, dt, L)])
         assert p.size == P_FIXED + param_size(1, L)
         return p
 
