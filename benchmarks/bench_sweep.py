@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 from bench_runpath import steal_s
-from old_commit import ROOT, env_for, worktree
+from old_commit import ROOT, env_for, user_env, worktree
 
 GRID = ('plant_node.sprung_mass=450,500,550', 'plant_node.unsprung_mass=27,33',
         'road_node.speed=5,10')
@@ -52,7 +52,7 @@ def timed_sweep(seeds: str, duration: float, tree: Path = ROOT) -> float:
 
 def timed_sweep_cpu(seeds: str, duration: float, tree: Path = ROOT) -> tuple[float, float]:
     """(wall s, CPU s of the command and its children) of one whole sweep command."""
-    env = None if tree == ROOT else env_for(tree)
+    env = user_env() if tree == ROOT else env_for(tree)   # both with their bytecode caches
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         proc = subprocess.Popen(sweep_command(Path(tmp) / 'study', seeds, duration),

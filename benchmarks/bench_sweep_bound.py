@@ -45,6 +45,7 @@ import numpy as np
 from bench_batch import _best, batched_loop_ns, limit_ns
 from bench_runpath import steal_s
 from bench_sweep import CONTROLLERS, GRID, timed_sweep_cpu
+from old_commit import user_env
 from halfcar_bringup.run.graph import call_vehicles
 from halfcar_bringup.run.runner import STUDY_BLOCK_STEPS
 from halfcar_controller.fractional import gl_push
@@ -166,7 +167,7 @@ def startup_s(repeat: int = 3) -> float:
         script = os.path.join(tmp, 'first_call.py')
         with open(script, 'w') as fh:
             fh.write(_FIRST_CALL)
-        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(tmp, 'cache'))
+        env = user_env(NUMBA_CACHE_DIR=os.path.join(tmp, 'cache'))   # as a user's command
         subprocess.run([sys.executable, script], check=True, env=env)   # compiles, caches
         times = []
         for _ in range(repeat):

@@ -37,11 +37,21 @@ def worktree(rev: str):
                            check=False)
 
 
+def user_env(**extra: str) -> dict[str, str]:
+    """This interpreter's environment as a user's command has it: Python writes and reads its
+    bytecode caches (``PYTHONDONTWRITEBYTECODE`` dropped).  With the variable set, a checkout
+    with no ``__pycache__`` (the older commit's fresh worktree) compiles every module of every
+    command, ~0.2 s of its start-up that this tree's cached modules do not pay: a bias in the
+    ratio (measured 2026-12-21)."""
+    env = {k: v for k, v in os.environ.items() if k != 'PYTHONDONTWRITEBYTECODE'}
+    env.update(extra)
+    return env
+
+
 def env_for(tree: Path) -> dict[str, str]:
-    """This interpreter's environment with the packages of `tree` first on the path."""
+    """`user_env` with the packages of `tree` first on the path and its own kernel cache."""
     paths = [str(tree / 'src' / p) for p in PACKAGES if (tree / 'src' / p).is_dir()]
-    return dict(os.environ, PYTHONPATH=os.pathsep.join(paths),
-                NUMBA_CACHE_DIR=str(tree / '.numba-cache'))
+    return user_env(PYTHONPATH=os.pathsep.join(paths), NUMBA_CACHE_DIR=str(tree / '.numba-cache'))
 
 
 HALFCAR = [sys.executable, '-m', 'halfcar_bringup.cli']
