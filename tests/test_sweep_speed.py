@@ -167,7 +167,7 @@ def test_figure_process_draws_the_figures_of_write_figures(tmp_path):
     # each group drawn by a process of its own: the child and a fork of it, not this one
     pids = [drawer.drawn_by[tuple(g)] for g in sweep_report.SPLIT]
     assert len(set(pids)) == len(pids) and os.getpid() not in pids
-    for p, q in zip(got, here):   # prepared without their data: the same pixels and bytes
+    for p, q in zip(got, here):   # drawn in the child's forks: the same pixels and bytes
         assert p.parent == tmp_path / 'child' and p.stat().st_size > 5000
         assert p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
         assert p.read_bytes() == q.read_bytes(), p.name
@@ -189,14 +189,11 @@ def test_leaving_the_figure_process_unused_ends_it():
 
 
 def test_a_figure_child_never_asked_draws_nothing_and_ends(tmp_path):
-    """`sweep_figures.serve`: stdin closed without a request (a study that ended without
-    results) ends the child and its forks, which were waiting on their pipes, with nothing
-    written."""
-    import json
+    """stdin closed without a request (a study that ended without results) ends the figure
+    child, with nothing written."""
     import subprocess
     import sys
-    split = json.dumps([list(g) for g in sweep_report.SPLIT])
-    done = subprocess.run([sys.executable, '-c', sweep_report._CHILD, split], input='',
+    done = subprocess.run([sys.executable, '-c', sweep_report._CHILD], input='',
                           capture_output=True, text=True, timeout=120, cwd=tmp_path,
                           env=sweep_report.child_env())
     assert done.returncode == 0, done.stderr[-500:]
@@ -216,15 +213,13 @@ def test_one_failing_child_is_redrawn_here(tmp_path):
 
 @pytest.mark.skipif(not os.path.isdir('/proc/self/task'), reason='needs /proc')
 def test_the_figure_child_is_one_thread_when_it_forks():
-    """`sweep_figures.child_env`: with matplotlib (and numpy's BLAS) imported and the figures
-    prepared, the child runs one thread, so its forks copy a whole process (without the
-    setting, this venv's OpenBLAS starts a pool of one thread per core when numpy loads)."""
+    """`sweep_figures.child_env`: with matplotlib (and numpy's BLAS) imported, the child runs
+    one thread, so its forks copy a whole process (without the setting, this venv's OpenBLAS
+    starts a pool of one thread per core when numpy loads)."""
     import subprocess
     import sys
-    head = sweep_report._CHILD.split('serve(')[0]
-    code = head + ("from halfcar_bringup.report.sweep_figures import SPLIT, prepare\n"
-                   "prepare([p for g in SPLIT for p in g])\n"   # where `serve` forks
-                   "print(len(os.listdir('/proc/self/task')))")
+    head = sweep_report._CHILD.split('line = sys.stdin.readline()')[0]
+    code = head + "print(len(os.listdir('/proc/self/task')))"
     one = subprocess.run([sys.executable, '-c', code], env=sweep_report.child_env(),
                          capture_output=True, text=True, timeout=120)
     assert one.stdout.split() == ['1'], one.stderr[-500:]

@@ -101,42 +101,30 @@ FIGURES = ('comfort', 'safety', 'tyre_map')
 """The figures of a study, in the order `write_figures` returns them."""
 
 
-def box_axes(plt, name: str):
-    """The figure of the ``comfort`` or ``safety`` boxes before their data: six panels with
-    their titles, grids and fixed margins (`write_figures` fills them)."""
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.4), squeeze=False)
-    for ax, key in zip(axes.flat, _BOXES[name]):
-        # y given, matplotlib does not measure the tick labels to place the title: the
-        # same pixels (no ticks on top), ~10 % less drawing
-        ax.set_title(key, fontsize=10, y=1.0)
-        ax.grid(True, alpha=0.3)
-    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.06, top=0.95, wspace=0.22,
-                        hspace=0.3)   # fixed margins: tight_layout draws the figure twice
-    return fig, axes
-
-
-_BOXES = {'comfort': COMFORT, 'safety': SAFETY}
-
-
 def write_figures(rows: Sequence[Mapping[str, str]], out: Path,
-                  parts: Sequence[str] = FIGURES, ready: dict | None = None) -> list[Path]:
+                  parts: Sequence[str] = FIGURES) -> list[Path]:
     """The distribution of every metric per controller (a box per controller, one panel per
     metric: one figure for comfort, one for safety); the worst tyre load over M x m_t per
-    controller when both masses are gridded. `parts`: which of `FIGURES` to draw; `ready`:
-    box figures made beforehand by `box_axes`, by name, taken from it as they are filled."""
+    controller when both masses are gridded. `parts`: which of `FIGURES` to draw."""
     plt = _pyplot()
     out.mkdir(parents=True, exist_ok=True)
     ctrls = list(dict.fromkeys(r['controller'] for r in rows))
     by_ctrl = {c: [r for r in rows if r['controller'] == c] for c in ctrls}
     written = []
-    for name, keys in _BOXES.items():
+    for name, keys in (('comfort', COMFORT), ('safety', SAFETY)):
         if name not in parts:
             continue
-        fig, axes = (ready or {}).pop(name, None) or box_axes(plt, name)
+        fig, axes = plt.subplots(2, 3, figsize=(13, 6.4), squeeze=False)
         for ax, key in zip(axes.flat, keys):
             data = [_values(by_ctrl[c], key) for c in ctrls]
             ax.boxplot([d if d.size else [math.nan] for d in data], showfliers=True)
             ax.set_xticks(range(1, len(ctrls) + 1), ctrls)
+            # y given, matplotlib does not measure the tick labels to place the title: the
+            # same pixels (no ticks on top), ~10 % less drawing
+            ax.set_title(key, fontsize=10, y=1.0)
+            ax.grid(True, alpha=0.3)
+        fig.subplots_adjust(left=0.05, right=0.99, bottom=0.06, top=0.95, wspace=0.22,
+                            hspace=0.3)   # fixed margins: tight_layout draws the figure twice
         path = out / f'distributions_{name}.png'
         fig.savefig(path, dpi=100)
         plt.close(fig)
@@ -185,9 +173,11 @@ import json, os, signal, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
 if hasattr(os, 'nice'):
     os.nice(10)   # matplotlib's import takes the cores the study leaves idle, not its own
-from halfcar_bringup.report.sweep_figures import _pyplot, serve
+from halfcar_bringup.report.sweep_figures import _pyplot, draw_split
 _pyplot()
-serve(sys.stdin, json.loads(sys.argv[1]))
+line = sys.stdin.readline()
+if line:
+    draw_split(json.loads(line))
 sys.stdout.flush()
 os._exit(0)   # the parent reads to the end of the pipe: not after matplotlib's teardown (0.2 s)
 """
@@ -197,62 +187,36 @@ SPLIT = (('comfort',), ('safety',), ('tyre_map',))
 against 0.74-1.03 s for two groups, comfort | safety and the tyre map, on two cores)."""
 
 
-def prepare(parts) -> dict:
-    """The box figures of `parts` made and drawn once without their data (`box_axes`), so
-    that what is left when the results come is their data: panels, tick artists and glyphs
-    exist.  The same pixels as a figure made at once (tested)."""
-    plt = _pyplot()
-    ready = {name: box_axes(plt, name) for name in _BOXES if name in parts}
-    for fig, _ in ready.values():
-        fig.canvas.draw()
-    return ready
-
-
-def _answer(ask: Mapping, parts, ready: dict) -> None:
-    paths = write_figures(read_results(Path(ask['results'])), Path(ask['out']), parts, ready)
+def _answer(rows, out: Path, parts) -> None:
+    paths = write_figures(rows, out, parts)
     sys.stdout.write(json.dumps({'parts': list(parts), 'paths': [str(p) for p in paths],
                                  'pid': os.getpid()}) + '\n')   # one line: one pipe write
     sys.stdout.flush()
 
 
-def serve(requests, split) -> None:
-    """The figure process: every figure of `split` made ready once (`prepare`: the first
-    drawing's fonts and caches too), then each group but the first drawn by a fork of this
-    process, which inherits all of it; all wait for `requests`'s line (JSON: results, out),
-    which this process hands to each fork on a pipe of its own.  One JSON line per group on
-    stdout (its parts, paths and process).  No line (the study ended without results):
-    nothing is drawn.  Where there is no fork, the groups are drawn one after the other."""
-    groups = [tuple(g) for g in split]
-    ready = prepare([p for g in groups for p in g])
-    forks: list[tuple[int, int]] = []   # (pid, the write end of its pipe)
+def draw_split(ask: Mapping) -> None:
+    """The figure process's answer to `ask` (results, out, split): every group of the split
+    but the first drawn by a fork of this process, matplotlib imported once for all; one
+    JSON line per group on stdout (its parts, paths and process).  Where there is no fork,
+    the groups are drawn one after the other."""
+    rows = read_results(Path(ask['results']))
+    out = Path(ask['out'])
+    groups = [tuple(g) for g in ask['split']]
+    forks = []
     if hasattr(os, 'fork'):
         for parts in groups[1:]:
-            read_end, write_end = os.pipe()
             pid = os.fork()
             if pid == 0:   # the fork: its group, then out without the parent's exit handlers
                 code = 1
                 try:
-                    os.close(write_end)
-                    for _, other in forks:
-                        os.close(other)
-                    with os.fdopen(read_end) as feed:
-                        line = feed.readline()
-                    if line:
-                        _answer(json.loads(line), parts, ready)
+                    _answer(rows, out, parts)
                     code = 0
                 finally:
                     os._exit(code)
-            os.close(read_end)
-            forks.append((pid, write_end))
-    line = requests.readline()
-    for _, write_end in forks:
-        if line:
-            os.write(write_end, line.encode())   # under a pipe's buffer: never blocks
-        os.close(write_end)
-    if line:
-        for parts in groups[:1] if forks else groups:
-            _answer(json.loads(line), parts, ready)
-    for pid, _ in forks:
+            forks.append(pid)
+    for parts in groups[:1] if forks else groups:
+        _answer(rows, out, parts)
+    for pid in forks:
         os.waitpid(pid, 0)
 
 
@@ -266,12 +230,12 @@ class FigureProcess:
     """`write_figures` in a child process started before the study runs.
 
     The child imports matplotlib, about half a second of CPU, while this
-    process starts the study, then forks one process for each group of `split`
-    but the first (`serve`: matplotlib imported once, not once a group), and
-    each makes its figures ready without their data (`prepare`), all at nice
-    10 while the study runs; when asked, the groups are drawn side by side.
-    The groups a child does not answer are drawn here.  A context manager:
-    leaving it ends the child and its forks (their own process group).
+    process starts the study, and draws the figures when asked: each group of
+    `split` in a fork of its own (`draw_split`), side by side, so matplotlib is
+    imported once, not once a group (0.5 s of CPU less while the study's
+    threads want both cores).  The groups a child does not answer are drawn
+    here.  A context manager: leaving it ends the child and its forks (their
+    own process group).
     """
 
     def __init__(self, split: Sequence[Sequence[str]] = SPLIT):
@@ -279,9 +243,7 @@ class FigureProcess:
         self.drawn_by: dict[tuple, int] = {}
         """the process that drew each group (for the tests)"""
         try:
-            self._proc = subprocess.Popen([sys.executable, '-c', _CHILD,
-                                           json.dumps([list(g) for g in self.split])],
-                                          stdin=subprocess.PIPE,
+            self._proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
                                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                                           text=True, start_new_session=True, env=child_env())
         except OSError:   # a failure is redrawn here, loudly
@@ -296,7 +258,8 @@ class FigureProcess:
         try:
             if proc is not None:
                 try:
-                    ask = {'results': str(results), 'out': str(out)}
+                    ask = {'results': str(results), 'out': str(out),
+                           'split': [list(g) for g in self.split]}
                     proc.stdin.write(json.dumps(ask) + '\n')
                     proc.stdin.close()
                     for line in proc.stdout.read().splitlines():
