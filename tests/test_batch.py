@@ -3,6 +3,7 @@ single run, bit for bit, whatever else is in the batch."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -19,8 +20,7 @@ from halfcar_controller import registry
 from halfcar_plant import jit
 from halfcar_plant.rundata import RunBuffer, RunData
 
-from halfcar_bringup.metrics.accumulator import MetricsAccumulator
-from halfcar_bringup.run import graph
+from halfcar_bringup.run import graph, runner
 from halfcar_bringup.run.graph import Lane, run_graphs
 from halfcar_bringup.run.executors import LocalExecutor
 from halfcar_bringup.run.runner import Sinks, batches, run, run_batch, run_batches
@@ -43,14 +43,32 @@ def random_specs(rng, count: int) -> list[RunSpec]:
     return specs
 
 
+def assert_same_metrics(got: dict, want: dict) -> None:
+    """Every metric of `want` in `got`, the same bits (NaN where `want` has NaN)."""
+    assert got.keys() == want.keys()
+    for k, v in want.items():
+        assert got[k] == v or (math.isnan(v) and math.isnan(got[k])), k
+
+
 def assert_same_run(got, want) -> None:
     for f in fields(RunData):
         np.testing.assert_array_equal(getattr(got.data, f.name), getattr(want.data, f.name),
                                       err_msg=f.name)
-    assert got.metrics.keys() == want.metrics.keys()
-    for k, v in want.metrics.items():
-        assert got.metrics[k] == v or (math.isnan(v) and math.isnan(got.metrics[k])), k
+    assert_same_metrics(got.metrics, want.metrics)
     assert got.stats.steps == want.stats.steps == got.spec.steps
+
+
+class Blow:
+    """A road whose front height turns NaN at step 123."""
+
+    def __init__(self, road):
+        self.road = road
+
+    def sample_block(self, k0, n, dt):
+        out = self.road.sample_block(k0, n, dt)
+        if 0 <= 123 - k0 < n:
+            out[123 - k0, 0] = math.nan
+        return out
 
 
 def test_each_vehicle_of_a_mixed_batch_is_its_single_run_bit_for_bit():
@@ -121,16 +139,6 @@ def test_a_vehicle_that_goes_non_finite_stops_alone():
     ref, ref_bufs = _lanes(specs)
     run_graphs(ref)
 
-    class Blow:
-        def __init__(self, road):
-            self.road = road
-
-        def sample_block(self, k0, n, dt):
-            out = self.road.sample_block(k0, n, dt)
-            if 0 <= 123 - k0 < n:
-                out[123 - k0, 0] = math.nan
-            return out
-
     lanes, bufs = _lanes(specs)
     lanes[1].road = Blow(lanes[1].road)
     stats = run_graphs(lanes, block_steps=100)
@@ -143,22 +151,13 @@ def test_a_vehicle_that_goes_non_finite_stops_alone():
 
 
 def _metrics_lanes(specs, second_sink: bool):
-    """Lanes of `specs` whose sinks are a metrics accumulator, and with `second_sink` also a
-    `RunBuffer` (which needs the blocks: the metrics then come from them)."""
-    lanes = []
-    for spec in specs:
-        road, plant, controller = spec.build()
-        acc = MetricsAccumulator(plant.params, plant.dt, spec.window.steady_state_from,
-                                 bump=spec.window.bump, samples=spec.steps, speed=spec.speed)
-        sinks = [acc, RunBuffer()] if second_sink else [acc]
-        lanes.append(Lane(road, plant, controller, spec.steps, sinks, spec.command_timeout))
-    return lanes
-
-
-def _assert_same_metrics(got: dict, want: dict) -> None:
-    assert got.keys() == want.keys()
-    for k, v in want.items():
-        assert got[k] == v or (math.isnan(v) and math.isnan(got[k])), k
+    """Lanes of `specs` as `run_batch` wires them: the metrics accumulator as the one sink,
+    and with `second_sink` a `RunBuffer` too (which needs the blocks: the metrics then come
+    from them)."""
+    vehicles = [runner._Vehicle(spec, Sinks(keep_data=second_sink)) for spec in specs]
+    for v in vehicles:
+        v.open(contextlib.ExitStack())   # no bag, no progress: nothing to close
+    return [v.lane for v in vehicles]
 
 
 def test_a_studys_metrics_are_taken_inside_the_loop_with_the_same_bits(monkeypatch):
@@ -180,16 +179,6 @@ def test_a_studys_metrics_are_taken_inside_the_loop_with_the_same_bits(monkeypat
                                                'speed': float(rng.uniform(5, 20))})
              for name in sorted(registry.CONTROLLERS) for _ in range(2)]
 
-    class Blow:
-        def __init__(self, road):
-            self.road = road
-
-        def sample_block(self, k0, n, dt):
-            out = self.road.sample_block(k0, n, dt)
-            if 0 <= 123 - k0 < n:
-                out[123 - k0, 0] = math.nan
-            return out
-
     runs = {}
     for second in (False, True):
         lanes = _metrics_lanes(specs, second)
@@ -203,7 +192,7 @@ def test_a_studys_metrics_are_taken_inside_the_loop_with_the_same_bits(monkeypat
     for a, b, spec in zip(stats, ref_stats, specs):
         assert (a.steps, a.nonfinite) == (b.steps, b.nonfinite), spec.controller
     for g, w in zip(got, want):
-        _assert_same_metrics(g, w)
+        assert_same_metrics(g, w)
 
 
 def test_a_stop_marks_every_unfinished_vehicle_interrupted():
@@ -328,10 +317,7 @@ def test_run_batches_hands_batches_to_an_executor():
         assert len({s.controller for s in batch}) == 1
         for spec, got in zip(batch, results):
             assert got.spec is spec
-            want = run(spec).metrics
-            assert got.metrics.keys() == want.keys()
-            for k, v in want.items():
-                assert got.metrics[k] == v or (math.isnan(v) and math.isnan(got.metrics[k])), k
+            assert_same_metrics(got.metrics, run(spec).metrics)
 
 
 def test_a_study_reuses_its_threads_call_buffers_and_a_keeping_sink_gets_its_own(monkeypatch):
@@ -347,10 +333,7 @@ def test_a_study_reuses_its_threads_call_buffers_and_a_keeping_sink_gets_its_own
     batch = run_batch(specs)
     assert len(recs) == 4 and all(np.shares_memory(r, recs[0]) for r in recs)
     for spec, got in zip(specs, batch):
-        want = run(spec, Sinks(keep_data=True))
-        assert got.metrics.keys() == want.metrics.keys()
-        for k, v in want.metrics.items():
-            assert got.metrics[k] == v or (math.isnan(v) and math.isnan(got.metrics[k])), k
+        assert_same_metrics(got.metrics, run(spec, Sinks(keep_data=True)).metrics)
 
     class Keeper:   # a user's sink that keeps the blocks it is given
         def __init__(self):

@@ -96,6 +96,13 @@ class _Window:
         self.stats.add(b, wk, we, filters, self.spectra.slots(len(b)))
         self.spectra.stream(b.heave_acc, b.pitch_acc)
 
+    def took(self, heave, pitch) -> None:
+        """Count the samples whose statistics the loop took into `stats` itself, and keep
+        their `heave` and `pitch` for the FFT peaks (the record is copied: no band DFT)."""
+        self.n += len(heave)
+        h, p = self.spectra.slots(len(heave))
+        h[...], p[...] = heave, pitch
+
     def metrics(self, vehicle, speed: float | None) -> dict:
         n, nan = self.n, math.nan
         st = self.stats.wst
@@ -236,9 +243,7 @@ class MetricsAccumulator:
             return
         if self._first_t is None:
             self._first_t = float(t0)
-        self._all.n += len(heave)
-        h, p = self._all.spectra.slots(len(heave))
-        h[...], p[...] = heave, pitch
+        self._all.took(heave, pitch)
 
     @property
     def complete(self) -> bool:

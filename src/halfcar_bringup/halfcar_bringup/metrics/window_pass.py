@@ -214,6 +214,15 @@ def window_pass(sa, za, sb, zb, weigh, wk, we, heave, pitch, pitch_rate, defl, d
     dst[19], dst[20], dst[21], dst[22], dst[23] = rk, re, up0, up1, seen
 
 
+def _checked(filters):
+    """The (Wk, We) `filters`, refused in one line beyond `PAIR_SECTIONS` sections each."""
+    fa, fb = filters
+    if max(len(fa.sos), len(fb.sos)) > PAIR_SECTIONS:
+        raise ValueError(f'window_pass: a weighting filter has at most {PAIR_SECTIONS} '
+                         f'sections, got {len(fa.sos)} and {len(fb.sos)}')
+    return fa, fb
+
+
 class WindowStats:
     """The state of one window's `window_pass` (bounded: a ring of 2 x TAU / dt)."""
 
@@ -233,10 +242,7 @@ class WindowStats:
         if filters is None:
             (sa, za), (sb, zb) = _NO_FILTER, _NO_FILTER
         else:
-            fa, fb = filters
-            if max(len(fa.sos), len(fb.sos)) > PAIR_SECTIONS:
-                raise ValueError(f'window_pass: a weighting filter has at most {PAIR_SECTIONS} '
-                                 f'sections, got {len(fa.sos)} and {len(fb.sos)}')
+            fa, fb = _checked(filters)
             sa, za, sb, zb = fa.sos, fa.zi, fb.sos, fb.zi
         hc, pc = copies if copies is not None else (_EMPTY, _EMPTY)
         window_pass(sa, za, sb, zb, filters is not None, wk, we, b.heave_acc, b.pitch_acc,
@@ -266,10 +272,7 @@ def stacked(windows, n: int, part: int) -> tuple:
     arrays with a row per vehicle, for `rows_pass`, with room for copies of n samples and
     `part` samples of weighted signals; `unstack` puts it back."""
     stats = [w[0] for w in windows]
-    fa, fb = [w[1][0] for w in windows], [w[1][1] for w in windows]
-    if max(len(f.sos) for f in fa + fb) > PAIR_SECTIONS:
-        raise ValueError(f'window_pass: a weighting filter has at most {PAIR_SECTIONS} '
-                         'sections')
+    fa, fb = zip(*(_checked(w[1]) for w in windows))
     G = len(windows)
     return (np.stack([f.sos for f in fa]), np.stack([f.zi for f in fa]),
             np.stack([f.sos for f in fb]), np.stack([f.zi for f in fb]),

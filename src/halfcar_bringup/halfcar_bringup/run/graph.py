@@ -127,11 +127,12 @@ class Lane:
                 and hasattr(self.controller, 'kernel_args'))
 
 
-def _deliver(lane: Lane, block: RunData | None, steps: int, code: int, k0: int, dt: float,
-             sinks=None) -> None:
+def _deliver(lane: Lane, block: RunData | None, steps: int, code: int, k0: int, dt: float) -> None:
+    """Count the block's steps and hand it to the lane's sinks (`block` None: the loop took
+    what its one sink needs inside the call)."""
     lane.stats.steps += steps
-    if steps:
-        for sink in lane.sinks if sinks is None else sinks:
+    if steps and block is not None:
+        for sink in lane.sinks:
             sink.write_block(block)
     if code >= 0:
         lane.stats.nonfinite = nonfinite_line((k0 + steps) * dt, code)
@@ -222,7 +223,7 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
                     lane.plant.x, lane.plant.u, lane.plant.k = x[j].copy(), ua[j].copy(), int(k[j])
                     if fuse:   # the loop took the metrics: the accumulator counts them
                         lane.sinks[0].took(k0 * dt, win[10][q, :steps], win[11][q, :steps])
-                        _deliver(lane, None, steps, code, k0, dt, sinks=())
+                        _deliver(lane, None, steps, code, k0, dt)
                     else:
                         _deliver(lane, RunData.from_record(rec[q, :steps], copy=False), steps,
                                  code, k0, dt)
