@@ -97,17 +97,20 @@ def main(argv=None) -> int:
     runs = len(CONTROLLERS) * 12 * (int(b or a) - int(a) + 1)
     steps = runs * round(args.duration * 1000)
     timed_sweep('1', 0.01)   # warm the kernels' disk cache (a compile after a change)
+    steal = steal_s()
     walls = [timed_sweep(args.seeds, args.duration) for _ in range(args.repeat)]
     wall = statistics.median(walls)
-    serial = serial_rate(args.seeds, args.duration, args.serial)
+    serial = serial_rate(args.seeds, args.duration, args.serial) if args.serial > 0 else None
     rate = steps / wall
     print(f'cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}')
     print(f'halfcar sweep, {runs} runs x {args.duration:g} s: {wall:.1f} s wall '
           f'(median of {len(walls)}: {", ".join(f"{w:.1f}" for w in walls)}), '
           f'{rate:.3g} vehicle-steps/s')
-    print(f'serial loop of run ({args.serial} points): {serial:.3g} vehicle-steps/s')
-    print(f'ratio sweep / serial: {rate / serial:.2f}; target 1e6 vehicle-steps/s: '
-          f'{rate / 1e6:.2f} of it')
+    if serial is not None:   # --serial 0: no serial baseline
+        print(f'serial loop of run ({args.serial} points): {serial:.3g} vehicle-steps/s')
+        print(f'ratio sweep / serial: {rate / serial:.2f}')
+    print(f'targets: 1e6 vehicle-steps/s (issue 9) {rate / 1e6:.2f} of it, '
+          f'5e6 (issue 20) {rate / 5e6:.2f} of it; steal {steal_s() - steal:.2f} s')
     return 0
 
 
