@@ -132,7 +132,8 @@ def _per_step_signatures():
     has no signature of its own to read)."""
     import numba
     from halfcar_bringup.run.loop import VECTOR_WORK
-    from halfcar_controller.mfaflc import P_FIXED
+    from halfcar_controller.mfaflc import P_FIXED, S_FIXED
+    from halfcar_controller.mfaflc_lanes import LP, W_ROWS
     from halfcar_plant.rundata import RECORD_WIDTH
 
     def types(*args):
@@ -149,8 +150,12 @@ def _per_step_signatures():
              np.zeros(G, dtype=np.int64), np.zeros((12, G)), rows(8), rows(8), rows(16),
              np.zeros((2, G)), np.zeros((n, 4, G)), 1e-3, np.zeros((G, n, RECORD_WIDTH)),
              np.zeros((G, n), dtype=np.int64), np.zeros(G, dtype=np.int64), np.zeros(10),
-             np.zeros(VECTOR_WORK), np.zeros((G, 2), dtype=np.int64), 0, n)
+             np.zeros(VECTOR_WORK), np.zeros((G, 2), dtype=np.int64), 0, n,
+             np.zeros((P_FIXED, 8)), np.zeros(S_FIXED * LP), np.zeros(W_ROWS * LP),
+             np.zeros((2, G)), i64[:G], i64[:G], i64[:G], np.zeros(2), np.zeros(4))
     return (('halfcar_bringup.run.loop', 'vector_block', types(*block)),
+            ('halfcar_controller.mfaflc_lanes', 'lanes_gl',
+             types(p, s, np.zeros(W_ROWS * LP), 0, u, np.zeros(4))),
             ('halfcar_bringup.run.loop', 'controller_step',
              types(np.int64(kind), p, s, m, 1e-3, u)),
             ('halfcar_controller.mfaflc', 'mfaflc_step', types(p, s, m, 1e-3, u)),
@@ -164,8 +169,9 @@ def _per_step_signatures():
 @pytest.mark.skipif(not jit.COMPILED, reason='numba compiles nothing here')
 def test_the_per_step_kernels_count_no_references():
     """`jit.kernel(nrt=False)`: what a step of the batched loop runs (the loop, the
-    controllers, the GL sum, the command gate) compiles without one reference count of an
-    array view; the same source compiled with numba's runtime has them (the check can fail)."""
+    controllers, the GL sum, MFAFLC's per-vehicle part of the loops across vehicles, the
+    command gate) compiles without one reference count of an array view; the same source
+    compiled with numba's runtime has them (the check can fail)."""
     import importlib
 
     import numba
@@ -186,7 +192,7 @@ def test_the_per_step_kernels_count_no_references():
         if name == 'mfaflc_step':
             counted = {k: v for k, v in options.items() if k != '_nrt'}
             assert 'NRT_incref' in llvm(d.py_func, sig, **counted)
-    assert len(checked) == 7
+    assert len(checked) == 8
 
 
 def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):

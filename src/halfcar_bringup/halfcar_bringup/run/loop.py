@@ -1,8 +1,9 @@
 """The compiled closed loop of the embedded graph: a block of steps for a slice of a batch.
 
 `run_block` makes the vehicles' columns and calls `vector_block`, which runs the plant
-across vehicles (`halfcar_plant.lanes`) and each vehicle's controller (`controller_step`),
-command gate and record row between; with a study's metrics windows it also takes their
+across vehicles (`halfcar_plant.lanes`) and each vehicle's controller (`controller_step`;
+MFAFLC's law across vehicles too, `halfcar_controller.mfaflc_lanes`), command gate and
+record row between; with a study's metrics windows it also takes their
 statistics part by part while the record rows are in the caches (`window_pass.rows_pass`).
 `graph` is its one caller (docs/kernels.md, "The batched loop").
 """
@@ -12,7 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from halfcar_controller.ipid import ipid_step
-from halfcar_controller.mfaflc import mfaflc_step
+from halfcar_controller.mfaflc import P_FIXED, S_FIXED, mfaflc_step
+from halfcar_controller.mfaflc_lanes import (IDLE, LANES, LP, SCALAR, SCALAR_FIRST, W_ROWS,
+                                             _columns, columns_in, columns_out, lanes_step,
+                                             to_row)
 from halfcar_controller.pid import pid_step
 from halfcar_controller.policy import policy_step
 from halfcar_controller.skyhook import sky_step
@@ -53,15 +57,17 @@ def controller_step(kind, p, s, m, dt, u):
 
 @kernel(nogil=True, vector=True, nrt=False)
 def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, X, XN, Y, ua,
-                 R, dt, rec, events, flag, m, work, result, i0, i1):
+                 R, dt, rec, events, flag, m, work, result, i0, i1, PT, ST, W, U, how, cov,
+                 saved, two, four):
     """The closed loop of the vehicles ``lanes`` (G,) of a batch over steps i0 <= i < i1 of a
     block, in one call without the GIL; `result` (G, 2) = (steps done, non-finite code) per
     vehicle, (count, -1) before the block's first step.
 
     Per step k (t = k dt): the outputs of every vehicle at t with the force of the last
     step (`lanes.outputs_lanes`, across vehicles), then per vehicle its controller
-    (`controller_step`), command gate (`gate_accept`, `gate_command`) and record row, then
-    RK4 with the road sample held (`lanes.rk4_lanes`, across vehicles).  A vehicle flagged
+    (`controller_step`; MFAFLC's across vehicles), command gate (`gate_accept`,
+    `gate_command`) and record row, then RK4 with the road sample held (`lanes.rk4_lanes`,
+    across vehicles).  A vehicle flagged
     by either loop has that part done again by the scalar kernels (`lanes.redo_*`).
 
     Batch rows (one per vehicle of the batch, ``lanes[q]`` that of called vehicle q):
@@ -74,7 +80,13 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
     2 when it recovers, else 0.
     The code is -1, or j < 8 for a non-finite state x[j], or 8 + j for a non-finite output
     j; that step is not recorded and the vehicle's state stays where it stopped.  `Y` (16
-    rows (G,)), `flag` (G,), `m` (10,): work arrays.
+    rows, at least G long), `flag` (G,), `m` (10,): work arrays.
+
+    MFAFLC (kind 3) steps the vehicles ``cov[q]`` across vehicles (`mfaflc_lanes.lanes_step`,
+    its columns `PT`, `ST`, work rows `W`, ``two``, ``four``) but on their first step, and
+    the others by `controller_step`, on their rows: ``how[q]`` says which this step; `U`
+    (2, G) holds the forces; ``saved[q]`` is 1 once a stopped vehicle's column is in its row
+    (`run_block` puts the others' back).
     """
     G = lanes.shape[0]
     n = 0
@@ -93,7 +105,11 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
     for i in range(i0, i1):
         flagged = outputs_lanes(X, C, ua, R, i, Y, flag)
         for q in range(G):
+            how[q] = IDLE
             if i >= result[q, 0]:
+                if cov[q] and not saved[q]:   # its column goes on with the loops: kept
+                    to_row(ST, q, cs[lanes[q]])
+                    saved[q] = 1
                 continue
             j = lanes[q]
             if flagged and flag[q]:
@@ -102,7 +118,17 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
                     result[q, 0] = i
                     result[q, 1] = code
                     held += 1
+                    if cov[q]:
+                        to_row(ST, q, cs[j])
+                        saved[q] = 1
                     continue
+            how[q] = SCALAR
+            if kind == 3 and cov[q]:
+                if ST[q] != 0.0:   # initialised
+                    how[q] = LANES   # stepped by the loops across vehicles, below
+                    continue
+                how[q] = SCALAR_FIRST
+                to_row(ST, q, cs[j])
             for v in range(10):
                 m[v] = Y[2 + v][q]
             if kind != 0:   # a call with four arrays: 25-80 ns a vehicle-step, measured
@@ -110,9 +136,17 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
             else:
                 u[0] = 0.0
                 u[1] = 0.0
+            U[0, q] = u[0]
+            U[1, q] = u[1]
+        if kind == 3 and PT.shape[1] > 0:
+            lanes_step(cp, cs, lanes, PT, ST, Y, W, U, how, dt, two, four)
+        for q in range(G):
+            if how[q] == IDLE:
+                continue
+            j = lanes[q]
             t = (k0[j] + i) * dt
             gj = g[j]
-            gate_accept(gj, u[0], u[1], t, force_limit[j])
+            gate_accept(gj, U[0, q], U[1, q], t, force_limit[j])
             stale, changed = gate_command(gj, t, timeout[j])
             events[q, i] = (1 if stale else 2) if changed else 0
             u1 = 0.0 if stale else gj[0]
@@ -163,7 +197,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
     n = road.shape[1]
     X = np.empty((NSTATES, G))
     XN = np.empty((NSTATES, G))
-    Y = np.empty((NOUTPUTS, G))
+    Y = np.zeros((NOUTPUTS, max(G, _columns(G))))   # MFAFLC's padding columns read zeros
     C = np.empty((12, G))
     ua = np.empty((2, G))
     R = np.empty((n, 4, G))
@@ -183,13 +217,27 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
                 R[i, v, q] = road[q, i, v]
     part = n if win is None else rec.shape[1]
     flag, m, work = np.empty(G, dtype=np.int64), np.empty(10), np.empty(VECTOR_WORK)
+    # MFAFLC's columns (`mfaflc_lanes`): its law across the vehicles
+    Gc = _columns(G) if kind == 3 else 0
+    PT = np.empty((P_FIXED, Gc))
+    ST = np.zeros(S_FIXED * LP)
+    W = np.zeros(W_ROWS * LP)
+    U = np.empty((2, G))
+    how = np.zeros(G, dtype=np.int64)
+    cov = np.zeros(G, dtype=np.int64)
+    saved = np.zeros(G, dtype=np.int64)
+    two, four = np.empty(2), np.empty(4)
+    if kind == 3:
+        columns_in(cp, cs, lanes, PT, ST, cov)
     for i0 in range(0, n, max(part, 1)):
         i1 = min(n, i0 + part)
         vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, rows8(X),
                      rows8(XN), rows16(Y), ua, R, dt, rec, events, flag, m, work, result,
-                     i0, i1)
+                     i0, i1, PT, ST, W, U, how, cov, saved, two, four)
         if win is not None:
             rows_pass(win, rec, result, i0, i1)
+    if kind == 3:
+        columns_out(cs, lanes, ST, cov, saved)
     for q in range(G):
         j = lanes[q]
         for v in range(NSTATES):
