@@ -205,16 +205,17 @@ _GL_FLOPS, _GL_BYTES = (round(v) for v in gl_counts())
 CONTROLLER_COUNTS = {
     'pid': (28, 0, 0, 0),
     'ipid': (70, 0, 0, 0),
-    'mfaflc': (228, _GL_FLOPS + 1176 + 250 + 250, 4, _GL_BYTES),
+    'mfaflc': (0, _GL_FLOPS + 980 + 250 + 250 + 228, 4, _GL_BYTES),
 }
 """Per vehicle-step of each controller's law, counted from its kernel (docs/kernels.md, "Each
 controller's limit"): (scalar flops, flops of loops LLVM vectorises within the vehicle,
 divisions, bytes read from L2).  PID: the travel check 8, two corners' law 10 each; iPID: the
 ESO 40 besides; MFAFLC: the GL sum of one order by blocks (`gl_counts`: 610 flops at B = 64,
-L = 1000; 722 at B = 32), 24 exponentials 1176, psi and f_hat 250, the adaptive law 250
-(packed); the ESO, travel, signals, grades' arguments, normalising and the base law 228
-(scalar); 4 divisions; the block's partition spectra and delay line (960 bytes a step at
-B = 64, 1,984 at B = 32)."""
+L = 1000; 722 at B = 32), 20 exponentials 980 (24 in `mfaflc_step`), psi and f_hat 250, the
+adaptive law 250, and the ESO, travel, signals, grades' arguments, normalising and the base
+law 228, all packed (the law runs across vehicles, `mfaflc_lanes`; until then the 228 were
+scalar); 4 divisions (counted at the scalar cost: an upper bound); the block's partition
+spectra and delay line (960 bytes a step at B = 64, 1,984 at B = 32)."""
 
 
 def l2_read_ns_per_byte() -> float:
