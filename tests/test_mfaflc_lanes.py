@@ -54,13 +54,18 @@ def test_each_column_steps_with_the_bits_of_mfaflc_step(G):
     ref = cs.copy()
     cols = ml.columns(G)
     assert cols % 8 == 0 and cols >= G
-    lanes = np.arange(G)
+    # the per-vehicle arrays are views of longer ones whose tails would tempt a read past G
+    # (as the padding columns are): a vehicle's row to copy in, a force slot to write
+    tail = 16
+    lanes_buf = np.arange(G + tail) % G
+    how_buf = np.full(G + tail, ml.SCALAR_FIRST)
+    how_buf[:G] = ml.LANES
+    U_buf = np.zeros((2, G + tail))
+    lanes, how, U = lanes_buf[:G], how_buf[:G], U_buf[:, :G]
     PT, ST, W = np.empty((P_FIXED, cols)), np.zeros(S_FIXED * ml.LP), np.zeros(ml.W_ROWS * ml.LP)
     cov = np.zeros(G, dtype=np.int64)
     ml.columns_in(cp, cs, lanes, PT, ST, cov)
     assert cov.all()
-    how = np.full(G, ml.LANES)
-    U = np.zeros((2, G))
     u = np.zeros(2)
     grew = 0
     for step in range(300):
@@ -77,6 +82,7 @@ def test_each_column_steps_with_the_bits_of_mfaflc_step(G):
         # the GL sums' histories, in the rows, went the same way too
         np.testing.assert_array_equal(cs[:, S_FIXED:-108], ref[:, S_FIXED:-108])
     assert grew > 0   # the adaptation did move some consequents
+    assert not U_buf[:, G:].any()   # nothing written past the vehicles
     # the padding columns stayed exactly at rest
     for q in range(G, cols):
         col = np.array([ST[v * ml.LP + q] for v in range(S_FIXED)])

@@ -183,8 +183,8 @@ def five_grades(PT, W, q, r, x, g, c, lo, hi):
 @kernel(inline=True)
 def lanes_grades(PT, ST, W, G, how):
     """The 20 grades of every column into ``W[W_GR:]`` (`exp_neg`; an argument outside
-    its domain gets libm, as in `fuzzy.exp_into`, in the columns with ``how[q] == LANES``);
-    returns whether any column had one."""
+    its domain gets libm, as in `fuzzy.exp_into`, in the columns with ``how[q] == LANES``: the
+    vehicles, ``q < how.shape[0] <= G``); returns whether any column had one."""
     outside = 0
     for q in range(G):
         n = five_grades(PT, W, q, W_GR, ST[3 * LP + q], 15, 22, 17, 19)
@@ -193,7 +193,7 @@ def lanes_grades(PT, ST, W, G, how):
         n += five_grades(PT, W, q, W_GR + 15, W[(W_E + 1) * LP + q], 16, 27, 18, 20)
         outside |= n
     if outside:
-        for q in range(G):
+        for q in range(how.shape[0]):   # the vehicles, not the padding columns
             if how[q] != LANES:
                 continue
             for i in range(2):
@@ -348,14 +348,15 @@ def lanes_step(cp, cs, lanes, PT, ST, Y, W, U, how, dt, two, four):
     """One step of the columns: `lanes_front`, `lanes_gl` of each vehicle with ``how[q] ==
     LANES``, `lanes_grades`, `lanes_back`; the force of those vehicles into ``U`` (2, G), and
     the column of each SCALAR_FIRST vehicle made from its row, which `mfaflc_step` stepped."""
-    G = PT.shape[1]   # the columns, padding included
+    G = PT.shape[1]   # the columns, padding included: the loops run over them all
+    n = lanes.shape[0]   # the vehicles: `how`, `U` and `lanes` have n entries, no more
     lanes_front(PT, ST, Y, W, G)
-    for q in range(G):
+    for q in range(n):
         if how[q] == LANES:
             lanes_gl(cp[lanes[q]], cs[lanes[q]], W, q, two, four)
     lanes_grades(PT, ST, W, G, how)
     lanes_back(PT, ST, W, G, dt)
-    for q in range(G):
+    for q in range(n):
         if how[q] == LANES:
             U[0, q] = W[W_U * LP + q]
             U[1, q] = W[(W_U + 1) * LP + q]
