@@ -71,21 +71,16 @@ def from_row(ST, q, s):
 
 
 @kernel(inline=True)
-def eso_sums(PT, ST, q, i):
-    """`eso.eso_step`'s two sums of loop i of column q, term by term in its order."""
+def eso_sum(PT, ST, q, i, c):
+    """One of `eso.eso_step`'s sums of loop i of column q (its row of the ESO matrix at
+    ``PT[c:c + 5]``), term by term in its order."""
     a = 0.0
-    a += PT[32, q] * ST[(5 + i) * LP + q]
-    a += PT[33, q] * ST[(7 + i) * LP + q]
-    a += PT[34, q] * ST[(9 + i) * LP + q]
-    a += PT[35, q] * ST[(11 + i) * LP + q]
-    a += PT[36, q] * ST[(13 + i) * LP + q]
-    b = 0.0
-    b += PT[37, q] * ST[(5 + i) * LP + q]
-    b += PT[38, q] * ST[(7 + i) * LP + q]
-    b += PT[39, q] * ST[(9 + i) * LP + q]
-    b += PT[40, q] * ST[(11 + i) * LP + q]
-    b += PT[41, q] * ST[(13 + i) * LP + q]
-    return a, b
+    a += PT[c, q] * ST[(5 + i) * LP + q]
+    a += PT[c + 1, q] * ST[(7 + i) * LP + q]
+    a += PT[c + 2, q] * ST[(9 + i) * LP + q]
+    a += PT[c + 3, q] * ST[(11 + i) * LP + q]
+    a += PT[c + 4, q] * ST[(13 + i) * LP + q]
+    return a
 
 
 @kernel(inline=True)
@@ -118,8 +113,8 @@ def lanes_front(PT, ST, Y, W, G):
         ST[11 * LP + q], ST[12 * LP + q] = ST[13 * LP + q], ST[14 * LP + q]
         ST[13 * LP + q], ST[14 * LP + q] = y0, y1
         ST[9 * LP + q], ST[10 * LP + q] = u0, u1
-        a0, b0 = eso_sums(PT, ST, q, 0)
-        a1, b1 = eso_sums(PT, ST, q, 1)
+        a0, b0 = eso_sum(PT, ST, q, 0, 32), eso_sum(PT, ST, q, 0, 37)
+        a1, b1 = eso_sum(PT, ST, q, 1, 32), eso_sum(PT, ST, q, 1, 37)
         ST[5 * LP + q], ST[7 * LP + q] = a0, b0
         ST[6 * LP + q], ST[8 * LP + q] = a1, b1
         # travel_values, without its early returns
