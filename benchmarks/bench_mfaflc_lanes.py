@@ -41,12 +41,10 @@ def lanes_loop(cp, cs, lanes, PT, ST, Y, W, U, how, n, dt, two, four):
 
 @kernel(vector=True, nrt=False)
 def part_loop(part, cp, cs, lanes, PT, ST, Y, W, how, n, dt, two, four):
-    rows = (Y[0], Y[1], Y[2], Y[3], Y[4], Y[5], Y[6], Y[7], Y[8], Y[9], Y[10], Y[11], Y[12],
-            Y[13], Y[14], Y[15])
     G = PT.shape[1]
     for _ in range(n):
         if part == 0:
-            ml.lanes_front(PT, ST, rows, W, G)
+            ml.lanes_front(PT, ST, W, G, Y[4], Y[5], Y[8], Y[9], Y[10], Y[11])
         elif part == 1:
             for q in range(lanes.shape[0]):
                 ml.lanes_gl(cp[q], cs[q], W, q, two, four)

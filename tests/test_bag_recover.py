@@ -34,7 +34,7 @@ def halfcar(*args, **kw):
                           timeout=300, **kw)
 
 
-def _wait_for(predicate, timeout=120.0):
+def _wait_for(predicate, timeout=300.0):   # a cold kernel cache: ~1.5 min to compile
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if predicate():

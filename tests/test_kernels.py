@@ -153,9 +153,14 @@ def _per_step_signatures():
              np.zeros(VECTOR_WORK), np.zeros((G, 2), dtype=np.int64), 0, n,
              np.zeros((P_FIXED, 8)), np.zeros(S_FIXED * LP), np.zeros(W_ROWS * LP),
              np.zeros((2, G)), i64[:G], i64[:G], i64[:G], np.zeros(2), np.zeros(4))
+    columns = (np.zeros((P_FIXED, 8)), np.zeros(S_FIXED * LP), np.zeros(W_ROWS * LP))
     return (('halfcar_bringup.run.loop', 'vector_block', types(*block)),
             ('halfcar_controller.mfaflc_lanes', 'lanes_gl',
              types(p, s, np.zeros(W_ROWS * LP), 0, u, np.zeros(4))),
+            *(('halfcar_controller.mfaflc_lanes', name, types(*columns, 8, *extra))
+              for name, extra in (('lanes_front', tuple(np.zeros(8) for _ in range(6))),
+                                  ('lanes_grades', (np.zeros(8, dtype=np.int64),)),
+                                  ('lanes_back', (1e-3,)))),
             ('halfcar_bringup.run.loop', 'controller_step',
              types(np.int64(kind), p, s, m, 1e-3, u)),
             ('halfcar_controller.mfaflc', 'mfaflc_step', types(p, s, m, 1e-3, u)),
@@ -169,7 +174,7 @@ def _per_step_signatures():
 @pytest.mark.skipif(not jit.COMPILED, reason='numba compiles nothing here')
 def test_the_per_step_kernels_count_no_references():
     """`jit.kernel(nrt=False)`: what a step of the batched loop runs (the loop, the
-    controllers, the GL sum, MFAFLC's per-vehicle part of the loops across vehicles, the
+    controllers, the GL sum, MFAFLC's loops across vehicles and their per-vehicle part, the
     command gate) compiles without one reference count of an array view; the same source
     compiled with numba's runtime has them (the check can fail)."""
     import importlib
@@ -192,7 +197,7 @@ def test_the_per_step_kernels_count_no_references():
         if name == 'mfaflc_step':
             counted = {k: v for k, v in options.items() if k != '_nrt'}
             assert 'NRT_incref' in llvm(d.py_func, sig, **counted)
-    assert len(checked) == 8
+    assert len(checked) == 11
 
 
 def test_without_numba_the_code_runs_as_python_and_says_so_once(tmp_path):

@@ -4,6 +4,7 @@ vehicles share the call, and the loops across vehicles are vectorised."""
 
 from __future__ import annotations
 
+import collections
 import re
 
 import numpy as np
@@ -116,26 +117,27 @@ def test_one_or_two_vehicles_or_more_than_lp_are_stepped_by_the_scalar_kernel():
 
 @pytest.mark.skipif(not jit.COMPILED, reason='the assembly of the compiled loops')
 def test_the_loops_across_vehicles_are_vectorised():
-    """The grades' and the law's loops compiled afresh as `loop.vector_block` is
-    (``kernel(vector=True, nrt=False)``: numba's `noalias`, numpy's error model, no runtime;
-    numba shows no assembly of cached code): the four normalisations' divisions are packed,
-    and so is `exp_neg`'s rounding (8 columns a register).  With numba's runtime on, neither
-    loop is vectorised (measured)."""
+    """The three kernels of loops compiled afresh with their own options
+    (``kernel(vector=True, nrt=False)``; numba shows no assembly of cached code): packed
+    (zmm, 8 columns a register) are the front's travel clamps, the grades' rounding in
+    `exp_neg`, the normalisation's division, and the adaptive law's projection (a min and a
+    max for each of a row's five consequents, in both loops' rows).  Each fails when its loop
+    is scalar (seen: the law's loops holding the 25 rules written out, in a kernel of its own,
+    10x slower)."""
     import numba
 
-    jit.allow_noalias()
-    opts = dict(noalias=True, error_model='numpy', boundscheck=False, _nrt=False)
+    def packed(kernel, *args):
+        options = {k: v for k, v in kernel.targetoptions.items() if k not in ('cache', 'nopython')}
+        fresh = numba.njit(cache=False, **options)(kernel.py_func)
+        fresh(*args)
+        asm = next(iter(fresh.inspect_asm().values()))
+        return collections.Counter(re.findall(r'^\s+(v\w+pd)\s+[^\n]*%zmm', asm, re.M))
 
-    @numba.njit(**opts)
-    def passes(PT, ST, W, how, dt):
-        ml.lanes_grades(PT, ST, W, PT.shape[1], how)
-        ml.lanes_back(PT, ST, W, PT.shape[1], dt)
-
-    PT = np.ones((P_FIXED, 8))
-    passes(PT, np.zeros(S_FIXED * ml.LP), np.zeros(ml.W_ROWS * ml.LP), np.zeros(8, np.int64),
-           0.001)
-    asm = next(iter(passes.inspect_asm().values()))
-    divs = len(re.findall(r'\bvdivpd\s+[^\n]*%[yz]mm', asm))
-    rounds = len(re.findall(r'\bv(?:rndscale|round)pd\s+[^\n]*%[yz]mm', asm))
-    assert divs >= 4, f'{divs} packed divisions: the law is not vectorised'
-    assert rounds >= 1, f'{rounds} packed roundings: the grades are not vectorised'
+    PT, ST, W = np.ones((P_FIXED, 8)), np.zeros(S_FIXED * ml.LP), np.zeros(ml.W_ROWS * ml.LP)
+    front = packed(ml.lanes_front, PT, ST, W, 8, *(np.zeros(8) for _ in range(6)))
+    grades = packed(ml.lanes_grades, PT, ST, W, 8, np.zeros(8, np.int64))
+    back = packed(ml.lanes_back, PT, ST, W, 8, 0.001)
+    assert front['vminpd'] >= 2 and front['vmaxpd'] >= 2, f'the front is not vectorised: {front}'
+    assert grades['vrndscalepd'] >= 1, f'the grades are not vectorised: {grades}'
+    assert back['vdivpd'] >= 1, f'the normalisation is not vectorised: {back}'
+    assert back['vminpd'] >= 10 and back['vmaxpd'] >= 10, f'the adaptive law is scalar: {back}'

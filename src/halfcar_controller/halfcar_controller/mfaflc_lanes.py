@@ -6,8 +6,8 @@ A step of the scalar kernel is one long dependency chain (measurement, ESO, surf
 grades' exponentials, their normalisation, the rule sums, the law, the adaptive law): at a
 vehicle at a time the core waits on it.  Here the called vehicles' fixed state and
 parameters are columns, ``ST`` (S_FIXED rows of `LP`) and ``PT`` (P_FIXED, columns), and a
-step is three loops across vehicles with the GL sums between, per vehicle (`lanes_gl`: each
-is already a vector loop of its own):
+step is three kernels of loops across vehicles with the GL sums between, per vehicle
+(`lanes_gl`: each is already a vector loop of its own):
 
 1. `lanes_front`: the ESO, the travel reference, e, v and sig(e)^a with its low-pass;
 2. `lanes_gl`: the GL sums of orders lambda - 1 and lambda (`pgl_push`, `next_order`);
@@ -21,6 +21,11 @@ exponent a != 1, which takes `pow`; the suspension inputs) is stepped by `mfaflc
 its row, which `to_row` / `from_row` keep in step with its column; so is every vehicle of
 a call of one or two (`columns`).  The work rows ``W`` (W_ROWS of `LP`) carry nothing from
 one step to the next.
+
+Each loop across vehicles is innermost and holds straight-line code or loops of five that the
+compiler unrolls; the loops over rules and grades are around it.  So the three kernels are
+short for numba: written out as 25 rules per vehicle, inlined (``inline='always'``), they
+took minutes to compile (docs/kernels.md, "Compile time").
 """
 
 from __future__ import annotations
@@ -33,11 +38,11 @@ from halfcar_controller.fuzzy import EXP_LOW, exp_neg
 from halfcar_controller.gl_partitioned import pgl_push
 from halfcar_controller.mfaflc import P_FIXED, S_FIXED, S_WORK, next_order
 
-W_E, W_V, W_SIG, W_D, W_GR, W_U, W_GAIN, W_DECAY = 0, 2, 4, 6, 10, 30, 32, 34
+W_E, W_V, W_SIG, W_D, W_GR, W_U, W_GAIN, W_DECAY, W_F, W_X = 0, 2, 4, 6, 10, 30, 32, 34, 36, 38
 """Rows of ``W``: e (2), v (2), sig (2), the GL derivatives (4: order lambda - 1 front, rear,
 then order lambda), the grades (20: front x1's 5, x2's 5, then rear), u (2), the adaptive
-law's gain and decay (2 each)."""
-W_ROWS = 36
+law's gain and decay (2 each), f_hat (2), the grades' inputs (4: front x1, x2, rear)."""
+W_ROWS = 42
 LP = 16
 """Columns of ``ST`` and ``W`` at most: each is a flat array of rows of LP, ``ST[k * LP + q]``
 row k of column q.  The rows' distance a constant, the compiler sees that a store to one row
@@ -100,14 +105,16 @@ def corner_front(ST, W, q, i, e, v, moved, r_e, r_v, lp):
     W[(W_SIG + i) * LP + q] = sig
 
 
-@kernel(inline=True)
-def lanes_front(PT, ST, Y, W, G):
+@kernel(vector=True, nrt=False)
+def lanes_front(PT, ST, W, G, vel0, vel1, defl0, defl1, rate0, rate1):
     """ESO (`eso.eso_step`, not the first step), travel reference (`pid.travel_values`), e,
-    v and sig = e (a = 1) through the low-pass, of every column; Y the outputs' rows (the
-    measurement m of `mfaflc_step` is ``Y[2:12]``).  Straight-line code per column: the
-    loop across columns is the one the compiler vectorises."""
+    v and sig = e (a = 1) through the low-pass, of every column, from the outputs' rows it
+    reads (`model.OUTPUT_NAMES`: corner_vel, deflection, deflection_rate; rows 4, 5, 8 to 11
+    of ``Y``, the measurement m of `mfaflc_step` is ``Y[2:12]``: passed one by one, a call
+    with all 16 rows cost 6 ns a vehicle-step).  Straight-line code per column: the loop
+    across columns is the one the compiler vectorises."""
     for q in range(G):
-        y0, y1 = Y[4][q], Y[5][q]
+        y0, y1 = vel0[q], vel1[q]
         u0 = ST[1 * LP + q] - ST[22 * LP + q]
         u1 = ST[2 * LP + q] - ST[23 * LP + q]
         ST[11 * LP + q], ST[12 * LP + q] = ST[13 * LP + q], ST[14 * LP + q]
@@ -119,13 +126,13 @@ def lanes_front(PT, ST, Y, W, G):
         ST[6 * LP + q], ST[8 * LP + q] = a1, b1
         # travel_values, without its early returns
         start, rate = PT[3, q], PT[4, q]
-        d0, d1 = Y[8][q], Y[9][q]
+        d0, d1 = defl0[q], defl1[q]
         inside = (max(d0, d1) <= start) & (min(d0, d1) >= -start)
         moved = (PT[2, q] != 0.0) & (not inside)
         excess0 = max(d0 - start, 0.0) + min(d0 + start, 0.0)
         excess1 = max(d1 - start, 0.0) + min(d1 + start, 0.0)
-        r2 = -rate * (Y[10][q] if excess0 != 0.0 else 0.0)
-        r3 = -rate * (Y[11][q] if excess1 != 0.0 else 0.0)
+        r2 = -rate * (rate0[q] if excess0 != 0.0 else 0.0)
+        r3 = -rate * (rate1[q] if excess1 != 0.0 else 0.0)
         lp = PT[13, q]
         corner_front(ST, W, q, 0, -y0, -b0, moved, -rate * excess0, r2, lp)
         corner_front(ST, W, q, 1, -y1, -b1, moved, -rate * excess1, r3, lp)
@@ -146,61 +153,46 @@ def lanes_gl(p, s, W, q, two, four):
 
 
 @kernel(inline=True)
-def grade_exponent(x, g, cg, lo, hi):
-    """`fuzzy.grade_arguments` of one grade: ``-(clamp(x g) - cg)^2``."""
-    d = min(max(x * g, lo), hi) - cg
+def grade_exponent(PT, q, j, c, x):
+    """`fuzzy.grade_arguments` of grade c of input j of column q: ``-(clamp(x g) - cg)^2``.
+    Inputs j = 0, 1 are x1 and e of the front loop, 2, 3 the rear's; an x1 takes its scale,
+    clamp and scaled centres from ``PT[15]``, ``PT[17]``, ``PT[19]``, ``PT[22:27]``, an e
+    from ``PT[16]``, ``PT[18]``, ``PT[20]``, ``PT[27:32]``."""
+    e = j % 2
+    d = min(max(x * PT[15 + e, q], PT[17 + e, q]), PT[19 + e, q]) - PT[22 + 5 * e + c, q]
     return -(d * d)
 
 
-@kernel(inline=True)
-def grade_into(W, r, q, a):
-    """``W[r * LP + q] = exp_neg(a)`` (0 in place of an argument outside its domain); 1 if
-    outside."""
-    ok = (a >= EXP_LOW) & (a <= 0.0)
-    W[r * LP + q] = exp_neg(a if ok else 0.0)
-    return 0 if ok else 1
-
-
-@kernel(inline=True)
-def five_grades(PT, W, q, r, x, g, c, lo, hi):
-    """The five grades of one input `x` of column q into rows r to r + 4 of ``W`` (its scale
-    ``PT[g]``, scaled centres ``PT[c:c + 5]``, clamp ``PT[lo]``, ``PT[hi]``); how many were
-    outside."""
-    gq, loq, hiq = PT[g, q], PT[lo, q], PT[hi, q]
-    n = grade_into(W, r, q, grade_exponent(x, gq, PT[c, q], loq, hiq))
-    n += grade_into(W, r + 1, q, grade_exponent(x, gq, PT[c + 1, q], loq, hiq))
-    n += grade_into(W, r + 2, q, grade_exponent(x, gq, PT[c + 2, q], loq, hiq))
-    n += grade_into(W, r + 3, q, grade_exponent(x, gq, PT[c + 3, q], loq, hiq))
-    n += grade_into(W, r + 4, q, grade_exponent(x, gq, PT[c + 4, q], loq, hiq))
-    return n
-
-
-@kernel(inline=True)
+@kernel(vector=True, nrt=False)
 def lanes_grades(PT, ST, W, G, how):
     """The 20 grades of every column into ``W[W_GR:]`` (`exp_neg`; an argument outside
     its domain gets libm, as in `fuzzy.exp_into`, in the columns with ``how[q] == LANES``: the
-    vehicles, ``q < how.shape[0] <= G``); returns whether any column had one."""
+    vehicles, ``q < how.shape[0] <= G``); returns whether any column had one.  The inputs
+    first into ``W[W_X:]``; then a loop across columns for each grade."""
+    w = (G >> 3) << 3   # = G (`columns`): so the compiler knows it is a multiple of 8
+    for q in range(w):
+        W[W_X * LP + q] = ST[3 * LP + q]
+        W[(W_X + 1) * LP + q] = W[W_E * LP + q]
+        W[(W_X + 2) * LP + q] = ST[4 * LP + q]
+        W[(W_X + 3) * LP + q] = W[(W_E + 1) * LP + q]
     outside = 0
-    for q in range(G):
-        n = five_grades(PT, W, q, W_GR, ST[3 * LP + q], 15, 22, 17, 19)
-        n += five_grades(PT, W, q, W_GR + 5, W[W_E * LP + q], 16, 27, 18, 20)
-        n += five_grades(PT, W, q, W_GR + 10, ST[4 * LP + q], 15, 22, 17, 19)
-        n += five_grades(PT, W, q, W_GR + 15, W[(W_E + 1) * LP + q], 16, 27, 18, 20)
-        outside |= n
+    for j in range(4):
+        for q in range(w):
+            x = W[(W_X + j) * LP + q]
+            for c in range(5):
+                a = grade_exponent(PT, q, j, c, x)
+                ok = (a >= EXP_LOW) & (a <= 0.0)
+                W[(W_GR + 5 * j + c) * LP + q] = exp_neg(a if ok else 0.0)
+                outside |= 0 if ok else 1
     if outside:
         for q in range(how.shape[0]):   # the vehicles, not the padding columns
             if how[q] != LANES:
                 continue
-            for i in range(2):
+            for j in range(4):
                 for c in range(5):
-                    a = grade_exponent(ST[(3 + i) * LP + q], PT[15, q], PT[22 + c, q], PT[17, q],
-                                       PT[19, q])
+                    a = grade_exponent(PT, q, j, c, W[(W_X + j) * LP + q])
                     if not (a >= EXP_LOW and a <= 0.0):
-                        W[(W_GR + 10 * i + c) * LP + q] = math.exp(a)
-                    a = grade_exponent(W[(W_E + i) * LP + q], PT[16, q], PT[27 + c, q], PT[18, q],
-                                       PT[20, q])
-                    if not (a >= EXP_LOW and a <= 0.0):
-                        W[(W_GR + 10 * i + 5 + c) * LP + q] = math.exp(a)
+                        W[(W_GR + 5 * j + c) * LP + q] = math.exp(a)
     return outside != 0
 
 
@@ -263,20 +255,15 @@ def rule_row(W, ST, o, t, l1, f, q):
     """`f` plus theta times psi of the five rules (l1, 0..4) of the loop whose grades start
     at ``W[W_GR + o]`` and consequents at ``ST[t]``, in `mfaflc_step`'s order."""
     k = t + 5 * l1
-    f += ST[k * LP + q] * psi_of(W, o, l1, 0, q)
-    f += ST[(k + 1) * LP + q] * psi_of(W, o, l1, 1, q)
-    f += ST[(k + 2) * LP + q] * psi_of(W, o, l1, 2, q)
-    f += ST[(k + 3) * LP + q] * psi_of(W, o, l1, 3, q)
-    f += ST[(k + 4) * LP + q] * psi_of(W, o, l1, 4, q)
+    for l2 in range(5):
+        f += ST[(k + l2) * LP + q] * psi_of(W, o, l1, l2, q)
     return f
 
 
 @kernel(inline=True)
 def adapt_one(ST, k, psi, gain, decay, theta_max, q):
     """`mfaflc.adaptive_law` of one consequent ``ST[k * LP + q]``."""
-    th = ST[k * LP + q]
-    if decay != 1.0:
-        th *= decay
+    th = ST[k * LP + q] * decay   # mfaflc.adaptive_law skips decay == 1: the same bits
     th += gain * psi
     ST[k * LP + q] = max(min(th, theta_max), -theta_max)
 
@@ -285,57 +272,37 @@ def adapt_one(ST, k, psi, gain, decay, theta_max, q):
 def adapt_row(W, ST, o, t, l1, gain, decay, theta_max, q):
     """`adapt_one` of the five consequents of rules (l1, 0..4) (`rule_row`'s)."""
     k = t + 5 * l1
-    adapt_one(ST, k, psi_of(W, o, l1, 0, q), gain, decay, theta_max, q)
-    adapt_one(ST, k + 1, psi_of(W, o, l1, 1, q), gain, decay, theta_max, q)
-    adapt_one(ST, k + 2, psi_of(W, o, l1, 2, q), gain, decay, theta_max, q)
-    adapt_one(ST, k + 3, psi_of(W, o, l1, 3, q), gain, decay, theta_max, q)
-    adapt_one(ST, k + 4, psi_of(W, o, l1, 4, q), gain, decay, theta_max, q)
+    for l2 in range(5):
+        adapt_one(ST, k + l2, psi_of(W, o, l1, l2, q), gain, decay, theta_max, q)
 
 
-@kernel(inline=True)
-def corner_sum(ST, W, q, i):
-    """f_hat of loop i of column q: its 25 rules (`rule_row`) in `mfaflc_step`'s order."""
-    o, t = 10 * i, 24 + 25 * i
-    f = 0.0
-    f = rule_row(W, ST, o, t, 0, f, q)
-    f = rule_row(W, ST, o, t, 1, f, q)
-    f = rule_row(W, ST, o, t, 2, f, q)
-    f = rule_row(W, ST, o, t, 3, f, q)
-    f = rule_row(W, ST, o, t, 4, f, q)
-    return f
-
-
-@kernel(inline=True)
-def corner_adapt(PT, ST, W, q, i):
-    """The adaptive law of loop i of column q (its gain and decay in ``W[W_GAIN + i]``,
-    ``W[W_DECAY + i]``)."""
-    o, t = 10 * i, 24 + 25 * i
-    gain, decay, tmax = W[(W_GAIN + i) * LP + q], W[(W_DECAY + i) * LP + q], PT[10, q]
-    adapt_row(W, ST, o, t, 0, gain, decay, tmax, q)
-    adapt_row(W, ST, o, t, 1, gain, decay, tmax, q)
-    adapt_row(W, ST, o, t, 2, gain, decay, tmax, q)
-    adapt_row(W, ST, o, t, 3, gain, decay, tmax, q)
-    adapt_row(W, ST, o, t, 4, gain, decay, tmax, q)
-
-
-@kernel(inline=True)
+@kernel(vector=True, nrt=False)
 def lanes_back(PT, ST, W, G, dt):
     """The grades normalised (`fuzzy.normalise_grades`), psi and f_hat, the base law, the
     saturation and the adaptive law (`mfaflc.adaptive_law`) of every column; the force
-    into ``W[W_U:]`` and the state as `mfaflc_step` leaves it.  Straight-line code per
-    column, each sum in `mfaflc_step`'s order, in three loops across columns (one loop of
-    it all has more memory dependences than the compiler's vectoriser examines)."""
-    for q in range(G):
-        normalise_column(W, W_GR, q)
-        normalise_column(W, W_GR + 5, q)
-        normalise_column(W, W_GR + 10, q)
-        normalise_column(W, W_GR + 15, q)
-        corner_law(PT, ST, W, q, 0, corner_sum(ST, W, q, 0), dt)
-        corner_law(PT, ST, W, q, 1, corner_sum(ST, W, q, 1), dt)
-    for q in range(G):
-        corner_adapt(PT, ST, W, q, 0)
-    for q in range(G):
-        corner_adapt(PT, ST, W, q, 1)
+    into ``W[W_U:]`` and the state as `mfaflc_step` leaves it.  Each sum in `mfaflc_step`'s
+    order; the loops across columns innermost, with nothing in them but straight-line code
+    and loops of five the compiler unrolls (a row of rules: `rule_row`, `adapt_row`)."""
+    w = (G >> 3) << 3   # = G (`columns`): so the compiler knows it is a multiple of 8
+    for j in range(4):
+        for q in range(w):
+            normalise_column(W, W_GR + 5 * j, q)
+    for i in range(2):   # f_hat of loop i: its 25 rules, row by row, into W[W_F + i]
+        f = (W_F + i) * LP
+        for q in range(w):
+            W[f + q] = 0.0
+        for l1 in range(5):
+            for q in range(w):
+                W[f + q] = rule_row(W, ST, 10 * i, 24 + 25 * i, l1, W[f + q], q)
+    for q in range(w):
+        corner_law(PT, ST, W, q, 0, W[W_F * LP + q], dt)
+        corner_law(PT, ST, W, q, 1, W[(W_F + 1) * LP + q], dt)
+    for i in range(2):
+        gain, decay = (W_GAIN + i) * LP, (W_DECAY + i) * LP
+        for l1 in range(5):
+            for q in range(w):
+                adapt_row(W, ST, 10 * i, 24 + 25 * i, l1, W[gain + q], W[decay + q], PT[10, q],
+                          q)
 
 
 @kernel(inline=True)
@@ -345,7 +312,7 @@ def lanes_step(cp, cs, lanes, PT, ST, Y, W, U, how, dt, two, four):
     the column of each SCALAR_FIRST vehicle made from its row, which `mfaflc_step` stepped."""
     G = PT.shape[1]   # the columns, padding included: the loops run over them all
     n = lanes.shape[0]   # the vehicles: `how`, `U` and `lanes` have n entries, no more
-    lanes_front(PT, ST, Y, W, G)
+    lanes_front(PT, ST, W, G, Y[4], Y[5], Y[8], Y[9], Y[10], Y[11])
     for q in range(n):
         if how[q] == LANES:
             lanes_gl(cp[lanes[q]], cs[lanes[q]], W, q, two, four)
