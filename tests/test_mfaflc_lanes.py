@@ -117,7 +117,7 @@ def test_one_or_two_vehicles_or_more_than_lp_are_stepped_by_the_scalar_kernel():
 
 @pytest.mark.skipif(not jit.COMPILED, reason='the assembly of the compiled loops')
 def test_the_loops_across_vehicles_are_vectorised():
-    """The three kernels of loops compiled afresh with their own options
+    """The three loops' kernels compiled afresh on their own with their options
     (``kernel(vector=True, nrt=False)``; numba shows no assembly of cached code): packed
     (zmm, 8 columns a register) are the front's travel clamps, the grades' rounding in
     `exp_neg`, the normalisation's division, and the adaptive law's projection (a min and a

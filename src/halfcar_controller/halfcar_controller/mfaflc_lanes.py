@@ -6,8 +6,9 @@ A step of the scalar kernel is one long dependency chain (measurement, ESO, surf
 grades' exponentials, their normalisation, the rule sums, the law, the adaptive law): at a
 vehicle at a time the core waits on it.  Here the called vehicles' fixed state and
 parameters are columns, ``ST`` (S_FIXED rows of `LP`) and ``PT`` (P_FIXED, columns), and a
-step is three kernels of loops across vehicles with the GL sums between, per vehicle
-(`lanes_gl`: each is already a vector loop of its own):
+step is three loops across vehicles with the GL sums between, per vehicle (`lanes_gl`: each
+is already a vector loop of its own); each of the three compiles on its own (the tests read
+its assembly) and is inlined into `loop.vector_block`:
 
 1. `lanes_front`: the ESO, the travel reference, e, v and sig(e)^a with its low-pass;
 2. `lanes_gl`: the GL sums of orders lambda - 1 and lambda (`pgl_push`, `next_order`);
@@ -23,9 +24,9 @@ a call of one or two (`columns`).  The work rows ``W`` (W_ROWS of `LP`) carry no
 one step to the next.
 
 Each loop across vehicles is innermost and holds straight-line code or loops of five that the
-compiler unrolls; the loops over rules and grades are around it.  So the three kernels are
-short for numba: written out as 25 rules per vehicle, inlined (``inline='always'``), they
-took minutes to compile (docs/kernels.md, "Compile time").
+compiler unrolls; the loops over rules and grades are around it.  So the three are short for
+numba: written out as 25 rules per vehicle in helpers inlined by numba (``inline='always'``),
+they took minutes to compile (docs/kernels.md, "Compile time").
 """
 
 from __future__ import annotations
@@ -105,7 +106,7 @@ def corner_front(ST, W, q, i, e, v, moved, r_e, r_v, lp):
     W[(W_SIG + i) * LP + q] = sig
 
 
-@kernel(vector=True, nrt=False)
+@kernel(inline=True, vector=True, nrt=False)
 def lanes_front(PT, ST, W, G, vel0, vel1, defl0, defl1, rate0, rate1):
     """ESO (`eso.eso_step`, not the first step), travel reference (`pid.travel_values`), e,
     v and sig = e (a = 1) through the low-pass, of every column, from the outputs' rows it
@@ -163,7 +164,7 @@ def grade_exponent(PT, q, j, c, x):
     return -(d * d)
 
 
-@kernel(vector=True, nrt=False)
+@kernel(inline=True, vector=True, nrt=False)
 def lanes_grades(PT, ST, W, G, how):
     """The 20 grades of every column into ``W[W_GR:]`` (`exp_neg`; an argument outside
     its domain gets libm, as in `fuzzy.exp_into`, in the columns with ``how[q] == LANES``: the
@@ -276,7 +277,7 @@ def adapt_row(W, ST, o, t, l1, gain, decay, theta_max, q):
         adapt_one(ST, k + l2, psi_of(W, o, l1, l2, q), gain, decay, theta_max, q)
 
 
-@kernel(vector=True, nrt=False)
+@kernel(inline=True, vector=True, nrt=False)
 def lanes_back(PT, ST, W, G, dt):
     """The grades normalised (`fuzzy.normalise_grades`), psi and f_hat, the base law, the
     saturation and the adaptive law (`mfaflc.adaptive_law`) of every column; the force
