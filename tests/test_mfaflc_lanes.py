@@ -119,8 +119,8 @@ def test_one_or_two_vehicles_or_more_than_lp_are_stepped_by_the_scalar_kernel():
 def test_the_loops_across_vehicles_are_vectorised():
     """The three loops' kernels compiled afresh on their own with their options
     (``kernel(vector=True, nrt=False)``; numba shows no assembly of cached code): packed
-    (zmm, 8 columns a register) are the front's travel clamps, the grades' rounding in
-    `exp_neg`, the normalisation's division, and the adaptive law's projection (a min and a
+    (ymm or zmm) are the front's travel clamps, the grades' rounding in `exp_neg`, the four
+    normalisations' divisions, and the adaptive law's projection (a min and a
     max for each of a row's five consequents, in both loops' rows).  Each fails when its loop
     is scalar (seen: the law's loops holding the 25 rules written out, in a kernel of its own,
     10x slower)."""
@@ -131,13 +131,15 @@ def test_the_loops_across_vehicles_are_vectorised():
         fresh = numba.njit(cache=False, **options)(kernel.py_func)
         fresh(*args)
         asm = next(iter(fresh.inspect_asm().values()))
-        return collections.Counter(re.findall(r'^\s+(v\w+pd)\s+[^\n]*%zmm', asm, re.M))
+        ops = re.findall(r'^\s+(v\w+pd)\s+[^\n]*%[yz]mm', asm, re.M)
+        return collections.Counter('vround' if op in ('vrndscalepd', 'vroundpd') else op
+                                   for op in ops)
 
     PT, ST, W = np.ones((P_FIXED, 8)), np.zeros(S_FIXED * ml.LP), np.zeros(ml.W_ROWS * ml.LP)
     front = packed(ml.lanes_front, PT, ST, W, 8, *(np.zeros(8) for _ in range(6)))
     grades = packed(ml.lanes_grades, PT, ST, W, 8, np.zeros(8, np.int64))
     back = packed(ml.lanes_back, PT, ST, W, 8, 0.001)
     assert front['vminpd'] >= 2 and front['vmaxpd'] >= 2, f'the front is not vectorised: {front}'
-    assert grades['vrndscalepd'] >= 1, f'the grades are not vectorised: {grades}'
-    assert back['vdivpd'] >= 1, f'the normalisation is not vectorised: {back}'
+    assert grades['vround'] >= 1, f'the grades are not vectorised: {grades}'
+    assert back['vdivpd'] >= 4, f'the normalisation is not vectorised: {back}'
     assert back['vminpd'] >= 10 and back['vmaxpd'] >= 10, f'the adaptive law is scalar: {back}'

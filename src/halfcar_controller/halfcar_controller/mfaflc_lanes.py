@@ -285,16 +285,18 @@ def lanes_back(PT, ST, W, G, dt):
     order; the loops across columns innermost, with nothing in them but straight-line code
     and loops of five the compiler unrolls (a row of rules: `rule_row`, `adapt_row`)."""
     w = (G >> 3) << 3   # = G (`columns`): so the compiler knows it is a multiple of 8
-    for j in range(4):
-        for q in range(w):
-            normalise_column(W, W_GR + 5 * j, q)
+    for q in range(w):
+        normalise_column(W, W_GR, q)
+        normalise_column(W, W_GR + 5, q)
+        normalise_column(W, W_GR + 10, q)
+        normalise_column(W, W_GR + 15, q)
     for i in range(2):   # f_hat of loop i: its 25 rules, row by row, into W[W_F + i]
-        f = (W_F + i) * LP
+        f_hat = (W_F + i) * LP
         for q in range(w):
-            W[f + q] = 0.0
+            W[f_hat + q] = 0.0
         for l1 in range(5):
             for q in range(w):
-                W[f + q] = rule_row(W, ST, 10 * i, 24 + 25 * i, l1, W[f + q], q)
+                W[f_hat + q] = rule_row(W, ST, 10 * i, 24 + 25 * i, l1, W[f_hat + q], q)
     for q in range(w):
         corner_law(PT, ST, W, q, 0, W[W_F * LP + q], dt)
         corner_law(PT, ST, W, q, 1, W[(W_F + 1) * LP + q], dt)
