@@ -24,5 +24,8 @@ def test_quick_exit_flushes_the_whole_output_and_keeps_the_status(tmp_path):
 def test_quick_exit_only_for_commands_that_leave_nothing_running():
     from halfcar_bringup.cli import main as cli
 
-    assert 'sweep' not in cli.QUICK_EXIT_COMMANDS and 'compare' not in cli.QUICK_EXIT_COMMANDS
-    assert 'run' in cli.QUICK_EXIT_COMMANDS
+    assert 'compare' not in cli.QUICK_EXIT_COMMANDS and 'suite' not in cli.QUICK_EXIT_COMMANDS
+    # a sweep's executor threads, figure child and files are done with when `main` returns
+    # (tests/test_figure_child.py runs one to its end); a Dask client's threads, still alive,
+    # keep the normal exit
+    assert 'run' in cli.QUICK_EXIT_COMMANDS and 'sweep' in cli.QUICK_EXIT_COMMANDS

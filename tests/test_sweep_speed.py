@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from halfcar_bringup.report import sweep_figures as sweep_report
+from halfcar_bringup.report import figure_child
 from halfcar_bringup.metrics.stream import _phase, band_dft_add
 from halfcar_plant import jit
 
@@ -175,7 +176,7 @@ def test_figure_process_draws_the_figures_of_write_figures(tmp_path):
 
 def test_figure_process_that_fails_draws_here_instead(tmp_path, monkeypatch):
     rows = _rows()
-    monkeypatch.setattr(sweep_report, '_CHILD', 'import sys; sys.exit(3)')
+    monkeypatch.setattr(figure_child, 'CHILD', 'import sys; sys.exit(3)')
     with sweep_report.FigureProcess() as drawer:
         got = drawer.write(tmp_path / 'missing.csv', tmp_path / 'figs', rows)
     assert len(got) == 3 and all(p.is_file() for p in got)
@@ -193,9 +194,9 @@ def test_a_figure_child_never_asked_draws_nothing_and_ends(tmp_path):
     child, with nothing written."""
     import subprocess
     import sys
-    done = subprocess.run([sys.executable, '-c', sweep_report._CHILD], input='',
+    done = subprocess.run([sys.executable, '-c', figure_child.CHILD], input='',
                           capture_output=True, text=True, timeout=120, cwd=tmp_path,
-                          env=sweep_report.child_env())
+                          env=figure_child.child_env())
     assert done.returncode == 0, done.stderr[-500:]
     assert done.stdout == '' and list(tmp_path.iterdir()) == []
 
@@ -218,8 +219,8 @@ def test_the_figure_child_is_one_thread_when_it_forks():
     starts a pool of one thread per core when numpy loads)."""
     import subprocess
     import sys
-    head = sweep_report._CHILD.split('line = sys.stdin.readline()')[0]
+    head = figure_child.CHILD.split('line = sys.stdin.readline()')[0]
     code = head + "print(len(os.listdir('/proc/self/task')))"
-    one = subprocess.run([sys.executable, '-c', code], env=sweep_report.child_env(),
+    one = subprocess.run([sys.executable, '-c', code], env=figure_child.child_env(),
                          capture_output=True, text=True, timeout=120)
     assert one.stdout.split() == ['1'], one.stderr[-500:]

@@ -32,7 +32,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'halfcar = halfcar_bringup.cli.main:entry',
+            'halfcar = halfcar_bringup.cli.launch:entry',
             'halfcar_composed = halfcar_bringup.composed:main',
             'halfcar_record = halfcar_bringup.record:main',
             'halfcar_swap = halfcar_bringup.swap:main',

@@ -1,6 +1,6 @@
 """``python -m halfcar_bringup.cli``: the ``halfcar`` command."""
 
-from halfcar_bringup.cli.main import entry
+from halfcar_bringup.cli.launch import entry
 
 if __name__ == "__main__":
     entry()

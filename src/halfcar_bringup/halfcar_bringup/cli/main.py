@@ -25,6 +25,7 @@ from halfcar_bringup.cli.commands import (CliError, add_study_options, cmd_compa
                                           cmd_sweep)
 from halfcar_bringup.cli.streams import outlive_readers
 from halfcar_bringup.cli.suite_command import cmd_frontier, cmd_suite
+from halfcar_bringup.report import figure_child
 from halfcar_bringup.report.live import DEFAULT_PORT
 from halfcar_bringup.run import param_files
 from halfcar_bringup.run.outcome import EXIT_BAD_INPUT, EXIT_FAILED, RunFailed
@@ -328,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         warnings.showwarning = old_show
 
 
-QUICK_EXIT_COMMANDS = ('run', 'metrics', 'replay', 'recover', 'regress')
+QUICK_EXIT_COMMANDS = ('run', 'metrics', 'replay', 'recover', 'regress', 'sweep')
 """Commands after which the console script leaves by ``os._exit`` (`entry`)."""
 
 
@@ -346,7 +347,10 @@ def entry() -> None:
     coverage, it exits normally.
     """
     outlive_readers()
-    status = main()
+    try:
+        status = main()
+    finally:
+        figure_child.discard()   # one `cli.launch` started that no command took
     try:
         command = next((a for a in sys.argv[1:] if not a.startswith('-')), None)
         if (command in QUICK_EXIT_COMMANDS and threading.active_count() == 1

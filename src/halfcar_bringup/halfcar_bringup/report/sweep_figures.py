@@ -6,13 +6,14 @@ import csv
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
+
+from halfcar_bringup.report import figure_child
 
 COMFORT = ('heave_acc_rms_mps2', 'heave_acc_peak_mps2', 'heave_acc_wk_rms_mps2',
            'pitch_acc_rms_radps2', 'pitch_acc_peak_radps2', 'pitch_rate_peak_degps')
@@ -168,20 +169,6 @@ def _tyre_map(rows, ctrls, m_col, mt_col, out: Path, plt) -> Path:
     return path
 
 
-_CHILD = """
-import json, os, signal, sys
-signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
-if hasattr(os, 'nice'):
-    os.nice(10)   # matplotlib's import takes the cores the study leaves idle, not its own
-from halfcar_bringup.report.sweep_figures import _pyplot, draw_split
-_pyplot()
-line = sys.stdin.readline()
-if line:
-    draw_split(json.loads(line))
-sys.stdout.flush()
-os._exit(0)   # the parent reads to the end of the pipe: not after matplotlib's teardown (0.2 s)
-"""
-
 SPLIT = (('comfort',), ('safety',), ('tyre_map',))
 """The figures drawn side by side: one process each (the tail after the last run: 0.66-0.79 s
 against 0.74-1.03 s for two groups, comfort | safety and the tyre map, on two cores)."""
@@ -220,12 +207,6 @@ def draw_split(ask: Mapping) -> None:
         os.waitpid(pid, 0)
 
 
-def child_env() -> dict:
-    """The figure child's environment: one BLAS thread (numpy's OpenBLAS starts a pool when it
-    loads), so the child is one thread when it forks; a fork copies only the forking thread."""
-    return dict(os.environ, OPENBLAS_NUM_THREADS='1', OMP_NUM_THREADS='1')
-
-
 class FigureProcess:
     """`write_figures` in a child process started before the study runs.
 
@@ -242,12 +223,9 @@ class FigureProcess:
         self.split = [tuple(g) for g in split]
         self.drawn_by: dict[tuple, int] = {}
         """the process that drew each group (for the tests)"""
-        try:
-            self._proc = subprocess.Popen([sys.executable, '-c', _CHILD], stdin=subprocess.PIPE,
-                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                          text=True, start_new_session=True, env=child_env())
-        except OSError:   # a failure is redrawn here, loudly
-            self._proc = None
+        # the console script's child if it started one (`figure_child.start_early`), else a
+        # new one; none at all means every figure is drawn here
+        self._proc = figure_child.take() or figure_child.start()
 
     def write(self, results: Path, out: Path,
               rows: Sequence[Mapping[str, str]]) -> list[Path]:
@@ -282,17 +260,7 @@ class FigureProcess:
 
     def close(self) -> None:
         proc, self._proc = self._proc, None
-        if proc is None:
-            return
-        if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)   # the child and any fork of it
-            except (AttributeError, OSError):
-                proc.kill()
-            proc.wait()
-        for f in (proc.stdin, proc.stdout):
-            if not f.closed:
-                f.close()
+        figure_child.end(proc)
 
     def __enter__(self):
         return self
