@@ -572,6 +572,44 @@ def test_a_fresh_roads_first_block_comes_kept_and_the_road_goes_on_as_if_generat
     assert table.hits == hits + 1
 
 
+def test_a_kept_first_block_is_read_in_place_and_copied_only_when_the_road_goes_on():
+    """The restored road reads the table's grid itself (a study's 10 s run copies nothing);
+    going on beyond it, the road copies it first: the table's grid stays as it was."""
+    from road_profile import first_blocks
+    first_blocks.FIRST_BLOCKS.clear()
+    dt = 1e-3
+    RandomRoad(speed=5.0, seed=3).sample_block(0, 4000, dt)
+    road = RandomRoad(speed=5.0, seed=3)
+    road.sample_block(0, 4000, dt)
+    kept = next(iter(first_blocks.FIRST_BLOCKS._table.values()))[0]
+    assert road._buf is kept
+    before = kept.copy()
+    first_blocks.FIRST_BLOCKS.clear()   # the reference generates everything itself
+    ref = RandomRoad(speed=5.0, seed=3)
+    want = [ref.sample_block(0, 4000, dt), ref.sample_block(4000, 6000, dt)]
+    np.testing.assert_array_equal(road.sample_block(4000, 6000, dt), want[1])
+    assert road._buf is not kept and road.buffer_len == ref.buffer_len
+    np.testing.assert_array_equal(kept, before)
+
+
+@pytest.mark.parametrize('make', [lambda: RandomRoad(speed=8.0, seed=2),
+                                  lambda: BumpRoad(), lambda: SineRoad()])
+def test_sample_block_writes_into_out_the_samples_it_would_return(make):
+    """`sample_block(..., out=)` (a batch's buffer row): the same samples, in place; an `out`
+    of the wrong shape, type or layout is one line that says what is expected."""
+    dt = 1e-3
+    want = make().sample_block(100, 700, dt)
+    buf = np.full((2, 700, 4), np.nan)
+    got = make().sample_block(100, 700, dt, out=buf[1])
+    assert got is buf[1] or np.shares_memory(got, buf[1])
+    np.testing.assert_array_equal(buf[1], want)
+    assert np.isnan(buf[0]).all()
+    for bad in (np.empty((699, 4)), np.empty((700, 4), np.float32), np.empty((4, 700)).T):
+        with pytest.raises(ValueError, match=r'expected a C-contiguous float64 array of shape '
+                                             r'\(700, 4\)'):
+            make().sample_block(100, 700, dt, out=bad)
+
+
 def test_the_first_blocks_table_keeps_its_byte_bound_least_recently_used_out():
     from road_profile.first_blocks import FirstBlocks
     table = FirstBlocks(max_bytes=3 * 8000 + 100)

@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ['Road', 'check_fields', 'positive', 'finite', 'non_negative', 'count']
+__all__ = ['Road', 'block_out', 'check_fields', 'positive', 'finite', 'non_negative', 'count']
 
 Rule = Callable[[str, Any], Any]
 """A field check: ``rule(name, value)`` returns the normalised value or raises ValueError."""
@@ -68,6 +68,16 @@ def check_fields(road: Any, **rules: Rule) -> None:
         object.__setattr__(road, name, rule(name, getattr(road, name)))
 
 
+def block_out(out: np.ndarray | None, n: int) -> np.ndarray:
+    """Where `Road.sample_block` writes `n` rows: `out`, checked, or a new array (n, 4)."""
+    if out is None:
+        return np.empty((n, 4))
+    if out.shape != (n, 4) or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f'sample_block: out has shape {out.shape} and dtype {out.dtype}: '
+                         f'expected a C-contiguous float64 array of shape ({n}, 4)')
+    return out
+
+
 class Road:
     """What every road offers: `sample` builds the arrays from the subclass's `values`."""
 
@@ -84,12 +94,14 @@ class Road:
         zf, zr, rf, rr = self.values(t)
         return np.array([zf, zr]), np.array([rf, rr])
 
-    def sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
+    def sample_block(self, k0: int, n: int, dt: float, out: np.ndarray | None = None
+                     ) -> np.ndarray:
         """Samples at t = k dt for k0 <= k < k0 + n, as rows ``(z01, z02, dz01/dt, dz02/dt)``.
 
-        Returns an array (n, 4); the values are those of `values` at each t.
+        Returns an array (n, 4), `out` if given (C-contiguous, written in place: a batch's
+        buffer row, no copy); the values are those of `values` at each t.
         """
-        out = np.empty((n, 4))
+        out = block_out(out, n)
         for i in range(n):
             out[i] = self.values((k0 + i) * dt)
         return out

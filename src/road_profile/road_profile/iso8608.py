@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from halfcar_plant.jit import kernel
-from road_profile.base import Road, check_fields, count, non_negative, positive
+from road_profile.base import Road, block_out, check_fields, count, non_negative, positive
 from road_profile.first_blocks import FIRST_BLOCKS
 from road_profile.grid import grid_block, grid_locate, grid_values
 
@@ -221,6 +221,7 @@ class RandomRoad(Road):
         """Restart the road from its seed (the same realisation again)."""
         self._rng = np.random.default_rng(self.seed)
         self._buf = np.zeros(max(2 * self.block + 2, 64))
+        self._kept: int | None = None    # _buf is FIRST_BLOCKS's (its capacity here): not ours
         self._n = 1                      # h_j for j = _base .. _base + _n - 1 in _buf[:_n]
         self._base = 0
         self._end = 1                    # one past the last generated index
@@ -237,6 +238,10 @@ class RandomRoad(Road):
 
     def _generate(self, upto: int, keep_from: int) -> None:
         """Extend the grid to index `upto`, dropping points below `keep_from`."""
+        if self._end <= upto and self._kept is not None:   # a kept first block's grid,
+            own = np.zeros(self._kept)                       # copied before it is written
+            own[:self._n] = self._buf
+            self._buf, self._kept = own, None
         while self._end <= upto:
             # keep the last point: the recursion continues from it
             drop = min(keep_from, self._end - 1) - self._base
@@ -280,37 +285,39 @@ class RandomRoad(Road):
             self._dropped(t)
         return grid_values(float(t), self._gps, self._lag, self._base, self._buf)
 
-    def sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
-        """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``.
+    def sample_block(self, k0: int, n: int, dt: float, out: np.ndarray | None = None
+                     ) -> np.ndarray:
+        """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``,
+        into `out` if given (`Road.sample_block`).
 
         The same values as `values` at each t (one kernel call for the block).  For the
         first block of a fresh road, the grid comes from `first_blocks.FIRST_BLOCKS` when a
         road like it (the same fields, block and grid step) generated it for the same block
         before, with that road's state after it: the same samples, and the same road from
-        there on.
+        there on.  The kept grid is read where it is kept (read-only), and copied only if
+        the road goes on beyond it: a 10 s run of a study copies nothing.
         """
+        out = block_out(out, n)
         if n == 0:
-            return np.empty((0, 4))
+            return out
         key = None
         if self._end == 1:   # fresh: nothing generated since it was made or reset
             key = (self.speed, self.wheelbase, self.iso_class, self.seed, self.ds, self.block,
                    int(k0), int(n), float(dt))
             kept = FIRST_BLOCKS.get(key)
             if kept is not None:
-                held, capacity, base, end, rng = kept
-                self._buf = np.zeros(capacity)
-                self._buf[:held.size] = held
+                held, self._kept, base, end, rng = kept
+                self._buf = held   # the table's own: `_generate` copies it before it writes
                 self._n, self._base, self._end = held.size, base, end
                 self._rng.bit_generator.state = rng
                 key = None
-        out = self._sample_block(k0, n, dt)
+        self._sample_block(k0, n, dt, out)
         if key is not None:   # the points held, the buffer's size, the indices, the draws
             FIRST_BLOCKS.put(key, (self._buf[:self._n].copy(), self._buf.size, self._base,
                                    self._end, self._rng.bit_generator.state))
         return out
 
-    def _sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
-        out = np.empty((n, 4))
+    def _sample_block(self, k0: int, n: int, dt: float, out: np.ndarray) -> None:
         t0, t1 = k0 * dt, (k0 + n - 1) * dt
         jf1, _ = grid_locate(t1 * self._gps)
         jr0, _ = grid_locate(t0 * self._gps - self._lag)
@@ -320,7 +327,6 @@ class RandomRoad(Road):
         if 0 <= jr0 < self._base or 0 <= jf0 < self._base:
             self._dropped(t0)
         grid_block(int(k0), float(dt), self._gps, self._lag, self._base, self._buf, out)
-        return out
 
     def _dropped(self, t: float):
         raise ValueError(f'RandomRoad.sample(t={t!r}): this part of the road was dropped '

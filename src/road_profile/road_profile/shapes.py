@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from halfcar_plant.jit import kernel
-from road_profile.base import Road, check_fields, finite, non_negative, positive
+from road_profile.base import Road, block_out, check_fields, finite, non_negative, positive
 
 __all__ = ['BumpRoad', 'SineRoad', 'bump_height', 'sine_height', 'spatial_values',
            'spatial_block']
@@ -75,9 +75,11 @@ class _SpatialRoad(Road):
         """Floats ``(z01, z02, dz01/dt, dz02/dt)`` [m, m, m/s, m/s] at `t` [s] (any t)."""
         return spatial_values(float(t), self.speed, self.wheelbase, *self._kernel_args())
 
-    def sample_block(self, k0: int, n: int, dt: float) -> np.ndarray:
-        """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``."""
-        out = np.empty((n, 4))
+    def sample_block(self, k0: int, n: int, dt: float, out: np.ndarray | None = None
+                     ) -> np.ndarray:
+        """Samples at t = k dt for k0 <= k < k0 + n, rows ``(z01, z02, dz01/dt, dz02/dt)``,
+        into `out` if given (`Road.sample_block`)."""
+        out = block_out(out, n)
         spatial_block(int(k0), float(dt), self.speed, self.wheelbase, *self._kernel_args(), out)
         return out
 

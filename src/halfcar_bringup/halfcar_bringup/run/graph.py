@@ -32,6 +32,7 @@ import numpy as np
 
 from halfcar_plant.plant import CommandGate, Plant
 from halfcar_plant.rundata import RECORD_WIDTH, RunData
+from road_profile.base import Road
 
 from halfcar_bringup.metrics.window_pass import stacked, unstack
 from halfcar_bringup.run.loop import (VECTOR_WORK, controller_step,  # noqa: F401 - the
@@ -189,6 +190,7 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
     reuse = all(keeps_no_blocks(lane.sinks) for lane in lanes)
     fused = [_fused(lane) for lane in lanes]
     fuse = all(f is not None for f in fused)   # every metric taken inside the loop
+    fills = [isinstance(lane.road, Road) for lane in lanes]   # sample_block(..., out=)
     try:
         while active:
             b = int(min(block_steps, left[active].max()))
@@ -203,8 +205,12 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
                 road, rec, events = call_buffers(idx.size, b, reuse,
                                                  min(FUSED_ROWS, b) if fuse else None)
                 for q, j in enumerate(idx.tolist()):
-                    road[q, :count[q]] = lanes[j].road.sample_block(int(k[j]), int(count[q]), dt)
-                    road[q, count[q]:] = 0.0   # a held vehicle's steps: finite, never recorded
+                    n = int(count[q])
+                    if fills[j]:   # the road writes the call's row itself: no copy
+                        lanes[j].road.sample_block(int(k[j]), n, dt, out=road[q, :n])
+                    else:
+                        road[q, :n] = lanes[j].road.sample_block(int(k[j]), n, dt)
+                    road[q, n:] = 0.0   # a held vehicle's steps: finite, never recorded
                 result = np.empty((idx.size, 2), dtype=np.int64)
                 rejected = g[idx, 4].copy()
                 windows = [fused[j] for j in idx.tolist()] if fuse else None
