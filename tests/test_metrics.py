@@ -105,6 +105,29 @@ def test_fft_peak_finds_line():
     assert all(math.isnan(v) for v in mx.fft_peak(x, DT, 600.0, 700.0))
 
 
+@pytest.mark.parametrize('n', [10_000, 4_097, 2_500])
+@pytest.mark.parametrize('rfft_out', [True, False])
+def test_fft_peaks_of_many_signals_are_each_ones_fft_peak_bit_for_bit(monkeypatch, n, rfft_out):
+    """`fft_peaks`: one transform of many rows (in parts of at most FFT_ROWS_SAMPLES, here
+    several) gives each signal the frequency and amplitude its own `fft_peak` gives, to the
+    bit; with numpy's `out` and without it (numpy < 2.0)."""
+    if rfft_out and not mx._RFFT_OUT:
+        pytest.skip('numpy < 2.0: rfft has no out')
+    monkeypatch.setattr(mx, '_RFFT_OUT', rfft_out)
+    monkeypatch.setattr(mx, 'FFT_ROWS_SAMPLES', 3 * n + 1)   # parts of 3, 3, ... rows
+    rng = np.random.default_rng(n)
+    t = np.arange(n) * DT
+    sigs = [rng.normal(size=n) * rng.uniform(0.1, 10.0) + np.sin(2 * np.pi * f * t)
+            for f in rng.uniform(0.4, 2.2, size=11)]
+    want = [mx.fft_peak(x, DT, *mx.FFT_BAND) for x in sigs]
+    assert mx.fft_peaks(sigs, DT, *mx.FFT_BAND) == want
+    assert mx.fft_peaks(sigs[:1], DT, *mx.FFT_BAND) == want[:1]
+    assert mx.fft_peaks([], DT, *mx.FFT_BAND) == []
+    assert all(math.isnan(v) for p in mx.fft_peaks(sigs, DT, 600.0, 700.0) for v in p)
+    with pytest.raises(ValueError, match='of one length'):
+        mx.fft_peaks([sigs[0], sigs[1][:-1]], DT, *mx.FFT_BAND)
+
+
 def test_compute_metrics_against_known_answers():
     v = VehicleParams()
     static = 9.8 * (1.5 * 500 / 3.0 + 30)  # front and rear alike for a = b

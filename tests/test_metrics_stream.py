@@ -161,3 +161,36 @@ def test_the_one_pass_gives_each_filters_own_numbers():
     with pytest.raises(ValueError, match='at most 4 sections, got 5 and 2'):
         stats.add(RunData.from_record(rec[:3], copy=False), x, x,
                   (random_filter(5), random_filter(2)))
+
+
+def test_a_batchs_fft_peaks_worked_out_together_are_each_accumulators_own():
+    """`fft_peaks_of` (what `run_batch` calls before the results): the metrics of every
+    accumulator equal those of its twin left to work its peaks out alone, whatever the mix:
+    records of two lengths, a steady-state window, a record the band DFT streams; and
+    a block written after it is taken into the next result, not the earlier peaks."""
+    from halfcar_bringup.metrics.accumulator import RECORD_FFT_SAMPLES, fft_peaks_of
+    rng = np.random.default_rng(5)
+    made = []
+    for n, ss in ((4000, None), (4000, 1.0), (3000, None), (RECORD_FFT_SAMPLES + 10, None)):
+        size = 1500 if n < 10_000 else 20_000
+        blocks = [_block(k0, min(size, n - k0), rng) for k0 in range(0, n, size)]
+        pair = [MetricsAccumulator(VehicleParams(), DT, steady_state_from=ss, samples=n)
+                for _ in range(2)]
+        for acc in pair:
+            for b in blocks:
+                acc.write_block(b)
+        made.append(pair)
+    fft_peaks_of([together for together, _ in made])
+    assert sum(a._all.spectra.known is not None for a, _ in made) == 3   # not the streamed one
+    for together, alone in made:
+        got, want = together.result(), alone.result()
+        assert got.keys() == want.keys()
+        assert all(got[k] == want[k] or (math.isnan(got[k]) and math.isnan(want[k]))
+                   for k in want), [k for k in want if got[k] != want[k]]
+    together, alone = made[0]
+    extra = _block(4000, 500, rng)
+    for acc in (together, alone):
+        acc.write_block(extra)
+    assert together._all.spectra.known is None
+    key = 'heave_acc_fft_peak_mps2'
+    assert together.result()[key] == alone.result()[key]

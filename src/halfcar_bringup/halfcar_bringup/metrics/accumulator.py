@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from halfcar_bringup.metrics.compute import (_CORNERS, FFT_BAND, SATURATION_TOL, SETTLING_BAND,
-                                             WE_PARAMS, WK_PARAMS, fft_peak)
+                                             WE_PARAMS, WK_PARAMS, fft_peak, fft_peaks)
 from halfcar_bringup.metrics.dose import dose_keys
 from halfcar_bringup.metrics.stream import BandDFT, SettlingTracker
 from halfcar_bringup.metrics.weighting import WkFilter
@@ -57,12 +57,15 @@ class _Spectra:
         self.dft = BandDFT(samples, dt, band, count=2) if stream else None
         size = samples or 4096
         self.copies = None if stream else (_Growing(size), _Growing(size))
+        self.known: tuple | None = None
+        """both peaks of the copies as they are, when `fft_peaks_of` worked them out"""
 
     def slots(self, count: int):
         """Where the next `count` samples of heave and pitch are copied: views of the
         copies, or None when the band DFT streams."""
         if self.dft is not None:
             return None
+        self.known = None
         return self.copies[0].grow(count), self.copies[1].grow(count)
 
     def stream(self, heave, pitch) -> None:
@@ -73,7 +76,25 @@ class _Spectra:
     def peak(self, i: int) -> tuple[float, float]:
         if self.dft is not None:
             return self.dft.peak(i)
+        if self.known is not None:
+            return self.known[i]
         return fft_peak(self.copies[i].view(), self.dt, *self.band)
+
+
+def fft_peaks_of(accumulators) -> None:
+    """The FFT peaks of every copied record of `accumulators` (a batch's), worked out
+    together: one transform per record length (`metrics.fft_peaks`, the same numbers as
+    each alone) instead of two per run; `result` then reads them."""
+    groups: dict[tuple, list[_Spectra]] = {}
+    for acc in accumulators:
+        for window in (acc._all, acc._ss):
+            sp = None if window is None else window.spectra
+            if sp is not None and sp.copies is not None and sp.known is None:
+                groups.setdefault((sp.copies[0].n, sp.dt, sp.band), []).append(sp)
+    for (_, dt, band), spectra in groups.items():
+        peaks = fft_peaks([c.view() for sp in spectra for c in sp.copies], dt, *band)
+        for j, sp in enumerate(spectra):
+            sp.known = (peaks[2 * j], peaks[2 * j + 1])
 
 
 class _Window:

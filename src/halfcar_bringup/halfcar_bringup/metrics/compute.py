@@ -13,7 +13,10 @@ Per-corner keys end in ``_front`` / ``_rear``.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
+import threading
+from typing import Sequence
 
 import numpy as np
 
@@ -22,7 +25,7 @@ from halfcar_bringup.metrics.dose import dose_keys, one_shot_stats
 from halfcar_bringup.metrics.weighting import wk_filtered
 from halfcar_plant.rundata import RunData
 
-__all__ = ['compute_metrics', 'improvement', 'fft_peak', 'wk_response', 'we_response',
+__all__ = ['compute_metrics', 'improvement', 'fft_peak', 'fft_peaks', 'wk_response', 'we_response',
            'weighting_response', 'wk_weighted', 'settling_time', 'rms', 'peak', 'WK_PARAMS',
            'WE_PARAMS', 'SETTLING_BAND', 'FFT_BAND']
 
@@ -162,6 +165,60 @@ def fft_peak(signal, dt: float, f_lo: float, f_hi: float) -> tuple[float, float]
     amp = 2 * np.abs(np.fft.rfft((x - x.mean()) * win)[band]) / total   # the band's bins only
     q = int(np.argmax(amp))
     return float(f[band[q]]), float(amp[q])
+
+
+FFT_ROWS_SAMPLES = 1 << 18
+"""`fft_peaks` transforms at most this many samples at once: its two buffers (2 and 4 MiB),
+kept by each thread and used again, bound its memory whatever the number of signals."""
+
+_RFFT_OUT = 'out' in inspect.signature(np.fft.rfft).parameters   # numpy >= 2.0
+_fft_scratch = threading.local()
+
+
+def _fft_buffers(rows: int, n: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """This thread's (rows, n) input and (rows, n // 2 + 1) output of `fft_peaks`'s
+    transforms (the output None before numpy 2.0, whose rfft has no `out`): the same memory
+    from call to call. New arrays of megabytes each call cost a page fault per 4 KiB on
+    this VM (~1.3 us each: fft_peaks of 32 signals 111 against 65 us a signal)."""
+    have = getattr(_fft_scratch, 'bufs', None)
+    m = n // 2 + 1
+    if have is None or have[0].size < rows * n or have[1].size < rows * m:
+        have = (np.empty(rows * n), np.empty(rows * m, dtype=complex))
+        _fft_scratch.bufs = have
+    x = have[0][:rows * n].reshape(rows, n)
+    return x, (have[1][:rows * m].reshape(rows, m) if _RFFT_OUT else None)
+
+
+def fft_peaks(signals: Sequence[np.ndarray], dt: float, f_lo: float, f_hi: float
+              ) -> list[tuple[float, float]]:
+    """`fft_peak` of each of `signals` (1-D, all of one length), bit for bit, by transforms
+    of many rows at once (a batch's runs).
+
+    numpy makes an FFT's plan (its twiddle factors) once per call and transforms the rows
+    one by one with it, so each row gets the numbers of its own call: 16 signals of 10,000
+    samples in one call took 22 us a signal against 52 us in a call each (2026-12-22).
+    """
+    signals = [np.asarray(x, dtype=float) for x in signals]
+    n = signals[0].size if signals else 0
+    if any(x.shape != (n,) for x in signals):
+        raise ValueError('fft_peaks: the signals must be 1-D and of one length')
+    if n < 2 or _band(n, dt, f_lo, f_hi)[1].size == 0:
+        return [(math.nan, math.nan)] * len(signals)
+    win, total = _hann(n)
+    f, band = _band(n, dt, f_lo, f_hi)
+    out = []
+    step = max(1, FFT_ROWS_SAMPLES // n)
+    for a in range(0, len(signals), step):
+        part = signals[a:a + step]
+        rows, spec = _fft_buffers(len(part), n)
+        for row, x in zip(rows, part):
+            np.subtract(x, x.mean(), out=row)   # as fft_peak's (x - x.mean()) * win
+        rows *= win
+        spec = np.fft.rfft(rows, axis=-1, out=spec) if spec is not None else np.fft.rfft(rows)
+        amp = 2 * np.abs(spec[:, band]) / total
+        for r, q in zip(amp, amp.argmax(axis=1).tolist()):
+            out.append((float(f[band[q]]), float(r[q])))
+    return out
 
 
 @functools.lru_cache(maxsize=8)

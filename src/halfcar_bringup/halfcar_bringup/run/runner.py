@@ -24,7 +24,7 @@ from halfcar_bags.target import check_target
 from halfcar_bags.writer import BagRecorder
 from halfcar_plant.rundata import RunBuffer, RunData
 
-from halfcar_bringup.metrics.accumulator import MetricsAccumulator
+from halfcar_bringup.metrics.accumulator import MetricsAccumulator, fft_peaks_of
 from halfcar_bringup.report.foxglove import write_layout
 from halfcar_bringup.run.executors import LocalExecutor
 from halfcar_bringup.run.graph import BLOCK_STEPS, GraphStats, Lane, as_sinks, run_graphs
@@ -158,6 +158,7 @@ def run_batch(specs: Sequence[RunSpec], sinks: Sequence[Sinks] | None = None,
         for v in vehicles:
             v.open(stack)
         run_graphs([v.lane for v in vehicles], should_stop, block_steps)
+    fft_peaks_of([v.acc for v in vehicles])
     return [v.result() for v in vehicles]
 
 
