@@ -357,10 +357,12 @@ def cmd_sweep(args) -> int:
             except sweep.SweepLost as err:
                 raise study_lost(err, path, 'study') from None
         wall = time.monotonic() - start
+        if drawer is not None:   # the child draws while this process writes the summary
+            drawer.ask(results.path, out / 'figures')
         rows = read_results(results.path)
         title = f'Sweep: {", ".join(study.controllers)} on the {study.road} road'
         (out / 'summary.md').write_text(summary_markdown(rows, title, command))
-        figures = [] if drawer is None else drawer.write(results.path, out / 'figures', rows)
+        figures = [] if drawer is None else drawer.collect(rows)
     sweep_report(out, rows, figures, title, command)
     steps = sum(int(r['samples']) for r in rows if r.get('samples', '').isdigit())
     print(f'{len(rows)} runs in {wall:.1f} s ({steps / max(wall, 1e-9):.3g} vehicle-steps/s): '

@@ -21,8 +21,8 @@ import json, os, signal, sys
 signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C and ends this
 if hasattr(os, 'nice'):
     os.nice(10)   # matplotlib's import takes the cores the study leaves idle, not its own
-from halfcar_bringup.report.sweep_figures import _pyplot, draw_split
-_pyplot()
+from halfcar_bringup.report.sweep_figures import draw_split, warm_up
+warm_up()
 line = sys.stdin.readline()
 if line:
     draw_split(json.loads(line))

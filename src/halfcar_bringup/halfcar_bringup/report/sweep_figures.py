@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -96,6 +97,20 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def warm_up() -> None:
+    """Draw one small box plot, to nothing kept: the first figure a process draws loads the
+    fonts, the PNG writer and matplotlib's caches (~0.1 s more than the next, measured), and
+    the figure child's forks inherit them when it is done before they fork."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.boxplot([[0.0, 1.0, 2.0, 9.0]])
+    ax.set_xticks([1], ['x'])
+    ax.set_title('x', fontsize=10, y=1.0)
+    ax.grid(True, alpha=0.3)
+    fig.savefig(io.BytesIO(), format='png', dpi=50)
+    plt.close(fig)
 
 
 FIGURES = ('comfort', 'safety', 'tyre_map')
@@ -226,20 +241,37 @@ class FigureProcess:
         # the console script's child if it started one (`figure_child.start_early`), else a
         # new one; none at all means every figure is drawn here
         self._proc = figure_child.take() or figure_child.start()
+        self._asked: Path | None = None
+
+    def ask(self, results: Path, out: Path) -> None:
+        """Ask the child for the figures of `results` in `out`, and go on (`collect` waits)."""
+        out.mkdir(parents=True, exist_ok=True)
+        self._asked = out
+        if self._proc is None:
+            return
+        try:
+            ask = {'results': str(results), 'out': str(out),
+                   'split': [list(g) for g in self.split]}
+            self._proc.stdin.write(json.dumps(ask) + '\n')
+            self._proc.stdin.close()
+        except OSError:   # the child is gone: `collect` draws here
+            self.close()
 
     def write(self, results: Path, out: Path,
               rows: Sequence[Mapping[str, str]]) -> list[Path]:
         """The figures of `results` (its `rows`) in `out`, as `write_figures`."""
-        out.mkdir(parents=True, exist_ok=True)
+        self.ask(results, out)
+        return self.collect(rows)
+
+    def collect(self, rows: Sequence[Mapping[str, str]]) -> list[Path]:
+        """The figures `ask` asked for: the child's, and those it did not answer drawn here
+        from `rows`, in the order of `FIGURES`."""
+        out = self._asked
         answers: dict[tuple, list[Path]] = {}
         proc = self._proc
         try:
             if proc is not None:
                 try:
-                    ask = {'results': str(results), 'out': str(out),
-                           'split': [list(g) for g in self.split]}
-                    proc.stdin.write(json.dumps(ask) + '\n')
-                    proc.stdin.close()
                     for line in proc.stdout.read().splitlines():
                         got = json.loads(line)
                         answers[tuple(got['parts'])] = [Path(p) for p in got['paths']]
