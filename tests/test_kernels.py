@@ -152,7 +152,7 @@ def _per_step_signatures():
              np.zeros((G, n), dtype=np.int64), np.zeros(G, dtype=np.int64), np.zeros(10),
              np.zeros(VECTOR_WORK), np.zeros((G, 2), dtype=np.int64), 0, n,
              np.zeros((P_FIXED, 8)), np.zeros(S_FIXED * LP), np.zeros(W_ROWS * LP),
-             np.zeros((2, G)), i64[:G], i64[:G], i64[:G], np.zeros(2), np.zeros(4))
+             np.zeros((2, G)), i64[:G], i64[:G], i64[:G], np.zeros(2), np.zeros(4), 1)
     columns = (np.zeros((P_FIXED, 8)), np.zeros(S_FIXED * LP), np.zeros(W_ROWS * LP))
     return (('halfcar_bringup.run.loop', 'vector_block', types(*block)),
             ('halfcar_controller.mfaflc_lanes', 'lanes_gl',

@@ -194,3 +194,31 @@ def test_a_batchs_fft_peaks_worked_out_together_are_each_accumulators_own():
     assert together._all.spectra.known is None
     key = 'heave_acc_fft_peak_mps2'
     assert together.result()[key] == alone.result()[key]
+
+
+def test_the_pass_inside_the_loop_reads_only_the_columns_a_studys_rows_hold():
+    """`rows_pass` reads `PASS_COLUMNS` only: what the compiled loop writes of a study's
+    record rows (`loop.vector_block`, ``full`` 0). With every other column NaN its metrics
+    are those of fully written rows, bit for bit; and the columns are outputs, states or
+    the forces (the loop's groups)."""
+    from halfcar_bringup.metrics.window_pass import PASS_COLUMNS, rows_pass, stacked, unstack
+    from halfcar_plant.rundata import REC_FORCE, REC_OUTPUTS, RECORD_WIDTH
+    assert all(REC_OUTPUTS <= c < REC_FORCE + 2 for c in PASS_COLUMNS)
+    rng = np.random.default_rng(3)
+    n, G = 400, 3
+    rec = rng.normal(size=(G, n, RECORD_WIDTH))
+    holed = np.full_like(rec, np.nan)
+    holed[:, :, list(PASS_COLUMNS)] = rec[:, :, list(PASS_COLUMNS)]
+    results = []
+    for rows in (rec, holed):
+        accs = [MetricsAccumulator(VehicleParams(), DT, samples=n) for _ in range(G)]
+        windows = [acc.fused() for acc in accs]
+        win = stacked(windows, n, n)
+        rows_pass(win, rows, np.array([[n, -1]] * G, dtype=np.int64), 0, n)
+        unstack(windows, win)
+        for q, acc in enumerate(accs):
+            acc.took(0.0, win[10][q], win[11][q])
+        results.append([acc.result() for acc in accs])
+    for got, want in zip(*results):
+        assert all(got[k] == want[k] or (math.isnan(got[k]) and math.isnan(want[k]))
+                   for k in want), [k for k in want if got[k] != want[k]]

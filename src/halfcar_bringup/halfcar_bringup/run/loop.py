@@ -28,7 +28,11 @@ from halfcar_plant.model import NOUTPUTS, NSTATES
 from halfcar_plant.plant import gate_accept, gate_command
 from halfcar_plant.rundata import REC_FORCE, REC_OUTPUTS, REC_ROAD, REC_STATE, REC_T
 
-from halfcar_bringup.metrics.window_pass import rows_pass
+from halfcar_bringup.metrics.window_pass import PASS_COLUMNS, rows_pass
+
+_PASS_OUTPUTS = tuple(c - REC_OUTPUTS for c in PASS_COLUMNS if REC_OUTPUTS <= c < REC_STATE)
+_PASS_STATES = tuple(c - REC_STATE for c in PASS_COLUMNS if REC_STATE <= c < REC_FORCE)
+"""The outputs and states of the record columns `rows_pass` reads (the forces besides)."""
 
 VECTOR_WORK = 6 + 6 * NSTATES + NOUTPUTS
 """Scalars of `vector_block`'s work array: u (2), x, w (4), outputs, x next, RK4 stages (4 x 8)."""
@@ -58,7 +62,7 @@ def controller_step(kind, p, s, m, dt, u):
 @kernel(nogil=True, vector=True, nrt=False)
 def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, X, XN, Y, ua,
                  R, dt, rec, events, flag, m, work, result, i0, i1, PT, ST, W, U, how, cov,
-                 saved, two, four):
+                 saved, two, four, full):
     """The closed loop of the vehicles ``lanes`` (G,) of a batch over steps i0 <= i < i1 of a
     block, in one call without the GIL; `result` (G, 2) = (steps done, non-finite code) per
     vehicle, (count, -1) before the block's first step.
@@ -87,6 +91,9 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
     the others by `controller_step`, on their rows: ``how[q]`` says which this step; `U`
     (2, G) holds the forces; ``saved[q]`` is 1 once a stopped vehicle's column is in its row
     (`run_block` puts the others' back).
+
+    `full` 0 (a study's call, its metrics taken inside the loop) writes of each record row
+    only the columns `window_pass.rows_pass` reads (`PASS_COLUMNS`: 11 of 31 stores).
     """
     G = lanes.shape[0]
     n = 0
@@ -152,13 +159,19 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
             u1 = 0.0 if stale else gj[0]
             u2 = 0.0 if stale else gj[1]
             r = i - i0
-            rec[q, r, REC_T] = t
-            for v in range(4):
-                rec[q, r, REC_ROAD + v] = R[i, v, q]
-            for v in range(NOUTPUTS):
-                rec[q, r, REC_OUTPUTS + v] = Y[v][q]
-            for v in range(NSTATES):
-                rec[q, r, REC_STATE + v] = X[v][q]
+            if full:
+                rec[q, r, REC_T] = t
+                for v in range(4):
+                    rec[q, r, REC_ROAD + v] = R[i, v, q]
+                for v in range(NOUTPUTS):
+                    rec[q, r, REC_OUTPUTS + v] = Y[v][q]
+                for v in range(NSTATES):
+                    rec[q, r, REC_STATE + v] = X[v][q]
+            else:   # a study's rows: the columns the metrics' pass reads, and no others
+                for v in _PASS_OUTPUTS:
+                    rec[q, r, REC_OUTPUTS + v] = Y[v][q]
+                for v in _PASS_STATES:
+                    rec[q, r, REC_STATE + v] = X[v][q]
             rec[q, r, REC_FORCE] = u1
             rec[q, r, REC_FORCE + 1] = u2
             ua[0, q] = min(max(u1, -force_limit[j]), force_limit[j])
@@ -216,6 +229,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
             for q in range(G):
                 R[i, v, q] = road[q, i, v]
     part = n if win is None else rec.shape[1]
+    full = 1 if win is None else 0   # a study's rows: only what `rows_pass` reads
     flag, m, work = np.empty(G, dtype=np.int64), np.empty(10), np.empty(VECTOR_WORK)
     # MFAFLC's columns (`mfaflc_lanes`): its law across the vehicles
     Gc = _columns(G) if kind == 3 else 0
@@ -233,7 +247,7 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
         i1 = min(n, i0 + part)
         vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, rows8(X),
                      rows8(XN), rows16(Y), ua, R, dt, rec, events, flag, m, work, result,
-                     i0, i1, PT, ST, W, U, how, cov, saved, two, four)
+                     i0, i1, PT, ST, W, U, how, cov, saved, two, four, full)
         if win is not None:
             rows_pass(win, rec, result, i0, i1)
     if kind == 3:

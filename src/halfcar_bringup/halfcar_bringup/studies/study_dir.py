@@ -207,7 +207,8 @@ class ResultsFile:
         with self.path.open('a', newline='') as f:
             w = csv.writer(f)
             for row in rows:
-                text = {k: _cell(v) for k, v in row.items()}
+                text = {k: repr(v) if type(v) is float else _cell(v)   # most cells: floats
+                        for k, v in row.items()}
                 w.writerow(_line(text, self.header))
                 self.done[tuple(text[c] for c in self.key_columns)] = text
             f.flush()
