@@ -79,9 +79,9 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
     states `g` (N, 5), first step `k0`, `timeout`, `force_limit` (N,).  Called vehicles
     (columns q): ``count[q]`` steps, coefficients `C` (12, G), state `X` (8 rows (G,),
     advanced in place; `XN` the same, work), `ua` (2, G) the applied force (advanced), road
-    rows `R` (n, 4, G); row i - i0 of ``rec[q]`` (at least i1 - i0 rows of RECORD_WIDTH)
-    receives the RunData row of step i, ``events[q, i]`` is 1 when the watchdog trips there,
-    2 when it recovers, else 0.
+    rows `R` (at least i1 - i0, 4, G: row i - i0 that of step i); row i - i0 of ``rec[q]``
+    (at least i1 - i0 rows of RECORD_WIDTH) receives the RunData row of step i,
+    ``events[q, i]`` is 1 when the watchdog trips there, 2 when it recovers, else 0.
     The code is -1, or j < 8 for a non-finite state x[j], or 8 + j for a non-finite output
     j; that step is not recorded and the vehicle's state stays where it stopped.  `Y` (16
     rows, at least G long), `flag` (G,), `m` (10,): work arrays.
@@ -110,7 +110,8 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
     xn = work[6 + NSTATES + NOUTPUTS:6 + 2 * NSTATES + NOUTPUTS]
     stages = work[6 + 2 * NSTATES + NOUTPUTS:VECTOR_WORK].reshape(4, NSTATES)
     for i in range(i0, i1):
-        flagged = outputs_lanes(X, C, ua, R, i, Y, flag)
+        ri = i - i0   # R holds the rows of steps i0 .. i1
+        flagged = outputs_lanes(X, C, ua, R, ri, Y, flag)
         for q in range(G):
             how[q] = IDLE
             if i >= result[q, 0]:
@@ -120,7 +121,7 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
                 continue
             j = lanes[q]
             if flagged and flag[q]:
-                code = redo_outputs(X, c[j], ua, R, i, q, x, w, out, Y)
+                code = redo_outputs(X, c[j], ua, R, ri, q, x, w, out, Y)
                 if code >= 0:
                     result[q, 0] = i
                     result[q, 1] = code
@@ -162,7 +163,7 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
             if full:
                 rec[q, r, REC_T] = t
                 for v in range(4):
-                    rec[q, r, REC_ROAD + v] = R[i, v, q]
+                    rec[q, r, REC_ROAD + v] = R[ri, v, q]
                 for v in range(NOUTPUTS):
                     rec[q, r, REC_OUTPUTS + v] = Y[v][q]
                 for v in range(NSTATES):
@@ -176,14 +177,14 @@ def vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, 
             rec[q, r, REC_FORCE + 1] = u2
             ua[0, q] = min(max(u1, -force_limit[j]), force_limit[j])
             ua[1, q] = min(max(u2, -force_limit[j]), force_limit[j])
-        flagged = rk4_lanes(X, XN, C, ua, R, i, dt, flag)
+        flagged = rk4_lanes(X, XN, C, ua, R, ri, dt, flag)
         if flagged or held:
             for q in range(G):
                 if i >= result[q, 0]:
                     for v in range(NSTATES):
                         XN[v][q] = X[v][q]
                 elif flag[q]:
-                    redo_rk4(X, XN, c[lanes[q]], ua, R, i, dt, q, x, w, xn, stages)
+                    redo_rk4(X, XN, c[lanes[q]], ua, R, ri, dt, q, x, w, xn, stages)
         copy_lanes(XN, X, G)
 
 
@@ -213,7 +214,8 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
     Y = np.zeros((NOUTPUTS, max(G, _columns(G))))   # MFAFLC's padding columns read zeros
     C = np.empty((12, G))
     ua = np.empty((2, G))
-    R = np.empty((n, 4, G))
+    part = n if win is None else rec.shape[1]
+    R = np.empty((min(part, n), 4, G))   # the road of one part, across vehicles
     for q in range(G):
         j = lanes[q]
         for v in range(NSTATES):
@@ -224,11 +226,6 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
         ua[1, q] = u_applied[j, 1]
         result[q, 0] = count[q]
         result[q, 1] = -1
-    for i in range(n):
-        for v in range(4):
-            for q in range(G):
-                R[i, v, q] = road[q, i, v]
-    part = n if win is None else rec.shape[1]
     full = 1 if win is None else 0   # a study's rows: only what `rows_pass` reads
     flag, m, work = np.empty(G, dtype=np.int64), np.empty(10), np.empty(VECTOR_WORK)
     # MFAFLC's columns (`mfaflc_lanes`): its law across the vehicles
@@ -245,6 +242,10 @@ def run_block(kind, cp, cs, c, x, u_applied, g, road, lanes, k0, count, dt, time
         columns_in(cp, cs, lanes, PT, ST, cov)
     for i0 in range(0, n, max(part, 1)):
         i1 = min(n, i0 + part)
+        for i in range(i0, i1):   # transposed a part at a time: while in the caches
+            for v in range(4):
+                for q in range(G):
+                    R[i - i0, v, q] = road[q, i, v]
         vector_block(kind, cp, cs, c, g, k0, timeout, force_limit, lanes, count, C, rows8(X),
                      rows8(XN), rows16(Y), ua, R, dt, rec, events, flag, m, work, result,
                      i0, i1, PT, ST, W, U, how, cov, saved, two, four, full)
