@@ -243,6 +243,7 @@ def test_rewriting_results_on_a_full_disk_leaves_no_tmp(tmp_path, monkeypatch):
     results.path.write_text('a,status\n1,ok\n')
     results.header = ['a', 'status']
     results.done = {('1',): {'a': '1', 'status': 'ok'}}
+    results._lines = {}
     real_replace = os.replace
 
     def full(src, dst):

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import fcntl
+import itertools
 import json
 import math
 import os
@@ -167,6 +168,7 @@ class ResultsFile:
         self.key_columns = list(key_columns)
         self.header: list[str] | None = None
         self.done: dict[tuple[str, ...], dict[str, str]] = {}
+        self._lines: dict[tuple[str, ...], list[str]] = {}   # done's lines for this header
 
     def load(self) -> None:
         """Read the finished rows of an earlier, interrupted study (``--resume``)."""
@@ -203,14 +205,18 @@ class ResultsFile:
                [k for k in dict.fromkeys(k for r in rows for k in r) if k not in known])
         if new:
             self.header += new
+            self._lines.clear()
             self.rewrite_in_order(list(self.done))
         with self.path.open('a', newline='') as f:
             w = csv.writer(f)
             for row in rows:
                 text = {k: repr(v) if type(v) is float else _cell(v)   # most cells: floats
                         for k, v in row.items()}
-                w.writerow(_line(text, self.header))
-                self.done[tuple(text[c] for c in self.key_columns)] = text
+                line = _line(text, self.header)
+                w.writerow(line)
+                key = tuple(text[c] for c in self.key_columns)
+                self.done[key] = text
+                self._lines[key] = line   # the study-order rewrite writes it again as it is
             f.flush()
             os.fsync(f.fileno())
 
@@ -221,7 +227,9 @@ class ResultsFile:
             with tmp.open('w', newline='') as f:
                 w = csv.writer(f)
                 w.writerow(self.header)
-                w.writerows(_line(self.done[k], self.header) for k in keys)
+                lines = self._lines
+                w.writerows(lines[k] if k in lines else _line(self.done[k], self.header)
+                            for k in keys)
             os.replace(tmp, self.path)
         except BaseException:  # a full disk: the old file stands, no half copy beside it
             tmp.unlink(missing_ok=True)
@@ -231,8 +239,7 @@ class ResultsFile:
 def _line(text: Mapping[str, str], header: Sequence[str]) -> list[str]:
     """A row's cells in `header` order, '' where it has none (`csv.DictWriter`'s line with
     ``restval=''`` and ``extrasaction='ignore'``, without its per-row checks)."""
-    get = text.get
-    return [get(k, '') for k in header]
+    return list(map(text.get, header, itertools.repeat('', len(header))))
 
 
 def _cell(v: Any) -> str:
