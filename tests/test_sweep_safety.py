@@ -222,6 +222,18 @@ def test_grid_and_set_of_one_parameter_is_refused(tmp_path, capsys):
     assert not (tmp_path / 's').exists()
 
 
+def test_a_last_seed_beyond_road_nodes_table_is_refused_before_anything_runs(tmp_path, capsys):
+    """`Study.validate` checks the last seed as the tasks take it (`RunSpec.with_seed`):
+    a first seed in range and a last one beyond it is one line, and nothing is written."""
+    top = 2**31 - 1
+    args = list(TINY)
+    args[args.index('1:2')] = f'{top - 1}:{top + 1}'
+    assert main([*args, '--out', str(tmp_path / 's')]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert f'road_node.seed = {top + 1} is not allowed' in line and 'integer in [0' in line
+    assert not (tmp_path / 's').exists()
+
+
 @pytest.mark.parametrize('address', ['inproc://x', 'tcp://', 'localhost', 'tcp://host:port'])
 def test_a_malformed_scheduler_address_is_one_line_and_leaves_no_out(tmp_path, capsys, address):
     out = tmp_path / 'never'

@@ -288,12 +288,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     warnings.showwarning = _warning_line
     try:
         parser = build_parser()
-        try:
-            import argcomplete
-        except ImportError:  # completion is a convenience, not a requirement
-            pass
-        else:
-            argcomplete.autocomplete(parser)
+        if '_ARGCOMPLETE' in os.environ:   # a shell's completion asking: else nothing to do
+            try:
+                import argcomplete
+            except ImportError:  # completion is a convenience, not a requirement
+                pass
+            else:
+                argcomplete.autocomplete(parser)
         refuse_undecodable(sys.argv[1:] if argv is None else list(argv))
         args = parser.parse_args(argv)
         return args.func(args)

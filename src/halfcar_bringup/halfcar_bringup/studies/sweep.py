@@ -204,8 +204,9 @@ class Study:
     def validate(self) -> None:
         """Refuse a bad study before anything runs: names, ranges, combinations.
 
-        Every (controller, grid combination) is built once, with the first and
-        the last seed; the seeds only change the road.
+        Every (controller, grid combination) is built once, with the first seed; the
+        seeds only change the road, so the last is checked as the tasks take it
+        (`RunSpec.with_seed`, against road_node's table), not built again.
         """
         if not self.controllers:
             raise SweepError('--controllers: expected at least one controller')
@@ -227,7 +228,9 @@ class Study:
             raise SweepError('the study has no runs')
         for p in self.points(sorted({self.seeds[0], self.seeds[-1]})):
             try:
-                self.group_spec(p) if p.seed == self.seeds[0] else self.spec(p)
+                spec = self.group_spec(p)
+                if p.seed != spec.road_values['seed']:
+                    spec.with_seed(p.seed)
             except ParameterError as err:
                 raise SweepError(f'{p.controller}, {_describe(p.values)}: {err}') from None
 
