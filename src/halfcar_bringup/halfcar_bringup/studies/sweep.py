@@ -350,12 +350,14 @@ def chunks(points: Iterable[Point], size: int) -> Iterator[list[Point]]:
 
 
 def task_size(n_points: int, workers: int) -> int:
-    """Points per task: about 48 tasks per worker thread and at most 32 points (under a
+    """Points per task: about 24 tasks per worker thread and at most 32 points (under a
     second of 10 s runs), so a lost worker costs little and the last tasks leave no thread
-    idle for long (a task costs the scheduler about a millisecond); more than one, a whole
+    idle for long (a task costs the scheduler about a millisecond, and this process a results
+    append and an fsync: issue 9's sweep in tasks of 32 took 0.95 of the CPU of tasks of 16,
+    its wall time within the noise, 8 alternating pairs, 2026-12-22); more than one, a whole
     number of the batched loop's calls (`graph.CALL_VEHICLES`: 13 points ran as a call of 8
     and one of 5, the 5 at the scalar remainder's speed)."""
-    size = max(1, math.ceil(n_points / (48 * max(1, workers))))
+    size = max(1, math.ceil(n_points / (24 * max(1, workers))))
     return 1 if size == 1 else min(32, CALL_VEHICLES * math.ceil(size / CALL_VEHICLES))
 
 
