@@ -12,4 +12,9 @@ from halfcar_bringup.report import figure_child
 
 figure_child.start_early(sys.argv[1:])
 
-from halfcar_bringup.cli.main import entry  # noqa: E402,F401  (after the child has started)
+from halfcar_bringup.cli import main  # noqa: E402  (after the child has started)
+
+
+def entry() -> None:
+    """The console script: `cli.main.entry` (which ends a child no command took)."""
+    main.entry()
