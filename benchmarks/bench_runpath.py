@@ -65,8 +65,8 @@ def main() -> None:
             one(tree, Path(tmp) / f'warm_{name}', args)
         times = {name: [] for name in sides}
         steal = steal_s()
-        for _ in range(args.pairs):
-            for name, tree in sides.items():
+        for i in range(args.pairs):   # each side first in every other pair: no order bias
+            for name, tree in (sides.items() if i % 2 == 0 else reversed(sides.items())):
                 times[name].append(one(tree, Path(tmp) / name, args))
         steal = steal_s() - steal
     what = (f'halfcar run --controller {args.controller} --road {args.road} '
