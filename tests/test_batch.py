@@ -354,3 +354,29 @@ def test_a_study_reuses_its_threads_call_buffers_and_a_keeping_sink_gets_its_own
         np.testing.assert_array_equal(block.heave_acc, want.heave_acc)
     assert graph.keeps_no_blocks([])
     assert not graph.keeps_no_blocks([keepers[0]])
+
+
+def test_a_road_whose_sample_block_takes_no_out_is_copied_into_the_call():
+    """`graph.fills_out`: the loop hands ``out=`` only to a ``sample_block`` that takes it
+    (every road of road_profile); a road that overrides it the older way still runs,
+    with the same samples."""
+    from road_profile.iso8608 import RandomRoad
+    from road_profile.shapes import BumpRoad
+    from road_profile.tabulated import TabulatedRoad
+    from halfcar_plant.plant import Plant
+
+    class OldStyle(RandomRoad):
+        def sample_block(self, k0, n, dt):
+            return super().sample_block(k0, n, dt)
+
+    assert graph.fills_out(RandomRoad) and graph.fills_out(BumpRoad)
+    assert graph.fills_out(TabulatedRoad) and not graph.fills_out(OldStyle)
+    spec = RunSpec.from_sources('pid', 'random', 0.3, road_params={'seed': 4})
+    got = []
+    for road in (RandomRoad(speed=spec.speed, seed=4), OldStyle(speed=spec.speed, seed=4)):
+        _, plant, ctrl = spec.build()
+        buffer = RunBuffer()
+        graph.run_graph(road, Plant(plant.params, dt=plant.dt), ctrl, 0.3, [buffer])
+        got.append(buffer.data())
+    for f in fields(RunData):
+        np.testing.assert_array_equal(getattr(got[0], f.name), getattr(got[1], f.name))

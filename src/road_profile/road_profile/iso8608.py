@@ -294,8 +294,8 @@ class RandomRoad(Road):
         first block of a fresh road, the grid comes from `first_blocks.FIRST_BLOCKS` when a
         road like it (the same fields, block and grid step) generated it for the same block
         before, with that road's state after it: the same samples, and the same road from
-        there on.  The kept grid is read where it is kept (read-only), and copied only if
-        the road goes on beyond it: a 10 s run of a study copies nothing.
+        there on.  The kept grid is read where it is kept (never written there), and copied
+        only if the road goes on beyond it: a 10 s run of a study copies nothing.
         """
         out = block_out(out, n)
         if n == 0:

@@ -168,7 +168,7 @@ def fft_peak(signal, dt: float, f_lo: float, f_hi: float) -> tuple[float, float]
 
 
 FFT_ROWS_SAMPLES = 1 << 18
-"""`fft_peaks` transforms at most this many samples at once: its two buffers (2 and 4 MiB),
+"""`fft_peaks` transforms at most this many samples at once: its two buffers (2 MiB each),
 kept by each thread and used again, bound its memory whatever the number of signals."""
 
 _RFFT_OUT = 'out' in inspect.signature(np.fft.rfft).parameters   # numpy >= 2.0
@@ -202,10 +202,12 @@ def fft_peaks(signals: Sequence[np.ndarray], dt: float, f_lo: float, f_hi: float
     n = signals[0].size if signals else 0
     if any(x.shape != (n,) for x in signals):
         raise ValueError('fft_peaks: the signals must be 1-D and of one length')
-    if n < 2 or _band(n, dt, f_lo, f_hi)[1].size == 0:
+    if n < 2:
+        return [(math.nan, math.nan)] * len(signals)
+    f, band = _band(n, dt, f_lo, f_hi)
+    if band.size == 0:
         return [(math.nan, math.nan)] * len(signals)
     win, total = _hann(n)
-    f, band = _band(n, dt, f_lo, f_hi)
     out = []
     step = max(1, FFT_ROWS_SAMPLES // n)
     for a in range(0, len(signals), step):

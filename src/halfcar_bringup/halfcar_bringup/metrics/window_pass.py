@@ -29,10 +29,10 @@ _COLUMN = {name: i for name, i, _ in RECORD_COLUMNS}
 _HEAVE, _PITCH, _RATE = _COLUMN['heave_acc'], _COLUMN['pitch_acc'], _COLUMN['velocity'] + 1
 _DEFL, _DRATE = _COLUMN['deflection'], _COLUMN['deflection_rate']
 _TYRE, _FORCE = _COLUMN['tyre_load'], _COLUMN['force']
+"""The record rows' columns `window_pass` reads (`rows_pass`)."""
 PASS_COLUMNS = (_HEAVE, _PITCH, _RATE, _DEFL, _DEFL + 1, _DRATE, _DRATE + 1, _TYRE, _TYRE + 1,
                 _FORCE, _FORCE + 1)
-"""The record columns `rows_pass` reads: all the compiled loop writes of a study's rows."""
-"""The record rows' columns `window_pass` reads (`rows_pass`)."""
+"""The same, one by one: all the compiled loop writes of a study's rows."""
 
 _NO_FILTER = (np.zeros((1, 6)), np.zeros((1, 2)))
 _EMPTY = np.zeros(0)

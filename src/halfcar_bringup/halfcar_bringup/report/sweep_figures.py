@@ -254,7 +254,7 @@ class FigureProcess:
                    'split': [list(g) for g in self.split]}
             self._proc.stdin.write(json.dumps(ask) + '\n')
             self._proc.stdin.close()
-        except OSError:   # the child is gone: `collect` draws here
+        except (OSError, ValueError):   # the child or its pipe is gone: `collect` draws here
             self.close()
 
     def write(self, results: Path, out: Path,

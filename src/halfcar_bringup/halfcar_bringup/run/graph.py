@@ -24,6 +24,8 @@ batched loop").
 
 from __future__ import annotations
 
+import functools
+import inspect
 import threading
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -32,7 +34,6 @@ import numpy as np
 
 from halfcar_plant.plant import CommandGate, Plant
 from halfcar_plant.rundata import RECORD_WIDTH, RunData
-from road_profile.base import Road
 
 from halfcar_bringup.metrics.window_pass import stacked, unstack
 from halfcar_bringup.run.loop import (VECTOR_WORK, controller_step,  # noqa: F401 - the
@@ -96,6 +97,16 @@ def call_buffers(G: int, n: int, reuse: bool, rows: int | None = None):
     events[...] = 0
     return (bufs[0][:size * 4].reshape(G, n, 4),
             bufs[1][:G * r * RECORD_WIDTH].reshape(G, r, RECORD_WIDTH), events)
+
+
+@functools.lru_cache(maxsize=64)
+def fills_out(road_type: type) -> bool:
+    """Whether a road's ``sample_block`` takes ``out=`` (every `Road` of road_profile): it then
+    writes a call's buffer row itself; any other road's rows are copied there."""
+    try:
+        return 'out' in inspect.signature(road_type.sample_block).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def keeps_no_blocks(sinks) -> bool:
@@ -190,7 +201,7 @@ def _run_compiled(lanes: Sequence[Lane], should_stop, block_steps: int) -> None:
     reuse = all(keeps_no_blocks(lane.sinks) for lane in lanes)
     fused = [_fused(lane) for lane in lanes]
     fuse = all(f is not None for f in fused)   # every metric taken inside the loop
-    fills = [isinstance(lane.road, Road) for lane in lanes]   # sample_block(..., out=)
+    fills = [fills_out(type(lane.road)) for lane in lanes]
     try:
         while active:
             b = int(min(block_steps, left[active].max()))
